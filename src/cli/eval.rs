@@ -1,0 +1,10 @@
+//! `forewarn eval` (not yet built).
+
+/// Arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {}
+
+/// Entry point.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`forewarn eval` is not built yet")
+}

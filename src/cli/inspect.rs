@@ -1,0 +1,10 @@
+//! `forewarn inspect` (not yet built).
+
+/// Arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {}
+
+/// Entry point.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`forewarn inspect` is not built yet")
+}

@@ -1,0 +1,1 @@
+//! Offline fitting: cycles, reference, Lock rrr, the dense collection, uncertainty.

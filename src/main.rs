@@ -1,0 +1,68 @@
+//! The `forewarn` binary: thin clap front-end over the library.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+/// forewarn — predictive safety sidecar for human-robot collaboration.
+#[derive(Parser, Debug)]
+#[command(name = "forewarn", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    /// Log filter (tracing env-filter syntax), e.g. `info`, `forewarn=debug`.
+    #[arg(long, global = true, default_value = "info", env = "FOREWARN_LOG")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run sidecar, replay and robot-sim on the bundled synthetic task and summarise.
+    Demo(cli::demo::Args),
+    /// Run the sidecar: pose frames in, hazard flags out, over iceoryx2.
+    Run(cli::run::Args),
+    /// Publish a recording as pose frames at its real rate.
+    Replay(cli::replay::Args),
+    /// Publish the bundled cobot's state and planned pick-and-place motion.
+    RobotSim(cli::robot_sim::Args),
+    /// Fit a model collection from recordings.
+    Fit(cli::fit::Args),
+    /// Print a model file's contents.
+    Inspect(cli::inspect::Args),
+    /// Evaluate prediction error (SEE), baselines, coverage and hazard detection.
+    Eval(cli::eval::Args),
+    /// Measure end-to-end latency over real shared memory.
+    Latency(cli::latency::Args),
+    /// Generate the synthetic repetitive assembly task as CSV.
+    Synth(cli::synth::Args),
+    /// Print what a recording holds: joints, rate, bone lengths, cycles, warnings.
+    InspectRecording(cli::inspect_recording::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log)
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    let result = match cli.command {
+        Command::Demo(a) => cli::demo::run(a),
+        Command::Run(a) => cli::run::run(a),
+        Command::Replay(a) => cli::replay::run(a),
+        Command::RobotSim(a) => cli::robot_sim::run(a),
+        Command::Fit(a) => cli::fit::run(a),
+        Command::Inspect(a) => cli::inspect::run(a),
+        Command::Eval(a) => cli::eval::run(a),
+        Command::Latency(a) => cli::latency::run(a),
+        Command::Synth(a) => cli::synth::run(a),
+        Command::InspectRecording(a) => cli::inspect_recording::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
