@@ -1,1 +1,3 @@
 //! Offline fitting: cycles, reference, Lock rrr, the dense collection, uncertainty.
+
+pub mod segment;
