@@ -159,3 +159,102 @@ fn kth_sample_reads_as_giver_and_taker_facing_each_other() {
     let one = recording::load(&dir.join("giver_hip_pose_saved.csv"), &LoadOptions::default()).unwrap();
     assert_eq!(one.people.len(), 2);
 }
+
+fn forewarn(args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_forewarn"))
+        .args(args)
+        .env("FOREWARN_LOG", "warn")
+        .output()
+        .expect("run forewarn");
+    (out.status.success(), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+#[test]
+fn synth_then_inspect_recording_reports_nine_cycles() {
+    let dir = common::scratch("synth9");
+    let csv = dir.join("X.csv");
+    let (ok, _, err) = forewarn(&["synth", "--rate", "60", "--cycles", "9", "--out", csv.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = forewarn(&["inspect-recording", csv.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["cycles"], 9);
+    assert_eq!(v["people"][0]["cycles"]["source"], "recorded");
+    assert_eq!(v["rate_hz"], 60.0);
+    assert_eq!(v["synthetic"], true);
+    let frames = v["frames"].as_u64().unwrap();
+    assert!((frames as f64 / 60.0 - v["duration_s"].as_f64().unwrap()).abs() < 1e-9);
+    assert!((9.0 * 12.0..=9.0 * 16.0).contains(&(frames as f64 / 60.0)), "{frames} frames");
+    assert_eq!(v["joints"].as_array().unwrap().len(), 10);
+    // the detection agrees when the file's cycle_starts are removed
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let stripped: String = text.lines().filter(|l| !l.starts_with("# cycle_starts")).map(|l| format!("{l}\n")).collect();
+    let csv2 = dir.join("no_starts.csv");
+    std::fs::write(&csv2, stripped).unwrap();
+    let (ok, out, err) = forewarn(&["inspect-recording", csv2.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["cycles"], 9);
+    assert_eq!(v["people"][0]["cycles"]["source"], "detected");
+    // the text form says the same
+    let (ok, out, _) = forewarn(&["inspect-recording", csv.to_str().unwrap()]);
+    assert!(ok && out.contains("cycles    9 (recorded)") && out.contains("SYNTHETIC"), "{out}");
+}
+
+#[test]
+fn inspect_recording_on_an_hdm05_clip_prints_the_json_keys() {
+    let clip = common::data("hdm05-grab-deposit/train/3/HDM_bd_grabHighR_001_120.amc");
+    let asf = common::data("hdm05-grab-deposit/asf/HDM_bd.asf");
+    let (ok, out, err) = forewarn(&["inspect-recording", clip.to_str().unwrap(), "--asf", asf.to_str().unwrap(), "--json"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["rate_hz"], 120.0);
+    assert_eq!(v["frames"], 253);
+    assert!((v["duration_s"].as_f64().unwrap() - 253.0 / 120.0).abs() < 1e-9);
+    assert_eq!(v["joints"].as_array().unwrap().len(), 10);
+    let arm = v["bone_length_median_m"]["r_shoulder-r_elbow"].as_f64().unwrap();
+    assert!((0.2..0.35).contains(&arm), "upper arm {arm}");
+    assert_eq!(v["synthetic"], false);
+    // a malformed file: error naming file and line, non-zero exit
+    let dir = common::scratch("bad_amc");
+    let bad = dir.join("HDM_bd_grabHighR_001_120.amc");
+    let mut bytes = std::fs::read(&clip).unwrap();
+    bytes.truncate(bytes.len() / 2);
+    bytes.extend_from_slice(b"\nrhumerus 1 2\n");
+    std::fs::write(&bad, bytes).unwrap();
+    let (ok, _, err) = forewarn(&["inspect-recording", bad.to_str().unwrap(), "--asf", asf.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("HDM_bd_grabHighR_001_120.amc:") && err.contains("expected 3 values for bone `rhumerus`"), "{err}");
+}
+
+#[test]
+fn csv_round_trip_of_real_and_synthetic_recordings() {
+    let dir = common::scratch("csv_rt");
+    let kth = recording::load(&common::data("kth-handover-sample"), &LoadOptions::default()).unwrap();
+    let clip = recording::load(&common::data("hdm05-grab-deposit/test/1/HDM_mm_depositFloorR_019_120.amc"), &LoadOptions::default()).unwrap();
+    let mut syn = forewarn::synth::generate(&forewarn::synth::SynthSettings { cycles: 2, people: 2, rate_hz: 30.0, ..Default::default() }).unwrap();
+    syn.people[1].valid[5] &= !(1 << 4);
+    for (i, rec) in [kth, clip, syn].iter().enumerate() {
+        let p = dir.join(format!("r{i}.csv"));
+        recording::csv::write(&p, rec).unwrap();
+        let back = recording::load(&p, &LoadOptions::default()).unwrap();
+        assert_eq!(back.rate_hz, rec.rate_hz);
+        assert_eq!((&back.subject, &back.task, back.synthetic), (&rec.subject, &rec.task, rec.synthetic));
+        assert_eq!(back.cycle_starts, rec.cycle_starts);
+        assert_eq!(back.people.len(), rec.people.len());
+        for (a, b) in rec.people.iter().zip(&back.people) {
+            assert_eq!(a.name, b.name);
+            assert_eq!(a.valid, b.valid);
+            assert_eq!(a.frames.len(), b.frames.len());
+            for ((fa, fb), &v) in a.frames.iter().zip(&b.frames).zip(&a.valid) {
+                for j in 0..10 {
+                    if v & (1 << j) != 0 {
+                        assert!(dist3(&fa[j], &fb[j]) < 1e-6, "{} joint {j}", a.name);
+                    } else {
+                        assert!(fb[j].iter().all(|x| x.is_nan()), "a missing joint reads back as NaN");
+                    }
+                }
+            }
+        }
+    }
+}
