@@ -258,3 +258,47 @@ fn csv_round_trip_of_real_and_synthetic_recordings() {
         }
     }
 }
+
+#[test]
+fn hand_made_bvh_in_centimetres_gives_the_known_positions() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny_cm.bvh");
+    let rec = recording::load(&path, &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert!((rec.rate_hz - 30.0).abs() < 1e-3);
+    let t = &rec.people[0];
+    assert_eq!(t.frames.len(), 2);
+    // frame 1: T-pose, 1.65 m tall → centimetres; Y up → z up
+    let want1 = [
+        [0.0, 0.0, 0.95],
+        [0.0, 0.0, 1.10],
+        [0.0, 0.0, 1.45],
+        [0.0, 0.0, 1.70],
+        [0.18, 0.0, 1.45],
+        [0.46, 0.0, 1.45],
+        [0.71, 0.0, 1.45],
+        [-0.18, 0.0, 1.45],
+        [-0.46, 0.0, 1.45],
+        [-0.71, 0.0, 1.45],
+    ];
+    // frame 2: the body turned 90° about the vertical (left arm now points +y in the cell
+    // frame) and the right elbow bent 90° so the forearm hangs down
+    let want2 = [
+        [0.0, 0.0, 0.95],
+        [0.0, 0.0, 1.10],
+        [0.0, 0.0, 1.45],
+        [0.0, 0.0, 1.70],
+        [0.0, 0.18, 1.45],
+        [0.0, 0.46, 1.45],
+        [0.0, 0.71, 1.45],
+        [0.0, -0.18, 1.45],
+        [0.0, -0.46, 1.45],
+        [0.0, -0.46, 1.20],
+    ];
+    for (f, want) in [want1, want2].iter().enumerate() {
+        for j in 0..10 {
+            assert!(dist3(&t.frames[f][j], &want[j]) < 1e-6, "frame {f} joint {j}: {:?} vs {:?}", t.frames[f][j], want[j]);
+        }
+    }
+    // an explicit unit overrides the guess
+    let m = recording::load(&path, &LoadOptions { bvh_scale: Some(0.02), ..Default::default() }).unwrap();
+    assert!((m.people[0].frames[0][3][2] - 3.40).abs() < 1e-6);
+}
