@@ -302,3 +302,157 @@ fn hand_made_bvh_in_centimetres_gives_the_known_positions() {
     let m = recording::load(&path, &LoadOptions { bvh_scale: Some(0.02), ..Default::default() }).unwrap();
     assert!((m.people[0].frames[0][3][2] - 3.40).abs() < 1e-6);
 }
+
+// ---------------------------------------------------------------------------------------------
+// robustness: every parser returns Ok or an error naming the file, never panics
+
+mod robustness {
+    use super::*;
+    use forewarn::recording::{asf, bvh, csv, inspect, kth};
+    use proptest::prelude::*;
+    use std::path::Path;
+    use std::sync::OnceLock;
+
+    struct Fixtures {
+        amc: Vec<u8>,
+        asf: Vec<u8>,
+        skel: asf::Skeleton,
+        kth: Vec<u8>,
+        csv: Vec<u8>,
+        bvh: Vec<u8>,
+    }
+
+    fn fixtures() -> &'static Fixtures {
+        static F: OnceLock<Fixtures> = OnceLock::new();
+        F.get_or_init(|| {
+            let asf_path = common::data("hdm05-grab-deposit/asf/HDM_bk.asf");
+            let amc = std::fs::read(common::data("hdm05-grab-deposit/train/3/HDM_bk_grabHighR_008_120.amc")).unwrap();
+            let rec = forewarn::synth::generate(&forewarn::synth::SynthSettings { cycles: 1, people: 2, rate_hz: 30.0, ..Default::default() }).unwrap();
+            let mut csv = Vec::new();
+            csv::write_to(&mut csv, &rec, Path::new("synth.csv")).unwrap();
+            let keep = csv[..40_000].iter().rposition(|&c| c == b'\n').unwrap() + 1;
+            csv.truncate(keep);
+            Fixtures {
+                amc: amc[..amc.len().min(30_000)].to_vec(),
+                asf: std::fs::read(&asf_path).unwrap(),
+                skel: asf::read_asf(&asf_path).unwrap(),
+                kth: std::fs::read(common::data("kth-handover-sample/taker_RHand_pose_saved.csv")).unwrap()[..20_000].to_vec(),
+                csv,
+                bvh: std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/tiny_cm.bvh")).unwrap(),
+            }
+        })
+    }
+
+    /// Run every parser on `bytes`; errors must name the file (and a line, for parse errors).
+    fn all_parsers(bytes: &[u8]) {
+        let f = fixtures();
+        let check = |name: &str, r: Result<Option<Recording>, forewarn::recording::RecordingError>| match r {
+            Ok(Some(rec)) => {
+                let _ = inspect::inspect(&rec, &inspect::InspectSettings::default());
+            }
+            Ok(None) => {}
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(msg.starts_with(name), "error does not name the file: {msg}");
+                if let forewarn::recording::RecordingError::Parse { expected, .. } = &e {
+                    assert!(!expected.is_empty());
+                    assert!(msg[name.len()..].starts_with(':'), "parse error without a line: {msg}");
+                }
+            }
+        };
+        check("fuzz.csv", csv::parse(bytes, Path::new("fuzz.csv")).map(Some));
+        check("fuzz.asf", asf::parse_asf(bytes, Path::new("fuzz.asf")).map(|_| None));
+        check("fuzz.amc", asf::to_recording(bytes, Path::new("fuzz.amc"), &f.skel, None).map(Some));
+        check("fuzz.bvh", bvh::to_recording(bytes, Path::new("fuzz.bvh"), &LoadOptions::default()).map(Some));
+        check("fuzz_seg.csv", kth::parse_segment(bytes, Path::new("fuzz_seg.csv")).map(|_| None));
+    }
+
+    fn real(i: usize) -> &'static [u8] {
+        let f = fixtures();
+        match i % 5 {
+            0 => &f.amc,
+            1 => &f.asf,
+            2 => &f.kth,
+            3 => &f.csv,
+            _ => &f.bvh,
+        }
+    }
+
+    fn huge() -> impl Strategy<Value = String> {
+        prop_oneof![
+            Just("1e308".to_string()),
+            Just("-1e400".to_string()),
+            Just("99999999999999999999999".to_string()),
+            Just("nan".to_string()),
+            Just("inf".to_string()),
+            Just("-0".to_string()),
+            Just("18446744073709551616".to_string()),
+            any::<f64>().prop_map(|v| v.to_string()),
+            any::<u64>().prop_map(|v| v.to_string()),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+        #[test]
+        fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..3000)) {
+            all_parsers(&bytes);
+        }
+
+        #[test]
+        fn truncated_real_files_never_panic(which in 0usize..5, cut in 0.0f64..1.0) {
+            let b = real(which);
+            all_parsers(&b[..(b.len() as f64 * cut) as usize]);
+        }
+
+        #[test]
+        fn mutated_real_files_never_panic(
+            which in 0usize..5,
+            edits in proptest::collection::vec((0.0f64..1.0, any::<u8>()), 1..20),
+        ) {
+            let mut b = real(which).to_vec();
+            for (at, byte) in edits {
+                let i = ((b.len() as f64 * at) as usize).min(b.len().saturating_sub(1));
+                if !b.is_empty() {
+                    b[i] = byte;
+                }
+            }
+            all_parsers(&b);
+        }
+
+        #[test]
+        fn huge_numbers_in_real_files_never_panic(
+            which in 0usize..5,
+            at in proptest::collection::vec(0.0f64..1.0, 1..6),
+            nums in proptest::collection::vec(huge(), 6),
+        ) {
+            let text: String = real(which).iter().map(|&c| c as char).collect();
+            let mut toks: Vec<String> = text.split(' ').map(|s| s.to_string()).collect();
+            for (k, a) in at.iter().enumerate() {
+                let i = ((toks.len() as f64 * a) as usize).min(toks.len() - 1);
+                toks[i] = nums[k].clone();
+            }
+            let s = toks.join(" ");
+            let bytes: Vec<u8> = s.chars().map(|c| c as u32 as u8).collect();
+            all_parsers(&bytes);
+        }
+    }
+
+    #[test]
+    fn malformed_files_name_file_line_and_expectation() {
+        let f = fixtures();
+        // a CSV with a bad coordinate in its 12th line
+        let text = String::from_utf8(f.csv.clone()).unwrap();
+        let mut lines: Vec<String> = text.lines().map(|l| l.to_string()).collect();
+        lines[11] = lines[11].replacen(",p1,", ",p1,oops,", 1);
+        assert!(csv::parse(text.as_bytes(), Path::new("rec.csv")).is_ok());
+        let e = csv::parse(lines.join("\n").as_bytes(), Path::new("rec.csv")).unwrap_err().to_string();
+        assert!(e.starts_with("rec.csv:12: expected 32 comma-separated fields"), "{e}");
+        // an ASF bone without a length
+        let asf_text: String = f.asf.iter().map(|&c| c as char).collect();
+        let bad = asf_text.replacen("length 7.", "lenght 7.", 1);
+        let e = asf::parse_asf(bad.as_bytes(), Path::new("s.asf")).unwrap_err().to_string();
+        assert!(e.starts_with("s.asf:") && e.contains("expected a `length` for bone lfemur"), "{e}");
+    }
+}

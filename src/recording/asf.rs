@@ -336,6 +336,9 @@ pub fn parse_asf(bytes: &[u8], path: &Path) -> Result<Skeleton, RecordingError> 
                                             ));
                                         }
                                     };
+                                    if b.dof.contains(&d) {
+                                        return Err(RecordingError::parse(path, ln, "each of rx, ry, rz at most once", *t));
+                                    }
                                     b.dof.push(d);
                                 }
                             }

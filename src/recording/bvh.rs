@@ -228,7 +228,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
     if frame_time <= 0.0 {
         return Err(RecordingError::parse(path, tl, "a positive Frame Time", time_line));
     }
-    let mut motion = Vec::with_capacity(frames.min(1_000_000) * nch);
+    let mut motion = Vec::new();
     let mut got = 0usize;
     for &(n, l) in it {
         let vals: Vec<&str> = l.split_whitespace().collect();

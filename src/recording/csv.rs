@@ -239,6 +239,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
         }
         n_frames = n_frames.max(f as usize + 1);
     }
+    if tracks.len().saturating_mul(n_frames) > 50_000_000 {
+        return Err(RecordingError::invalid(
+            path,
+            format!("{} people × {n_frames} frames is more than this reader holds (50 million person-frames)", tracks.len()),
+        ));
+    }
     for (tr, seen) in tracks.iter_mut().zip(seen_line.iter_mut()) {
         tr.frames = vec![[[f64::NAN; 3]; NUM_JOINTS]; n_frames];
         tr.valid = vec![0; n_frames];
