@@ -300,7 +300,7 @@ impl Body {
         let mut sway = [[(0.0, 0.0, 0.0); 2]; 3];
         for axis in &mut sway {
             for c in axis.iter_mut() {
-                *c = (rng.uniform(0.001, 0.003), rng.uniform(0.08, 0.3), rng.uniform(0.0, 6.283));
+                *c = (rng.uniform(0.001, 0.003), rng.uniform(0.08, 0.3), rng.uniform(0.0, std::f64::consts::TAU));
             }
         }
         Body {
@@ -620,8 +620,8 @@ mod tests {
         let t = &r.people[0];
         let mut vmax: f64 = 0.0;
         for w in t.frames.windows(2) {
-            for j in 0..NUM_JOINTS {
-                vmax = vmax.max(dist3(&w[0][j], &w[1][j]) * r.rate_hz);
+            for (a, b) in w[0].iter().zip(&w[1]) {
+                vmax = vmax.max(dist3(a, b) * r.rate_hz);
             }
         }
         assert!(vmax < 3.0, "fastest joint {vmax} m/s");

@@ -1,5 +1,6 @@
 //! Recording readers on the real data in ../shared/data, the CSV round trip, synth →
 //! inspect-recording, and parser robustness.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 

@@ -88,10 +88,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ..Default::default()
     };
     let report = inspect(&rec, &s);
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print!("{}", report.to_text());
+    let text = if a.json { serde_json::to_string_pretty(&report)? + "\n" } else { report.to_text() };
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        // a closed pipe (`| head`) is not an error of ours
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
     }
-    Ok(())
 }

@@ -74,7 +74,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
     let mut synthetic = false;
     let mut cycle_starts: Option<(usize, Vec<usize>)> = None;
     // column index of t, person, and each joint axis
-    let mut header: Option<(usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS])> = None;
+    let mut header: Option<Header> = None;
     let mut names: Vec<String> = Vec::new();
     let mut name_idx: HashMap<String, usize> = HashMap::new();
     let mut rows: Vec<Row> = Vec::new();
@@ -290,11 +290,14 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
     })
 }
 
+/// Column count, `t` column, `person` column, joint-axis columns.
+type Header = (usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS]);
+
 fn parse_header(
     path: &Path,
     ln: usize,
     line: &str,
-) -> Result<(usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS]), RecordingError> {
+) -> Result<Header, RecordingError> {
     let cols: Vec<&str> = line.split(',').map(|s| s.trim()).collect();
     let find = |name: &str| cols.iter().position(|c| c.eq_ignore_ascii_case(name));
     let expected = "a header row `t,person,hip_x,hip_y,hip_z,…` naming t and the 30 joint columns";

@@ -147,7 +147,7 @@ pub fn inspect(rec: &Recording, s: &InspectSettings) -> Report {
     let mut people = Vec::new();
     let mut any_joint = 0u32;
     for (pi, t) in rec.people.iter().enumerate() {
-        let n = t.frames.len();
+        let n = t.frames.len().min(t.valid.len());
         let mut found = 0u32;
         t.valid.iter().for_each(|v| found |= v);
         any_joint |= found;
@@ -182,7 +182,7 @@ pub fn inspect(rec: &Recording, s: &InspectSettings) -> Report {
         }
         // teleports
         let mut teleports = BTreeMap::new();
-        for j in 0..NUM_JOINTS {
+        for (j, jname) in JOINT_NAMES.iter().enumerate() {
             let (mut count, mut worst, mut at) = (0usize, 0.0f64, 0usize);
             for i in 1..n {
                 let both = t.valid[i] & t.valid[i - 1] & (1 << j) != 0;
@@ -201,9 +201,9 @@ pub fn inspect(rec: &Recording, s: &InspectSettings) -> Report {
             if count > 0 {
                 warnings.push(format!(
                     "{}: {} jumps faster than {} m/s {count} times (worst {worst:.1} m/s at frame {at})",
-                    t.name, JOINT_NAMES[j], s.max_speed_m_s
+                    t.name, jname, s.max_speed_m_s
                 ));
-                teleports.insert(JOINT_NAMES[j].to_string(), count);
+                teleports.insert(jname.to_string(), count);
             }
         }
         // bones
