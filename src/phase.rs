@@ -1,1 +1,1064 @@
-//! (not yet built)
+//! Phase matching: where in the reference cycle is the person now?
+//!
+//! Input → output: the window of the last `l` observed frames in joint-angle space (an
+//! [`AngleWindow`], fed one frame per model time step) → a [`PhaseMatch`]: the extended-reference
+//! index matched by the newest frame, its phase in the cycle, the match cost (mean per-cell
+//! distance along the warping path, radians) and a quality flag. Called by
+//! [`crate::predict::Predictor`] once per resampled frame, and by the evaluation
+//! ([`agreement`]).
+//!
+//! Frames are compared by the Euclidean distance of their 30 angle channels,
+//! `d(x, r) = ‖x − r‖₂` (radians).
+//!
+//! # Exact mode (the seed's, §4.2.3)
+//! Subsequence DTW of the last `l` frames `x_0 … x_{l−1}` against the whole extended reference
+//! `r_0 … r_{L−1}` (`L = l + n`), **open begin and open end** in the reference, step pattern
+//! *symmetric1*:
+//!
+//! ```text
+//! D[0][j] = d(x_0, r_j)                                   (a path may start anywhere)
+//! D[i][j] = d(x_i, r_j) + min(D[i−1][j−1], D[i−1][j], D[i][j−1])
+//! end     = argmin_j D[l−1][j]                             (and may end anywhere)
+//! cost    = D[l−1][end] / P[l−1][end]                      (P = cells on the chosen path)
+//! ```
+//!
+//! The path length `P` is carried alongside `D`, so the reported cost is the mean distance per
+//! aligned pair and does not depend on how fast the person moves relative to the reference.
+//! Distances are cached: each new frame computes one row `d(x_new, r_·)` (`L × 30` flops) into a
+//! ring of `l` rows (`l × L` f32, 2.6 MB at the paper settings); an update then runs the
+//! recurrence with one rolling row of `D` and one of `P` (`l × L` cells, no distance work).
+//! Cost per update at 60 Hz, l = 4 s, L = 2,700: 648,000 cells, about 1 ms on this class of
+//! machine (see `benches/predict.rs`), against ≈ 8 ms for the naive version that recomputes the
+//! distances; the distance row costs ≈ 10 µs per frame.
+//!
+//! # Fast mode (streaming, banded)
+//! A streaming subsequence DTW with exponential forgetting, evaluated only in a band of
+//! `w = 2B + 1` reference frames around the current match, over the **cyclic** reference
+//! (index `j` wraps modulo `n`, which is what the extended reference stands for):
+//!
+//! ```text
+//! D_t[j] = d(x_t, r_j) + γ · min(D_{t−1}[j−1], D_{t−1}[j], D_t[j−1])     j in the band
+//! P_t[j] = 1           + γ · P(argmin)                                     (discounted path length)
+//! γ      = 1 − 1/l                                                      (memory ≈ the window)
+//! band_t = [m_{t−1} + 1 − B, m_{t−1} + 1 + B]                            (follows the match)
+//! m_t    = argmin_{j ∈ band_t} D_t[j],   cost_t = D_t[m_t] / P_t[m_t]
+//! ```
+//!
+//! Cells outside the band count as +∞. Per frame this costs `w` distances and `w` cells
+//! (≈ 1,250 flops at B = 20), independent of `l` and of the reference length.
+//!
+//! **Re-localisation** (when the person starts over, skips or pauses): every `coarse_step`-th
+//! frame also adds one row to a *coarse* distance ring (the window and the extended reference
+//! both subsampled by `coarse_step`, ≈ 6 at 60 Hz). Every `relocalize_every` frames (0.5 s by
+//! default), and after every `coarse_step` frames while the match is poor or not yet seeded,
+//! the exact subsequence DTW runs on the coarse ring (`(l/s) × (L/s)` cells, ≈ 18,000 at the
+//! paper settings, tens of µs). If its best end lies outside the band and is clearly cheaper
+//! than the best coarse end inside the band (`relocalize_ratio`), or the band is unseeded, the
+//! band is re-seeded there and the last `replay` frames of the window are replayed through the
+//! banded recurrence (≈ 40 × 41 cells). Re-seeding is counted and reported in
+//! [`PhaseMatch::relocalized`].
+//!
+//! # Quality
+//! [`MatchQuality::Poor`] when the cost exceeds [`PhaseSettings::poor_cost`];
+//! [`MatchQuality::None`] when there is no match yet (empty window, unseeded band).
+//!
+//! # Allocation
+//! All buffers are sized in [`PhaseMatcher::new`] / [`AngleWindow::new`]; `observe`, `current`
+//! and `reset` allocate nothing and cannot panic.
+
+use crate::model::Model;
+use crate::skeleton::NUM_CHANNELS;
+
+/// Which phase matcher to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum PhaseMode {
+    /// Banded streaming DTW with coarse re-localisation (per-frame cost independent of l).
+    #[default]
+    Fast,
+    /// The seed's full subsequence DTW of the window against the extended reference.
+    Exact,
+}
+
+/// Settings of the phase matcher. [`PhaseSettings::for_model`] gives the defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseSettings {
+    /// Exact or fast.
+    pub mode: PhaseMode,
+    /// B: half-width of the band in reference frames (fast mode).
+    pub band_half_width: usize,
+    /// Memory of the streaming recurrence, frames (γ = 1 − 1/memory). Default: the window.
+    pub memory: usize,
+    /// Subsampling factor of the coarse search.
+    pub coarse_step: usize,
+    /// Frames between periodic coarse searches.
+    pub relocalize_every: usize,
+    /// Re-seed when the best coarse end elsewhere costs less than this times the best coarse
+    /// end inside the band.
+    pub relocalize_ratio: f64,
+    /// Frames replayed through the band after a re-seed.
+    pub replay: usize,
+    /// Match cost (mean per-cell distance, radians) above which the match is poor.
+    pub poor_cost: f64,
+}
+
+impl PhaseSettings {
+    /// Defaults scaled to the model's rate and window: B = 0.33 s, coarse step ≈ rate/10,
+    /// periodic re-localisation every 0.5 s, replay 2B frames, poor cost from the reference
+    /// spread (see [`default_poor_cost`]).
+    pub fn for_model(model: &Model, mode: PhaseMode) -> Self {
+        let rate = model.rate_hz.max(1.0);
+        let band = ((rate / 3.0).round() as usize).max(4);
+        let coarse = ((rate / 10.0).round() as usize).max(1);
+        let every = ((rate / 2.0).round() as usize).max(coarse);
+        Self {
+            mode,
+            band_half_width: band,
+            memory: model.window.max(2),
+            coarse_step: coarse,
+            relocalize_every: every,
+            relocalize_ratio: 0.7,
+            replay: 2 * band,
+            poor_cost: default_poor_cost(model),
+        }
+    }
+}
+
+/// The default poor-match threshold: 0.25 rad per aligned pair, or four times the reference's
+/// mean per-frame spread (the 30-channel norm of its per-step standard deviation) if that is
+/// larger. A person doing the task stays well below it; one doing something else does not.
+pub fn default_poor_cost(model: &Model) -> f64 {
+    let n = model.reference_spread.len().max(1) as f64;
+    let mean_spread: f64 = model
+        .reference_spread
+        .iter()
+        .map(|s| s.iter().flatten().map(|v| v * v).sum::<f64>().sqrt())
+        .sum::<f64>()
+        / n;
+    (4.0 * mean_spread).max(0.25)
+}
+
+/// How trustworthy a match is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MatchQuality {
+    /// Cost at or below the threshold.
+    Good,
+    /// Cost above the threshold: the motion does not look like the reference.
+    Poor,
+    /// No match (no frames yet, or the fast band is not seeded yet).
+    None,
+}
+
+/// One phase match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseMatch {
+    /// Matched extended-reference index of the newest frame, in the models' range
+    /// `[l − 1, l − 1 + n)` (the cyclic equivalent when the DTW ended elsewhere).
+    pub index: usize,
+    /// Matched frame of the reference cycle, `0..n`.
+    pub phase: usize,
+    /// Mean per-cell distance along the warping path, radians (+∞ when there is no match).
+    pub cost: f64,
+    /// Quality flag.
+    pub quality: MatchQuality,
+    /// The fast band was re-seeded by the coarse search since the previous `current` call.
+    pub relocalized: bool,
+}
+
+impl PhaseMatch {
+    /// "No match".
+    pub const NONE: PhaseMatch = PhaseMatch {
+        index: 0,
+        phase: 0,
+        cost: f64::INFINITY,
+        quality: MatchQuality::None,
+        relocalized: false,
+    };
+}
+
+/// Setup errors of the phase matcher.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PhaseError {
+    /// The model has no reference or no window.
+    #[error("phase matching needs a non-empty reference and window (reference {reference}, window {window})")]
+    EmptyModel {
+        /// Reference frames.
+        reference: usize,
+        /// Window frames.
+        window: usize,
+    },
+    /// A setting is out of range.
+    #[error("phase setting {name} = {value} is out of range ({why})")]
+    Setting {
+        /// Setting name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is allowed.
+        why: &'static str,
+    },
+}
+
+/// Ring buffer of the last `capacity` frames in the model's channel order (`p = joint + 10·axis`).
+///
+/// # Allocation
+/// `new` allocates `capacity × 30` f64; nothing else does.
+#[derive(Debug, Clone)]
+pub struct AngleWindow {
+    data: Vec<f64>,
+    cap: usize,
+    head: usize,
+    len: usize,
+}
+
+impl AngleWindow {
+    /// A window of `capacity` frames (at least 1).
+    pub fn new(capacity: usize) -> Self {
+        let cap = capacity.max(1);
+        Self { data: vec![0.0; cap * NUM_CHANNELS], cap, head: 0, len: 0 }
+    }
+
+    /// Capacity in frames.
+    pub fn capacity(&self) -> usize {
+        self.cap
+    }
+
+    /// Frames stored.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when no frame is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// True when `capacity` frames are stored.
+    pub fn is_full(&self) -> bool {
+        self.len == self.cap
+    }
+
+    /// Forget every frame.
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.head = 0;
+    }
+
+    /// Append the newest frame (overwriting the oldest when full).
+    pub fn push(&mut self, x: &[f64; NUM_CHANNELS]) {
+        if let Some(slot) = self.data.chunks_exact_mut(NUM_CHANNELS).nth(self.head) {
+            slot.copy_from_slice(x);
+        }
+        self.head = (self.head + 1) % self.cap;
+        self.len = (self.len + 1).min(self.cap);
+    }
+
+    /// The frame `age` steps back (0 = newest), or `None` beyond what is stored.
+    pub fn get(&self, age: usize) -> Option<&[f64]> {
+        if age >= self.len {
+            return None;
+        }
+        let idx = (self.head + self.cap - 1 - age) % self.cap;
+        self.data.chunks_exact(NUM_CHANNELS).nth(idx)
+    }
+}
+
+/// Euclidean distance of two 30-channel frames, f32.
+#[inline]
+fn dist(a: &[f32], b: &[f32]) -> f32 {
+    let mut s = 0.0f32;
+    for (x, y) in a.iter().zip(b) {
+        let d = x - y;
+        s += d * d;
+    }
+    s.sqrt()
+}
+
+/// Subsequence DTW (open begin, open end, symmetric1) over precomputed distance rows.
+/// Leaves the last row of accumulated costs in `row_d` and path lengths in `row_p`.
+/// Returns the number of rows processed.
+fn subsequence_dtw<'a>(
+    rows: impl Iterator<Item = &'a [f32]>,
+    row_d: &mut [f32],
+    row_p: &mut [f32],
+) -> usize {
+    let mut count = 0usize;
+    for dist_row in rows {
+        if count == 0 {
+            for ((d, rd), rp) in dist_row.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+                *rd = *d;
+                *rp = 1.0;
+            }
+        } else {
+            let mut diag_d = f32::INFINITY;
+            let mut diag_p = 0.0f32;
+            let mut left_d = f32::INFINITY;
+            let mut left_p = 0.0f32;
+            for ((d, rd), rp) in dist_row.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+                let up_d = *rd;
+                let up_p = *rp;
+                // min of diagonal, vertical (same reference frame), horizontal
+                let (mut best_d, mut best_p) = (diag_d, diag_p);
+                if up_d < best_d {
+                    best_d = up_d;
+                    best_p = up_p;
+                }
+                if left_d < best_d {
+                    best_d = left_d;
+                    best_p = left_p;
+                }
+                let nd = d + best_d;
+                let np = best_p + 1.0;
+                diag_d = up_d;
+                diag_p = up_p;
+                *rd = nd;
+                *rp = np;
+                left_d = nd;
+                left_p = np;
+            }
+        }
+        count += 1;
+    }
+    count
+}
+
+/// Index and normalised cost of the best end of a DTW row (`None` when all are infinite).
+fn best_end(row_d: &[f32], row_p: &[f32]) -> Option<(usize, f64)> {
+    let mut best: Option<(usize, f32)> = None;
+    for (j, d) in row_d.iter().enumerate() {
+        if d.is_finite() && best.is_none_or(|(_, b)| *d < b) {
+            best = Some((j, *d));
+        }
+    }
+    let (j, d) = best?;
+    let p = row_p.get(j).copied().unwrap_or(1.0).max(1.0);
+    Some((j, f64::from(d) / f64::from(p)))
+}
+
+/// Signed cyclic difference `a − b` in `(−n/2, n/2]`.
+#[inline]
+fn cyc_diff(a: usize, b: usize, n: usize) -> isize {
+    let n_i = n as isize;
+    let mut d = (a as isize - b as isize) % n_i;
+    if d > n_i / 2 {
+        d -= n_i;
+    } else if d <= -n_i / 2 {
+        d += n_i;
+    }
+    d
+}
+
+/// Cyclic distance `|a − b|` modulo `n`.
+#[inline]
+pub fn cyclic_distance(a: usize, b: usize, n: usize) -> usize {
+    if n == 0 {
+        return 0;
+    }
+    cyc_diff(a, b, n).unsigned_abs()
+}
+
+/// The phase matcher (exact or fast, see the module doc).
+///
+/// # Allocation
+/// Everything in `new`; nothing afterwards.
+#[derive(Debug, Clone)]
+pub struct PhaseMatcher {
+    settings: PhaseSettings,
+    /// l
+    window: usize,
+    /// n
+    n: usize,
+    /// L = l + n
+    ext_len: usize,
+    /// Extended reference, L × 30, f32.
+    ext: Vec<f32>,
+    /// The newest frame as f32.
+    x32: [f32; NUM_CHANNELS],
+    /// Frames observed since the last reset.
+    observed: u64,
+
+    // exact
+    dist_ring: Vec<f32>,
+    dist_head: usize,
+    dist_len: usize,
+    row_d: Vec<f32>,
+    row_p: Vec<f32>,
+
+    // fast: band
+    w: usize,
+    gamma: f32,
+    band_start: usize,
+    band_seeded: bool,
+    prev_d: Vec<f32>,
+    prev_p: Vec<f32>,
+    cur_d: Vec<f32>,
+    cur_p: Vec<f32>,
+    band_match: PhaseMatch,
+    relocalized: bool,
+    since_reloc: usize,
+    // fast: coarse
+    coarse_ext: Vec<f32>,
+    coarse_len: usize,
+    coarse_cap: usize,
+    coarse_ring: Vec<f32>,
+    coarse_head: usize,
+    coarse_rows: usize,
+    coarse_d: Vec<f32>,
+    coarse_p: Vec<f32>,
+    relocalizations: u64,
+}
+
+impl PhaseMatcher {
+    /// Builds the matcher for a model: the extended reference and every buffer.
+    ///
+    /// # Errors
+    /// [`PhaseError`] for an empty model or out-of-range settings.
+    pub fn new(model: &Model, settings: &PhaseSettings) -> Result<Self, PhaseError> {
+        let n = model.reference_len();
+        let window = model.window;
+        if n == 0 || window == 0 {
+            return Err(PhaseError::EmptyModel { reference: n, window });
+        }
+        let s = settings;
+        if s.coarse_step == 0 {
+            return Err(PhaseError::Setting { name: "coarse_step", value: 0.0, why: "≥ 1" });
+        }
+        if s.memory < 2 {
+            return Err(PhaseError::Setting { name: "memory", value: s.memory as f64, why: "≥ 2" });
+        }
+        if 2 * s.band_half_width + 1 > n {
+            return Err(PhaseError::Setting {
+                name: "band_half_width",
+                value: s.band_half_width as f64,
+                why: "2B + 1 must not exceed the reference length",
+            });
+        }
+        if !(s.poor_cost.is_finite() && s.poor_cost > 0.0) {
+            return Err(PhaseError::Setting { name: "poor_cost", value: s.poor_cost, why: "finite and > 0" });
+        }
+        if !(s.relocalize_ratio.is_finite() && s.relocalize_ratio > 0.0 && s.relocalize_ratio <= 1.0) {
+            return Err(PhaseError::Setting {
+                name: "relocalize_ratio",
+                value: s.relocalize_ratio,
+                why: "in (0, 1]",
+            });
+        }
+        let ext_len = window + n;
+        let mut ext = Vec::with_capacity(ext_len * NUM_CHANNELS);
+        let mut flat = [0.0f64; NUM_CHANNELS];
+        for e in 0..ext_len {
+            if let Some(a) = model.extended_frame(e) {
+                crate::skeleton::flatten_angles(a, &mut flat);
+            }
+            ext.extend(flat.iter().map(|v| *v as f32));
+        }
+        let exact = s.mode == PhaseMode::Exact;
+        let (ring_rows, row_len) = if exact { (window, ext_len) } else { (0, 0) };
+        let w = 2 * s.band_half_width + 1;
+        let step = s.coarse_step;
+        let coarse_len = if exact { 0 } else { ext_len.div_ceil(step) };
+        let coarse_cap = if exact { 0 } else { window.div_ceil(step) };
+        let mut coarse_ext = Vec::with_capacity(coarse_len * NUM_CHANNELS);
+        for c in 0..coarse_len {
+            if let Some(f) = ext.chunks_exact(NUM_CHANNELS).nth(c * step) {
+                coarse_ext.extend_from_slice(f);
+            }
+        }
+        Ok(Self {
+            settings: s.clone(),
+            window,
+            n,
+            ext_len,
+            ext,
+            x32: [0.0; NUM_CHANNELS],
+            observed: 0,
+            dist_ring: vec![0.0; ring_rows * row_len],
+            dist_head: 0,
+            dist_len: 0,
+            row_d: vec![0.0; row_len],
+            row_p: vec![0.0; row_len],
+            w,
+            gamma: (1.0 - 1.0 / s.memory as f64) as f32,
+            band_start: 0,
+            band_seeded: false,
+            prev_d: vec![f32::INFINITY; w],
+            prev_p: vec![0.0; w],
+            cur_d: vec![f32::INFINITY; w],
+            cur_p: vec![0.0; w],
+            band_match: PhaseMatch::NONE,
+            relocalized: false,
+            since_reloc: 0,
+            coarse_ext,
+            coarse_len,
+            coarse_cap,
+            coarse_ring: vec![0.0; coarse_cap * coarse_len],
+            coarse_head: 0,
+            coarse_rows: 0,
+            coarse_d: vec![0.0; coarse_len],
+            coarse_p: vec![0.0; coarse_len],
+            relocalizations: 0,
+        })
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &PhaseSettings {
+        &self.settings
+    }
+
+    /// Number of band re-seeds by the coarse search since construction.
+    pub fn relocalizations(&self) -> u64 {
+        self.relocalizations
+    }
+
+    /// Forget all history (after a window reset).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn reset(&mut self) {
+        self.observed = 0;
+        self.dist_head = 0;
+        self.dist_len = 0;
+        self.band_seeded = false;
+        self.band_match = PhaseMatch::NONE;
+        self.relocalized = false;
+        self.since_reloc = 0;
+        self.coarse_head = 0;
+        self.coarse_rows = 0;
+    }
+
+    /// Extended index (any, wrapping) → reference phase `0..n`.
+    #[inline]
+    fn ext_to_phase(&self, e: usize) -> usize {
+        (e % self.n + self.n - self.window % self.n) % self.n
+    }
+
+    /// Reference phase → the canonical extended index in the models' range `[l−1, l−1+n)`.
+    #[inline]
+    pub fn phase_to_index(&self, phase: usize) -> usize {
+        self.window - 1 + (phase + 1) % self.n
+    }
+
+    #[inline]
+    fn cyc_frame(&self, phase: usize) -> &[f32] {
+        let e = self.window + phase % self.n;
+        self.ext.get(e * NUM_CHANNELS..(e + 1) * NUM_CHANNELS).unwrap_or(&[])
+    }
+
+    fn quality(&self, cost: f64) -> MatchQuality {
+        if !cost.is_finite() {
+            MatchQuality::None
+        } else if cost > self.settings.poor_cost {
+            MatchQuality::Poor
+        } else {
+            MatchQuality::Good
+        }
+    }
+
+    /// Take in the newest frame of `window` (call once after every push to the window).
+    ///
+    /// Exact mode: computes and caches its distance row (`L × 30` flops). Fast mode: one banded
+    /// step, every `coarse_step`-th frame a coarse distance row, and the re-localisation check.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn observe(&mut self, window: &AngleWindow) {
+        let Some(x) = window.get(0) else { return };
+        for (d, s) in self.x32.iter_mut().zip(x) {
+            *d = *s as f32;
+        }
+        self.observed += 1;
+        match self.settings.mode {
+            PhaseMode::Exact => self.observe_exact(),
+            PhaseMode::Fast => self.observe_fast(window),
+        }
+    }
+
+    fn observe_exact(&mut self) {
+        let l = self.ext_len;
+        let x = self.x32;
+        if let Some(row) = self.dist_ring.chunks_exact_mut(l).nth(self.dist_head) {
+            for (d, r) in row.iter_mut().zip(self.ext.chunks_exact(NUM_CHANNELS)) {
+                *d = dist(&x, r);
+            }
+        }
+        self.dist_head = (self.dist_head + 1) % self.window;
+        self.dist_len = (self.dist_len + 1).min(self.window);
+    }
+
+    /// The exact match of the window observed so far (exact mode; `NONE` in fast mode).
+    fn match_exact(&mut self) -> PhaseMatch {
+        if self.dist_len == 0 {
+            return PhaseMatch::NONE;
+        }
+        let l = self.ext_len;
+        let start = if self.dist_len == self.window { self.dist_head } else { 0 };
+        let rows = self
+            .dist_ring
+            .chunks_exact(l)
+            .skip(start)
+            .chain(self.dist_ring.chunks_exact(l).take(start))
+            .take(self.dist_len);
+        subsequence_dtw(rows, &mut self.row_d, &mut self.row_p);
+        match best_end(&self.row_d, &self.row_p) {
+            Some((e, cost)) => {
+                let phase = self.ext_to_phase(e);
+                PhaseMatch {
+                    index: self.phase_to_index(phase),
+                    phase,
+                    cost,
+                    quality: self.quality(cost),
+                    relocalized: false,
+                }
+            }
+            None => PhaseMatch::NONE,
+        }
+    }
+
+    fn observe_fast(&mut self, window: &AngleWindow) {
+        if self.band_seeded {
+            let next = (self.band_match.phase + 1 + self.n - self.settings.band_half_width) % self.n;
+            let x = self.x32;
+            self.band_step(&x, next, false);
+        }
+        // coarse row every coarse_step frames
+        let step = self.settings.coarse_step as u64;
+        let coarse_now = (self.observed - 1) % step == 0;
+        if coarse_now {
+            let cl = self.coarse_len;
+            let x = self.x32;
+            if let Some(row) = self.coarse_ring.chunks_exact_mut(cl).nth(self.coarse_head) {
+                for (d, r) in row.iter_mut().zip(self.coarse_ext.chunks_exact(NUM_CHANNELS)) {
+                    *d = dist(&x, r);
+                }
+            }
+            self.coarse_head = (self.coarse_head + 1) % self.coarse_cap.max(1);
+            self.coarse_rows = (self.coarse_rows + 1).min(self.coarse_cap);
+        }
+        self.since_reloc += 1;
+        if !coarse_now {
+            return;
+        }
+        let poor = self.band_match.quality != MatchQuality::Good;
+        let min_rows = (self.coarse_cap / 4).max(2).min(self.coarse_cap);
+        let due = self.since_reloc >= self.settings.relocalize_every
+            || (poor && self.since_reloc >= self.settings.coarse_step);
+        if due && self.coarse_rows >= min_rows {
+            self.relocalize(window);
+        }
+    }
+
+    /// One banded step with the band starting at `start` (cyclic). `fresh`: no history.
+    fn band_step(&mut self, x: &[f32; NUM_CHANNELS], start: usize, fresh: bool) {
+        let n = self.n;
+        let delta = cyc_diff(start, self.band_start, n);
+        let gamma = self.gamma;
+        let mut left_d = f32::INFINITY;
+        let mut left_p = 0.0f32;
+        let mut best: Option<(usize, f32, f32)> = None;
+        for q in 0..self.w {
+            let phase = (start + q) % n;
+            let e = self.window + phase;
+            let d = match self.ext.get(e * NUM_CHANNELS..(e + 1) * NUM_CHANNELS) {
+                Some(r) => dist(x, r),
+                None => f32::INFINITY,
+            };
+            let (nd, np) = if fresh {
+                (d, 1.0)
+            } else {
+                let qv = q as isize + delta;
+                let get = |i: isize| -> (f32, f32) {
+                    match usize::try_from(i) {
+                        Ok(i) => (
+                            self.prev_d.get(i).copied().unwrap_or(f32::INFINITY),
+                            self.prev_p.get(i).copied().unwrap_or(0.0),
+                        ),
+                        Err(_) => (f32::INFINITY, 0.0),
+                    }
+                };
+                let (mut bd, mut bp) = get(qv - 1);
+                let (ud, up) = get(qv);
+                if ud < bd {
+                    bd = ud;
+                    bp = up;
+                }
+                if left_d < bd {
+                    bd = left_d;
+                    bp = left_p;
+                }
+                (d + gamma * bd, 1.0 + gamma * bp)
+            };
+            if let (Some(cd), Some(cp)) = (self.cur_d.get_mut(q), self.cur_p.get_mut(q)) {
+                *cd = nd;
+                *cp = np;
+            }
+            left_d = nd;
+            left_p = np;
+            if nd.is_finite() && best.is_none_or(|(_, b, _)| nd < b) {
+                best = Some((q, nd, np));
+            }
+        }
+        std::mem::swap(&mut self.prev_d, &mut self.cur_d);
+        std::mem::swap(&mut self.prev_p, &mut self.cur_p);
+        self.band_start = start;
+        self.band_match = match best {
+            Some((q, d, p)) => {
+                let phase = (start + q) % n;
+                let cost = f64::from(d) / f64::from(p.max(1.0));
+                PhaseMatch {
+                    index: self.phase_to_index(phase),
+                    phase,
+                    cost,
+                    quality: self.quality(cost),
+                    relocalized: false,
+                }
+            }
+            None => {
+                self.band_seeded = false;
+                PhaseMatch::NONE
+            }
+        };
+    }
+
+    /// Coarse exact search; re-seeds the band when it finds a clearly better place.
+    fn relocalize(&mut self, window: &AngleWindow) {
+        self.since_reloc = 0;
+        let cl = self.coarse_len;
+        let cap = self.coarse_cap.max(1);
+        let start = if self.coarse_rows == self.coarse_cap { self.coarse_head } else { 0 };
+        let rows = self
+            .coarse_ring
+            .chunks_exact(cl)
+            .skip(start)
+            .chain(self.coarse_ring.chunks_exact(cl).take(start))
+            .take(self.coarse_rows.min(cap));
+        subsequence_dtw(rows, &mut self.coarse_d, &mut self.coarse_p);
+        let Some((jc, cost_best)) = best_end(&self.coarse_d, &self.coarse_p) else { return };
+        let step = self.settings.coarse_step;
+        let cand = self.ext_to_phase(jc * step);
+        let b = self.settings.band_half_width;
+        let reseed = if !self.band_seeded {
+            true
+        } else {
+            let here = self.band_match.phase;
+            if cyclic_distance(cand, here, self.n) <= b / 2 {
+                false
+            } else {
+                // best coarse end within ±B of the band's match
+                let mut cost_here = f64::INFINITY;
+                for (j, (d, p)) in self.coarse_d.iter().zip(&self.coarse_p).enumerate() {
+                    let ph = self.ext_to_phase(j * step);
+                    if cyclic_distance(ph, here, self.n) <= b && d.is_finite() {
+                        cost_here = cost_here.min(f64::from(*d) / f64::from(p.max(1.0)));
+                    }
+                }
+                cost_best < self.settings.relocalize_ratio * cost_here
+                    || (self.band_match.quality == MatchQuality::Poor && cost_best < cost_here)
+            }
+        };
+        if !reseed {
+            return;
+        }
+        // replay the last frames through the band, starting where a unit-speed path from the
+        // candidate would have been
+        let r = self.settings.replay.max(1).min(window.len());
+        let n = self.n;
+        let b_half = self.settings.band_half_width;
+        let first_centre = (cand + n - (r - 1) % n) % n;
+        let mut start = (first_centre + n - b_half % n) % n;
+        let mut fresh = true;
+        for age in (0..r).rev() {
+            let Some(f) = window.get(age) else { continue };
+            let mut x = [0.0f32; NUM_CHANNELS];
+            for (d, s) in x.iter_mut().zip(f) {
+                *d = *s as f32;
+            }
+            self.band_step(&x, start, fresh);
+            fresh = false;
+            if self.band_match.quality == MatchQuality::None {
+                break;
+            }
+            start = (self.band_match.phase + 1 + n - b_half % n) % n;
+        }
+        self.band_seeded = self.band_match.quality != MatchQuality::None;
+        if self.band_seeded {
+            self.relocalized = true;
+            self.relocalizations += 1;
+        }
+    }
+
+    /// The match for the newest observed frame. Exact mode runs the full DTW here
+    /// (`l × L` cells); fast mode returns the band's state.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn current(&mut self) -> PhaseMatch {
+        match self.settings.mode {
+            PhaseMode::Exact => self.match_exact(),
+            PhaseMode::Fast => {
+                let mut m = if self.band_seeded { self.band_match } else { PhaseMatch::NONE };
+                m.relocalized = self.relocalized;
+                self.relocalized = false;
+                m
+            }
+        }
+    }
+
+    /// Reference length n.
+    pub fn reference_len(&self) -> usize {
+        self.n
+    }
+
+    /// The cyclic reference frame at `phase` (f32, 30 channels).
+    pub fn reference_frame(&self, phase: usize) -> &[f32] {
+        self.cyc_frame(phase)
+    }
+}
+
+/// For each reference phase `0..n`, the index of the model whose `newest` is cyclically nearest
+/// (the seed picks "the B_i with time index closest to the match"). Built once by the predictor.
+pub fn nearest_model_table(model: &Model) -> Vec<usize> {
+    let n = model.reference_len();
+    let w = model.window;
+    let mut out = Vec::with_capacity(n);
+    for p in 0..n {
+        let c = w - 1 + (p + 1) % n.max(1);
+        let mut best = (usize::MAX, 0usize);
+        for (i, m) in model.models.iter().enumerate() {
+            let dd = cyclic_distance(m.newest % n.max(1), c % n.max(1), n);
+            if dd < best.0 {
+                best = (dd, i);
+            }
+        }
+        out.push(best.1);
+    }
+    out
+}
+
+/// Fast vs exact phase agreement over a stream of angle frames.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Agreement {
+    /// Frames compared (window full in both matchers, both with a match).
+    pub frames: usize,
+    /// Frames where the two picked models differ by at most one (cyclically).
+    pub within_one_model: usize,
+    /// Frames with the same model.
+    pub same_model: usize,
+    /// `within_one_model / frames`.
+    pub fraction_within_one: f64,
+    /// Mean cyclic distance between the matched phases, reference frames.
+    pub mean_phase_diff: f64,
+    /// Largest cyclic distance between matched phases.
+    pub max_phase_diff: usize,
+    /// Re-seeds of the fast band.
+    pub relocalizations: u64,
+}
+
+/// Runs the fast and the exact matcher side by side over `frames` (flattened angles at the
+/// model's rate, one stream; call once per stream) and counts how often they pick the same
+/// model within ±1. Offline evaluation: allocates, costs one exact DTW per frame.
+///
+/// # Errors
+/// [`PhaseError`] from building the matchers.
+pub fn agreement(
+    model: &Model,
+    fast: &PhaseSettings,
+    frames: &[[f64; NUM_CHANNELS]],
+) -> Result<Agreement, PhaseError> {
+    let mut exact_s = fast.clone();
+    exact_s.mode = PhaseMode::Exact;
+    let mut fast_s = fast.clone();
+    fast_s.mode = PhaseMode::Fast;
+    let mut mf = PhaseMatcher::new(model, &fast_s)?;
+    let mut me = PhaseMatcher::new(model, &exact_s)?;
+    let table = nearest_model_table(model);
+    let count = model.models.len();
+    let mut win = AngleWindow::new(model.window);
+    let mut out = Agreement::default();
+    let mut phase_sum = 0usize;
+    for f in frames {
+        win.push(f);
+        mf.observe(&win);
+        me.observe(&win);
+        if !win.is_full() {
+            continue;
+        }
+        let a = mf.current();
+        let b = me.current();
+        if a.quality == MatchQuality::None || b.quality == MatchQuality::None {
+            continue;
+        }
+        let ia = table.get(a.phase).copied().unwrap_or(0);
+        let ib = table.get(b.phase).copied().unwrap_or(0);
+        let dm = cyclic_distance(ia, ib, count);
+        out.frames += 1;
+        if dm <= 1 {
+            out.within_one_model += 1;
+        }
+        if dm == 0 {
+            out.same_model += 1;
+        }
+        let dp = cyclic_distance(a.phase, b.phase, model.reference_len());
+        phase_sum += dp;
+        out.max_phase_diff = out.max_phase_diff.max(dp);
+    }
+    if out.frames > 0 {
+        out.fraction_within_one = out.within_one_model as f64 / out.frames as f64;
+        out.mean_phase_diff = phase_sum as f64 / out.frames as f64;
+    }
+    out.relocalizations = mf.relocalizations();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Provenance, RegressionModel, SKELETON_ID, UncertaintyMethod};
+
+    /// A model with a smooth, non-repeating-within-cycle reference (no regression models
+    /// needed beyond the required one).
+    fn ref_model(n: usize, window: usize) -> Model {
+        let mut reference = Vec::with_capacity(n);
+        for t in 0..n {
+            let ph = t as f64 / n as f64 * std::f64::consts::TAU;
+            let mut a = [[0.0; 3]; 10];
+            for (j, row) in a.iter_mut().enumerate() {
+                for (v, x) in row.iter_mut().enumerate() {
+                    let k = (j * 3 + v) as f64;
+                    *x = 1.5 + 0.4 * (ph * (1.0 + (k as usize % 3) as f64) + k * 0.7).sin();
+                }
+            }
+            reference.push(a);
+        }
+        Model {
+            skeleton: SKELETON_ID.to_string(),
+            rate_hz: 60.0,
+            window,
+            horizon: 2,
+            stride: 2,
+            rank: 1,
+            lambda: 0.0,
+            bone_lengths: [0.3; 10],
+            reference_spread: vec![[[0.01; 3]; 10]; n],
+            reference,
+            cycles_used: 1,
+            models: (0..n / 2)
+                .map(|i| RegressionModel {
+                    newest: window - 1 + 2 * i,
+                    b: vec![0.0; 900],
+                    sigma_angle: vec![0.0; 60],
+                    sigma_m: vec![0.0; 20],
+                    objective: 0.0,
+                    sweeps: 0,
+                })
+                .collect(),
+            uncertainty: UncertaintyMethod::EnsembleClosedForm,
+            provenance: Provenance::default(),
+        }
+    }
+
+    fn frame_at(model: &Model, phase: f64) -> [f64; NUM_CHANNELS] {
+        // linear interpolation of the cyclic reference at fractional phase
+        let n = model.reference_len();
+        let p0 = phase.floor() as usize % n;
+        let p1 = (p0 + 1) % n;
+        let f = phase - phase.floor();
+        let mut a = [[0.0; 3]; 10];
+        for j in 0..10 {
+            for v in 0..3 {
+                a[j][v] = (1.0 - f) * model.reference[p0][j][v] + f * model.reference[p1][j][v];
+            }
+        }
+        let mut x = [0.0; NUM_CHANNELS];
+        crate::skeleton::flatten_angles(&a, &mut x);
+        x
+    }
+
+    #[test]
+    fn exact_finds_the_phase_of_a_reference_excerpt_at_another_speed() {
+        let m = ref_model(300, 60);
+        let s = PhaseSettings::for_model(&m, PhaseMode::Exact);
+        let mut pm = PhaseMatcher::new(&m, &s).unwrap();
+        let mut w = AngleWindow::new(m.window);
+        // 1.3× speed, starting at phase 40
+        let mut ph = 40.0;
+        for _ in 0..80 {
+            w.push(&frame_at(&m, ph));
+            pm.observe(&w);
+            ph += 1.3;
+        }
+        let last = (ph - 1.3).round() as usize % 300;
+        let r = pm.current();
+        assert_eq!(r.quality, MatchQuality::Good);
+        assert!(cyclic_distance(r.phase, last, 300) <= 1, "matched {} want {}", r.phase, last);
+        assert_eq!(r.index, 59 + (r.phase + 1) % 300);
+        assert!(r.cost < 0.05, "cost {}", r.cost);
+    }
+
+    #[test]
+    fn fast_tracks_across_the_cycle_wrap_and_relocalises_after_a_skip() {
+        let m = ref_model(300, 60);
+        let s = PhaseSettings::for_model(&m, PhaseMode::Fast);
+        let mut pm = PhaseMatcher::new(&m, &s).unwrap();
+        let mut w = AngleWindow::new(m.window);
+        let mut ph = 200.0;
+        let mut errs = Vec::new();
+        for t in 0..400 {
+            if t == 250 {
+                ph += 120.0; // the person skips a part of the task
+            }
+            w.push(&frame_at(&m, ph));
+            pm.observe(&w);
+            let r = pm.current();
+            if t > 60 && r.quality != MatchQuality::None {
+                errs.push((t, cyclic_distance(r.phase, ph.round() as usize % 300, 300)));
+            }
+            ph += 0.9;
+        }
+        // before the skip (crossing the wrap at 300) the band tracks within a frame
+        assert!(errs.iter().filter(|(t, _)| *t < 250).all(|(_, e)| *e <= 1), "{errs:?}");
+        // after the skip it re-localises within about a second and then tracks again
+        assert!(errs.iter().filter(|(t, _)| *t > 310).all(|(_, e)| *e <= 1), "{errs:?}");
+        assert!(pm.relocalizations() >= 2, "seed + one re-seed");
+    }
+
+    #[test]
+    fn unrelated_motion_is_poor_in_both_modes() {
+        let m = ref_model(300, 60);
+        for mode in [PhaseMode::Fast, PhaseMode::Exact] {
+            let s = PhaseSettings::for_model(&m, mode);
+            let mut pm = PhaseMatcher::new(&m, &s).unwrap();
+            let mut w = AngleWindow::new(m.window);
+            for t in 0..120 {
+                let mut x = [0.3; NUM_CHANNELS];
+                x[t % 30] = 2.8;
+                w.push(&x);
+                pm.observe(&w);
+            }
+            let r = pm.current();
+            assert_eq!(r.quality, MatchQuality::Poor, "{mode:?}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn window_ring_returns_newest_first() {
+        let mut w = AngleWindow::new(3);
+        for i in 0..5 {
+            w.push(&[i as f64; NUM_CHANNELS]);
+        }
+        assert!(w.is_full());
+        assert_eq!(w.get(0).unwrap()[0], 4.0);
+        assert_eq!(w.get(2).unwrap()[0], 2.0);
+        assert!(w.get(3).is_none());
+    }
+
+    #[test]
+    fn nearest_model_wraps_around_the_cycle() {
+        let m = ref_model(300, 60);
+        let t = nearest_model_table(&m);
+        // phase 299 ↔ extended index 59 = model 0's newest
+        assert_eq!(t[299], 0);
+        assert_eq!(t[0], 0); // index 60, one away from model 0 (59) and model 1 (61): first wins
+        assert_eq!(t[3], 2); // index 63 = model 2
+        assert_eq!(t[298], 0); // index 358 ≡ 58: model 0 (59) is one away, model 149 (357) one away
+    }
+}
