@@ -1,1 +1,1366 @@
-//! (not yet built)
+//! The online predictor: one person's pose frames in, a [`Forecast`] out, every frame.
+//!
+//! Input → output: [`PoseFrame`] (+ the host's `now_ns`) → [`Forecast`] (positions and 1-σ
+//! spreads per joint for the model's `k` steps, the current pose, the matched phase, the match
+//! cost, the model index and [`crate::wire::reason`] bits). Built once from a [`Model`] by
+//! `run`/[`crate::pipeline`] and `eval`; [`Predictor::step`] is called for every frame.
+//!
+//! # Per frame
+//! 1. **Sequence**: a repeated or older `seq` with an older or equal stamp is dropped (the
+//!    previous forecast is handed out again with `SEQUENCE_ANOMALY`); an older `seq` with a newer
+//!    stamp is a publisher restart: re-sync (reset, then accept); a jump forward is accepted and
+//!    flagged. A change of `person` id re-syncs too.
+//! 2. **Timing**: a stamp more than `max_future_s` ahead of `now_ns` is replaced by `now_ns`
+//!    and the forecast is conservative; a stamp older than `max_age_s` keeps the frame but makes
+//!    the forecast conservative with σ grown by the age; a stamp that does not advance is
+//!    dropped. All set `TIMING_ANOMALY`.
+//! 3. **Pose**: a joint is rejected when its `valid` bit is clear, a coordinate is non-finite or
+//!    beyond `coordinate_limit_m` (`POSE_INVALID`), it moved faster than `max_joint_speed_mps`
+//!    since it was last accepted, or its bone left the model's length by more than the
+//!    tolerance (`IMPLAUSIBLE_MOTION`). A rejected joint is **held** at its last accepted
+//!    position; its σ grows as `max_human_speed_mps × age`. While every held joint is younger
+//!    than `max_hold_s` the model forecast is used for the other joints (held ones get the
+//!    conservative treatment); beyond that the whole forecast is conservative.
+//! 4. **Resampling** onto the model's time grid (`dt = 1/rate_hz`): a frame within ¼ dt of the
+//!    next grid slot fills it as is; a faster stream is decimated (frames between slots update
+//!    only the current pose); a slower stream or a gap of up to `max_fill_s` is filled by linear
+//!    interpolation (`TIMING_ANOMALY` for a gap); a longer gap resets the window (warm-up again).
+//!    A measured rate off the model's by more than `rate_tolerance` sets `TIMING_ANOMALY`.
+//! 5. **Window and phase**: each grid slot's joint angles (Eq. 4) go into the ring of the last l
+//!    frames and into the [`crate::phase`] matcher (exact or fast). Until l slots are in,
+//!    `WARMING_UP` and a conservative forecast.
+//! 6. **Model forecast** every `update_every` slots: the match picks the model B_i with the
+//!    cyclically nearest `newest`; for each of the last k window frames `y = x · Bmat` (the
+//!    last k response rows are the future); the back-transform (faithful
+//!    [`skeleton::from_angles`] or [`skeleton::from_angles_normalized`]) with the model's bone
+//!    lengths gives positions. A poor match (`PHASE_MATCH_POOR`) gives a conservative forecast.
+//! 7. **Anchoring** (seed §4.2.3, "appended to the last observed position"), selectable:
+//!    [`Anchor::Offset`] (default) also reconstructs the current frame through the model
+//!    (`y = x_{t−k} · Bmat`, the response row of "now") and adds, per joint, the difference
+//!    between the observed pose and that reconstruction to every predicted step — step 0 is then
+//!    continuous with the observed pose and the model's bias and the person's own bone lengths
+//!    cancel; [`Anchor::Hip`] puts the predicted hip at the observed hip and builds the limbs
+//!    from the predicted angles (the paper's literal reading).
+//! 8. **Between model updates** (and for frames between grid slots) the last model forecast is
+//!    shifted to the frame's time (linear interpolation between its steps, its tail held with σ
+//!    growing at the conservative speed) and re-anchored at the current pose.
+//! 9. **Pause**: when the mean joint speed over the last ~0.5 s is below `pause_speed_mps`, each
+//!    predicted σ is widened to reach back to the current pose, so the forecast covers both
+//!    "stays" and "resumes".
+//!
+//! The **conservative forecast** holds the current pose with
+//! `σ_i = σ_current + max_human_speed_mps · ((i + 1) · dt + extra age)` and sets
+//! `CONSERVATIVE_FORECAST`. The spread of a model forecast is the model's `sigma_m`.
+//! A forecast with `steps == 0` means "no pose yet" (never all joints seen).
+//!
+//! # Cost
+//! Fast mode at the paper's settings (60 Hz, l = 240, k = 60, 2,700-frame extended reference):
+//! validation and Eq. 4 O(10), one banded DTW step (41 cells), 61 products of a 30-vector with a
+//! 30 × 30 matrix, 60 back-transforms — a few µs (`benches/predict.rs`, `predict/step`). Exact
+//! mode adds a 2,700 × 30 distance row per frame and a 240 × 2,700-cell DTW per update.
+//!
+//! # Allocation
+//! [`Predictor::new`] sizes every buffer; [`Predictor::step`], [`Predictor::reset`],
+//! [`Predictor::forecast`] and [`Predictor::counters`] allocate nothing and cannot panic.
+
+use crate::forecast::Forecast;
+use crate::model::Model;
+use crate::phase::{AngleWindow, MatchQuality, PhaseError, PhaseMatch, PhaseMatcher, PhaseSettings};
+use crate::skeleton::{self, Angles, Lengths, NUM_CHANNELS, NUM_JOINTS, PARENT, Pose};
+use crate::wire::{PoseFrame, reason};
+
+pub use crate::phase::PhaseMode;
+
+/// How predicted angles become positions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum BackTransform {
+    /// The paper's `J = P + d̄ · cos α` (the three cosines as predicted).
+    #[default]
+    Faithful,
+    /// The direction-cosine vector scaled to unit length first (bones keep their length).
+    Normalized,
+}
+
+/// How the forecast is tied to the observed pose (see the module doc, step 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum Anchor {
+    /// Per-joint offset between the observed pose and the model's reconstruction of it.
+    #[default]
+    Offset,
+    /// Hip at the observed hip, limbs from the predicted angles.
+    Hip,
+}
+
+/// Settings of the predictor. `Default` gives the values documented per field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PredictorSettings {
+    /// Exact or fast phase matching (default fast).
+    pub phase_mode: PhaseMode,
+    /// Phase matcher settings; `None` = [`PhaseSettings::for_model`] with `phase_mode`.
+    pub phase: Option<PhaseSettings>,
+    /// u: a model forecast every `update_every` grid slots (≥ 1; default 1).
+    pub update_every: usize,
+    /// Back-transform variant (default faithful).
+    pub back_transform: BackTransform,
+    /// Anchoring variant (default offset).
+    pub anchor: Anchor,
+    /// Bounded human speed for conservative spreads, m/s (default 2.0).
+    pub max_human_speed_mps: f64,
+    /// A joint moving faster than this since it was last accepted is rejected, m/s (default 6.0).
+    pub max_joint_speed_mps: f64,
+    /// Slack added to the joint-jump limit, m (default 0.05).
+    pub jump_margin_m: f64,
+    /// Relative bone-length tolerance against the model's lengths (default 0.35).
+    pub bone_tolerance_rel: f64,
+    /// Absolute bone-length slack, m (default 0.05).
+    pub bone_tolerance_abs_m: f64,
+    /// Coordinates beyond ±this are invalid, m (default 20).
+    pub coordinate_limit_m: f64,
+    /// A joint may be held this long before the whole forecast turns conservative, s (default 0.1).
+    pub max_hold_s: f64,
+    /// Gaps up to this are interpolated; longer ones reset the window, s (default 0.25).
+    pub max_fill_s: f64,
+    /// Stamps further ahead of `now_ns` are from the future, s (default 0.02).
+    pub max_future_s: f64,
+    /// Stamps older than this are stale, s (default 0.1).
+    pub max_age_s: f64,
+    /// Relative deviation of the measured frame rate from the model's that is flagged (default 0.15).
+    pub rate_tolerance: f64,
+    /// 1-σ tracking noise of an observed joint, m (default 0.01).
+    pub tracking_sigma_m: f64,
+    /// Mean joint speed below which the person counts as paused, m/s (default 0.05).
+    pub pause_speed_mps: f64,
+}
+
+impl Default for PredictorSettings {
+    fn default() -> Self {
+        Self {
+            phase_mode: PhaseMode::Fast,
+            phase: None,
+            update_every: 1,
+            back_transform: BackTransform::Faithful,
+            anchor: Anchor::Offset,
+            max_human_speed_mps: 2.0,
+            max_joint_speed_mps: 6.0,
+            jump_margin_m: 0.05,
+            bone_tolerance_rel: 0.35,
+            bone_tolerance_abs_m: 0.05,
+            coordinate_limit_m: 20.0,
+            max_hold_s: 0.1,
+            max_fill_s: 0.25,
+            max_future_s: 0.02,
+            max_age_s: 0.1,
+            rate_tolerance: 0.15,
+            tracking_sigma_m: 0.01,
+            pause_speed_mps: 0.05,
+        }
+    }
+}
+
+/// Setup errors of the predictor.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PredictorError {
+    /// The model failed its own consistency check.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelInvalid),
+    /// The phase matcher could not be built.
+    #[error(transparent)]
+    Phase(#[from] PhaseError),
+    /// A predictor setting is out of range.
+    #[error("predictor setting {name} = {value} is out of range ({why})")]
+    Setting {
+        /// Setting name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is allowed.
+        why: &'static str,
+    },
+}
+
+/// What the predictor has seen and done (monotonic counts since construction).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct PredictorCounters {
+    /// `step` calls.
+    pub frames: u64,
+    /// Model forecasts computed.
+    pub predictions: u64,
+    /// Frames answered with a shifted earlier model forecast.
+    pub reused: u64,
+    /// Frames answered with the conservative forecast.
+    pub conservative: u64,
+    /// Frames while the window was filling.
+    pub warming_up: u64,
+    /// Frames with at least one invalid joint (mask, NaN/inf, out of range).
+    pub invalid_frames: u64,
+    /// Joints rejected for a jump or a bone length.
+    pub implausible_joints: u64,
+    /// Frames with a repeated `seq`.
+    pub seq_repeats: u64,
+    /// Frames with an older `seq` (dropped).
+    pub seq_back: u64,
+    /// Forward jumps of `seq`.
+    pub seq_jumps: u64,
+    /// Re-syncs (publisher restart, person change).
+    pub resyncs: u64,
+    /// Stamps from the future.
+    pub future_stamps: u64,
+    /// Stale stamps.
+    pub stale_stamps: u64,
+    /// Stamps that did not advance (dropped).
+    pub time_back: u64,
+    /// Gaps filled by interpolation.
+    pub gaps_filled: u64,
+    /// Grid slots filled by interpolation (gaps and slower streams).
+    pub slots_interpolated: u64,
+    /// Window resets after a long gap.
+    pub gap_resets: u64,
+    /// Frames flagged for a rate off the model's.
+    pub rate_anomalies: u64,
+    /// Frames with a poor or missing phase match (window full).
+    pub phase_poor: u64,
+    /// Frames with every joint rejected.
+    pub empty_frames: u64,
+}
+
+/// The online predictor for one person (see the module doc).
+#[derive(Debug, Clone)]
+pub struct Predictor {
+    settings: PredictorSettings,
+    // model
+    horizon: usize,
+    n: usize,
+    dt_s: f64,
+    dt_ns: f64,
+    lengths: Lengths,
+    b: Vec<f64>,
+    sigma_m: Vec<f64>,
+    table: Vec<usize>,
+    model_count: usize,
+    // phase
+    matcher: PhaseMatcher,
+    win: AngleWindow,
+    last_match: PhaseMatch,
+    // output
+    out: Forecast,
+    // model forecast: index 0 = anchor at mf_ns, s = future step s − 1
+    mf_poses: Vec<Pose>,
+    mf_sigma: Vec<[f64; NUM_JOINTS]>,
+    mf_ns: u64,
+    mf_valid: bool,
+    mf_model: usize,
+    // sequence / timing
+    have_last: bool,
+    last_seq: u64,
+    last_stamp_raw: u64,
+    last_stamp: u64,
+    person: u32,
+    // joints
+    held: Pose,
+    seen_ns: [u64; NUM_JOINTS],
+    ever_seen: u32,
+    // resampler
+    have_slot: bool,
+    slot_ns: u64,
+    slot_pose: Pose,
+    prev_in: Pose,
+    prev_in_ns: u64,
+    slots_since_pred: usize,
+    max_fill_slots: usize,
+    interval_ema_s: f64,
+    intervals: u32,
+    speed_ema: f64,
+    counters: PredictorCounters,
+}
+
+const NO_POSE: Pose = [[0.0; 3]; NUM_JOINTS];
+
+#[inline]
+fn lerp_pose(a: &Pose, b: &Pose, t: f64, out: &mut Pose) {
+    for ((o, pa), pb) in out.iter_mut().zip(a).zip(b) {
+        for v in 0..3 {
+            o[v] = pa[v] + t * (pb[v] - pa[v]);
+        }
+    }
+}
+
+/// `y[q] = Σ_p x[p] · b[p + 30 q]` (Lock's `ctprod(X, B, 2)` for one frame). `b` must hold
+/// 900 values; missing columns leave `y` entries at 0.
+///
+/// # Allocation
+/// None; 900 multiply-adds.
+#[inline]
+pub fn contract(x: &[f64], b: &[f64], y: &mut [f64; NUM_CHANNELS]) {
+    *y = [0.0; NUM_CHANNELS];
+    for (yq, col) in y.iter_mut().zip(b.chunks_exact(NUM_CHANNELS)) {
+        let mut s = 0.0;
+        for (xp, bp) in x.iter().zip(col) {
+            s += xp * bp;
+        }
+        *yq = s;
+    }
+}
+
+impl Predictor {
+    /// Builds a predictor for `model`: validates it, copies its coefficients and sizes every
+    /// buffer (window ring, phase matcher, forecast storage).
+    ///
+    /// # Errors
+    /// [`PredictorError`] for an invalid model or out-of-range settings.
+    pub fn new(model: &Model, settings: &PredictorSettings) -> Result<Predictor, PredictorError> {
+        model.validate()?;
+        let s = settings;
+        let check = |name: &'static str, v: f64, ok: bool, why: &'static str| {
+            if ok { Ok(()) } else { Err(PredictorError::Setting { name, value: v, why }) }
+        };
+        check("update_every", s.update_every as f64, s.update_every >= 1, "≥ 1")?;
+        for (name, v) in [
+            ("max_human_speed_mps", s.max_human_speed_mps),
+            ("max_joint_speed_mps", s.max_joint_speed_mps),
+            ("coordinate_limit_m", s.coordinate_limit_m),
+            ("max_age_s", s.max_age_s),
+        ] {
+            check(name, v, v.is_finite() && v > 0.0, "finite and > 0")?;
+        }
+        for (name, v) in [
+            ("jump_margin_m", s.jump_margin_m),
+            ("bone_tolerance_rel", s.bone_tolerance_rel),
+            ("bone_tolerance_abs_m", s.bone_tolerance_abs_m),
+            ("max_hold_s", s.max_hold_s),
+            ("max_fill_s", s.max_fill_s),
+            ("max_future_s", s.max_future_s),
+            ("rate_tolerance", s.rate_tolerance),
+            ("tracking_sigma_m", s.tracking_sigma_m),
+            ("pause_speed_mps", s.pause_speed_mps),
+        ] {
+            check(name, v, v.is_finite() && v >= 0.0, "finite and ≥ 0")?;
+        }
+        let phase = match &s.phase {
+            Some(p) => {
+                let mut p = p.clone();
+                p.mode = s.phase_mode;
+                p
+            }
+            None => PhaseSettings::for_model(model, s.phase_mode),
+        };
+        let matcher = PhaseMatcher::new(model, &phase)?;
+        let k = model.horizon;
+        let mut b = Vec::with_capacity(model.models.len() * NUM_CHANNELS * NUM_CHANNELS);
+        let mut sigma_m = Vec::with_capacity(model.models.len() * k * NUM_JOINTS);
+        for m in &model.models {
+            b.extend_from_slice(&m.b);
+            sigma_m.extend_from_slice(&m.sigma_m);
+        }
+        let dt_s = 1.0 / model.rate_hz;
+        Ok(Predictor {
+            settings: s.clone(),
+            horizon: k,
+            n: model.reference_len(),
+            dt_s,
+            dt_ns: dt_s * 1e9,
+            lengths: model.bone_lengths,
+            b,
+            sigma_m,
+            table: crate::phase::nearest_model_table(model),
+            model_count: model.models.len(),
+            matcher,
+            win: AngleWindow::new(model.window),
+            last_match: PhaseMatch::NONE,
+            out: Forecast::with_capacity(k),
+            mf_poses: vec![NO_POSE; k + 1],
+            mf_sigma: vec![[0.0; NUM_JOINTS]; k + 1],
+            mf_ns: 0,
+            mf_valid: false,
+            mf_model: 0,
+            have_last: false,
+            last_seq: 0,
+            last_stamp_raw: 0,
+            last_stamp: 0,
+            person: 0,
+            held: NO_POSE,
+            seen_ns: [0; NUM_JOINTS],
+            ever_seen: 0,
+            have_slot: false,
+            slot_ns: 0,
+            slot_pose: NO_POSE,
+            prev_in: NO_POSE,
+            prev_in_ns: 0,
+            slots_since_pred: 0,
+            max_fill_slots: (s.max_fill_s * model.rate_hz).floor() as usize,
+            interval_ema_s: dt_s,
+            intervals: 0,
+            speed_ema: 1.0,
+            counters: PredictorCounters::default(),
+        })
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &PredictorSettings {
+        &self.settings
+    }
+
+    /// The latest forecast (the same storage `step` returns).
+    pub fn forecast(&self) -> &Forecast {
+        &self.out
+    }
+
+    /// Counters since construction.
+    pub fn counters(&self) -> &PredictorCounters {
+        &self.counters
+    }
+
+    /// Re-seeds of the fast phase band.
+    pub fn relocalizations(&self) -> u64 {
+        self.matcher.relocalizations()
+    }
+
+    /// Number of regression models.
+    pub fn model_count(&self) -> usize {
+        self.model_count
+    }
+
+    /// The last phase match used.
+    pub fn last_match(&self) -> &PhaseMatch {
+        &self.last_match
+    }
+
+    /// Forgets everything about the stream (window, phase, held joints, sequence state);
+    /// counters are kept. The next frame starts a new warm-up.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn reset(&mut self) {
+        self.have_last = false;
+        self.ever_seen = 0;
+        self.reset_window();
+        self.out.steps = 0;
+        self.out.reasons = reason::WARMING_UP;
+    }
+
+    fn reset_window(&mut self) {
+        self.win.clear();
+        self.matcher.reset();
+        self.mf_valid = false;
+        self.have_slot = false;
+        self.slots_since_pred = 0;
+        self.intervals = 0;
+        self.interval_ema_s = self.dt_s;
+        self.speed_ema = 1.0;
+        self.last_match = PhaseMatch::NONE;
+    }
+
+    /// Hand out the previous forecast again with extra reason bits.
+    fn reissue(&mut self, extra: u32) -> &Forecast {
+        self.out.reasons |= extra;
+        &self.out
+    }
+
+    /// Feeds one pose frame; returns the forecast for it. Never fails: bad input gives a flagged
+    /// (and, where needed, conservative) forecast and bumps a counter.
+    ///
+    /// `now_ns`: the host's CLOCK_MONOTONIC time when the frame is processed.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
+        self.counters.frames += 1;
+        let mut reasons = 0u32;
+        let mut conservative = false;
+        let mut extra_age_s = 0.0f64;
+
+        // 1. sequence
+        if self.have_last && frame.person != self.person {
+            self.counters.resyncs += 1;
+            reasons |= reason::SEQUENCE_ANOMALY;
+            self.reset();
+        }
+        if self.have_last {
+            if frame.seq <= self.last_seq {
+                if frame.stamp_ns > self.last_stamp_raw {
+                    // publisher restart: start over with this frame
+                    self.counters.resyncs += 1;
+                    reasons |= reason::SEQUENCE_ANOMALY;
+                    self.reset();
+                } else {
+                    if frame.seq == self.last_seq {
+                        self.counters.seq_repeats += 1;
+                    } else {
+                        self.counters.seq_back += 1;
+                    }
+                    return self.reissue(reason::SEQUENCE_ANOMALY);
+                }
+            } else if frame.seq > self.last_seq.saturating_add(1) {
+                self.counters.seq_jumps += 1;
+                reasons |= reason::SEQUENCE_ANOMALY;
+            }
+        }
+
+        // 2. timing
+        let mut stamp = frame.stamp_ns;
+        let future_ns = (self.settings.max_future_s * 1e9) as u64;
+        if stamp > now_ns.saturating_add(future_ns) {
+            self.counters.future_stamps += 1;
+            reasons |= reason::TIMING_ANOMALY;
+            conservative = true;
+            stamp = now_ns;
+        }
+        let age_s = now_ns.saturating_sub(stamp) as f64 * 1e-9;
+        if age_s > self.settings.max_age_s {
+            self.counters.stale_stamps += 1;
+            reasons |= reason::TIMING_ANOMALY;
+            conservative = true;
+            extra_age_s = age_s;
+        }
+        if self.have_last && stamp <= self.last_stamp {
+            self.counters.time_back += 1;
+            self.last_seq = frame.seq;
+            return self.reissue(reasons | reason::TIMING_ANOMALY);
+        }
+        self.have_last = true;
+        self.last_seq = frame.seq;
+        self.last_stamp_raw = frame.stamp_ns;
+        self.last_stamp = stamp;
+        self.person = frame.person;
+
+        // 3. pose validation
+        let (accepted, invalid, implausible) = self.validate_joints(frame, stamp);
+        if invalid != 0 {
+            self.counters.invalid_frames += 1;
+            reasons |= reason::POSE_INVALID;
+        }
+        if implausible != 0 {
+            self.counters.implausible_joints += u64::from(implausible.count_ones());
+            reasons |= reason::IMPLAUSIBLE_MOTION;
+        }
+        let all = crate::wire::ALL_JOINTS_VALID;
+        let held_mask = all & !accepted;
+        let mut max_held_s = 0.0f64;
+        let mut held_age = [0.0f64; NUM_JOINTS];
+        for (j, a) in held_age.iter_mut().enumerate() {
+            if held_mask & (1 << j) != 0 {
+                let seen = self.seen_ns.get(j).copied().unwrap_or(0);
+                *a = stamp.saturating_sub(seen) as f64 * 1e-9;
+                max_held_s = max_held_s.max(*a);
+            }
+        }
+
+        self.out.person = frame.person;
+        self.out.pose_seq = frame.seq;
+        self.out.pose_stamp_ns = stamp;
+        self.out.dt_s = self.dt_s;
+        self.out.valid_joints = accepted;
+
+        if self.ever_seen != all {
+            // no complete pose yet: nothing to forecast from
+            self.out.steps = 0;
+            self.out.reasons = reasons | reason::WARMING_UP | reason::CONSERVATIVE_FORECAST;
+            self.out.current = self.held;
+            self.counters.warming_up += 1;
+            return &self.out;
+        }
+        if accepted == 0 {
+            self.counters.empty_frames += 1;
+            conservative = true;
+        } else {
+            // 4. resample onto the model grid, 5. window and phase
+            reasons |= self.resample(stamp);
+        }
+        if max_held_s > self.settings.max_hold_s {
+            conservative = true;
+        }
+
+        // current pose and its spread
+        let v = self.settings.max_human_speed_mps;
+        self.out.current = self.held;
+        for (j, cs) in self.out.current_sigma.iter_mut().enumerate() {
+            let age = held_age.get(j).copied().unwrap_or(0.0);
+            *cs = self.settings.tracking_sigma_m + v * (age + extra_age_s);
+        }
+
+        if !self.win.is_full() {
+            reasons |= reason::WARMING_UP;
+            self.counters.warming_up += 1;
+            conservative = true;
+        } else {
+            // 6. model forecast every u slots
+            let due = !self.mf_valid || self.slots_since_pred >= self.settings.update_every;
+            if due && self.have_slot {
+                self.predict_model();
+            }
+            match self.last_match.quality {
+                MatchQuality::Good => {}
+                _ => {
+                    reasons |= reason::PHASE_MATCH_POOR;
+                    self.counters.phase_poor += 1;
+                    conservative = true;
+                }
+            }
+            if !self.mf_valid {
+                conservative = true;
+            }
+        }
+        self.out.phase_index = self.last_match.index;
+        self.out.phase = if self.n > 0 { self.last_match.phase as f64 / self.n as f64 } else { 0.0 };
+        self.out.match_cost = self.last_match.cost;
+        self.out.model_index = self.mf_model;
+        self.out.steps = self.horizon;
+
+        if conservative {
+            self.counters.conservative += 1;
+            self.write_conservative();
+            reasons |= reason::CONSERVATIVE_FORECAST;
+        } else {
+            self.write_from_model(stamp, held_mask, &held_age);
+        }
+        self.out.reasons = reasons;
+        &self.out
+    }
+
+    /// Per-joint checks; updates the held pose. Returns (accepted, invalid, implausible) masks.
+    fn validate_joints(&mut self, frame: &PoseFrame, stamp: u64) -> (u32, u32, u32) {
+        let lim = self.settings.coordinate_limit_m;
+        let mut obs = NO_POSE;
+        let mut cand = 0u32;
+        let mut invalid = 0u32;
+        for (j, (o, p)) in obs.iter_mut().zip(frame.joints.iter()).enumerate() {
+            let q = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
+            let ok = frame.valid & (1 << j) != 0 && q.iter().all(|c| c.is_finite() && c.abs() <= lim);
+            if ok {
+                *o = q;
+                cand |= 1 << j;
+            } else {
+                invalid |= 1 << j;
+            }
+        }
+        // jumps
+        let mut implausible = 0u32;
+        for j in 0..NUM_JOINTS {
+            let bit = 1u32 << j;
+            if cand & bit == 0 || self.ever_seen & bit == 0 {
+                continue;
+            }
+            let (Some(o), Some(h), Some(seen)) = (obs.get(j), self.held.get(j), self.seen_ns.get(j)) else {
+                continue;
+            };
+            let dt = stamp.saturating_sub(*seen) as f64 * 1e-9;
+            let limit = self.settings.max_joint_speed_mps * dt + self.settings.jump_margin_m;
+            if skeleton::dist3(o, h) > limit {
+                implausible |= bit;
+            }
+        }
+        // bone lengths, root first (parents precede children in joint order)
+        let tol_r = self.settings.bone_tolerance_rel;
+        let tol_a = self.settings.bone_tolerance_abs_m;
+        let mut accepted = cand & !implausible;
+        for j in 1..NUM_JOINTS {
+            let bit = 1u32 << j;
+            if accepted & bit == 0 {
+                continue;
+            }
+            let Some(Some(p)) = PARENT.get(j).copied() else { continue };
+            let parent_pos = if accepted & (1 << p) != 0 {
+                obs.get(p)
+            } else if self.ever_seen & (1 << p) != 0 {
+                self.held.get(p)
+            } else {
+                None
+            };
+            let (Some(pp), Some(o)) = (parent_pos, obs.get(j)) else { continue };
+            let want = self.lengths.get(j).copied().unwrap_or(0.0);
+            if want <= 0.0 {
+                continue;
+            }
+            let len = skeleton::dist3(o, pp);
+            if (len - want).abs() > tol_r * want + tol_a {
+                implausible |= bit;
+                accepted &= !bit;
+            }
+        }
+        for j in 0..NUM_JOINTS {
+            if accepted & (1 << j) != 0 {
+                if let (Some(h), Some(o), Some(s)) = (self.held.get_mut(j), obs.get(j), self.seen_ns.get_mut(j)) {
+                    *h = *o;
+                    *s = stamp;
+                }
+            }
+        }
+        self.ever_seen |= accepted;
+        (accepted, invalid, implausible)
+    }
+
+    /// Resampler: turns the held pose at `stamp` into grid slots. Returns reason bits.
+    fn resample(&mut self, stamp: u64) -> u32 {
+        let mut reasons = 0u32;
+        let cur = self.held;
+        if !self.have_slot {
+            self.push_slot(&cur);
+            self.slot_ns = stamp;
+            self.have_slot = true;
+            self.prev_in = cur;
+            self.prev_in_ns = stamp;
+            return 0;
+        }
+        let dt = self.dt_ns;
+        // rate estimate from input intervals (gaps excluded)
+        let interval = stamp.saturating_sub(self.prev_in_ns) as f64;
+        if interval > 0.0 && interval < 3.0 * dt {
+            self.interval_ema_s += 0.05 * (interval * 1e-9 - self.interval_ema_s);
+            self.intervals = self.intervals.saturating_add(1);
+        }
+        if self.intervals >= 30 {
+            let rate_ratio = self.dt_s / self.interval_ema_s.max(1e-9);
+            if (rate_ratio - 1.0).abs() > self.settings.rate_tolerance {
+                self.counters.rate_anomalies += 1;
+                reasons |= reason::TIMING_ANOMALY;
+            }
+        }
+        let gap = stamp.saturating_sub(self.slot_ns) as f64;
+        let g = ((gap + 0.25 * dt) / dt).floor() as usize;
+        if g >= 1 {
+            if g - 1 > self.max_fill_slots {
+                self.counters.gap_resets += 1;
+                reasons |= reason::TIMING_ANOMALY;
+                self.reset_window();
+                self.push_slot(&cur);
+                self.slot_ns = stamp;
+                self.have_slot = true;
+            } else {
+                if g > 1 && interval > 1.5 * dt {
+                    self.counters.gaps_filled += 1;
+                    reasons |= reason::TIMING_ANOMALY;
+                }
+                let prev = self.prev_in;
+                let span = (stamp.saturating_sub(self.prev_in_ns) as f64).max(1.0);
+                let base = self.slot_ns as f64;
+                for s in 1..=g {
+                    let t = base + s as f64 * dt;
+                    if s == g && (t - stamp as f64).abs() <= 0.25 * dt {
+                        self.push_slot(&cur);
+                        self.slot_ns = stamp;
+                    } else {
+                        let a = ((t - self.prev_in_ns as f64) / span).clamp(0.0, 1.0);
+                        let mut p = NO_POSE;
+                        lerp_pose(&prev, &cur, a, &mut p);
+                        self.push_slot(&p);
+                        self.slot_ns = t.max(0.0) as u64;
+                        self.counters.slots_interpolated += 1;
+                    }
+                }
+            }
+        }
+        self.prev_in = cur;
+        self.prev_in_ns = stamp;
+        reasons
+    }
+
+    fn push_slot(&mut self, pose: &Pose) {
+        // pause detector: EMA (≈ 0.5 s) of the mean joint speed between slots
+        if self.have_slot {
+            let mut s = 0.0;
+            for (a, b) in pose.iter().zip(&self.slot_pose) {
+                s += skeleton::dist3(a, b);
+            }
+            let speed = s / NUM_JOINTS as f64 / self.dt_s;
+            let alpha = (2.0 * self.dt_s).min(1.0);
+            self.speed_ema += alpha * (speed - self.speed_ema);
+        }
+        self.slot_pose = *pose;
+        let mut angles: Angles = [[0.0; 3]; NUM_JOINTS];
+        let mut lens: Lengths = [0.0; NUM_JOINTS];
+        skeleton::to_angles(pose, &mut angles, &mut lens);
+        let mut x = [0.0; NUM_CHANNELS];
+        skeleton::flatten_angles(&angles, &mut x);
+        self.win.push(&x);
+        self.matcher.observe(&self.win);
+        self.slots_since_pred = self.slots_since_pred.saturating_add(1);
+    }
+
+    fn back_transform(&self, y: &[f64; NUM_CHANNELS], root: Option<[f64; 3]>, out: &mut Pose) {
+        let mut a: Angles = [[0.0; 3]; NUM_JOINTS];
+        skeleton::unflatten_angles(y, &mut a);
+        match self.settings.back_transform {
+            BackTransform::Faithful => skeleton::from_angles(&a, &self.lengths, root, out),
+            BackTransform::Normalized => skeleton::from_angles_normalized(&a, &self.lengths, root, out),
+        }
+    }
+
+    /// Phase match → B_i → contracted product → back-transform → `mf_*` (anchored at the
+    /// newest slot).
+    fn predict_model(&mut self) {
+        let pm = self.matcher.current();
+        self.last_match = pm;
+        self.slots_since_pred = 0;
+        if pm.quality != MatchQuality::Good {
+            self.mf_valid = false;
+            return;
+        }
+        let mi = self.table.get(pm.phase).copied().unwrap_or(0);
+        let nn = NUM_CHANNELS * NUM_CHANNELS;
+        let k = self.horizon;
+        let (Some(b), Some(sig)) = (
+            self.b.get(mi * nn..(mi + 1) * nn),
+            self.sigma_m.get(mi * k * NUM_JOINTS..(mi + 1) * k * NUM_JOINTS),
+        ) else {
+            self.mf_valid = false;
+            return;
+        };
+        let anchor = self.slot_pose;
+        let mut y = [0.0; NUM_CHANNELS];
+        let mut bt = NO_POSE;
+        let mut off = [[0.0; 3]; NUM_JOINTS];
+        let root = match self.settings.anchor {
+            Anchor::Offset => None,
+            Anchor::Hip => Some(anchor[0]),
+        };
+        if self.settings.anchor == Anchor::Offset {
+            // the model's reconstruction of "now": y = x_{t−k} · B (or the observed angles
+            // when the window is no longer than the horizon)
+            match self.win.get(k) {
+                Some(x) => contract(x, b, &mut y),
+                None => {
+                    if let Some(x) = self.win.get(0) {
+                        for (d, s) in y.iter_mut().zip(x) {
+                            *d = *s;
+                        }
+                    }
+                }
+            }
+            self.back_transform(&y, None, &mut bt);
+            for ((o, a), r) in off.iter_mut().zip(&anchor).zip(&bt) {
+                for v in 0..3 {
+                    o[v] = a[v] - r[v];
+                }
+            }
+        }
+        if let Some(p0) = self.mf_poses.get_mut(0) {
+            *p0 = anchor;
+        }
+        if let Some(s0) = self.mf_sigma.get_mut(0) {
+            *s0 = [0.0; NUM_JOINTS];
+        }
+        for i in 0..k {
+            let age = k - 1 - i;
+            let Some(x) = self.win.get(age) else {
+                self.mf_valid = false;
+                return;
+            };
+            contract(x, b, &mut y);
+            self.back_transform(&y, root, &mut bt);
+            if let Some(p) = self.mf_poses.get_mut(i + 1) {
+                for ((pj, bj), oj) in p.iter_mut().zip(&bt).zip(&off) {
+                    for v in 0..3 {
+                        pj[v] = bj[v] + oj[v];
+                    }
+                }
+            }
+            if let (Some(s), Some(src)) =
+                (self.mf_sigma.get_mut(i + 1), sig.get(i * NUM_JOINTS..(i + 1) * NUM_JOINTS))
+            {
+                s.copy_from_slice(src);
+            }
+        }
+        self.mf_ns = self.slot_ns;
+        self.mf_valid = true;
+        self.mf_model = mi;
+        self.counters.predictions += 1;
+    }
+
+    /// Model forecast at fractional model-step coordinate `m` (0 = anchor), tail held.
+    fn mf_at(&self, m: f64, pose: &mut Pose, sigma: &mut [f64; NUM_JOINTS]) -> f64 {
+        let k = self.horizon as f64;
+        let mc = m.clamp(0.0, k);
+        let i0 = mc.floor() as usize;
+        let i1 = (i0 + 1).min(self.horizon);
+        let t = mc - i0 as f64;
+        let (Some(p0), Some(p1), Some(s0), Some(s1)) =
+            (self.mf_poses.get(i0), self.mf_poses.get(i1), self.mf_sigma.get(i0), self.mf_sigma.get(i1))
+        else {
+            return 0.0;
+        };
+        lerp_pose(p0, p1, t, pose);
+        for ((o, a), b) in sigma.iter_mut().zip(s0).zip(s1) {
+            *o = a + t * (b - a);
+        }
+        // time beyond the model's horizon, s
+        (m - k).max(0.0) * self.dt_s
+    }
+
+    fn write_conservative(&mut self) {
+        let v = self.settings.max_human_speed_mps;
+        let cur = self.out.current;
+        let cs = self.out.current_sigma;
+        for (i, (p, s)) in self.out.positions.iter_mut().zip(self.out.sigma.iter_mut()).enumerate() {
+            *p = cur;
+            let t = (i + 1) as f64 * self.dt_s;
+            for (sj, c) in s.iter_mut().zip(&cs) {
+                *sj = c + v * t;
+            }
+        }
+    }
+
+    fn write_from_model(&mut self, stamp: u64, held_mask: u32, held_age: &[f64; NUM_JOINTS]) {
+        let v = self.settings.max_human_speed_mps;
+        let f = (stamp.saturating_sub(self.mf_ns) as f64 / self.dt_ns).max(0.0);
+        if f > 0.0 {
+            self.counters.reused += 1;
+        }
+        let cur = self.out.current;
+        let cs = self.out.current_sigma;
+        let mut now_pose = NO_POSE;
+        let mut now_sig = [0.0; NUM_JOINTS];
+        self.mf_at(f, &mut now_pose, &mut now_sig);
+        let mut off = [[0.0; 3]; NUM_JOINTS];
+        for ((o, c), m) in off.iter_mut().zip(&cur).zip(&now_pose) {
+            for a in 0..3 {
+                o[a] = c[a] - m[a];
+            }
+        }
+        let paused = self.speed_ema < self.settings.pause_speed_mps;
+        let mut pose = NO_POSE;
+        let mut sig = [0.0; NUM_JOINTS];
+        for i in 0..self.horizon {
+            let beyond = self.mf_at(f + (i + 1) as f64, &mut pose, &mut sig);
+            let t = (i + 1) as f64 * self.dt_s;
+            let (Some(po), Some(so)) = (self.out.positions.get_mut(i), self.out.sigma.get_mut(i)) else {
+                break;
+            };
+            for j in 0..NUM_JOINTS {
+                let (Some(pj), Some(sj), Some(pm), Some(smj), Some(o), Some(c), Some(csj)) = (
+                    po.get_mut(j),
+                    so.get_mut(j),
+                    pose.get(j),
+                    sig.get(j),
+                    off.get(j),
+                    cur.get(j),
+                    cs.get(j),
+                ) else {
+                    continue;
+                };
+                if held_mask & (1 << j) != 0 {
+                    *pj = *c;
+                    let age = held_age.get(j).copied().unwrap_or(0.0);
+                    *sj = self.settings.tracking_sigma_m + v * (age + t);
+                    continue;
+                }
+                for a in 0..3 {
+                    pj[a] = pm[a] + o[a];
+                }
+                let mut s = smj + v * beyond;
+                if paused {
+                    s = s.max(skeleton::dist3(pj, c) + csj);
+                }
+                *sj = s;
+            }
+        }
+    }
+}
+
+/// Test and benchmark fixtures: a synthetic periodic reach-and-place motion and a model fitted
+/// to it by plain ridge least squares (one 30 × 30 `Bmat` per window, no CP rank constraint).
+///
+/// This is **synthetic** data for exercising the predictor before (and independently of) the
+/// real fit; it is not a substitute for [`crate::fit`]. Everything here allocates.
+pub mod testkit {
+    use super::*;
+    use crate::model::{Provenance, RegressionModel, SKELETON_ID, UncertaintyMethod};
+    use std::f64::consts::{PI, TAU};
+
+    /// Pose of the synthetic task at cycle phase `phase` (0..1, wraps), with amplitude scale
+    /// `amp` (1 = nominal). Cell layout of the project: person at the near bench edge facing +y,
+    /// hip about (0, −0.30, 1.0); the right hand reaches forward to the plate and back, the left
+    /// hand steadies the part later in the cycle, the trunk leans with the reach.
+    pub fn task_pose(phase: f64, amp: f64) -> Pose {
+        let ph = phase.rem_euclid(1.0);
+        let tau = TAU * ph;
+        // right-hand reach: fast out (first 35 %), hold, slower return
+        let r = if ph < 0.35 {
+            (PI * ph / 0.7).sin().powi(2)
+        } else if ph < 0.5 {
+            1.0
+        } else {
+            (PI * (0.5 + (ph - 0.5) / 1.0)).sin().powi(2)
+        } * amp;
+        let l = if (0.4..0.9).contains(&ph) { (PI * (ph - 0.4) / 0.5).sin().powi(2) * amp } else { 0.0 };
+        let lean = 0.25 * r + 0.1 * l;
+        let hip = [0.03 * tau.sin(), -0.30 + 0.04 * r, 1.0 - 0.02 * r];
+        let spine = [hip[0] + 0.01 * tau.cos(), hip[1] + 0.25 * lean.sin(), hip[2] + 0.25 * lean.cos()];
+        let neck = [spine[0], spine[1] + 0.24 * (1.3 * lean).sin(), spine[2] + 0.24 * (1.3 * lean).cos()];
+        let head = [neck[0], neck[1] + 0.05 + 0.17 * (1.5 * lean).sin(), neck[2] + 0.17 * (1.5 * lean).cos()];
+        let l_sh = [neck[0] - 0.18, neck[1], neck[2] - 0.04];
+        let r_sh = [neck[0] + 0.18, neck[1], neck[2] - 0.04];
+        let limb = |base: [f64; 3], side: f64, flex: f64, elbow: f64| -> ([f64; 3], [f64; 3]) {
+            let d1 = [0.12 * side, flex.sin(), -flex.cos()];
+            let n1 = skeleton::norm3(&d1);
+            let e = [base[0] + 0.29 * d1[0] / n1, base[1] + 0.29 * d1[1] / n1, base[2] + 0.29 * d1[2] / n1];
+            let a2 = flex + elbow;
+            let d2 = [-0.15 * side, a2.sin(), -a2.cos()];
+            let n2 = skeleton::norm3(&d2);
+            let h = [e[0] + 0.26 * d2[0] / n2, e[1] + 0.26 * d2[1] / n2, e[2] + 0.26 * d2[2] / n2];
+            (e, h)
+        };
+        let (r_el, r_ha) = limb(r_sh, 1.0, 0.15 + 1.2 * r, 1.1 - 0.6 * r);
+        let (l_el, l_ha) = limb(l_sh, -1.0, 0.2 + 0.9 * l + 0.05 * tau.sin(), 1.3 - 0.3 * l);
+        [hip, spine, neck, head, l_sh, l_el, l_ha, r_sh, r_el, r_ha]
+    }
+
+    /// A recording of the synthetic task.
+    #[derive(Debug, Clone)]
+    pub struct Motion {
+        /// Poses per frame.
+        pub poses: Vec<Pose>,
+        /// True phase (cycles, increasing) per frame.
+        pub phase: Vec<f64>,
+        /// Frame rate, Hz.
+        pub rate_hz: f64,
+    }
+
+    /// Small deterministic generator (xorshift64*).
+    #[derive(Debug, Clone)]
+    pub struct Rng(u64);
+    impl Rng {
+        /// Seeded generator (seed 0 is replaced).
+        pub fn new(seed: u64) -> Self {
+            Rng(seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+        }
+        /// Uniform in [0, 1).
+        pub fn uniform(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        /// Standard normal (Box–Muller).
+        pub fn normal(&mut self) -> f64 {
+            let u = self.uniform().max(1e-300);
+            let v = self.uniform();
+            (-2.0 * u.ln()).sqrt() * (TAU * v).cos()
+        }
+    }
+
+    /// `cycles` cycles of the task at `rate_hz` with nominal period `period_s`; each cycle's
+    /// speed is drawn from 1 ± `speed_jitter` (uniform, changing smoothly), positions get
+    /// `noise_m` Gaussian noise per coordinate, amplitude 1 ± `amp_jitter` per cycle.
+    pub fn motion(
+        rate_hz: f64,
+        period_s: f64,
+        cycles: usize,
+        speed_jitter: f64,
+        amp_jitter: f64,
+        noise_m: f64,
+        seed: u64,
+    ) -> Motion {
+        let mut rng = Rng::new(seed);
+        let mut poses = Vec::new();
+        let mut phases = Vec::new();
+        let draw = |rng: &mut Rng, j: f64| 1.0 + j * (2.0 * rng.uniform() - 1.0);
+        let mut speed_a = draw(&mut rng, speed_jitter);
+        let mut speed_b = draw(&mut rng, speed_jitter);
+        let mut amp = draw(&mut rng, amp_jitter);
+        let mut ph = 0.0f64;
+        let mut cycle = 0usize;
+        let base = 1.0 / (period_s * rate_hz);
+        while ph < cycles as f64 {
+            let c = ph.floor() as usize;
+            if c != cycle {
+                cycle = c;
+                speed_a = speed_b;
+                speed_b = draw(&mut rng, speed_jitter);
+                amp = draw(&mut rng, amp_jitter);
+            }
+            let f = ph - ph.floor();
+            let speed = speed_a + (speed_b - speed_a) * (0.5 - 0.5 * (PI * f).cos());
+            let mut p = task_pose(ph, amp);
+            for q in p.iter_mut() {
+                for c in q.iter_mut() {
+                    *c += noise_m * rng.normal();
+                }
+            }
+            poses.push(p);
+            phases.push(ph);
+            ph += base * speed;
+        }
+        Motion { poses, phase: phases, rate_hz }
+    }
+
+    /// Pose frames for a list of poses: `seq` from `seq0`, stamps from `t0_ns` at `rate_hz`,
+    /// all joints valid.
+    pub fn frames(poses: &[Pose], rate_hz: f64, seq0: u64, t0_ns: u64) -> Vec<PoseFrame> {
+        poses
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut joints = [[0.0f32; 3]; NUM_JOINTS];
+                for (d, s) in joints.iter_mut().zip(p) {
+                    *d = [s[0] as f32, s[1] as f32, s[2] as f32];
+                }
+                PoseFrame {
+                    seq: seq0 + i as u64,
+                    stamp_ns: t0_ns + (i as f64 * 1e9 / rate_hz).round() as u64,
+                    person: 1,
+                    valid: crate::wire::ALL_JOINTS_VALID,
+                    joints,
+                }
+            })
+            .collect()
+    }
+
+    /// Angles of a pose, flattened in model channel order.
+    pub fn flat_angles(p: &Pose) -> [f64; NUM_CHANNELS] {
+        let mut a = [[0.0; 3]; NUM_JOINTS];
+        let mut l = [0.0; NUM_JOINTS];
+        skeleton::to_angles(p, &mut a, &mut l);
+        let mut x = [0.0; NUM_CHANNELS];
+        skeleton::flatten_angles(&a, &mut x);
+        x
+    }
+
+    /// Solves `A X = B` for symmetric positive definite `A` (d × d, row-major) and `B` (d × m,
+    /// row-major) by Cholesky; `None` when `A` is not positive definite.
+    pub fn cholesky_solve(a: &[f64], b: &[f64], d: usize, m: usize) -> Option<Vec<f64>> {
+        let mut l = vec![0.0; d * d];
+        for i in 0..d {
+            for j in 0..=i {
+                let mut s = a[i * d + j];
+                for k in 0..j {
+                    s -= l[i * d + k] * l[j * d + k];
+                }
+                if i == j {
+                    if s <= 0.0 {
+                        return None;
+                    }
+                    l[i * d + i] = s.sqrt();
+                } else {
+                    l[i * d + j] = s / l[j * d + j];
+                }
+            }
+        }
+        let mut x = b.to_vec();
+        for c in 0..m {
+            for i in 0..d {
+                let mut s = x[i * m + c];
+                for k in 0..i {
+                    s -= l[i * d + k] * x[k * m + c];
+                }
+                x[i * m + c] = s / l[i * d + i];
+            }
+            for i in (0..d).rev() {
+                let mut s = x[i * m + c];
+                for k in i + 1..d {
+                    s -= l[k * d + i] * x[k * m + c];
+                }
+                x[i * m + c] = s / l[i * d + i];
+            }
+        }
+        Some(x)
+    }
+
+    /// A model collection fitted by ridge least squares on the extended reference: for each
+    /// model, `min ‖X B − Y‖² + λ ‖B‖²` over the window's frame pairs (x_e, x_{e+k}).
+    /// σ rule: the per-channel residual RMS grown by `1 + step/k`, plus the reference spread,
+    /// carried to metres along each joint's chain (`Σ d̄ · max-axis σ`), at least 1 cm.
+    #[allow(clippy::too_many_arguments)]
+    pub fn ridge_model(
+        reference: Vec<Angles>,
+        spread: Vec<Angles>,
+        bone_lengths: Lengths,
+        rate_hz: f64,
+        window: usize,
+        horizon: usize,
+        stride: usize,
+        lambda: f64,
+    ) -> Model {
+        let mut model = Model {
+            skeleton: SKELETON_ID.to_string(),
+            rate_hz,
+            window,
+            horizon,
+            stride,
+            rank: NUM_CHANNELS,
+            lambda,
+            bone_lengths,
+            reference_spread: spread,
+            reference,
+            cycles_used: 1,
+            models: Vec::new(),
+            uncertainty: UncertaintyMethod::EnsembleClosedForm,
+            provenance: Provenance {
+                settings: format!("testkit ridge l={window} k={horizon} m={stride} λ={lambda}"),
+                synthetic: true,
+                ..Provenance::default()
+            },
+        };
+        let n = model.reference_len();
+        let d = NUM_CHANNELS;
+        let flat = |m: &Model, e: usize| {
+            let mut x = [0.0; NUM_CHANNELS];
+            if let Some(a) = m.extended_frame(e) {
+                skeleton::flatten_angles(a, &mut x);
+            }
+            x
+        };
+        let ext: Vec<[f64; NUM_CHANNELS]> = (0..window + n + horizon).map(|e| flat(&model, e)).collect();
+        let mean_spread: Vec<f64> = (0..d)
+            .map(|p| model.reference_spread.iter().map(|s| s[p % 10][p / 10]).sum::<f64>() / n as f64)
+            .collect();
+        let mut g = vec![0.0; d * d];
+        let mut h = vec![0.0; d * d];
+        let add = |g: &mut [f64], h: &mut [f64], e: usize, sign: f64| {
+            let x = &ext[e];
+            let y = &ext[e + horizon];
+            for p in 0..d {
+                for q in 0..d {
+                    g[p * d + q] += sign * x[p] * x[q];
+                    h[p * d + q] += sign * x[p] * y[q];
+                }
+            }
+        };
+        let mut lo = 0usize; // window rows currently in g/h: [lo, hi)
+        let mut hi = 0usize;
+        let mut newest = window - 1;
+        while newest < window - 1 + n {
+            let first = newest + 1 - window;
+            while hi <= newest {
+                add(&mut g, &mut h, hi, 1.0);
+                hi += 1;
+            }
+            while lo < first {
+                add(&mut g, &mut h, lo, -1.0);
+                lo += 1;
+            }
+            let mut a = g.clone();
+            for p in 0..d {
+                a[p * d + p] += lambda.max(1e-9);
+            }
+            let bm = cholesky_solve(&a, &h, d, d).unwrap_or_else(|| vec![0.0; d * d]);
+            // column-major storage b[p + 30 q] = B[p][q]
+            let mut b = vec![0.0; d * d];
+            for p in 0..d {
+                for q in 0..d {
+                    b[p + d * q] = bm[p * d + q];
+                }
+            }
+            let mut ss = vec![0.0; d];
+            for e in first..=newest {
+                let x = &ext[e];
+                let y = &ext[e + horizon];
+                for q in 0..d {
+                    let mut s = 0.0;
+                    for p in 0..d {
+                        s += x[p] * bm[p * d + q];
+                    }
+                    ss[q] += (y[q] - s).powi(2);
+                }
+            }
+            let rms: Vec<f64> = ss.iter().map(|s| (s / window as f64).sqrt()).collect();
+            let mut sigma_angle = vec![0.0; horizon * d];
+            let mut sigma_m = vec![0.0; horizon * NUM_JOINTS];
+            for step in 0..horizon {
+                let grow = 1.0 + step as f64 / horizon as f64;
+                for p in 0..d {
+                    sigma_angle[step * d + p] = rms[p] * grow + mean_spread[p];
+                }
+                for j in 0..NUM_JOINTS {
+                    let mut s = 0.0;
+                    let mut c = Some(j);
+                    while let Some(jj) = c {
+                        if jj == 0 {
+                            break;
+                        }
+                        let ax = (0..3).map(|v| sigma_angle[step * d + jj + 10 * v]).fold(0.0, f64::max);
+                        s += model.bone_lengths[jj] * ax;
+                        c = PARENT[jj];
+                    }
+                    sigma_m[step * NUM_JOINTS + j] = s.max(0.01);
+                }
+            }
+            model.models.push(RegressionModel {
+                newest,
+                b,
+                sigma_angle,
+                sigma_m,
+                objective: ss.iter().sum(),
+                sweeps: 1,
+            });
+            newest += stride;
+        }
+        model
+    }
+
+    /// The standard synthetic test model: nominal reference cycle of the task at `rate_hz` with
+    /// period `period_s`, window `window_s`, horizon `horizon_s`, stride 2, λ = 1e-3, spread
+    /// 0.02 rad.
+    pub fn task_model(rate_hz: f64, period_s: f64, window_s: f64, horizon_s: f64) -> Model {
+        let n = (period_s * rate_hz).round() as usize;
+        let poses: Vec<Pose> = (0..n).map(|t| task_pose(t as f64 / n as f64, 1.0)).collect();
+        let reference: Vec<Angles> = poses
+            .iter()
+            .map(|p| {
+                let mut a = [[0.0; 3]; NUM_JOINTS];
+                let mut l = [0.0; NUM_JOINTS];
+                skeleton::to_angles(p, &mut a, &mut l);
+                a
+            })
+            .collect();
+        let lengths = skeleton::median_lengths(&poses);
+        let window = (window_s * rate_hz).round() as usize;
+        let horizon = (horizon_s * rate_hz).round() as usize;
+        ridge_model(reference, vec![[[0.02; 3]; NUM_JOINTS]; n], lengths, rate_hz, window, horizon, 2, 1e-3)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testkit::*;
+    use super::*;
+
+    #[test]
+    fn contract_is_the_column_major_product() {
+        let mut b = vec![0.0; 900];
+        // B[p][q] = 1 when q = (p + 1) mod 30: a channel shift
+        for p in 0..30 {
+            b[p + 30 * ((p + 1) % 30)] = 1.0;
+        }
+        let x: Vec<f64> = (0..30).map(|i| i as f64).collect();
+        let mut y = [0.0; 30];
+        contract(&x, &b, &mut y);
+        assert_eq!(y[1], 0.0);
+        assert_eq!(y[5], 4.0);
+        assert_eq!(y[0], 29.0);
+    }
+
+    #[test]
+    fn ridge_model_predicts_the_reference_k_steps_ahead_far_better_than_holding() {
+        let m = task_model(30.0, 3.0, 4.0, 1.0);
+        m.validate().unwrap();
+        let (mut model_err, mut hold_err) = (0.0, 0.0);
+        for mi in &m.models {
+            let mut x = [0.0; 30];
+            skeleton::flatten_angles(m.extended_frame(mi.newest).unwrap(), &mut x);
+            let mut y = [0.0; 30];
+            contract(&x, &mi.b, &mut y);
+            let mut want = [0.0; 30];
+            skeleton::flatten_angles(m.extended_frame(mi.newest + m.horizon).unwrap(), &mut want);
+            let max_abs = |a: &[f64; 30]| a.iter().zip(&want).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+            model_err += max_abs(&y);
+            hold_err += max_abs(&x);
+        }
+        assert!(model_err < 0.2 * hold_err, "model {model_err} vs hold {hold_err}");
+    }
+
+    #[test]
+    fn forecast_is_continuous_with_the_observed_pose() {
+        let m = task_model(30.0, 3.0, 2.0, 0.5);
+        let mut p = Predictor::new(&m, &PredictorSettings::default()).unwrap();
+        let mo = motion(30.0, 3.0, 4, 0.0, 0.0, 0.0, 3);
+        let fr = frames(&mo.poses, 30.0, 1, 1_000_000_000);
+        for f in &fr {
+            let out = p.step(f, f.stamp_ns);
+            if out.reasons & reason::CONSERVATIVE_FORECAST == 0 {
+                let d = skeleton::see(&out.positions[0], &out.current);
+                assert!(d < 0.5, "step 0 sum over joints {d} m from the current pose");
+            }
+        }
+        assert!(p.counters().predictions > 100);
+    }
+}
