@@ -1,1 +1,592 @@
-//! (not yet built)
+//! Robot model: description file, forward kinematics, link capsules, swept-volume bounds and
+//! stopping data.
+//!
+//! Input → output: a TOML robot description (`models/robots/*.toml`) → [`RobotModel`]; joint
+//! positions → world frames ([`RobotModel::frames_into`]) and link capsules
+//! ([`RobotModel::capsules_into`]). Called by [`crate::hazard`] (per robot state), by
+//! [`plan`] (pick-and-place plans for tests and `robot-sim`) and by the demo. Loading
+//! allocates; every per-frame function writes into caller storage and allocates nothing. One
+//! forward-kinematics pass is O(joints) 3×3 products (≈ 0.2 µs for six joints).
+//!
+//! # File format
+//! ```toml
+//! name = "UR5e"
+//! source = "where the numbers come from"
+//! convention = "dh"            # standard Denavit–Hartenberg: Rz(θ+θ0)·Tz(d)·Tx(a)·Rx(α)
+//! [base]                        # robot base in the cell frame
+//! xyz = [0.0, 0.85, 0.90]
+//! rpy = [0.0, 0.0, 0.0]         # roll, pitch, yaw (rad), applied as Rz(yaw)·Ry(pitch)·Rx(roll)
+//! [tool]
+//! tcp = [0.0, 0.0, 0.15]        # tool centre point in the flange frame (last joint frame)
+//! [[joints]]                    # one table per revolute joint, base → flange
+//! name = "shoulder_pan"
+//! a = 0.0                       # m
+//! d = 0.1625                    # m
+//! alpha = 1.5707963267948966    # rad
+//! theta_offset = 0.0            # rad, added to q
+//! min = -6.2832                 # rad
+//! max = 6.2832                  # rad
+//! max_velocity = 3.1416         # rad/s
+//! [[links]]                     # one capsule per link, rigid in frame `frame`
+//! name = "upper_arm"
+//! frame = 2                     # 0 = base frame, i = frame after joint i
+//! p0 = [0.425, 0.0, 0.138]      # m, in that frame
+//! p1 = [0.0, 0.0, 0.138]
+//! radius = 0.075                # m
+//! [stopping]                    # ISO 10218-1 / EN 60204-1 stop data
+//! category = 1
+//! source = "..."
+//! [[stopping.rows]]             # looked up by the fraction of the joint speed limit
+//! speed_fraction = 1.0          # rows cover speeds up to this fraction of max_velocity
+//! time_s = 0.55                 # stopping time
+//! angle_rad = [0.75, ...]       # stopping angle per joint
+//! ```
+//! Unknown keys are errors; every error names the file, the key and the value.
+//!
+//! # Swept-volume bound (why it is conservative)
+//! Let `x` be a point rigidly attached to link frame `k`, and let the joints move along a
+//! joint-space path `q(s)` that is piecewise linear (the plan's interpolation). The world
+//! velocity of `x` is `dx/ds = Σ_{j<k} q̇_j(s) · z_j × (x − o_j)` (z_j, o_j: axis and a point of
+//! revolute joint j). Hence `|dx/ds| ≤ Σ_j |q̇_j| · |x − o_j|`. The distance `|x − o_j|` is
+//! bounded independently of the configuration: from joint j's frame to frame k the translation
+//! is a chain of DH offsets `Tz(d_i)·Tx(a_i)` (length `√(a_i² + d_i²)` each, rotations do not
+//! change lengths), so `|x − o_j| ≤ ρ_j(x) := Σ_{i=j}^{k−1} √(a_i² + d_i²) + |x_local|`. The
+//! path length of `x` between two configurations of the path is therefore at most
+//! `L = Σ_segments Σ_j |Δq_j| ρ_j`. Every point the link's segment passes through lies within
+//! `max(L_before, L_after)` of the same point at any chosen intermediate configuration `c_m`,
+//! and `|x_local| ≤ max(|p0|, |p1|)` on the segment (the norm is convex). A capsule is the
+//! segment ⊕ a ball of radius r, and a ball is invariant under rotation, so the swept capsule is
+//! the swept segment ⊕ ball(r). So: **the swept volume over an interval lies inside the link's
+//! capsule at `c_m` with radius `r + max(L_before, L_after)`** ([`RobotModel::path_bound`]).
+//! Tested by dense sampling of intermediate configurations in `tests/hazard.rs` and below.
+//!
+//! The stopping volume uses the same bound with a joint box: if each joint can still move at
+//! most `e_j` (reaction travel `|q̇_j|·T_r` plus its stopping angle) in either direction, every
+//! link point stays within `Σ_j e_j ρ_j` of where it is now.
+
+pub mod plan;
+
+use std::path::Path;
+
+use nalgebra::{Matrix3, Vector3};
+use serde::Deserialize;
+
+use crate::skeleton::Vec3;
+use crate::wire::MAX_ROBOT_JOINTS;
+
+/// Maximum number of joints of a [`RobotModel`] (the wire limit).
+pub const MAX_JOINTS: usize = MAX_ROBOT_JOINTS;
+/// Maximum number of link capsules of a [`RobotModel`].
+pub const MAX_LINKS: usize = 8;
+
+/// A rigid frame: rotation and translation (world ← local).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// Rotation matrix.
+    pub r: Matrix3<f64>,
+    /// Translation, m.
+    pub t: Vector3<f64>,
+}
+
+impl Frame {
+    /// The identity frame.
+    pub fn identity() -> Self {
+        Self { r: Matrix3::identity(), t: Vector3::zeros() }
+    }
+    /// `self · other`.
+    #[inline]
+    pub fn compose(&self, other: &Frame) -> Frame {
+        Frame { r: self.r * other.r, t: self.r * other.t + self.t }
+    }
+    /// Maps a local point to the parent frame.
+    #[inline]
+    pub fn apply(&self, p: &Vec3) -> Vec3 {
+        let v = self.r * Vector3::new(p[0], p[1], p[2]) + self.t;
+        [v.x, v.y, v.z]
+    }
+    /// From translation and roll-pitch-yaw (Rz(yaw)·Ry(pitch)·Rx(roll)).
+    pub fn from_xyz_rpy(xyz: Vec3, rpy: Vec3) -> Self {
+        let r = nalgebra::Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
+        Frame { r: *r.matrix(), t: Vector3::new(xyz[0], xyz[1], xyz[2]) }
+    }
+    /// Standard DH transform Rz(θ)·Tz(d)·Tx(a)·Rx(α).
+    #[inline]
+    pub fn dh(theta: f64, d: f64, a: f64, alpha: f64) -> Frame {
+        let (st, ct) = theta.sin_cos();
+        let (sa, ca) = alpha.sin_cos();
+        Frame {
+            r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
+            t: Vector3::new(a * ct, a * st, d),
+        }
+    }
+}
+
+/// A capsule in the cell frame: the segment `a`–`b` inflated by `r`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Capsule {
+    /// Segment start, m.
+    pub a: Vec3,
+    /// Segment end, m.
+    pub b: Vec3,
+    /// Radius, m.
+    pub r: f64,
+}
+
+/// One revolute joint (standard DH row plus limits).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    /// Name.
+    pub name: String,
+    /// DH link length a, m.
+    pub a: f64,
+    /// DH link offset d, m.
+    pub d: f64,
+    /// DH twist α, rad.
+    pub alpha: f64,
+    /// Offset added to the joint position, rad.
+    #[serde(default)]
+    pub theta_offset: f64,
+    /// Lower limit, rad.
+    pub min: f64,
+    /// Upper limit, rad.
+    pub max: f64,
+    /// Velocity limit, rad/s.
+    pub max_velocity: f64,
+}
+
+/// One link capsule, rigid in a kinematic frame.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkSpec {
+    /// Name.
+    pub name: String,
+    /// Frame index: 0 = base, i = frame after joint i.
+    pub frame: usize,
+    /// Segment start in that frame, m.
+    pub p0: Vec3,
+    /// Segment end in that frame, m.
+    pub p1: Vec3,
+    /// Capsule radius, m.
+    pub radius: f64,
+}
+
+/// One row of the stopping table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopRow {
+    /// This row covers speeds up to this fraction of the joint velocity limits.
+    pub speed_fraction: f64,
+    /// Stopping time, s.
+    pub time_s: f64,
+    /// Stopping angle per joint, rad.
+    pub angle_rad: Vec<f64>,
+}
+
+/// Stopping data per ISO 10218-1 Annex B / EN 60204-1 stop category.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoppingData {
+    /// Stop category (0, 1 or 2).
+    pub category: u8,
+    /// Where the numbers come from.
+    #[serde(default)]
+    pub source: String,
+    /// Payload the rows hold for, kg.
+    #[serde(default)]
+    pub payload_kg: f64,
+    /// Rows in increasing `speed_fraction`.
+    pub rows: Vec<StopRow>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BaseSpec {
+    xyz: Vec3,
+    #[serde(default)]
+    rpy: Vec3,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ToolSpec {
+    tcp: Vec3,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobotFile {
+    name: String,
+    #[serde(default)]
+    source: String,
+    convention: String,
+    base: BaseSpec,
+    tool: ToolSpec,
+    joints: Vec<JointSpec>,
+    links: Vec<LinkSpec>,
+    stopping: StoppingData,
+}
+
+/// Errors loading a robot description.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RobotFileError {
+    /// The file could not be read.
+    #[error("robot file {path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// TOML syntax or schema error (the message names line, column and key).
+    #[error("robot file {path}: {message}")]
+    Parse {
+        /// File.
+        path: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("robot file {path}: key `{key}` = {value}: {reason}")]
+    Invalid {
+        /// File.
+        path: String,
+        /// Key (dotted path).
+        key: String,
+        /// Offending value.
+        value: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// A loaded robot: kinematic chain, link capsules, limits, stopping data, derived bounds.
+#[derive(Debug, Clone)]
+pub struct RobotModel {
+    /// Robot name.
+    pub name: String,
+    /// Where the parameters come from.
+    pub source: String,
+    /// Base frame in the cell frame.
+    pub base: Frame,
+    /// Tool centre point in the flange frame, m.
+    pub tcp: Vec3,
+    /// Joints, base → flange.
+    pub joints: Vec<JointSpec>,
+    /// Link capsules.
+    pub links: Vec<LinkSpec>,
+    /// Stopping data.
+    pub stopping: StoppingData,
+    /// `rho[l][j]`: configuration-independent bound on the distance from any point of link l's
+    /// segment to joint j's axis origin (0 when joint j does not move link l).
+    rho: [[f64; MAX_JOINTS]; MAX_LINKS],
+}
+
+fn invalid(path: &str, key: impl Into<String>, value: impl std::fmt::Display, reason: &str) -> RobotFileError {
+    RobotFileError::Invalid { path: path.to_string(), key: key.into(), value: value.to_string(), reason: reason.to_string() }
+}
+
+fn finite3(v: &Vec3) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl RobotModel {
+    /// Loads and validates a robot description file.
+    ///
+    /// # Errors
+    /// [`RobotFileError`] naming the file, key and value on any read, syntax or range error.
+    pub fn load(path: &Path) -> Result<Self, RobotFileError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| RobotFileError::Io { path: p.clone(), source })?;
+        Self::from_toml_str(&text, &p)
+    }
+
+    /// Parses a description from TOML text; `origin` names it in errors.
+    ///
+    /// # Errors
+    /// As [`RobotModel::load`].
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, RobotFileError> {
+        let f: RobotFile =
+            toml::from_str(text).map_err(|e| RobotFileError::Parse { path: origin.to_string(), message: e.to_string() })?;
+        Self::validate(f, origin)
+    }
+
+    fn validate(f: RobotFile, p: &str) -> Result<Self, RobotFileError> {
+        if f.convention != "dh" {
+            return Err(invalid(p, "convention", &f.convention, "only \"dh\" (standard Denavit-Hartenberg) is supported"));
+        }
+        let n = f.joints.len();
+        if n == 0 || n > MAX_JOINTS {
+            return Err(invalid(p, "joints", n, "need 1..=8 joints"));
+        }
+        if !finite3(&f.base.xyz) || !finite3(&f.base.rpy) {
+            return Err(invalid(p, "base", format!("{:?} {:?}", f.base.xyz, f.base.rpy), "must be finite"));
+        }
+        if !finite3(&f.tool.tcp) {
+            return Err(invalid(p, "tool.tcp", format!("{:?}", f.tool.tcp), "must be finite"));
+        }
+        for (i, j) in f.joints.iter().enumerate() {
+            let k = |s: &str| format!("joints[{i}].{s}");
+            for (name, v) in [("a", j.a), ("d", j.d), ("alpha", j.alpha), ("theta_offset", j.theta_offset)] {
+                if !v.is_finite() {
+                    return Err(invalid(p, k(name), v, "must be finite"));
+                }
+            }
+            if !(j.min.is_finite() && j.max.is_finite() && j.min < j.max) {
+                return Err(invalid(p, k("min/max"), format!("{}..{}", j.min, j.max), "need finite min < max"));
+            }
+            if !(j.max_velocity.is_finite() && j.max_velocity > 0.0) {
+                return Err(invalid(p, k("max_velocity"), j.max_velocity, "must be > 0"));
+            }
+        }
+        if f.links.is_empty() || f.links.len() > MAX_LINKS {
+            return Err(invalid(p, "links", f.links.len(), "need 1..=8 links"));
+        }
+        for (i, l) in f.links.iter().enumerate() {
+            if l.frame > n {
+                return Err(invalid(p, format!("links[{i}].frame"), l.frame, "frame index beyond the last joint"));
+            }
+            if !finite3(&l.p0) || !finite3(&l.p1) {
+                return Err(invalid(p, format!("links[{i}].p0/p1"), format!("{:?} {:?}", l.p0, l.p1), "must be finite"));
+            }
+            if !(l.radius.is_finite() && l.radius > 0.0) {
+                return Err(invalid(p, format!("links[{i}].radius"), l.radius, "must be > 0"));
+            }
+        }
+        let s = &f.stopping;
+        if s.category > 2 {
+            return Err(invalid(p, "stopping.category", s.category, "must be 0, 1 or 2"));
+        }
+        if s.rows.is_empty() {
+            return Err(invalid(p, "stopping.rows", 0, "need at least one row"));
+        }
+        let mut last = 0.0;
+        for (i, r) in s.rows.iter().enumerate() {
+            if !(r.speed_fraction.is_finite() && r.speed_fraction > last) {
+                return Err(invalid(p, format!("stopping.rows[{i}].speed_fraction"), r.speed_fraction, "must increase and be > 0"));
+            }
+            last = r.speed_fraction;
+            if !(r.time_s.is_finite() && r.time_s >= 0.0) {
+                return Err(invalid(p, format!("stopping.rows[{i}].time_s"), r.time_s, "must be >= 0"));
+            }
+            if r.angle_rad.len() != n || r.angle_rad.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
+                return Err(invalid(
+                    p,
+                    format!("stopping.rows[{i}].angle_rad"),
+                    format!("{:?}", r.angle_rad),
+                    "need one finite angle >= 0 per joint",
+                ));
+            }
+        }
+        if last < 1.0 {
+            return Err(invalid(p, "stopping.rows[-1].speed_fraction", last, "the last row must cover full speed (>= 1.0)"));
+        }
+        let mut rho = [[0.0; MAX_JOINTS]; MAX_LINKS];
+        for (li, l) in f.links.iter().enumerate() {
+            let local = crate::skeleton::norm3(&l.p0).max(crate::skeleton::norm3(&l.p1));
+            for j in 0..l.frame {
+                let chain: f64 = f.joints[j..l.frame].iter().map(|js| (js.a * js.a + js.d * js.d).sqrt()).sum();
+                rho[li][j] = chain + local;
+            }
+        }
+        Ok(Self {
+            name: f.name,
+            source: f.source,
+            base: Frame::from_xyz_rpy(f.base.xyz, f.base.rpy),
+            tcp: f.tool.tcp,
+            joints: f.joints,
+            links: f.links,
+            stopping: f.stopping,
+            rho,
+        })
+    }
+
+    /// Number of joints.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// Number of link capsules.
+    pub fn n_links(&self) -> usize {
+        self.links.len()
+    }
+
+    /// Distance bound `ρ_j` of link `l` to joint `j` (see the module doc); 0 out of range.
+    pub fn rho(&self, link: usize, joint: usize) -> f64 {
+        self.rho.get(link).and_then(|r| r.get(joint)).copied().unwrap_or(0.0)
+    }
+
+    /// World frames: `out[0]` = base, `out[i]` = frame after joint i. Uses the first
+    /// `dof()` entries of `q` (missing entries read as 0).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn frames_into(&self, q: &[f64], out: &mut [Frame; MAX_JOINTS + 1]) {
+        out[0] = self.base;
+        for (i, j) in self.joints.iter().enumerate().take(MAX_JOINTS) {
+            let qi = q.get(i).copied().unwrap_or(0.0);
+            out[i + 1] = out[i].compose(&Frame::dh(qi + j.theta_offset, j.d, j.a, j.alpha));
+        }
+    }
+
+    /// Link capsules in the cell frame from already computed frames.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn capsules_from_frames(&self, frames: &[Frame; MAX_JOINTS + 1], out: &mut [Capsule; MAX_LINKS]) {
+        for (l, o) in self.links.iter().zip(out.iter_mut()) {
+            let f = &frames[l.frame.min(MAX_JOINTS)];
+            *o = Capsule { a: f.apply(&l.p0), b: f.apply(&l.p1), r: l.radius };
+        }
+    }
+
+    /// Link capsules in the cell frame at joint positions `q`.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn capsules_into(&self, q: &[f64], out: &mut [Capsule; MAX_LINKS]) {
+        let mut frames = [Frame::identity(); MAX_JOINTS + 1];
+        self.frames_into(q, &mut frames);
+        self.capsules_from_frames(&frames, out);
+    }
+
+    /// Tool centre point in the cell frame.
+    pub fn tcp_position(&self, q: &[f64]) -> Vec3 {
+        let mut frames = [Frame::identity(); MAX_JOINTS + 1];
+        self.frames_into(q, &mut frames);
+        frames[self.dof().min(MAX_JOINTS)].apply(&self.tcp)
+    }
+
+    /// Upper bound on the path length of any point of link `link`'s segment while the joints
+    /// move by `dq` (absolute joint travel per joint, summed over the path's linear pieces).
+    #[inline]
+    pub fn path_bound(&self, link: usize, dq_abs: &[f64]) -> f64 {
+        let Some(r) = self.rho.get(link) else { return f64::INFINITY };
+        r.iter().zip(dq_abs.iter()).map(|(a, b)| a * b).sum()
+    }
+
+    /// True when every joint of `q` is finite and within its limits widened by `tol` rad.
+    pub fn within_limits(&self, q: &[f64], tol: f64) -> bool {
+        self.joints
+            .iter()
+            .zip(q.iter())
+            .all(|(j, &v)| v.is_finite() && v >= j.min - tol && v <= j.max + tol)
+            && q.len() >= self.dof()
+    }
+
+    /// Stopping time (s) and per-joint stopping angles (rad) at `speed_fraction` of the velocity
+    /// limits: the first row whose `speed_fraction` covers it (never interpolated down); above
+    /// the last row, time grows linearly and angles quadratically with speed.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn stopping_at(&self, speed_fraction: f64, angles: &mut [f64; MAX_JOINTS]) -> f64 {
+        let f = if speed_fraction.is_finite() { speed_fraction.max(0.0) } else { f64::INFINITY };
+        let rows = &self.stopping.rows;
+        let row = rows.iter().find(|r| r.speed_fraction >= f).or(rows.last());
+        let Some(row) = row else {
+            angles.fill(f64::INFINITY);
+            return f64::INFINITY;
+        };
+        let scale = if f > row.speed_fraction { f / row.speed_fraction } else { 1.0 };
+        for (o, a) in angles.iter_mut().zip(row.angle_rad.iter().chain(std::iter::repeat(&0.0))) {
+            *o = a * scale * scale;
+        }
+        row.time_s * scale
+    }
+
+    /// Fraction of the velocity limits used by `qd` (max over joints; NaN reads as +inf).
+    pub fn speed_fraction(&self, qd: &[f64]) -> f64 {
+        let mut f: f64 = 0.0;
+        for (j, v) in self.joints.iter().zip(qd.iter()) {
+            let r = v.abs() / j.max_velocity;
+            if !r.is_finite() {
+                return f64::INFINITY;
+            }
+            f = f.max(r);
+        }
+        f
+    }
+}
+
+/// The default robot file of the project, relative to the project root.
+pub const DEFAULT_ROBOT_FILE: &str = "models/robots/ur5e.toml";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn ur5e() -> RobotModel {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_ROBOT_FILE);
+        RobotModel::load(&p).expect("ur5e loads")
+    }
+
+    #[test]
+    fn ur5e_zero_pose_matches_published_dh() {
+        let m = ur5e();
+        assert_eq!(m.dof(), 6);
+        // At q = 0 the DH chain gives, by hand: x = a2 + a3, y = -(d4 + d6), z = d1 - d5
+        // (relative to the base, flange frame, no tool).
+        let tcp0 = {
+            let mut mm = m.clone();
+            mm.tcp = [0.0; 3];
+            mm.tcp_position(&[0.0; 6])
+        };
+        let rel = [tcp0[0] - 0.0, tcp0[1] - 0.85, tcp0[2] - 0.90];
+        let want = [-0.425 - 0.3922, -0.1333 - 0.0996, 0.1625 - 0.0997];
+        for k in 0..3 {
+            assert!((rel[k] - want[k]).abs() < 1e-9, "axis {k}: {} vs {}", rel[k], want[k]);
+        }
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_ROBOT_FILE)).unwrap();
+        let bad = base.replacen("radius = 0.", "radius = -0.", 1);
+        let e = RobotModel::from_toml_str(&bad, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("links[0].radius") && e.contains("x.toml"), "{e}");
+        let bad = base.replacen("convention = \"dh\"", "convention = \"dh\"\nbogus = 1", 1);
+        let e = RobotModel::from_toml_str(&bad, "y.toml").unwrap_err().to_string();
+        assert!(e.contains("bogus") && e.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn stopping_lookup_never_interpolates_down() {
+        let m = ur5e();
+        let mut a = [0.0; MAX_JOINTS];
+        let t_small = m.stopping_at(0.01, &mut a);
+        let first = &m.stopping.rows[0];
+        assert_eq!(t_small, first.time_s);
+        let t_mid = m.stopping_at(first.speed_fraction + 1e-6, &mut a);
+        assert_eq!(t_mid, m.stopping.rows[1].time_s);
+        let t_over = m.stopping_at(2.0, &mut a);
+        assert!(t_over > m.stopping.rows.last().unwrap().time_s);
+        assert!(m.stopping_at(f64::NAN, &mut a).is_infinite());
+    }
+
+    #[test]
+    fn rho_bounds_actual_distances_to_axes() {
+        let m = ur5e();
+        let mut frames = [Frame::identity(); MAX_JOINTS + 1];
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for _ in 0..500 {
+            let q: Vec<f64> = (0..6).map(|_| rnd() * 3.2).collect();
+            m.frames_into(&q, &mut frames);
+            for (li, l) in m.links.iter().enumerate() {
+                for p in [l.p0, l.p1] {
+                    let x = frames[l.frame].apply(&p);
+                    for j in 0..l.frame {
+                        let o = frames[j].t;
+                        let d = ((x[0] - o.x).powi(2) + (x[1] - o.y).powi(2) + (x[2] - o.z).powi(2)).sqrt();
+                        assert!(d <= m.rho(li, j) + 1e-12, "link {li} joint {j}: {d} > {}", m.rho(li, j));
+                    }
+                }
+            }
+        }
+    }
+}
