@@ -1,1 +1,344 @@
-//! (not yet built)
+//! Human shapes per time slot: a sphere per joint and a limb cone per bone.
+//!
+//! Input → output: a [`Forecast`] (current pose + predicted poses, 1-σ spreads) and
+//! [`ShapeSettings`] → [`ShapeBuffer`] slots, built in place in storage allocated once. Slot 0 is
+//! the current pose at `pose_stamp_ns`, slot k ≥ 1 is predicted step k−1 at
+//! `pose_stamp_ns + k·dt`. Called by [`crate::hazard::HazardEngine::evaluate`] every frame; cost
+//! O(slots × 19) with no allocation (≈ 1–3 µs for 61 slots).
+//!
+//! * Sphere of joint j: radius `z · σ_j + body_margin_j` (σ: the forecast's spread).
+//! * Limb cone of bone (p, c): the convex hull of the two joint spheres, a tapered capsule
+//!   ([`LimbCone`]; it implements parry3d's [`SupportMap`] so that parry's GJK-based queries
+//!   can use it, but the hazard stage itself uses the closed-form distances of
+//!   [`crate::collision`]).
+//! * Temporal cover: each slot stands for the time interval halfway to its neighbours. The
+//!   forecast is linear between steps, so a joint at any time in the interval is a ball with
+//!   centre within `|Δp|/2` of the slot's centre and radius at most `r + max(0, Δr)/2`; with
+//!   `temporal_inflation` (default on) each sphere grows by `(|Δp| + max(0, Δr)) / 2` toward the
+//!   farther neighbour, so the slot's shapes contain the person over its whole interval.
+
+use parry3d::math::Vector;
+use parry3d::shape::SupportMap;
+use serde::Deserialize;
+
+use crate::collision::Aabb;
+use crate::forecast::Forecast;
+use crate::skeleton::{BONES, NUM_BONES, NUM_JOINTS, Pose, Vec3, dist3};
+use crate::wire::reason;
+
+/// A ball.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sphere {
+    /// Centre, m.
+    pub c: Vec3,
+    /// Radius, m.
+    pub r: f64,
+}
+
+/// A limb cone: the convex hull of two balls (a tapered capsule).
+///
+/// The hull equals the union of the balls `B((1−u)a + u b, (1−u)ra + u rb)` for u ∈ [0, 1]
+/// (the Minkowski combination of two balls is a ball), which the distance bounds use.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LimbCone {
+    /// Centre of the first ball (the bone's parent joint), m.
+    pub a: Vec3,
+    /// Centre of the second ball (the child joint), m.
+    pub b: Vec3,
+    /// Radius at `a`, m.
+    pub ra: f64,
+    /// Radius at `b`, m.
+    pub rb: f64,
+}
+
+impl LimbCone {
+    /// Support point (furthest point along `dir`) of the hull, in f64. A zero direction gives `a`.
+    #[inline]
+    pub fn support(&self, dir: &Vec3) -> Vec3 {
+        let n = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        if !(n > 0.0) {
+            return self.a;
+        }
+        let u = [dir[0] / n, dir[1] / n, dir[2] / n];
+        let sa = self.a[0] * u[0] + self.a[1] * u[1] + self.a[2] * u[2] + self.ra;
+        let sb = self.b[0] * u[0] + self.b[1] * u[1] + self.b[2] * u[2] + self.rb;
+        let (c, r) = if sa >= sb { (self.a, self.ra) } else { (self.b, self.rb) };
+        [c[0] + r * u[0], c[1] + r * u[1], c[2] + r * u[2]]
+    }
+
+    /// Bounding box.
+    #[inline]
+    pub fn aabb(&self) -> Aabb {
+        let mut b = Aabb::of_sphere(&self.a, self.ra);
+        b.grow(&Aabb::of_sphere(&self.b, self.rb));
+        b
+    }
+}
+
+impl SupportMap for LimbCone {
+    fn local_support_point(&self, dir: Vector) -> Vector {
+        let p = self.support(&[dir.x as f64, dir.y as f64, dir.z as f64]);
+        Vector::new(p[0] as f32, p[1] as f32, p[2] as f32)
+    }
+}
+
+/// The human's shapes in one time slot.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HumanShapes {
+    /// One sphere per joint.
+    pub spheres: [Sphere; NUM_JOINTS],
+    /// One cone per bone ([`BONES`] order).
+    pub cones: [LimbCone; NUM_BONES],
+    /// Box of each cone.
+    pub cone_aabb: [Aabb; NUM_BONES],
+    /// Box of all shapes.
+    pub aabb: Aabb,
+}
+
+/// How forecast spreads become radii. Part of [`crate::hazard::HazardSettings`].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShapeSettings {
+    /// z-score applied to each joint's 1-σ spread (2.0 ≈ 95 % per axis for a normal spread).
+    pub z: f64,
+    /// Body margin per joint, m (hip, spine, neck, head, l_shoulder, l_elbow, l_hand,
+    /// r_shoulder, r_elbow, r_hand): half the body's width around the tracked point; the hand
+    /// margins cover the hand and fingers beyond the tracked wrist.
+    pub body_margin_m: [f64; NUM_JOINTS],
+    /// Grow spheres to cover the motion halfway to the neighbouring slots (see module doc).
+    pub temporal_inflation: bool,
+}
+
+impl Default for ShapeSettings {
+    fn default() -> Self {
+        Self {
+            z: 2.0,
+            body_margin_m: [0.15, 0.15, 0.10, 0.12, 0.08, 0.06, 0.10, 0.08, 0.06, 0.10],
+            temporal_inflation: true,
+        }
+    }
+}
+
+/// Preallocated per-slot human shapes for a whole forecast.
+#[derive(Debug, Clone)]
+pub struct ShapeBuffer {
+    slots: Vec<HumanShapes>,
+    n: usize,
+    /// Union box of every slot used.
+    horizon_aabb: Aabb,
+}
+
+impl ShapeBuffer {
+    /// Storage for the current slot plus `max_steps` predicted slots. Allocates; call once.
+    pub fn new(max_steps: usize) -> Self {
+        Self { slots: vec![HumanShapes::default(); max_steps + 1], n: 0, horizon_aabb: Aabb::EMPTY }
+    }
+
+    /// Slots built by the last [`ShapeBuffer::build`] (current + predicted).
+    pub fn slots(&self) -> &[HumanShapes] {
+        self.slots.get(..self.n).unwrap_or(&[])
+    }
+
+    /// Union box of every built slot.
+    pub fn horizon_aabb(&self) -> &Aabb {
+        &self.horizon_aabb
+    }
+
+    /// Builds the slots from a forecast (steps beyond the capacity are dropped). Returns
+    /// [`reason::GEOMETRY_FAILURE`] if a position or spread is not finite or a spread is negative
+    /// (those slots still get shapes, with NaN in them, which every distance test treats as
+    /// contact), else 0.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn build(&mut self, f: &Forecast, s: &ShapeSettings) -> u32 {
+        let steps = f.steps.min(f.positions.len()).min(f.sigma.len()).min(self.slots.len().saturating_sub(1));
+        self.n = steps + 1;
+        let mut bad = false;
+        let pose_at = |k: usize| -> (&Pose, &[f64; NUM_JOINTS]) {
+            if k == 0 {
+                (&f.current, &f.current_sigma)
+            } else {
+                match (f.positions.get(k - 1), f.sigma.get(k - 1)) {
+                    (Some(p), Some(sg)) => (p, sg),
+                    _ => (&f.current, &f.current_sigma),
+                }
+            }
+        };
+        let radius = |sg: f64, j: usize| s.z * sg + s.body_margin_m[j];
+        let mut horizon = Aabb::EMPTY;
+        for k in 0..self.n {
+            let (p, sg) = pose_at(k);
+            let slot = &mut self.slots[k];
+            let mut all = Aabb::EMPTY;
+            let mut slot_bad = false;
+            for j in 0..NUM_JOINTS {
+                let sgj = sg[j];
+                if !(sgj >= 0.0 && sgj.is_finite()) || !p[j].iter().all(|v| v.is_finite()) {
+                    slot_bad = true;
+                }
+                let r = radius(sgj, j);
+                let mut grow: f64 = 0.0;
+                if s.temporal_inflation {
+                    for nb in [k.wrapping_sub(1), k + 1] {
+                        if nb < self.n && nb != usize::MAX {
+                            let (pn, sn) = pose_at(nb);
+                            let g = 0.5 * (dist3(&p[j], &pn[j]) + (radius(sn[j], j) - r).max(0.0));
+                            if !g.is_finite() {
+                                slot_bad = true;
+                            }
+                            grow = grow.max(g);
+                        }
+                    }
+                }
+                let sp = Sphere { c: p[j], r: r + grow };
+                slot.spheres[j] = sp;
+                all.grow(&Aabb::of_sphere(&sp.c, sp.r));
+            }
+            for (b, &(pa, ch)) in BONES.iter().enumerate() {
+                let (x, y) = (slot.spheres[pa], slot.spheres[ch]);
+                let cone = LimbCone { a: x.c, b: y.c, ra: x.r, rb: y.r };
+                slot.cones[b] = cone;
+                slot.cone_aabb[b] = cone.aabb();
+            }
+            if slot_bad || !r_finite(&all) {
+                // f64::min/max skip NaN, so a bad shape could shrink a box: make every box of
+                // this slot infinite (never pruned); its NaN distances then count as contact.
+                bad = true;
+                all = Aabb::EVERYTHING;
+                slot.cone_aabb = [Aabb::EVERYTHING; NUM_BONES];
+            }
+            slot.aabb = all;
+            horizon.grow(&all);
+        }
+        self.horizon_aabb = horizon;
+        if bad { reason::GEOMETRY_FAILURE } else { 0 }
+    }
+}
+
+fn r_finite(b: &Aabb) -> bool {
+    b.min.iter().chain(b.max.iter()).all(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Rng(u64);
+    impl Rng {
+        fn f(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    #[test]
+    fn support_matches_sampling_of_the_hull() {
+        let mut r = Rng(5);
+        for _ in 0..300 {
+            let cone = LimbCone {
+                a: [r.f(), r.f(), r.f()],
+                b: [r.f(), r.f(), r.f()],
+                ra: 0.01 + 0.2 * r.f(),
+                rb: 0.01 + 0.2 * r.f(),
+            };
+            let d = [r.f() - 0.5, r.f() - 0.5, r.f() - 0.5];
+            let s = cone.support(&d);
+            let hs = s[0] * d[0] + s[1] * d[1] + s[2] * d[2];
+            // Sample the hull: interpolated balls, points on their surfaces.
+            let mut best = f64::NEG_INFINITY;
+            for i in 0..=50 {
+                let u = i as f64 / 50.0;
+                let c = lerp(&cone.a, &cone.b, u);
+                let rr = cone.ra + u * (cone.rb - cone.ra);
+                for k in 0..200 {
+                    let th = k as f64 * 0.1;
+                    let z = 2.0 * ((k as f64 * 0.618_034) % 1.0) - 1.0;
+                    let w = (1.0 - z * z).sqrt();
+                    let p = [c[0] + rr * w * th.cos(), c[1] + rr * w * th.sin(), c[2] + rr * z];
+                    best = best.max(p[0] * d[0] + p[1] * d[1] + p[2] * d[2]);
+                }
+            }
+            // The support value is the maximum over the hull: no sample exceeds it and the
+            // densest samples come close.
+            assert!(best <= hs + 1e-9, "sample {best} beyond support {hs}");
+            let dn = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            assert!(hs - best < 0.02 * dn, "support {hs} far beyond samples {best}");
+            // The support point itself lies in the hull (in one of the interpolated balls).
+            let inside = (0..=1000).any(|i| {
+                let u = i as f64 / 1000.0;
+                let c = lerp(&cone.a, &cone.b, u);
+                dist3(&s, &c) <= cone.ra + u * (cone.rb - cone.ra) + 1e-9
+            });
+            assert!(inside);
+            // parry adapter agrees.
+            let ps = cone.local_support_point(Vector::new(d[0] as f32, d[1] as f32, d[2] as f32));
+            assert!((ps.x as f64 - s[0]).abs() < 1e-5 && (ps.z as f64 - s[2]).abs() < 1e-5);
+        }
+    }
+
+    fn lerp(a: &Vec3, b: &Vec3, t: f64) -> Vec3 {
+        [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
+    }
+
+    fn moving_forecast(steps: usize) -> Forecast {
+        let mut f = Forecast::with_capacity(steps);
+        f.steps = steps;
+        f.dt_s = 1.0 / 60.0;
+        for j in 0..NUM_JOINTS {
+            f.current[j] = [0.1 * j as f64, 0.0, 1.0];
+            f.current_sigma[j] = 0.01;
+        }
+        for k in 0..steps {
+            for j in 0..NUM_JOINTS {
+                f.positions[k][j] = [0.1 * j as f64, 0.02 * (k + 1) as f64, 1.0];
+                f.sigma[k][j] = 0.01 + 0.002 * k as f64;
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn radii_follow_sigma_and_cover_the_interval_between_steps() {
+        let f = moving_forecast(10);
+        let s = ShapeSettings::default();
+        let mut buf = ShapeBuffer::new(30);
+        assert_eq!(buf.build(&f, &s), 0);
+        assert_eq!(buf.slots().len(), 11);
+        let sl = &buf.slots()[3];
+        let base = s.z * f.sigma[2][6] + s.body_margin_m[6];
+        assert!(sl.spheres[6].r >= base);
+        // Interpolated ball halfway to either neighbour is inside the slot's sphere.
+        for nb in [2usize, 4] {
+            let p = lerp(&f.positions[2][6], &f.positions[nb - 1][6], 0.5);
+            let rn = s.z * f.sigma[nb - 1][6] + s.body_margin_m[6];
+            let r_half = 0.5 * (base + rn);
+            assert!(dist3(&p, &sl.spheres[6].c) + r_half <= sl.spheres[6].r + 1e-12);
+        }
+        let no_inf = ShapeSettings { temporal_inflation: false, ..s };
+        buf.build(&f, &no_inf);
+        assert!((buf.slots()[3].spheres[6].r - base).abs() < 1e-12);
+        assert_eq!(buf.slots()[3].cones[5].rb, buf.slots()[3].spheres[6].r);
+    }
+
+    #[test]
+    fn nan_input_is_a_geometry_failure_and_never_prunes() {
+        let mut f = moving_forecast(5);
+        f.sigma[2][3] = f64::NAN;
+        let mut buf = ShapeBuffer::new(5);
+        assert_eq!(buf.build(&f, &ShapeSettings::default()), reason::GEOMETRY_FAILURE);
+        let far = Aabb { min: [100.0; 3], max: [101.0; 3] };
+        assert!(!buf.slots()[3].aabb.separated(&far, 0.0));
+        let mut f = moving_forecast(5);
+        f.positions[0][0][1] = f64::INFINITY;
+        assert_eq!(buf.build(&f, &ShapeSettings::default()), reason::GEOMETRY_FAILURE);
+    }
+
+    #[test]
+    fn steps_beyond_capacity_are_dropped_not_read() {
+        let f = moving_forecast(20);
+        let mut buf = ShapeBuffer::new(8);
+        buf.build(&f, &ShapeSettings::default());
+        assert_eq!(buf.slots().len(), 9);
+    }
+}
