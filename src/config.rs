@@ -1,1 +1,547 @@
-//! (not yet built)
+//! The sidecar's configuration: a TOML file read into [`RawConfig`], overridden by command-line
+//! flags ([`Overrides`]), checked once by [`RawConfig::validate`] into [`Settings`], which holds
+//! only checked values.
+//!
+//! Input → output: TOML text (+ flags) → [`Settings`]. Called by `forewarn run` (and its
+//! `--check-config`), `demo` and the tests. Cost: parsing a few hundred bytes, once at start.
+//!
+//! Unknown keys are errors (`#[serde(deny_unknown_fields)]`), and so is every value out of its
+//! range; each error names the key (`watchdog.pose_ms`), the value and what was expected.
+//! Every key has a default, so an empty file is a valid configuration, and every key has a
+//! flag of `forewarn run` ([`Overrides`]). Relative paths are taken relative to the working
+//! directory.
+//!
+//! ```toml
+//! model = "models/synthetic-default.fwm"
+//! robot = "models/robots/ur5e.toml"
+//! max_people = 4
+//! frame_budget_us = 1000
+//!
+//! [services]
+//! pose = "forewarn/pose"
+//! robot = "forewarn/robot"
+//! hazard = "forewarn/hazard"
+//! prediction = "forewarn/prediction"
+//! publish_prediction = true
+//!
+//! [ipc]
+//! pose_buffer = 256
+//! hazard_buffer = 256
+//! pose_backpressure_ms = 100
+//!
+//! [watchdog]
+//! pose_ms = 200
+//! robot_ms = 200
+//! heartbeat_hz = 20.0
+//! person_forget_s = 10.0
+//!
+//! [log]
+//! stats_interval_s = 10.0
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::ipc::{Capacities, ServiceNames};
+
+/// Reading or checking a configuration failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, has an unknown key or a value of the wrong type.
+    #[error("config {origin}: {message}")]
+    Parse {
+        /// The file (or `<string>`).
+        origin: String,
+        /// The parser's message: line, column, key and what was expected.
+        message: String,
+    },
+    /// A value is out of its range.
+    #[error("config key `{key}` = {value}: {expected}")]
+    Invalid {
+        /// Dotted key, e.g. `watchdog.pose_ms`.
+        key: &'static str,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        expected: String,
+    },
+}
+
+/// `[services]`: iceoryx2 service names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawServices {
+    /// Pose frames in.
+    pub pose: String,
+    /// Robot state in.
+    pub robot: String,
+    /// Hazard flags out.
+    pub hazard: String,
+    /// Predictions out.
+    pub prediction: String,
+    /// Publish a `Prediction` per frame (for viewers).
+    pub publish_prediction: bool,
+}
+
+impl Default for RawServices {
+    fn default() -> Self {
+        let n = ServiceNames::default();
+        Self { pose: n.pose, robot: n.robot, hazard: n.hazard, prediction: n.prediction, publish_prediction: true }
+    }
+}
+
+/// `[ipc]`: queue capacities (fixed when the services are created).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawIpc {
+    /// Pose frames queued per subscriber before the publisher must wait.
+    pub pose_buffer: u64,
+    /// Hazard flags queued per subscriber before the oldest is overwritten.
+    pub hazard_buffer: u64,
+    /// How long a pose publisher waits on a full queue before it drops that frame, ms.
+    pub pose_backpressure_ms: u64,
+}
+
+impl Default for RawIpc {
+    fn default() -> Self {
+        let c = Capacities::default();
+        Self {
+            pose_buffer: c.pose_buffer as u64,
+            hazard_buffer: c.hazard_buffer as u64,
+            pose_backpressure_ms: c.pose_backpressure.as_millis() as u64,
+        }
+    }
+}
+
+/// `[watchdog]`: fail-safe timing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawWatchdog {
+    /// No pose frame of a person for longer than this → STOP with `POSE_STALE`, ms.
+    pub pose_ms: u64,
+    /// No robot state for longer than this → STOP with `ROBOT_STATE_STALE`, ms.
+    pub robot_ms: u64,
+    /// Minimum rate of `HazardFlags` per person (heartbeats fill the gaps), Hz.
+    pub heartbeat_hz: f64,
+    /// A person with no frame for this long is forgotten (its slot freed), s.
+    pub person_forget_s: f64,
+}
+
+impl Default for RawWatchdog {
+    fn default() -> Self {
+        Self { pose_ms: 200, robot_ms: 200, heartbeat_hz: 20.0, person_forget_s: 10.0 }
+    }
+}
+
+/// `[log]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawLog {
+    /// Counters are logged this often, s.
+    pub stats_interval_s: f64,
+}
+
+impl Default for RawLog {
+    fn default() -> Self {
+        Self { stats_interval_s: 10.0 }
+    }
+}
+
+/// The configuration file as read, before checking.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawConfig {
+    /// Model file (`forewarn fit` output).
+    pub model: PathBuf,
+    /// Robot model file.
+    pub robot: PathBuf,
+    /// Most people tracked at once; frames of further people get STOP with `PERSON_CAPACITY`.
+    pub max_people: u64,
+    /// Per-frame compute budget; a frame over it carries `INTERNAL_OVERRUN`, µs.
+    pub frame_budget_us: u64,
+    /// Service names.
+    pub services: RawServices,
+    /// Queue capacities.
+    pub ipc: RawIpc,
+    /// Fail-safe timing.
+    pub watchdog: RawWatchdog,
+    /// Logging.
+    pub log: RawLog,
+}
+
+impl Default for RawConfig {
+    fn default() -> Self {
+        Self {
+            model: PathBuf::from("models/synthetic-default.fwm"),
+            robot: PathBuf::from("models/robots/ur5e.toml"),
+            max_people: 4,
+            frame_budget_us: 1000,
+            services: RawServices::default(),
+            ipc: RawIpc::default(),
+            watchdog: RawWatchdog::default(),
+            log: RawLog::default(),
+        }
+    }
+}
+
+/// Command-line overrides, one flag per configuration key (flattened into `forewarn run`).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Overrides {
+    /// `model`: model file.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// `robot`: robot model file.
+    #[arg(long = "robot-model", value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    /// `max_people`: most people tracked at once.
+    #[arg(long, value_name = "N")]
+    pub max_people: Option<u64>,
+    /// `frame_budget_us`: per-frame compute budget, µs.
+    #[arg(long, value_name = "US")]
+    pub frame_budget_us: Option<u64>,
+    /// Sets all four service names to `PREFIX/pose`, `PREFIX/robot`, … (before the
+    /// single-service flags below).
+    #[arg(long, value_name = "PREFIX")]
+    pub service_prefix: Option<String>,
+    /// `services.pose`.
+    #[arg(long, value_name = "NAME")]
+    pub pose_service: Option<String>,
+    /// `services.robot`.
+    #[arg(long, value_name = "NAME")]
+    pub robot_service: Option<String>,
+    /// `services.hazard`.
+    #[arg(long, value_name = "NAME")]
+    pub hazard_service: Option<String>,
+    /// `services.prediction`.
+    #[arg(long, value_name = "NAME")]
+    pub prediction_service: Option<String>,
+    /// `services.publish_prediction`.
+    #[arg(long, value_name = "BOOL")]
+    pub publish_prediction: Option<bool>,
+    /// `ipc.pose_buffer`.
+    #[arg(long, value_name = "N")]
+    pub pose_buffer: Option<u64>,
+    /// `ipc.hazard_buffer`.
+    #[arg(long, value_name = "N")]
+    pub hazard_buffer: Option<u64>,
+    /// `ipc.pose_backpressure_ms`.
+    #[arg(long, value_name = "MS")]
+    pub pose_backpressure_ms: Option<u64>,
+    /// `watchdog.pose_ms`.
+    #[arg(long, value_name = "MS")]
+    pub pose_watchdog_ms: Option<u64>,
+    /// `watchdog.robot_ms`.
+    #[arg(long, value_name = "MS")]
+    pub robot_watchdog_ms: Option<u64>,
+    /// `watchdog.heartbeat_hz`.
+    #[arg(long, value_name = "HZ")]
+    pub heartbeat_hz: Option<f64>,
+    /// `watchdog.person_forget_s`.
+    #[arg(long, value_name = "S")]
+    pub person_forget_s: Option<f64>,
+    /// `log.stats_interval_s`.
+    #[arg(long, value_name = "S")]
+    pub stats_interval_s: Option<f64>,
+}
+
+/// Checked settings of the sidecar.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// Model file.
+    pub model_path: PathBuf,
+    /// Robot model file.
+    pub robot_path: PathBuf,
+    /// Most people tracked at once (≥ 1).
+    pub max_people: usize,
+    /// Per-frame compute budget.
+    pub frame_budget: Duration,
+    /// Service names (valid, distinct).
+    pub services: ServiceNames,
+    /// Publish a `Prediction` per frame.
+    pub publish_prediction: bool,
+    /// Queue capacities.
+    pub capacities: Capacities,
+    /// Pose watchdog.
+    pub pose_watchdog: Duration,
+    /// Robot-state watchdog.
+    pub robot_watchdog: Duration,
+    /// Longest gap between two `HazardFlags` of one person.
+    pub heartbeat_period: Duration,
+    /// A silent person's slot is freed after this.
+    pub person_forget: Duration,
+    /// Counter log interval.
+    pub stats_interval: Duration,
+}
+
+fn invalid(key: &'static str, value: impl ToString, expected: impl ToString) -> ConfigError {
+    ConfigError::Invalid { key, value: value.to_string(), expected: expected.to_string() }
+}
+
+fn int_in(key: &'static str, v: u64, lo: u64, hi: u64) -> Result<u64, ConfigError> {
+    if v < lo || v > hi {
+        return Err(invalid(key, v, format!("expected an integer in {lo}..={hi}")));
+    }
+    Ok(v)
+}
+
+fn float_in(key: &'static str, v: f64, lo: f64, hi: f64) -> Result<f64, ConfigError> {
+    if !v.is_finite() || v < lo || v > hi {
+        return Err(invalid(key, v, format!("expected a number in {lo}..={hi}")));
+    }
+    Ok(v)
+}
+
+impl RawConfig {
+    /// Parses TOML text; `origin` names the source in errors.
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] with line, column and key.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })
+    }
+
+    /// Reads and parses a TOML file.
+    ///
+    /// # Errors
+    /// [`ConfigError::Read`] or [`ConfigError::Parse`].
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The configuration as TOML (what `forewarn run --print-config` shows).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+    }
+
+    /// Applies command-line overrides (flags win over the file).
+    pub fn apply(&mut self, o: &Overrides) {
+        if let Some(v) = &o.model {
+            self.model = v.clone();
+        }
+        if let Some(v) = &o.robot {
+            self.robot = v.clone();
+        }
+        if let Some(v) = o.max_people {
+            self.max_people = v;
+        }
+        if let Some(v) = o.frame_budget_us {
+            self.frame_budget_us = v;
+        }
+        if let Some(p) = &o.service_prefix {
+            let n = ServiceNames::with_prefix(p);
+            self.services.pose = n.pose;
+            self.services.robot = n.robot;
+            self.services.hazard = n.hazard;
+            self.services.prediction = n.prediction;
+        }
+        if let Some(v) = &o.pose_service {
+            self.services.pose = v.clone();
+        }
+        if let Some(v) = &o.robot_service {
+            self.services.robot = v.clone();
+        }
+        if let Some(v) = &o.hazard_service {
+            self.services.hazard = v.clone();
+        }
+        if let Some(v) = &o.prediction_service {
+            self.services.prediction = v.clone();
+        }
+        if let Some(v) = o.publish_prediction {
+            self.services.publish_prediction = v;
+        }
+        if let Some(v) = o.pose_buffer {
+            self.ipc.pose_buffer = v;
+        }
+        if let Some(v) = o.hazard_buffer {
+            self.ipc.hazard_buffer = v;
+        }
+        if let Some(v) = o.pose_backpressure_ms {
+            self.ipc.pose_backpressure_ms = v;
+        }
+        if let Some(v) = o.pose_watchdog_ms {
+            self.watchdog.pose_ms = v;
+        }
+        if let Some(v) = o.robot_watchdog_ms {
+            self.watchdog.robot_ms = v;
+        }
+        if let Some(v) = o.heartbeat_hz {
+            self.watchdog.heartbeat_hz = v;
+        }
+        if let Some(v) = o.person_forget_s {
+            self.watchdog.person_forget_s = v;
+        }
+        if let Some(v) = o.stats_interval_s {
+            self.log.stats_interval_s = v;
+        }
+    }
+
+    /// Checks every value and builds [`Settings`].
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the first offending key.
+    pub fn validate(&self) -> Result<Settings, ConfigError> {
+        if self.model.as_os_str().is_empty() {
+            return Err(invalid("model", "\"\"", "expected a model file path"));
+        }
+        if self.robot.as_os_str().is_empty() {
+            return Err(invalid("robot", "\"\"", "expected a robot model file path"));
+        }
+        let max_people = int_in("max_people", self.max_people, 1, 64)? as usize;
+        let frame_budget_us = int_in("frame_budget_us", self.frame_budget_us, 10, 1_000_000)?;
+
+        let s = &self.services;
+        let names = ServiceNames {
+            pose: s.pose.clone(),
+            robot: s.robot.clone(),
+            hazard: s.hazard.clone(),
+            prediction: s.prediction.clone(),
+        };
+        let keyed: [(&'static str, &str); 4] = [
+            ("services.pose", &s.pose),
+            ("services.robot", &s.robot),
+            ("services.hazard", &s.hazard),
+            ("services.prediction", &s.prediction),
+        ];
+        for (i, (key, name)) in keyed.iter().enumerate() {
+            if name.is_empty() || name.len() > 200 {
+                return Err(invalid(key, format!("{name:?}"), "expected a service name of 1..=200 characters"));
+            }
+            if iceoryx2::prelude::ServiceName::new(name).is_err() {
+                return Err(invalid(key, format!("{name:?}"), "not a valid iceoryx2 service name"));
+            }
+            if let Some((other, _)) = keyed.iter().take(i).find(|(_, n)| n == name) {
+                return Err(invalid(key, format!("{name:?}"), format!("must differ from `{other}`")));
+            }
+        }
+
+        let pose_buffer = int_in("ipc.pose_buffer", self.ipc.pose_buffer, 1, 4096)? as usize;
+        let hazard_buffer = int_in("ipc.hazard_buffer", self.ipc.hazard_buffer, 1, 4096)? as usize;
+        let backpressure = int_in("ipc.pose_backpressure_ms", self.ipc.pose_backpressure_ms, 0, 10_000)?;
+        let capacities = Capacities {
+            pose_buffer,
+            hazard_buffer,
+            pose_backpressure: Duration::from_millis(backpressure),
+            ..Capacities::default()
+        };
+
+        let w = &self.watchdog;
+        let pose_ms = int_in("watchdog.pose_ms", w.pose_ms, 10, 10_000)?;
+        let robot_ms = int_in("watchdog.robot_ms", w.robot_ms, 10, 10_000)?;
+        let hz = float_in("watchdog.heartbeat_hz", w.heartbeat_hz, 1.0, 1000.0)?;
+        let forget_min = pose_ms as f64 / 1000.0;
+        let forget = float_in("watchdog.person_forget_s", w.person_forget_s, forget_min, 86_400.0)?;
+        let stats = float_in("log.stats_interval_s", self.log.stats_interval_s, 0.1, 86_400.0)?;
+
+        Ok(Settings {
+            model_path: self.model.clone(),
+            robot_path: self.robot.clone(),
+            max_people,
+            frame_budget: Duration::from_micros(frame_budget_us),
+            services: names,
+            publish_prediction: s.publish_prediction,
+            capacities,
+            pose_watchdog: Duration::from_millis(pose_ms),
+            robot_watchdog: Duration::from_millis(robot_ms),
+            heartbeat_period: Duration::from_secs_f64(1.0 / hz),
+            person_forget: Duration::from_secs_f64(forget),
+            stats_interval: Duration::from_secs_f64(stats),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_gives_the_defaults() {
+        let raw = RawConfig::from_toml_str("", "<test>").expect("empty is valid");
+        assert_eq!(raw, RawConfig::default());
+        let s = raw.validate().expect("defaults valid");
+        assert_eq!(s.max_people, 4);
+        assert_eq!(s.pose_watchdog, Duration::from_millis(200));
+        assert_eq!(s.heartbeat_period, Duration::from_millis(50));
+        assert_eq!(s.services.hazard, "forewarn/hazard");
+    }
+
+    #[test]
+    fn bundled_sample_config_is_valid_and_round_trips() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/forewarn.toml");
+        let raw = RawConfig::from_file(&path).expect("sample parses");
+        raw.validate().expect("sample valid");
+        let again = RawConfig::from_toml_str(&raw.to_toml(), "<round trip>").expect("re-parse");
+        assert_eq!(again, raw);
+    }
+
+    #[test]
+    fn unknown_key_is_an_error_naming_the_key() {
+        let err = RawConfig::from_toml_str("[watchdog]\npose_mss = 100\n", "<test>").expect_err("unknown key");
+        let msg = err.to_string();
+        assert!(msg.contains("pose_mss"), "{msg}");
+        let err = RawConfig::from_toml_str("colour = 1\n", "<test>").expect_err("unknown top key");
+        assert!(err.to_string().contains("colour"), "{err}");
+    }
+
+    #[test]
+    fn wrong_type_is_an_error_naming_the_key_and_line() {
+        let err = RawConfig::from_toml_str("max_people = 2\n[ipc]\npose_buffer = \"big\"\n", "f.toml")
+            .expect_err("string for int");
+        let msg = err.to_string();
+        assert!(msg.contains("pose_buffer") && msg.contains("line 3") && msg.contains("f.toml"), "{msg}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_their_key() {
+        let cases: [(&str, &str); 8] = [
+            ("max_people = 0", "max_people"),
+            ("[watchdog]\npose_ms = 5", "watchdog.pose_ms"),
+            ("[watchdog]\nrobot_ms = 100000", "watchdog.robot_ms"),
+            ("[watchdog]\nheartbeat_hz = nan", "watchdog.heartbeat_hz"),
+            ("[watchdog]\npose_ms = 500\nperson_forget_s = 0.2", "watchdog.person_forget_s"),
+            ("[ipc]\npose_buffer = 0", "ipc.pose_buffer"),
+            ("[services]\nhazard = \"forewarn/pose\"", "services.hazard"),
+            ("[log]\nstats_interval_s = -1", "log.stats_interval_s"),
+        ];
+        for (text, key) in cases {
+            let raw = RawConfig::from_toml_str(text, "<test>").expect("parses");
+            match raw.validate() {
+                Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),
+                other => panic!("{text}: expected Invalid({key}), got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn flags_override_the_file() {
+        let mut raw = RawConfig::from_toml_str("max_people = 2\n[watchdog]\npose_ms = 300\n", "<t>").expect("parse");
+        let o = Overrides {
+            max_people: Some(8),
+            service_prefix: Some("cell7".into()),
+            hazard_service: Some("cell7/flags".into()),
+            heartbeat_hz: Some(50.0),
+            publish_prediction: Some(false),
+            ..Default::default()
+        };
+        raw.apply(&o);
+        let s = raw.validate().expect("valid");
+        assert_eq!(s.max_people, 8);
+        assert_eq!(s.pose_watchdog, Duration::from_millis(300));
+        assert_eq!(s.services.pose, "cell7/pose");
+        assert_eq!(s.services.hazard, "cell7/flags");
+        assert_eq!(s.heartbeat_period, Duration::from_millis(20));
+        assert!(!s.publish_prediction);
+    }
+}
