@@ -1,1 +1,590 @@
-//! (not yet built)
+//! The per-frame pipeline: predict + hazard for several people, no I/O.
+//!
+//! Input → output: a [`PoseFrame`] (+ the newest fresh [`RobotState`], or `None` when it is
+//! missing or stale) → the [`HazardFlags`] answering that frame, and the person's [`Forecast`]
+//! (for the `Prediction` payload, [`Pipeline::fill_prediction`]). Called by [`crate::run`]
+//! (the sidecar loop), `demo`, the latency tools and the tests.
+//!
+//! # People
+//! A fixed, configured number of slots ([`PipelineSettings::max_people`]), each with its own
+//! predictor and hazard-engine state, keyed by `PoseFrame::person`. A new person takes a free
+//! slot (its state is reset first); when every slot is taken, the frame is answered with
+//! `STOP` + [`reason::PERSON_CAPACITY`] (fail safe: the sidecar cannot vouch for someone it does
+//! not track) and counted. A person with no frame for [`PipelineSettings::person_forget`] is
+//! forgotten and the slot freed.
+//!
+//! # Fail-safe timing ([`Pipeline::heartbeats`])
+//! Called on a timer. For each tracked person whose last answer is older than the heartbeat
+//! period, it emits a heartbeat ([`reason::HEARTBEAT`]): the person's last forecast re-checked
+//! against the current robot state, or — when the person's newest frame is older than the pose
+//! watchdog — `STOP` + [`reason::POSE_STALE`]. With nobody tracked it emits `STOP` +
+//! `POSE_STALE` for [`NO_PERSON`]: no pose input at all is a hazard, never silence.
+//! No robot state (`robot = None`) always gives `STOP` + [`reason::ROBOT_STATE_STALE`].
+//!
+//! # Cost and allocation
+//! [`PipelineBuilder::build`] allocates every buffer (slots, forecasts, predictor and hazard
+//! state). [`Pipeline::step`], [`Pipeline::heartbeats`] and [`Pipeline::fill_prediction`]
+//! allocate nothing and cannot fail; cost = one predictor step + one hazard evaluation
+//! (see the `predict` and `hazard` modules) + a scan over at most `max_people` slots.
+
+use std::time::Duration;
+
+use crate::clock::monotonic_ns;
+use crate::config::Settings;
+use crate::forecast::Forecast;
+use crate::skeleton::NUM_JOINTS;
+use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotState, reason};
+
+/// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
+pub const NO_PERSON: u32 = u32::MAX;
+
+/// The prediction stage as the pipeline uses it (implemented by [`crate::predict::Predictor`]).
+pub trait ForecastStage {
+    /// Consumes one frame and returns the updated forecast. Never fails, never allocates.
+    fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast;
+    /// The newest forecast.
+    fn forecast(&self) -> &Forecast;
+    /// Forgets all history (a new person takes the slot).
+    fn reset(&mut self);
+}
+
+/// The hazard stage as the pipeline uses it (implemented by [`crate::hazard::HazardEngine`]).
+pub trait HazardStage {
+    /// Fills `out` (level, reasons, joints, limbs, links, separation, S_p, time to contact,
+    /// speed scale) from a forecast and the robot state. Never fails, never allocates.
+    fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags);
+    /// Sphere radius of a joint with 1-σ spread `sigma_m`, m (for the `Prediction` payload).
+    fn sphere_radius(&self, sigma_m: f64) -> f64;
+    /// Forgets hysteresis state (a new person takes the slot).
+    fn reset(&mut self);
+}
+
+/// The pipeline's share of [`Settings`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineSettings {
+    /// Number of person slots (≥ 1).
+    pub max_people: usize,
+    /// A person's newest frame older than this → `STOP` + `POSE_STALE` on the heartbeat.
+    pub pose_watchdog: Duration,
+    /// Longest gap between two answers for one person.
+    pub heartbeat_period: Duration,
+    /// A person silent this long is forgotten.
+    pub person_forget: Duration,
+    /// Compute time above this sets `INTERNAL_OVERRUN`.
+    pub frame_budget: Duration,
+}
+
+impl From<&Settings> for PipelineSettings {
+    fn from(s: &Settings) -> Self {
+        Self {
+            max_people: s.max_people,
+            pose_watchdog: s.pose_watchdog,
+            heartbeat_period: s.heartbeat_period,
+            person_forget: s.person_forget,
+            frame_budget: s.frame_budget,
+        }
+    }
+}
+
+impl Default for PipelineSettings {
+    fn default() -> Self {
+        Self {
+            max_people: 4,
+            pose_watchdog: Duration::from_millis(200),
+            heartbeat_period: Duration::from_millis(50),
+            person_forget: Duration::from_secs(10),
+            frame_budget: Duration::from_millis(1),
+        }
+    }
+}
+
+/// Counters of the pipeline (read on the slow log tick).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PipelineCounters {
+    /// Frames stepped (answered), including capacity refusals.
+    pub frames: u64,
+    /// Answers per level (index = `Level as usize`), frames only.
+    pub per_level: [u64; 3],
+    /// Frames refused for lack of a free slot.
+    pub capacity_refusals: u64,
+    /// Frames answered without (fresh) robot state.
+    pub robot_missing: u64,
+    /// Frames over the compute budget.
+    pub overruns: u64,
+    /// Heartbeats emitted.
+    pub heartbeats: u64,
+    /// Heartbeats that were pose-stale STOPs.
+    pub stale_heartbeats: u64,
+    /// People forgotten after `person_forget`.
+    pub people_forgotten: u64,
+    /// Largest compute time of a frame, ns.
+    pub max_compute_ns: u64,
+}
+
+struct Slot<F, H> {
+    active: bool,
+    person: u32,
+    /// Local receive time of the newest frame.
+    last_frame_ns: u64,
+    /// When the last answer (frame or heartbeat) for this person went out.
+    last_out_ns: u64,
+    last_pose_seq: u64,
+    last_pose_stamp_ns: u64,
+    predictor: F,
+    hazard: H,
+    flags: HazardFlags,
+}
+
+/// Predict + hazard for up to `max_people` people. Build with [`PipelineBuilder`] (the real
+/// stages) or [`Pipeline::from_stages`].
+pub struct Pipeline<F, H> {
+    settings: PipelineSettings,
+    slots: Vec<Slot<F, H>>,
+    /// Answer for a frame that found no free slot.
+    refusal: HazardFlags,
+    /// Heartbeat while nobody is tracked.
+    nobody: HazardFlags,
+    last_nobody_ns: u64,
+    /// Slot of the newest answer (for [`Pipeline::last_forecast`]); `usize::MAX` = refusal.
+    last_slot: usize,
+    counters: PipelineCounters,
+}
+
+impl<F, H> std::fmt::Debug for Pipeline<F, H> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pipeline").field("settings", &self.settings).field("counters", &self.counters).finish()
+    }
+}
+
+fn dur_ns(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+}
+
+impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
+    /// A pipeline whose slots get their stages from `make` (called `max_people` times).
+    /// Allocates; call once at start-up.
+    pub fn from_stages(settings: PipelineSettings, mut make: impl FnMut() -> (F, H)) -> Self {
+        let n = settings.max_people.max(1);
+        let mut slots = Vec::with_capacity(n);
+        for _ in 0..n {
+            let (predictor, hazard) = make();
+            slots.push(Slot {
+                active: false,
+                person: 0,
+                last_frame_ns: 0,
+                last_out_ns: 0,
+                last_pose_seq: 0,
+                last_pose_stamp_ns: 0,
+                predictor,
+                hazard,
+                flags: HazardFlags::default(),
+            });
+        }
+        Self {
+            settings: PipelineSettings { max_people: n, ..settings },
+            slots,
+            refusal: HazardFlags::default(),
+            nobody: HazardFlags::default(),
+            last_nobody_ns: 0,
+            last_slot: usize::MAX,
+            counters: PipelineCounters::default(),
+        }
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &PipelineSettings {
+        &self.settings
+    }
+
+    /// Counters so far.
+    pub fn counters(&self) -> &PipelineCounters {
+        &self.counters
+    }
+
+    /// Number of people tracked now.
+    pub fn people(&self) -> usize {
+        self.slots.iter().filter(|s| s.active).count()
+    }
+
+    fn slot_for(&mut self, person: u32) -> Option<usize> {
+        if let Some(i) = self.slots.iter().position(|s| s.active && s.person == person) {
+            return Some(i);
+        }
+        let i = self.slots.iter().position(|s| !s.active)?;
+        let s = self.slots.get_mut(i)?;
+        s.predictor.reset();
+        s.hazard.reset();
+        s.active = true;
+        s.person = person;
+        s.flags = HazardFlags::default();
+        Some(i)
+    }
+
+    /// Runs one frame through its person's predictor and hazard engine and returns the
+    /// answer. `robot` is the newest robot state if it is fresh, else `None` (→ `STOP` +
+    /// `ROBOT_STATE_STALE`). `now_ns` is the receive time (CLOCK_MONOTONIC).
+    ///
+    /// The returned flags have `seq = 0` and `publish_ns = 0`; the publisher sets both.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn step(&mut self, frame: &PoseFrame, robot: Option<&RobotState>, now_ns: u64) -> &HazardFlags {
+        let t0 = monotonic_ns();
+        self.counters.frames += 1;
+        let budget_ns = dur_ns(self.settings.frame_budget);
+        let Some(i) = self.slot_for(frame.person) else {
+            self.counters.capacity_refusals += 1;
+            self.counters.per_level[Level::Stop as usize] += 1;
+            let r = &mut self.refusal;
+            *r = HazardFlags::default();
+            r.person = frame.person;
+            r.pose_seq = frame.seq;
+            r.pose_stamp_ns = frame.stamp_ns;
+            r.robot_seq = robot.map_or(0, |s| s.seq);
+            r.level = Level::Stop as u32;
+            r.reasons = reason::PERSON_CAPACITY;
+            r.speed_scale = 0.0;
+            r.compute_ns = monotonic_ns().saturating_sub(t0);
+            self.last_slot = usize::MAX;
+            return &self.refusal;
+        };
+        self.last_slot = i;
+        let counters = &mut self.counters;
+        let Some(slot) = self.slots.get_mut(i) else {
+            // Unreachable: `slot_for` returned a valid index.
+            return &self.refusal;
+        };
+        slot.last_frame_ns = now_ns;
+        slot.last_out_ns = now_ns;
+        slot.last_pose_seq = frame.seq;
+        slot.last_pose_stamp_ns = frame.stamp_ns;
+        let forecast = slot.predictor.step(frame, now_ns);
+        let out = &mut slot.flags;
+        *out = HazardFlags::default();
+        slot.hazard.evaluate(forecast, robot, now_ns, out);
+        finish(out, frame.person, frame.seq, frame.stamp_ns, forecast, robot);
+        if robot.is_none() {
+            counters.robot_missing += 1;
+        }
+        let compute = monotonic_ns().saturating_sub(t0);
+        if compute > budget_ns {
+            out.reasons |= reason::INTERNAL_OVERRUN;
+            counters.overruns += 1;
+        }
+        out.compute_ns = compute;
+        counters.max_compute_ns = counters.max_compute_ns.max(compute);
+        let lvl = Level::from_u32(out.level) as usize;
+        if let Some(c) = counters.per_level.get_mut(lvl) {
+            *c += 1;
+        }
+        &slot.flags
+    }
+
+    /// The forecast behind the newest [`Pipeline::step`] answer (`None` after a capacity
+    /// refusal).
+    pub fn last_forecast(&self) -> Option<&Forecast> {
+        self.slots.get(self.last_slot).map(|s| s.predictor.forecast())
+    }
+
+    /// Emits the heartbeats that are due at `now_ns` (see the module doc), each through
+    /// `emit`, and forgets people silent for longer than `person_forget`.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn heartbeats(&mut self, robot: Option<&RobotState>, now_ns: u64, mut emit: impl FnMut(&HazardFlags)) {
+        let period = dur_ns(self.settings.heartbeat_period);
+        let watchdog = dur_ns(self.settings.pose_watchdog);
+        let forget = dur_ns(self.settings.person_forget);
+        let counters = &mut self.counters;
+        let mut any = false;
+        for slot in self.slots.iter_mut().filter(|s| s.active) {
+            let silent = now_ns.saturating_sub(slot.last_frame_ns);
+            let due = now_ns.saturating_sub(slot.last_out_ns) >= period;
+            if silent > forget {
+                slot.active = false;
+                counters.people_forgotten += 1;
+                continue;
+            }
+            any = true;
+            if !due {
+                continue;
+            }
+            let out = &mut slot.flags;
+            if silent > watchdog {
+                *out = HazardFlags::default();
+                out.level = Level::Stop as u32;
+                out.reasons = reason::POSE_STALE | reason::HEARTBEAT;
+                out.person = slot.person;
+                out.pose_seq = slot.last_pose_seq;
+                out.pose_stamp_ns = slot.last_pose_stamp_ns;
+                out.robot_seq = robot.map_or(0, |r| r.seq);
+                if robot.is_none() {
+                    out.reasons |= reason::ROBOT_STATE_STALE;
+                }
+                counters.stale_heartbeats += 1;
+            } else {
+                let t0 = monotonic_ns();
+                let forecast = slot.predictor.forecast();
+                *out = HazardFlags::default();
+                slot.hazard.evaluate(forecast, robot, now_ns, out);
+                finish(out, slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns, forecast, robot);
+                out.reasons |= reason::HEARTBEAT;
+                out.compute_ns = monotonic_ns().saturating_sub(t0);
+            }
+            slot.last_out_ns = now_ns;
+            counters.heartbeats += 1;
+            emit(out);
+        }
+        if !any && now_ns.saturating_sub(self.last_nobody_ns) >= period {
+            let out = &mut self.nobody;
+            *out = HazardFlags::default();
+            out.level = Level::Stop as u32;
+            out.reasons = reason::POSE_STALE | reason::HEARTBEAT;
+            out.person = NO_PERSON;
+            out.robot_seq = robot.map_or(0, |r| r.seq);
+            if robot.is_none() {
+                out.reasons |= reason::ROBOT_STATE_STALE;
+            }
+            self.last_nobody_ns = now_ns;
+            counters.heartbeats += 1;
+            counters.stale_heartbeats += 1;
+            emit(out);
+        }
+    }
+
+    /// Writes the `Prediction` payload for `flags` (an answer from this pipeline) into `out`:
+    /// the person's forecast positions and sphere radii (at most [`MAX_HORIZON`] steps).
+    /// Leaves `n_steps = 0` when the person is not tracked.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn fill_prediction(&self, flags: &HazardFlags, out: &mut Prediction) {
+        out.seq = flags.seq;
+        out.pose_seq = flags.pose_seq;
+        out.pose_stamp_ns = flags.pose_stamp_ns;
+        out.person = flags.person;
+        out.level = flags.level;
+        out._pad = 0;
+        let Some(slot) = self.slots.iter().find(|s| s.active && s.person == flags.person) else {
+            out.n_steps = 0;
+            out.step_dt_ns = 0;
+            return;
+        };
+        let f = slot.predictor.forecast();
+        let h = &slot.hazard;
+        let n = f.steps.min(MAX_HORIZON).min(f.positions.len()).min(f.sigma.len());
+        out.n_steps = n as u32;
+        out.step_dt_ns = if f.dt_s.is_finite() && f.dt_s > 0.0 { (f.dt_s * 1e9) as u64 } else { 0 };
+        for j in 0..NUM_JOINTS {
+            out.current[j] = [f.current[j][0] as f32, f.current[j][1] as f32, f.current[j][2] as f32];
+            out.current_radius[j] = h.sphere_radius(f.current_sigma[j]) as f32;
+        }
+        for ((dst, dst_r), (src, sig)) in
+            out.positions.iter_mut().zip(out.radii.iter_mut()).zip(f.positions.iter().zip(f.sigma.iter())).take(n)
+        {
+            for j in 0..NUM_JOINTS {
+                dst[j] = [src[j][0] as f32, src[j][1] as f32, src[j][2] as f32];
+                dst_r[j] = h.sphere_radius(sig[j]) as f32;
+            }
+        }
+    }
+}
+
+/// Common post-processing of an answer: identity fields, and the fail-safe rules the
+/// pipeline guarantees whatever the hazard stage did.
+fn finish(
+    out: &mut HazardFlags,
+    person: u32,
+    pose_seq: u64,
+    pose_stamp_ns: u64,
+    forecast: &Forecast,
+    robot: Option<&RobotState>,
+) {
+    out.person = person;
+    out.pose_seq = pose_seq;
+    out.pose_stamp_ns = pose_stamp_ns;
+    out.robot_seq = robot.map_or(0, |r| r.seq);
+    out.reasons |= forecast.reasons;
+    out.phase_index = u32::try_from(forecast.phase_index).unwrap_or(u32::MAX);
+    out.model_index = u32::try_from(forecast.model_index).unwrap_or(u32::MAX);
+    out.phase = forecast.phase as f32;
+    out.match_cost = forecast.match_cost as f32;
+    if robot.is_none() {
+        out.reasons |= reason::ROBOT_STATE_STALE;
+    }
+    let must_stop = reason::ROBOT_STATE_STALE | reason::POSE_STALE;
+    if out.reasons & must_stop != 0 || out.level > Level::Stop as u32 {
+        out.level = Level::Stop as u32;
+    }
+    if out.level == Level::Stop as u32 {
+        out.speed_scale = 0.0;
+    }
+    out._reserved = [0; 2];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::ALL_JOINTS_VALID;
+
+    /// A stand-in predictor: holds the newest pose, 2 steps, σ = 0.05 m.
+    struct HoldStage {
+        f: Forecast,
+        resets: u32,
+    }
+    impl ForecastStage for HoldStage {
+        fn step(&mut self, frame: &PoseFrame, _now: u64) -> &Forecast {
+            self.f.person = frame.person;
+            self.f.pose_seq = frame.seq;
+            self.f.pose_stamp_ns = frame.stamp_ns;
+            self.f.steps = 2;
+            self.f.dt_s = 0.5;
+            for j in 0..NUM_JOINTS {
+                let p = [frame.joints[j][0] as f64, frame.joints[j][1] as f64, frame.joints[j][2] as f64];
+                self.f.current[j] = p;
+                self.f.positions[0][j] = p;
+                self.f.positions[1][j] = p;
+                self.f.sigma[0][j] = 0.05;
+                self.f.sigma[1][j] = 0.05;
+            }
+            &self.f
+        }
+        fn forecast(&self) -> &Forecast {
+            &self.f
+        }
+        fn reset(&mut self) {
+            self.resets += 1;
+            self.f.steps = 0;
+        }
+    }
+
+    /// A stand-in hazard stage: separation = distance of the right hand from the origin;
+    /// STOP below 0.5 m, SLOW below 1 m.
+    struct DistStage;
+    impl HazardStage for DistStage {
+        fn evaluate(&mut self, f: &Forecast, _robot: Option<&RobotState>, _now: u64, out: &mut HazardFlags) {
+            let h = f.current[9];
+            let d = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+            out.min_separation_m = d as f32;
+            out.protective_distance_m = 0.5;
+            out.level = if d < 0.5 { 2 } else if d < 1.0 { 1 } else { 0 };
+            out.speed_scale = if d < 1.0 { 0.5 } else { 1.0 };
+        }
+        fn sphere_radius(&self, sigma_m: f64) -> f64 {
+            3.0 * sigma_m + 0.1
+        }
+        fn reset(&mut self) {}
+    }
+
+    fn pipeline(max_people: usize) -> Pipeline<HoldStage, DistStage> {
+        let s = PipelineSettings { max_people, ..PipelineSettings::default() };
+        Pipeline::from_stages(s, || (HoldStage { f: Forecast::with_capacity(4), resets: 0 }, DistStage))
+    }
+
+    fn frame(person: u32, seq: u64, hand_x: f32) -> PoseFrame {
+        let mut f = PoseFrame { seq, stamp_ns: seq * 16_666_667, person, valid: ALL_JOINTS_VALID, ..Default::default() };
+        f.joints[9] = [hand_x, 0.0, 0.0];
+        f
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn each_person_keeps_its_own_state_and_answer() {
+        let mut p = pipeline(2);
+        let robot = RobotState { seq: 5, ..Default::default() };
+        let a = *p.step(&frame(7, 1, 2.0), Some(&robot), 10 * MS);
+        let b = *p.step(&frame(9, 1, 0.7), Some(&robot), 11 * MS);
+        assert_eq!((a.person, a.pose_seq, a.level, a.robot_seq), (7, 1, Level::Clear as u32, 5));
+        assert_eq!((b.person, b.pose_seq, b.level), (9, 1, Level::Slow as u32));
+        assert_eq!(p.people(), 2);
+        let a2 = *p.step(&frame(7, 2, 0.2), Some(&robot), 12 * MS);
+        assert_eq!((a2.person, a2.pose_seq, a2.level), (7, 2, Level::Stop as u32));
+        assert_eq!(a2.speed_scale, 0.0);
+        assert_eq!(p.last_forecast().map(|f| f.person), Some(7));
+        assert_eq!(p.counters().per_level, [1, 1, 1]);
+    }
+
+    #[test]
+    fn a_person_beyond_capacity_gets_stop_with_person_capacity() {
+        let mut p = pipeline(1);
+        let robot = RobotState::default();
+        p.step(&frame(1, 1, 2.0), Some(&robot), MS);
+        let f = *p.step(&frame(2, 1, 2.0), Some(&robot), 2 * MS);
+        assert_eq!(f.person, 2);
+        assert_eq!(f.pose_seq, 1);
+        assert_eq!(f.level(), Level::Stop);
+        assert_ne!(f.reasons & reason::PERSON_CAPACITY, 0);
+        assert!(p.last_forecast().is_none());
+        assert_eq!(p.counters().capacity_refusals, 1);
+    }
+
+    #[test]
+    fn missing_robot_state_forces_stop() {
+        let mut p = pipeline(1);
+        let f = *p.step(&frame(1, 1, 5.0), None, MS);
+        assert_eq!(f.level(), Level::Stop);
+        assert_ne!(f.reasons & reason::ROBOT_STATE_STALE, 0);
+        assert_eq!(f.robot_seq, 0);
+    }
+
+    #[test]
+    fn heartbeats_fill_gaps_then_turn_to_pose_stale_stop_then_forget() {
+        let mut p = pipeline(2);
+        let robot = RobotState { seq: 3, ..Default::default() };
+        // Nobody tracked yet: a stale STOP for NO_PERSON.
+        let mut got = Vec::new();
+        p.heartbeats(Some(&robot), 100 * MS, |f| got.push(*f));
+        assert_eq!(got.len(), 1);
+        assert_eq!((got[0].person, got[0].level()), (NO_PERSON, Level::Stop));
+        assert_eq!(got[0].reasons & (reason::POSE_STALE | reason::HEARTBEAT), reason::POSE_STALE | reason::HEARTBEAT);
+
+        p.step(&frame(4, 1, 2.0), Some(&robot), 1000 * MS);
+        got.clear();
+        p.heartbeats(Some(&robot), 1020 * MS, |f| got.push(*f));
+        assert!(got.is_empty(), "answered 20 ms ago, period 50 ms");
+        p.heartbeats(Some(&robot), 1060 * MS, |f| got.push(*f));
+        assert_eq!(got.len(), 1);
+        assert_eq!((got[0].person, got[0].pose_seq, got[0].level()), (4, 1, Level::Clear));
+        assert_ne!(got[0].reasons & reason::HEARTBEAT, 0);
+        assert_eq!(got[0].reasons & reason::POSE_STALE, 0);
+
+        got.clear();
+        p.heartbeats(Some(&robot), 1250 * MS, |f| got.push(*f));
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].level(), Level::Stop);
+        assert_ne!(got[0].reasons & reason::POSE_STALE, 0);
+
+        // After person_forget (10 s) the slot is freed and the NO_PERSON heartbeat resumes.
+        got.clear();
+        p.heartbeats(Some(&robot), 12_000 * MS, |f| got.push(*f));
+        assert_eq!(p.people(), 0);
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].person, NO_PERSON);
+        assert_eq!(p.counters().people_forgotten, 1);
+    }
+
+    #[test]
+    fn a_freed_slot_is_reset_before_reuse() {
+        let mut p = pipeline(1);
+        p.step(&frame(1, 1, 2.0), Some(&RobotState::default()), MS);
+        p.heartbeats(None, 20_000 * MS, |_| {});
+        p.step(&frame(2, 1, 2.0), Some(&RobotState::default()), 20_001 * MS);
+        assert_eq!(p.slots[0].predictor.resets, 2);
+        assert_eq!(p.slots[0].person, 2);
+    }
+
+    #[test]
+    fn prediction_payload_carries_positions_and_radii() {
+        let mut p = pipeline(1);
+        let mut flags = *p.step(&frame(3, 8, 1.5), Some(&RobotState::default()), MS);
+        flags.seq = 77;
+        let mut pred = Prediction::default();
+        p.fill_prediction(&flags, &mut pred);
+        assert_eq!((pred.seq, pred.pose_seq, pred.person, pred.n_steps), (77, 8, 3, 2));
+        assert_eq!(pred.step_dt_ns, 500_000_000);
+        assert_eq!(pred.positions[1][9], [1.5, 0.0, 0.0]);
+        assert!((pred.radii[0][9] - 0.25).abs() < 1e-6);
+        assert!((pred.current_radius[0] - 0.1).abs() < 1e-6);
+    }
+}
