@@ -33,19 +33,19 @@
 //!
 //! # Fast mode (streaming, banded)
 //! A streaming subsequence DTW with exponential forgetting, evaluated only in a band of
-//! `w = 2B + 1` reference frames around the current match, over the **cyclic** reference
+//! `w = 2B + 1` reference frames (B = 2/3 s by default) around the current match, over the **cyclic** reference
 //! (index `j` wraps modulo `n`, which is what the extended reference stands for):
 //!
 //! ```text
-//! D_t[j] = d(x_t, r_j) + γ · min(D_{t−1}[j−1], D_{t−1}[j], D_t[j−1])     j in the band
-//! P_t[j] = 1           + γ · P(argmin)                                     (discounted path length)
+//! D_t[j] = d(x_t, r_j) + min(γ·D_{t−1}[j−1], γ·D_{t−1}[j], D_t[j−1])     j in the band
+//! P_t[j] = 1 + P of the chosen predecessor (γ-discounted the same way)     (path length)
 //! γ      = 1 − 1/l                                                      (memory ≈ the window)
 //! band_t = [m_{t−1} + 1 − B, m_{t−1} + 1 + B]                            (follows the match)
 //! m_t    = argmin_{j ∈ band_t} D_t[j],   cost_t = D_t[m_t] / P_t[m_t]
 //! ```
 //!
 //! Cells outside the band count as +∞. Per frame this costs `w` distances and `w` cells
-//! (≈ 1,250 flops at B = 20), independent of `l` and of the reference length.
+//! (≈ 2,500 flops at 60 Hz, B = 40), independent of `l` and of the reference length.
 //!
 //! **Re-localisation** (when the person starts over, skips or pauses): every `coarse_step`-th
 //! frame also adds one row to a *coarse* distance ring (the window and the extended reference
@@ -55,7 +55,7 @@
 //! paper settings, tens of µs). If its best end lies outside the band and is clearly cheaper
 //! than the best coarse end inside the band (`relocalize_ratio`), or the band is unseeded, the
 //! band is re-seeded there and the last `replay` frames of the window are replayed through the
-//! banded recurrence (≈ 40 × 41 cells). Re-seeding is counted and reported in
+//! banded recurrence (B × w cells, ≈ 3,200 at 60 Hz). Re-seeding is counted and reported in
 //! [`PhaseMatch::relocalized`].
 //!
 //! # Quality
@@ -102,12 +102,18 @@ pub struct PhaseSettings {
 }
 
 impl PhaseSettings {
-    /// Defaults scaled to the model's rate and window: B = 0.33 s, coarse step ≈ rate/10,
-    /// periodic re-localisation every 0.5 s, replay 2B frames, poor cost from the reference
-    /// spread (see [`default_poor_cost`]).
+    /// Defaults scaled to the model's rate and window: B = 2/3 s (at most (n − 1)/2), coarse
+    /// step ≈ rate/10, periodic re-localisation every 0.5 s, replay B frames, poor cost from the
+    /// reference spread (see [`default_poor_cost`]).
+    ///
+    /// The band width matters: on the synthetic task at 60 Hz, B = 0.33 s agreed with the exact
+    /// matcher (±1 model) on 93–98 % of frames, B = 0.67 s on 99.9–100 %: a narrow band loses
+    /// the true path in nearly static stretches of the motion and needs the coarse search to
+    /// find it again.
     pub fn for_model(model: &Model, mode: PhaseMode) -> Self {
         let rate = model.rate_hz.max(1.0);
-        let band = ((rate / 3.0).round() as usize).max(4);
+        let n = model.reference_len();
+        let band = ((rate * 2.0 / 3.0).round() as usize).max(4).min(n.saturating_sub(1) / 2);
         let coarse = ((rate / 10.0).round() as usize).max(1);
         let every = ((rate / 2.0).round() as usize).max(coarse);
         Self {
@@ -117,7 +123,7 @@ impl PhaseSettings {
             coarse_step: coarse,
             relocalize_every: every,
             relocalize_ratio: 0.7,
-            replay: 2 * band,
+            replay: band,
             poor_cost: default_poor_cost(model),
         }
     }
@@ -675,17 +681,19 @@ impl PhaseMatcher {
                         Err(_) => (f32::INFINITY, 0.0),
                     }
                 };
-                let (mut bd, mut bp) = get(qv - 1);
+                // earlier rows are discounted; the horizontal predecessor is in this row
+                let (dd, dp) = get(qv - 1);
                 let (ud, up) = get(qv);
-                if ud < bd {
-                    bd = ud;
-                    bp = up;
+                let (mut bd, mut bp) = (gamma * dd, gamma * dp);
+                if gamma * ud < bd {
+                    bd = gamma * ud;
+                    bp = gamma * up;
                 }
                 if left_d < bd {
                     bd = left_d;
                     bp = left_p;
                 }
-                (d + gamma * bd, 1.0 + gamma * bp)
+                (d + bd, 1.0 + bp)
             };
             if let (Some(cd), Some(cp)) = (self.cur_d.get_mut(q), self.cur_p.get_mut(q)) {
                 *cd = nd;

@@ -55,7 +55,7 @@
 //!
 //! # Cost
 //! Fast mode at the paper's settings (60 Hz, l = 240, k = 60, 2,700-frame extended reference):
-//! validation and Eq. 4 O(10), one banded DTW step (41 cells), 61 products of a 30-vector with a
+//! validation and Eq. 4 O(10), one banded DTW step (81 cells), 61 products of a 30-vector with a
 //! 30 × 30 matrix, 60 back-transforms — a few µs (`benches/predict.rs`, `predict/step`). Exact
 //! mode adds a 2,700 × 30 distance row per frame and a 240 × 2,700-cell DTW per update.
 //!
