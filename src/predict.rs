@@ -44,9 +44,11 @@
 //! 8. **Between model updates** (and for frames between grid slots) the last model forecast is
 //!    shifted to the frame's time (linear interpolation between its steps, its tail held with σ
 //!    growing at the conservative speed) and re-anchored at the current pose.
-//! 9. **Pause**: when the mean joint speed over the last ~0.5 s is below `pause_speed_mps`, each
-//!    predicted σ is widened to reach back to the current pose, so the forecast covers both
-//!    "stays" and "resumes".
+//! 9. **Pause**: when the mean joint speed over the last ~0.5 s is below `pause_speed_mps`, the
+//!    model (which maps each frame to the frame k later) predicts that the person stays. Each
+//!    predicted σ is then widened to reach the current pose and the reference cycle's own
+//!    continuation from the matched phase (unit speed, anchored the same way), so the forecast
+//!    covers both "stays" and "resumes".
 //!
 //! The **conservative forecast** holds the current pose with
 //! `σ_i = σ_current + max_human_speed_mps · ((i + 1) · dt + extra age)` and sets
@@ -250,6 +252,12 @@ pub struct Predictor {
     mf_ns: u64,
     mf_valid: bool,
     mf_model: usize,
+    /// The reference's own continuation from the matched phase, anchored like `mf_poses`
+    /// (computed while the person is paused).
+    alt_poses: Vec<Pose>,
+    alt_valid: bool,
+    /// Cyclic reference, n × 30, model channel order.
+    reference: Vec<f64>,
     // sequence / timing
     have_last: bool,
     last_seq: u64,
@@ -353,6 +361,12 @@ impl Predictor {
             sigma_m.extend_from_slice(&m.sigma_m);
         }
         let dt_s = 1.0 / model.rate_hz;
+        let mut reference = Vec::with_capacity(model.reference_len() * NUM_CHANNELS);
+        let mut flat = [0.0; NUM_CHANNELS];
+        for a in &model.reference {
+            skeleton::flatten_angles(a, &mut flat);
+            reference.extend_from_slice(&flat);
+        }
         Ok(Predictor {
             settings: s.clone(),
             horizon: k,
@@ -373,6 +387,9 @@ impl Predictor {
             mf_ns: 0,
             mf_valid: false,
             mf_model: 0,
+            alt_poses: vec![NO_POSE; k + 1],
+            alt_valid: false,
+            reference,
             have_last: false,
             last_seq: 0,
             last_stamp_raw: 0,
@@ -860,10 +877,56 @@ impl Predictor {
                 s.copy_from_slice(src);
             }
         }
+        self.alt_valid = false;
+        if self.speed_ema < self.settings.pause_speed_mps {
+            self.reference_continuation(pm.phase, root);
+        }
         self.mf_ns = self.slot_ns;
         self.mf_valid = true;
         self.mf_model = mi;
         self.counters.predictions += 1;
+    }
+
+    /// The reference cycle's continuation from `phase` at unit speed, anchored at the newest
+    /// slot like the model forecast (offset: observed − back-transformed reference frame).
+    fn reference_continuation(&mut self, phase: usize, root: Option<[f64; 3]>) {
+        let n = self.n;
+        if n == 0 {
+            return;
+        }
+        let anchor = self.slot_pose;
+        let mut y = [0.0; NUM_CHANNELS];
+        let mut bt = NO_POSE;
+        let mut off = [[0.0; 3]; NUM_JOINTS];
+        let frame = |p: usize| self.reference.get((p % n) * NUM_CHANNELS..(p % n + 1) * NUM_CHANNELS);
+        if self.settings.anchor == Anchor::Offset {
+            if let Some(r) = frame(phase) {
+                y.copy_from_slice(r);
+            }
+            self.back_transform(&y, None, &mut bt);
+            for ((o, a), r) in off.iter_mut().zip(&anchor).zip(&bt) {
+                for v in 0..3 {
+                    o[v] = a[v] - r[v];
+                }
+            }
+        }
+        if let Some(p0) = self.alt_poses.get_mut(0) {
+            *p0 = anchor;
+        }
+        for s in 1..=self.horizon {
+            if let Some(r) = frame(phase + s) {
+                y.copy_from_slice(r);
+            }
+            self.back_transform(&y, root, &mut bt);
+            if let Some(p) = self.alt_poses.get_mut(s) {
+                for ((pj, bj), oj) in p.iter_mut().zip(&bt).zip(&off) {
+                    for v in 0..3 {
+                        pj[v] = bj[v] + oj[v];
+                    }
+                }
+            }
+        }
+        self.alt_valid = true;
     }
 
     /// Model forecast at fractional model-step coordinate `m` (0 = anchor), tail held.
@@ -916,11 +979,20 @@ impl Predictor {
                 o[a] = c[a] - m[a];
             }
         }
-        let paused = self.speed_ema < self.settings.pause_speed_mps;
+        let paused = self.alt_valid;
         let mut pose = NO_POSE;
+        let mut alt = NO_POSE;
         let mut sig = [0.0; NUM_JOINTS];
         for i in 0..self.horizon {
             let beyond = self.mf_at(f + (i + 1) as f64, &mut pose, &mut sig);
+            if paused {
+                let mc = (f + (i + 1) as f64).clamp(0.0, self.horizon as f64);
+                let i0 = mc.floor() as usize;
+                let i1 = (i0 + 1).min(self.horizon);
+                if let (Some(a0), Some(a1)) = (self.alt_poses.get(i0), self.alt_poses.get(i1)) {
+                    lerp_pose(a0, a1, mc - i0 as f64, &mut alt);
+                }
+            }
             let t = (i + 1) as f64 * self.dt_s;
             let (Some(po), Some(so)) = (self.out.positions.get_mut(i), self.out.sigma.get_mut(i)) else {
                 break;
@@ -948,7 +1020,10 @@ impl Predictor {
                 }
                 let mut s = smj + v * beyond;
                 if paused {
-                    s = s.max(skeleton::dist3(pj, c) + csj);
+                    // cover both "stays" (the current pose) and "resumes" (the reference's
+                    // continuation, re-anchored like the model forecast)
+                    let resumed = alt.get(j).map_or(*c, |a| [a[0] + o[0], a[1] + o[1], a[2] + o[2]]);
+                    s = s.max(skeleton::dist3(pj, c) + csj).max(skeleton::dist3(pj, &resumed) + smj);
                 }
                 *sj = s;
             }

@@ -369,24 +369,34 @@ fn motion_unlike_the_task_is_a_poor_phase_match_and_conservative() {
 fn a_pause_widens_sigma_back_to_the_current_pose() {
     let m = model();
     let mo = held_out(79, 4);
-    let start = m.window + 45;
-    let (mut p, fr) = warm(&m, PhaseMode::Fast, &mo, start);
-    let pose = mo.poses[start];
-    let mut out = p.forecast().clone();
-    for t in 0..30 {
-        let f = &testkit::frames(&[pose], RATE, fr[start + t].seq, fr[start + t].stamp_ns)[0];
-        out = p.step(f, f.stamp_ns).clone();
-    }
-    if out.reasons & reason::CONSERVATIVE_FORECAST == 0 {
+    for start in [m.window + 30, m.window + 45, m.window + 60, m.window + 75] {
+        let (mut p, fr) = warm(&m, PhaseMode::Fast, &mo, start);
+        let pose = mo.poses[start];
+        let moving = p.forecast().clone();
+        let mut out = moving.clone();
+        for t in 0..30 {
+            let f = &testkit::frames(&[pose], RATE, fr[start + t].seq, fr[start + t].stamp_ns)[0];
+            out = p.step(f, f.stamp_ns).clone();
+        }
+        let mut widest: f64 = 0.0;
         for step in 0..out.steps {
             for j in 0..NUM_JOINTS {
                 let d = skeleton::dist3(&out.positions[step][j], &out.current[j]);
                 assert!(out.sigma[step][j] >= d, "step {step} joint {j}: σ {} < {d}", out.sigma[step][j]);
+                widest = widest.max(d);
             }
         }
-    } else {
-        // a pause the reference never shows may also read as a poor match: still safe
-        assert!(has(&out, reason::PHASE_MATCH_POOR));
+        assert_eq!(out.reasons & reason::CONSERVATIVE_FORECAST, 0, "a pause in the task is not poor");
+        // the model alone predicts standing still; the widened σ reaches the resumed motion
+        let last = out.steps - 1;
+        let reach = |f: &Forecast| (0..NUM_JOINTS).map(|j| f.sigma[last][j]).fold(0.0, f64::max);
+        assert!(widest < 0.05, "start {start}: the model predicts standing still ({widest:.3} m)");
+        assert!(
+            reach(&out) > reach(&moving) + 0.1,
+            "start {start}: σ at 0.5 s {:.3} m paused vs {:.3} m moving",
+            reach(&out),
+            reach(&moving)
+        );
     }
 }
 
