@@ -1,1 +1,909 @@
-//! (not yet built)
+//! The hazard decision: forecast + robot state → [`HazardFlags`].
+//!
+//! Input → output: a [`Forecast`] (one person), the newest [`RobotState`] (or none) and the
+//! current time → a filled [`HazardFlags`] (level, reasons, joints/limbs/links involved, current
+//! minimum separation, S_p, time to contact, speed scale). Called by the sidecar's pipeline once
+//! per pose frame and per heartbeat; [`HazardEngine::evaluate`] never fails and never allocates
+//! (all storage is sized in [`HazardEngine::new`]). Cost: see `benches/hazard.rs` (person far
+//! from the robot a few µs, limbs close to several links tens of µs, at 60 predicted steps).
+//!
+//! # What is checked
+//! 1. **Shapes** ([`crate::shapes`]): slot 0 = the current pose, slot k = predicted step k−1;
+//!    each slot stands for the time interval halfway to its neighbours.
+//! 2. **Robot volumes** per slot ([`crate::robot`] module doc for the bound): the robot's
+//!    trajectory is its current `q` at `stamp_ns` followed by the plan waypoints after it,
+//!    joint-linear in between. For a slot's interval the swept volume of each link lies inside
+//!    the link's capsule at a waypoint within the interval, inflated by the path-length bound
+//!    to both ends of the interval, plus Z_r. Past the plan's end the robot is assumed to move
+//!    at its velocity limits (inflation `Σ_j v_max,j · Δt · ρ_j`), unless its status says
+//!    `STOPPED`.
+//! 3. **Stopping volume**: each joint can still travel `|q̇_j|·T_r + θ_j` (θ_j: the stopping
+//!    table's angle at the current speed fraction, scaled by the joint's share of it), so each
+//!    link stays within its current capsule inflated by `Σ_j e_j ρ̃_j` (ρ̃ the distance bound
+//!    tightened with the current geometry: rotation about axis j keeps `|x − o_j|`, only later
+//!    joints change it). Slots starting within T_r + T_s of now are also checked against it.
+//! 4. **Predicted contact**: the earliest slot whose limb cones come within `clearance_m` of a
+//!    robot volume (broad phase on boxes, then exact lower-bound distances).
+//! 5. **SSM** ([`crate::ssm`]): per link, current separation `d_l` (slot-0 shapes against the
+//!    link's capsule now) against `S_p,l` with the link's speed toward the person.
+//!
+//! # Decision
+//! * STOP: contact predicted within `T_r + T_s`, or `d_l < S_p,l` for some link.
+//! * SLOW: contact predicted later in the horizon (scale ramps from `slow_scale_min` at
+//!   `T_r + T_s` to `slow_scale_max` at `T_r + T_s + slow_ramp_s`), or the SSM margin
+//!   `d_l − S_p,l` is below `slow_margin_m` (scale ramps with the margin).
+//! * CLEAR otherwise, speed scale 1.
+//! * Hysteresis: a STOP is held until no STOP cause was seen for `stop_release_s`; then SLOW is
+//!   held until no SLOW-or-STOP cause was seen for `slow_release_s` more. Held levels carry
+//!   [`reason::HYSTERESIS_HOLD`]. A clock going backwards keeps the hold.
+//!
+//! # Input flags (the conservative level each maps to)
+//! | bit | level |
+//! |---|---|
+//! | `POSE_STALE`, `POSE_INVALID` | STOP (the person's whereabouts are unknown) |
+//! | `ROBOT_STATE_STALE` (none, or older than `robot_stale_s`), `ROBOT_STATE_INVALID` | STOP (geometry not evaluated: `min_separation_m` 0, `protective_distance_m` +inf, `time_to_contact_s` 0) |
+//! | `GEOMETRY_FAILURE` (non-finite shapes, bad `dt_s`) | STOP |
+//! | `PERSON_CAPACITY` | STOP |
+//! | any bit this version does not know | STOP |
+//! | `PHASE_MATCH_POOR`, `CONSERVATIVE_FORECAST`, `WARMING_UP`, `SEQUENCE_ANOMALY`, `TIMING_ANOMALY`, `IMPLAUSIBLE_MOTION`, `INTERNAL_OVERRUN` | SLOW at `degraded_speed_scale` when the person could reach the robot within the horizon (`min d_l < S_p,l + v_h · horizon`), else no change (the forecast is then still checked as usual) |
+//! | `HEARTBEAT` | none (passed through) |
+//! | output bits in the input (`PREDICTED_CONTACT`, `SEPARATION_BELOW_PROTECTIVE`, `MARGIN_SMALL`, `HYSTERESIS_HOLD`) | ignored (recomputed here) |
+//!
+//! Robot state validation: `n_joints` ≠ the model's, `n_plan` > capacity, `plan_dt_ns` = 0 with
+//! a plan, non-finite `q`/`qd`/plan, a position outside the joint limits (+ `limit_tol_rad`), a
+//! speed above 1.2 × the velocity limit, or a stamp more than `robot_stale_s` in the future →
+//! `ROBOT_STATE_INVALID`.
+
+use serde::Deserialize;
+
+use crate::collision::{self, Aabb, SlotHit};
+use crate::forecast::Forecast;
+use crate::robot::{Capsule, Frame, MAX_JOINTS, MAX_LINKS, RobotModel};
+use crate::shapes::{HumanShapes, ShapeBuffer, ShapeSettings};
+use crate::skeleton::{BONES, NUM_JOINTS, Vec3};
+use crate::ssm::{SsmSettings, SsmTerms};
+use crate::wire::{HazardFlags, Level, MAX_HORIZON, MAX_PLAN_STEPS, RobotState, reason, robot_status};
+
+/// Settings of the hazard stage (embedded in the sidecar's config as `[hazard]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HazardSettings {
+    /// Sphere radii (`[hazard.shapes]`).
+    pub shapes: ShapeSettings,
+    /// ISO/TS 15066 terms (`[hazard.ssm]`).
+    pub ssm: SsmSettings,
+    /// Distance at or below which a predicted shape counts as contact, m.
+    pub clearance_m: f64,
+    /// Largest under-estimate allowed from splitting tapered cones, m.
+    pub taper_tol_m: f64,
+    /// SSM margin `d − S_p` below which the level is SLOW, m.
+    pub slow_margin_m: f64,
+    /// Speed scale at the most urgent SLOW.
+    pub slow_scale_min: f64,
+    /// Speed scale at the least urgent SLOW.
+    pub slow_scale_max: f64,
+    /// Time over which a predicted contact's speed scale ramps from min to max, s.
+    pub slow_ramp_s: f64,
+    /// Speed scale for a degraded forecast near the robot.
+    pub degraded_speed_scale: f64,
+    /// STOP hold after its last cause, s.
+    pub stop_release_s: f64,
+    /// SLOW hold after its last cause (after a STOP's hold), s.
+    pub slow_release_s: f64,
+    /// A robot state older than this is stale, s.
+    pub robot_stale_s: f64,
+    /// Tolerance on the joint limits when validating a robot state, rad.
+    pub limit_tol_rad: f64,
+    /// Check slots within the stopping time against the stopping volume too.
+    pub use_stopping_volume: bool,
+    /// Largest number of predicted steps evaluated (storage size; ≤ 128).
+    pub max_steps: usize,
+}
+
+impl Default for HazardSettings {
+    fn default() -> Self {
+        Self {
+            shapes: ShapeSettings::default(),
+            ssm: SsmSettings::default(),
+            clearance_m: 0.0,
+            taper_tol_m: 0.005,
+            slow_margin_m: 0.2,
+            slow_scale_min: 0.1,
+            slow_scale_max: 0.7,
+            slow_ramp_s: 0.5,
+            degraded_speed_scale: 0.5,
+            stop_release_s: 0.3,
+            slow_release_s: 0.5,
+            robot_stale_s: 0.1,
+            limit_tol_rad: 0.05,
+            use_stopping_volume: true,
+            max_steps: MAX_HORIZON,
+        }
+    }
+}
+
+/// Invalid hazard settings.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum HazardSettingsError {
+    /// A value is out of range.
+    #[error("hazard setting {0}")]
+    Invalid(String),
+}
+
+impl HazardSettings {
+    /// Checks every range; the error names the key and value.
+    ///
+    /// # Errors
+    /// [`HazardSettingsError::Invalid`].
+    pub fn validate(&self) -> Result<(), HazardSettingsError> {
+        let e = |k: &str, v: f64, why: &str| Err(HazardSettingsError::Invalid(format!("`{k}` = {v}: {why}")));
+        self.ssm.validate().map_err(HazardSettingsError::Invalid)?;
+        if !(self.shapes.z.is_finite() && self.shapes.z >= 0.0) {
+            return e("shapes.z", self.shapes.z, "must be finite and >= 0");
+        }
+        for (j, m) in self.shapes.body_margin_m.iter().enumerate() {
+            if !(m.is_finite() && *m >= 0.0) {
+                return e(&format!("shapes.body_margin_m[{j}]"), *m, "must be finite and >= 0");
+            }
+        }
+        let nonneg = [
+            ("clearance_m", self.clearance_m),
+            ("taper_tol_m", self.taper_tol_m),
+            ("slow_margin_m", self.slow_margin_m),
+            ("slow_ramp_s", self.slow_ramp_s),
+            ("stop_release_s", self.stop_release_s),
+            ("slow_release_s", self.slow_release_s),
+            ("limit_tol_rad", self.limit_tol_rad),
+        ];
+        for (k, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return e(k, v, "must be finite and >= 0");
+            }
+        }
+        if !(self.robot_stale_s.is_finite() && self.robot_stale_s > 0.0) {
+            return e("robot_stale_s", self.robot_stale_s, "must be > 0");
+        }
+        for (k, v) in [
+            ("slow_scale_min", self.slow_scale_min),
+            ("slow_scale_max", self.slow_scale_max),
+            ("degraded_speed_scale", self.degraded_speed_scale),
+        ] {
+            if !(v > 0.0 && v < 1.0) {
+                return e(k, v, "must be in (0, 1)");
+            }
+        }
+        if self.slow_scale_min > self.slow_scale_max {
+            return e("slow_scale_min", self.slow_scale_min, "must be <= slow_scale_max");
+        }
+        if self.max_steps == 0 || self.max_steps > MAX_HORIZON {
+            return e("max_steps", self.max_steps as f64, "must be in 1..=128");
+        }
+        Ok(())
+    }
+}
+
+/// Reason bits that raise the level to STOP whenever present.
+pub const STOP_REASONS: u32 = reason::POSE_STALE
+    | reason::POSE_INVALID
+    | reason::ROBOT_STATE_STALE
+    | reason::ROBOT_STATE_INVALID
+    | reason::GEOMETRY_FAILURE
+    | reason::PERSON_CAPACITY;
+/// Reason bits of a degraded forecast: SLOW when the person could reach the robot.
+pub const DEGRADED_REASONS: u32 = reason::PHASE_MATCH_POOR
+    | reason::CONSERVATIVE_FORECAST
+    | reason::WARMING_UP
+    | reason::SEQUENCE_ANOMALY
+    | reason::TIMING_ANOMALY
+    | reason::IMPLAUSIBLE_MOTION
+    | reason::INTERNAL_OVERRUN;
+/// Output-only bits: ignored in the forecast's reasons.
+pub const OUTPUT_REASONS: u32 = reason::PREDICTED_CONTACT
+    | reason::SEPARATION_BELOW_PROTECTIVE
+    | reason::MARGIN_SMALL
+    | reason::HYSTERESIS_HOLD;
+/// Every bit this version knows.
+pub const KNOWN_REASONS: u32 = (1 << reason::NAMES.len()) - 1;
+
+const SLOTS: usize = MAX_HORIZON + 1;
+const WPS: usize = MAX_PLAN_STEPS + 1;
+
+/// Counters of the engine (read on a slow tick; never reset by `evaluate`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HazardCounters {
+    /// Evaluations.
+    pub evaluations: u64,
+    /// Evaluations with level STOP / SLOW.
+    pub stops: u64,
+    /// Evaluations with level SLOW.
+    pub slows: u64,
+    /// Robot states rejected as invalid.
+    pub robot_invalid: u64,
+    /// Robot states missing or stale.
+    pub robot_stale: u64,
+    /// Geometry failures.
+    pub geometry_failures: u64,
+    /// Exact distance queries made by the predicted-contact check.
+    pub exact_queries: u64,
+}
+
+/// Cached geometry of the robot state in use.
+#[derive(Debug, Clone)]
+struct RobotCache {
+    key: Option<(u64, u64, u64, u32, u32)>,
+    valid: bool,
+    n_wp: usize,
+    /// Waypoint times relative to `stamp_ns`, s (wp 0 = current q at 0).
+    wp_t: Vec<f64>,
+    wp_q: Vec<[f64; MAX_JOINTS]>,
+    /// Cumulative path-length bound per link from wp 0.
+    cum: Vec<[f64; MAX_LINKS]>,
+    /// Link capsules at each waypoint (computed lazily).
+    caps: Vec<[Capsule; MAX_LINKS]>,
+    caps_ok: Vec<bool>,
+    plan_dt_s: f64,
+    stamp_ns: u64,
+    stopped: bool,
+    frames_now: [Frame; MAX_JOINTS + 1],
+    caps_now: [Capsule; MAX_LINKS],
+    qd: [f64; MAX_JOINTS],
+    /// Inflation of the stopping volume per link, and S_s per link.
+    stop_inflate: [f64; MAX_LINKS],
+    s_s: [f64; MAX_LINKS],
+    t_s: f64,
+    /// Σ_j v_max,j ρ_j per link: growth rate past the plan's end, m/s.
+    beyond_rate: [f64; MAX_LINKS],
+}
+
+/// The hazard stage for one person against one robot.
+#[derive(Debug, Clone)]
+pub struct HazardEngine {
+    model: RobotModel,
+    settings: HazardSettings,
+    shapes: ShapeBuffer,
+    robot: RobotCache,
+    slot_caps: Vec<[Capsule; MAX_LINKS]>,
+    slot_boxes: Vec<[Aabb; MAX_LINKS]>,
+    slot_t0_ns: Vec<f64>,
+    n_slots: usize,
+    stop_caps: [Capsule; MAX_LINKS],
+    stop_boxes: [Aabb; MAX_LINKS],
+    last_terms: SsmTerms,
+    per_link_d: [f64; MAX_LINKS],
+    last_stop_ns: Option<u64>,
+    last_slow_ns: Option<u64>,
+    held_scale: f64,
+    counters: HazardCounters,
+}
+
+#[inline]
+fn rel_s(t_ns: u64, ref_ns: u64) -> f64 {
+    (t_ns as i128 - ref_ns as i128) as f64 * 1e-9
+}
+
+impl HazardEngine {
+    /// Builds the engine; allocates all per-frame storage.
+    ///
+    /// # Errors
+    /// [`HazardSettingsError`] for out-of-range settings.
+    pub fn new(model: RobotModel, settings: HazardSettings) -> Result<Self, HazardSettingsError> {
+        settings.validate()?;
+        let robot = RobotCache {
+            key: None,
+            valid: false,
+            n_wp: 0,
+            wp_t: vec![0.0; WPS],
+            wp_q: vec![[0.0; MAX_JOINTS]; WPS],
+            cum: vec![[0.0; MAX_LINKS]; WPS],
+            caps: vec![[Capsule::default(); MAX_LINKS]; WPS],
+            caps_ok: vec![false; WPS],
+            plan_dt_s: 0.0,
+            stamp_ns: 0,
+            stopped: false,
+            frames_now: [Frame::identity(); MAX_JOINTS + 1],
+            caps_now: [Capsule::default(); MAX_LINKS],
+            qd: [0.0; MAX_JOINTS],
+            stop_inflate: [0.0; MAX_LINKS],
+            s_s: [0.0; MAX_LINKS],
+            t_s: 0.0,
+            beyond_rate: [0.0; MAX_LINKS],
+        };
+        Ok(Self {
+            shapes: ShapeBuffer::new(settings.max_steps),
+            model,
+            robot,
+            slot_caps: vec![[Capsule::default(); MAX_LINKS]; SLOTS],
+            slot_boxes: vec![[Aabb::EMPTY; MAX_LINKS]; SLOTS],
+            slot_t0_ns: vec![0.0; SLOTS],
+            n_slots: 0,
+            stop_caps: [Capsule::default(); MAX_LINKS],
+            stop_boxes: [Aabb::EMPTY; MAX_LINKS],
+            last_terms: SsmTerms::default(),
+            per_link_d: [f64::INFINITY; MAX_LINKS],
+            last_stop_ns: None,
+            last_slow_ns: None,
+            held_scale: 1.0,
+            counters: HazardCounters::default(),
+            settings,
+        })
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+    /// The settings.
+    pub fn settings(&self) -> &HazardSettings {
+        &self.settings
+    }
+    /// Counters.
+    pub fn counters(&self) -> HazardCounters {
+        self.counters
+    }
+    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps.
+    pub fn human_shapes(&self) -> &[HumanShapes] {
+        self.shapes.slots()
+    }
+    /// Robot link capsules at the last robot state's `q` (valid after an evaluation with a
+    /// usable robot state).
+    pub fn robot_capsules_now(&self) -> &[Capsule] {
+        self.robot.caps_now.get(..self.model.n_links()).unwrap_or(&[])
+    }
+    /// Conservative robot volume per link for each slot of the last evaluation.
+    pub fn slot_robot_volumes(&self) -> &[[Capsule; MAX_LINKS]] {
+        self.slot_caps.get(..self.n_slots).unwrap_or(&[])
+    }
+    /// The stopping volume of the last evaluation (per link).
+    pub fn stopping_volume(&self) -> &[Capsule] {
+        self.stop_caps.get(..self.model.n_links()).unwrap_or(&[])
+    }
+    /// The S_p terms of the link with the smallest SSM margin in the last evaluation.
+    pub fn last_ssm_terms(&self) -> &SsmTerms {
+        &self.last_terms
+    }
+    /// Current separation per link of the last evaluation, m.
+    pub fn separation_per_link(&self) -> &[f64] {
+        self.per_link_d.get(..self.model.n_links()).unwrap_or(&[])
+    }
+
+    /// Robot link capsules at absolute time `t_ns` along the last robot state's trajectory
+    /// (current `q`, then the plan, joint-linear; held at the plan's end). For pictures.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn robot_capsules_at(&self, t_ns: u64, out: &mut [Capsule; MAX_LINKS]) {
+        let r = &self.robot;
+        let mut q = [0.0; MAX_JOINTS];
+        if r.n_wp > 0 {
+            let t = rel_s(t_ns, r.stamp_ns);
+            let i = self.wp_floor(t);
+            let j = (i + 1).min(r.n_wp - 1);
+            let (ti, tj) = (r.wp_t[i], r.wp_t[j]);
+            let f = if tj > ti { ((t - ti) / (tj - ti)).clamp(0.0, 1.0) } else { 0.0 };
+            for k in 0..MAX_JOINTS {
+                q[k] = r.wp_q[i][k] + f * (r.wp_q[j][k] - r.wp_q[i][k]);
+            }
+        }
+        self.model.capsules_into(&q, out);
+    }
+
+    /// Clears the hysteresis (a new session or person).
+    pub fn reset(&mut self) {
+        self.last_stop_ns = None;
+        self.last_slow_ns = None;
+        self.held_scale = 1.0;
+    }
+
+    /// Largest waypoint index with time ≤ `t` (0 if none).
+    #[inline]
+    fn wp_floor(&self, t: f64) -> usize {
+        let r = &self.robot;
+        if r.n_wp <= 1 || !(t >= r.wp_t[1]) {
+            return 0;
+        }
+        if !(r.plan_dt_s > 0.0) {
+            return 1;
+        }
+        let k = 1.0 + ((t - r.wp_t[1]) / r.plan_dt_s).floor();
+        let k = if k.is_finite() && k >= 1.0 { k as usize } else { 1 };
+        let mut k = k.min(r.n_wp - 1);
+        // Guard against rounding: make sure wp_t[k] ≤ t.
+        while k > 0 && r.wp_t[k] > t {
+            k -= 1;
+        }
+        k
+    }
+
+    /// Validates the robot state and refreshes the cache. Returns robot reason bits.
+    fn update_robot(&mut self, st: &RobotState, now_ns: u64) -> u32 {
+        let s = &self.settings;
+        let m = &self.model;
+        let n = m.dof();
+        let age = rel_s(now_ns, st.stamp_ns);
+        if age > s.robot_stale_s {
+            return reason::ROBOT_STATE_STALE;
+        }
+        if age < -s.robot_stale_s {
+            return reason::ROBOT_STATE_INVALID;
+        }
+        let key = (st.seq, st.stamp_ns, st.plan_start_ns, st.n_plan, st.robot);
+        if self.robot.key == Some(key) {
+            return if self.robot.valid { 0 } else { reason::ROBOT_STATE_INVALID };
+        }
+        self.robot.key = Some(key);
+        self.robot.valid = false;
+        let n_plan = st.n_plan as usize;
+        if st.n_joints as usize != n || n_plan > MAX_PLAN_STEPS || (n_plan > 1 && st.plan_dt_ns == 0) {
+            return reason::ROBOT_STATE_INVALID;
+        }
+        let mut q = [0.0; MAX_JOINTS];
+        let mut qd = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            q[j] = st.q[j] as f64;
+            qd[j] = st.qd[j] as f64;
+            if !qd[j].is_finite() || qd[j].abs() > 1.2 * m.joints[j].max_velocity {
+                return reason::ROBOT_STATE_INVALID;
+            }
+        }
+        if !m.within_limits(&q[..n], s.limit_tol_rad) {
+            return reason::ROBOT_STATE_INVALID;
+        }
+        let r = &mut self.robot;
+        r.stamp_ns = st.stamp_ns;
+        r.stopped = st.status & robot_status::STOPPED != 0;
+        r.plan_dt_s = st.plan_dt_ns as f64 * 1e-9;
+        r.qd = qd;
+        r.wp_t[0] = 0.0;
+        r.wp_q[0] = q;
+        let mut n_wp = 1;
+        for i in 0..n_plan {
+            let t = rel_s(st.plan_start_ns, st.stamp_ns) + i as f64 * r.plan_dt_s;
+            let mut w = [0.0; MAX_JOINTS];
+            for j in 0..n {
+                w[j] = st.plan[i][j] as f64;
+            }
+            if !m.within_limits(&w[..n], s.limit_tol_rad) {
+                return reason::ROBOT_STATE_INVALID;
+            }
+            if t <= 1e-9 {
+                continue; // at or before the current state: q supersedes it
+            }
+            if n_wp >= WPS {
+                break;
+            }
+            r.wp_t[n_wp] = t;
+            r.wp_q[n_wp] = w;
+            n_wp += 1;
+        }
+        r.n_wp = n_wp;
+        // Cumulative path-length bounds per link.
+        let nl = m.n_links();
+        r.cum[0] = [0.0; MAX_LINKS];
+        for w in 1..n_wp {
+            let mut dq = [0.0; MAX_JOINTS];
+            for j in 0..n {
+                dq[j] = (r.wp_q[w][j] - r.wp_q[w - 1][j]).abs();
+            }
+            let mut c = r.cum[w - 1];
+            for (l, cl) in c.iter_mut().enumerate().take(nl) {
+                *cl += m.path_bound(l, &dq);
+            }
+            r.cum[w] = c;
+        }
+        for ok in r.caps_ok.iter_mut().take(n_wp) {
+            *ok = false;
+        }
+        // Current geometry, caps at wp 0.
+        m.frames_into(&q, &mut r.frames_now);
+        m.capsules_from_frames(&r.frames_now, &mut r.caps_now);
+        r.caps[0] = r.caps_now;
+        r.caps_ok[0] = true;
+        // Growth rate past the plan's end.
+        let mut vmax = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            vmax[j] = m.joints[j].max_velocity;
+        }
+        for l in 0..nl {
+            r.beyond_rate[l] = m.path_bound(l, &vmax);
+        }
+        // Stopping data: time, per-joint travel e_j, tightened distance bounds.
+        let f = m.speed_fraction(&qd[..n]);
+        let mut theta = [0.0; MAX_JOINTS];
+        let t_table = m.stopping_at(f, &mut theta);
+        let t_s = s.ssm.stopping_time_s.unwrap_or(t_table);
+        r.t_s = t_s;
+        let mut e = [0.0; MAX_JOINTS];
+        let mut th = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            let fj = qd[j].abs() / m.joints[j].max_velocity;
+            let share = if f > 0.0 { (fj / f).min(1.0) } else { 0.0 };
+            th[j] = theta[j] * share;
+            e[j] = qd[j].abs() * s.ssm.reaction_time_s + th[j];
+        }
+        for (l, link) in m.links.iter().enumerate().take(nl) {
+            let fr = &r.frames_now[link.frame.min(MAX_JOINTS)];
+            let p0 = fr.apply(&link.p0);
+            let p1 = fr.apply(&link.p1);
+            let mut infl = 0.0;
+            let mut ss = 0.0;
+            for j in 0..link.frame.min(n) {
+                let o = r.frames_now[j].t;
+                let d0 = ((p0[0] - o.x).powi(2) + (p0[1] - o.y).powi(2) + (p0[2] - o.z).powi(2)).sqrt();
+                let d1 = ((p1[0] - o.x).powi(2) + (p1[1] - o.y).powi(2) + (p1[2] - o.z).powi(2)).sqrt();
+                let later: f64 = (j + 1..link.frame.min(n)).map(|i| e[i] * m.rho(l, i)).sum();
+                let rt = m.rho(l, j).min(d0.max(d1) + later);
+                infl += e[j] * rt;
+                ss += th[j] * rt;
+            }
+            r.stop_inflate[l] = infl;
+            r.s_s[l] = ss;
+        }
+        r.valid = true;
+        0
+    }
+
+    /// Capsules at waypoint `w`, computing them on first use.
+    #[inline]
+    fn wp_caps(&mut self, w: usize) -> [Capsule; MAX_LINKS] {
+        let r = &mut self.robot;
+        let w = w.min(r.n_wp.saturating_sub(1));
+        if !r.caps_ok[w] {
+            let mut c = [Capsule::default(); MAX_LINKS];
+            self.model.capsules_into(&r.wp_q[w], &mut c);
+            r.caps[w] = c;
+            r.caps_ok[w] = true;
+        }
+        r.caps[w]
+    }
+
+    /// Robot volume per link for the interval [ra, rb] (s relative to the robot stamp).
+    fn slot_volume(&mut self, ra: f64, rb: f64, out: &mut [Capsule; MAX_LINKS], boxes: &mut [Aabb; MAX_LINKS]) {
+        let nl = self.model.n_links();
+        let n_wp = self.robot.n_wp;
+        let ra = ra.max(0.0);
+        let rb = rb.max(ra);
+        let i = self.wp_floor(ra);
+        let mut j = self.wp_floor(rb);
+        if self.robot.wp_t[j] < rb && j + 1 < n_wp {
+            j += 1;
+        }
+        let last_t = self.robot.wp_t[n_wp.saturating_sub(1)];
+        let beyond = if j + 1 >= n_wp && rb > last_t && !self.robot.stopped { rb - last_t.max(ra) } else { 0.0 };
+        let mid = (i + j) / 2;
+        let caps = self.wp_caps(mid);
+        let r = &self.robot;
+        let z_r = self.settings.ssm.robot_uncertainty_m;
+        for l in 0..nl {
+            let before = r.cum[mid][l] - r.cum[i][l];
+            let after = r.cum[j][l] - r.cum[mid][l];
+            let delta = before.max(after) + beyond * r.beyond_rate[l];
+            let c = Capsule { a: caps[l].a, b: caps[l].b, r: caps[l].r + delta + z_r };
+            out[l] = c;
+            boxes[l] = Aabb::of_capsule(&c);
+        }
+    }
+
+    /// Evaluates one forecast against the robot state and writes the decision to `out`.
+    /// Fills every field of `out` this stage owns (level, reasons, joints, limbs, links,
+    /// min_separation_m, protective_distance_m, time_to_contact_s, speed_scale, pose_seq,
+    /// pose_stamp_ns, person, robot_seq, phase_index, model_index, match_cost, phase); leaves
+    /// `seq`, `publish_ns` and `compute_ns` to the caller.
+    ///
+    /// # Allocation
+    /// None. Never fails: every problem is a reason bit and a conservative level.
+    pub fn evaluate(&mut self, f: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags) {
+        self.counters.evaluations += 1;
+        let s_clear = self.settings.clearance_m;
+        let taper = self.settings.taper_tol_m;
+        let nl = self.model.n_links();
+
+        let mut reasons = f.reasons & !OUTPUT_REASONS;
+        let unknown = reasons & !KNOWN_REASONS != 0;
+        reasons |= self.shapes.build(f, &self.settings.shapes);
+        let mut dt = f.dt_s;
+        let mut steps = self.shapes.slots().len().saturating_sub(1);
+        if steps > 0 && !(dt.is_finite() && dt > 0.0) {
+            reasons |= reason::GEOMETRY_FAILURE;
+            steps = 0;
+            dt = 0.0;
+        }
+        let robot_reasons = match robot {
+            None => reason::ROBOT_STATE_STALE,
+            Some(st) => self.update_robot(st, now_ns),
+        };
+        reasons |= robot_reasons;
+        if robot_reasons & reason::ROBOT_STATE_INVALID != 0 {
+            self.counters.robot_invalid += 1;
+        }
+        if robot_reasons & reason::ROBOT_STATE_STALE != 0 {
+            self.counters.robot_stale += 1;
+        }
+
+        out.pose_seq = f.pose_seq;
+        out.pose_stamp_ns = f.pose_stamp_ns;
+        out.person = f.person;
+        out.robot_seq = robot.map(|r| r.seq).unwrap_or(0);
+        out.phase_index = f.phase_index.min(u32::MAX as usize) as u32;
+        out.model_index = f.model_index.min(u32::MAX as usize) as u32;
+        out.match_cost = f.match_cost as f32;
+        out.phase = f.phase as f32;
+
+        let mut joints = 0u32;
+        let mut limbs = 0u32;
+        let mut links = 0u32;
+        let mut min_sep = 0.0f64;
+        let mut s_p_out = f64::INFINITY;
+        let mut ttc = 0.0f64;
+        let mut raw = Level::Clear;
+        let mut scale: f64 = 1.0;
+
+        if robot_reasons == 0 {
+            // --- current separation and SSM per link ---
+            let mut d = [f64::INFINITY; MAX_LINKS];
+            let mut limb_of = [0usize; MAX_LINKS];
+            let caps_now = self.robot.caps_now;
+            let Some(cur) = self.shapes.slots().first().copied() else {
+                // No slot at all cannot happen (build always makes slot 0); fail safe.
+                reasons |= reason::GEOMETRY_FAILURE;
+                return self.finish(out, reasons, unknown, Level::Stop, 0.0, 0, 0, 0, 0.0, f64::INFINITY, 0.0, now_ns);
+            };
+            collision::min_distance_per_link(&cur, &caps_now, nl, taper, &mut d, &mut limb_of);
+            self.per_link_d = d;
+            // Measured human speed: mean over the stopping window of the forecast.
+            let window = self.settings.ssm.reaction_time_s + self.robot.t_s;
+            let v_meas = if steps > 0 {
+                let k = ((window / dt).ceil() as usize).clamp(1, steps);
+                let p = &f.positions[k - 1];
+                let mut v: f64 = 0.0;
+                for j in 0..NUM_JOINTS {
+                    v = v.max(crate::skeleton::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
+                }
+                v
+            } else {
+                0.0
+            };
+            let mut worst_margin = f64::INFINITY;
+            min_sep = f64::INFINITY;
+            let mut sep_links = 0u32;
+            let mut sep_limbs = 0u32;
+            let mut reach_needed = f64::INFINITY;
+            for l in 0..nl {
+                let v_r = self.speed_toward(l, &cur, limb_of[l]);
+                let t = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas);
+                let margin = d[l] - t.s_p;
+                if !(margin >= worst_margin) {
+                    worst_margin = margin;
+                    self.last_terms = t;
+                    s_p_out = t.s_p;
+                }
+                if !(d[l] >= min_sep) {
+                    min_sep = d[l];
+                }
+                if !(margin >= 0.0) {
+                    sep_links |= 1 << l;
+                    sep_limbs |= 1 << limb_of[l];
+                }
+                let horizon = steps as f64 * dt;
+                reach_needed = reach_needed.min(d[l] - t.s_p - t.v_h * horizon);
+            }
+            if sep_links != 0 {
+                reasons |= reason::SEPARATION_BELOW_PROTECTIVE;
+                raw = Level::Stop;
+                links |= sep_links;
+                limbs |= sep_limbs;
+            } else if worst_margin < self.settings.slow_margin_m {
+                reasons |= reason::MARGIN_SMALL;
+                raw = Level::Slow;
+                let x = (worst_margin / self.settings.slow_margin_m.max(1e-9)).clamp(0.0, 1.0);
+                scale = scale.min(self.ramp(x));
+            }
+            if reasons & DEGRADED_REASONS != 0 && !(reach_needed > 0.0) {
+                raw = raw.max(Level::Slow);
+                scale = scale.min(self.settings.degraded_speed_scale);
+            }
+
+            // --- predicted contact over the horizon ---
+            let stamp = self.robot.stamp_ns;
+            let t0 = rel_s(f.pose_stamp_ns, stamp);
+            let now_rel = rel_s(now_ns, stamp);
+            let n_slots = steps + 1;
+            let t_last = t0 + steps as f64 * dt;
+            let stop_until = now_rel + window;
+            // Stopping volume.
+            let use_stop = self.settings.use_stopping_volume;
+            for l in 0..nl {
+                let c = self.robot.caps_now[l];
+                let sc = Capsule { a: c.a, b: c.b, r: c.r + self.robot.stop_inflate[l] + self.settings.ssm.robot_uncertainty_m };
+                self.stop_caps[l] = sc;
+                self.stop_boxes[l] = Aabb::of_capsule(&sc);
+            }
+            let mut first: Option<(usize, SlotHit)> = None;
+            let mut slot_caps = [Capsule::default(); MAX_LINKS];
+            let mut slot_boxes = [Aabb::EMPTY; MAX_LINKS];
+            for k in 0..n_slots {
+                let tk = t0 + k as f64 * dt;
+                let (ra, rb) = if steps == 0 {
+                    (t0.min(now_rel), t0.max(now_rel))
+                } else {
+                    ((tk - 0.5 * dt).max(t0), (tk + 0.5 * dt).min(t_last))
+                };
+                self.slot_volume(ra, rb, &mut slot_caps, &mut slot_boxes);
+                if let (Some(dst), Some(bx), Some(t)) =
+                    (self.slot_caps.get_mut(k), self.slot_boxes.get_mut(k), self.slot_t0_ns.get_mut(k))
+                {
+                    *dst = slot_caps;
+                    *bx = slot_boxes;
+                    *t = ra;
+                }
+                if first.is_some() {
+                    continue; // keep filling volumes for pictures; the decision is made
+                }
+                let Some(h) = self.shapes.slots().get(k) else { break };
+                let mut hit = collision::check_slot(h, &slot_caps, &slot_boxes, nl, s_clear, taper);
+                if use_stop && ra <= stop_until {
+                    let hs = collision::check_slot(h, &self.stop_caps, &self.stop_boxes, nl, s_clear, taper);
+                    hit.contact |= hs.contact;
+                    hit.limbs |= hs.limbs;
+                    hit.joints |= hs.joints;
+                    hit.links |= hs.links;
+                    hit.exact_queries += hs.exact_queries;
+                }
+                self.counters.exact_queries += hit.exact_queries as u64;
+                if hit.contact {
+                    first = Some((k, hit));
+                }
+            }
+            self.n_slots = n_slots;
+            ttc = f64::INFINITY;
+            if let Some((k, hit)) = first {
+                let tk = t0 + k as f64 * dt;
+                let ra = if k == 0 { t0 } else { tk - 0.5 * dt };
+                ttc = (ra - now_rel).max(0.0);
+                reasons |= reason::PREDICTED_CONTACT;
+                joints |= hit.joints;
+                limbs |= hit.limbs;
+                links |= hit.links;
+                if ttc <= window {
+                    raw = Level::Stop;
+                } else {
+                    raw = raw.max(Level::Slow);
+                    let x = ((ttc - window) / self.settings.slow_ramp_s.max(1e-9)).clamp(0.0, 1.0);
+                    scale = scale.min(self.ramp(x));
+                }
+            }
+            for (b, &(p, c)) in BONES.iter().enumerate() {
+                if limbs & (1 << b) != 0 && joints & ((1 << p) | (1 << c)) == 0 {
+                    joints |= (1 << p) | (1 << c);
+                }
+            }
+        } else {
+            self.n_slots = 0;
+            self.per_link_d = [f64::INFINITY; MAX_LINKS];
+        }
+        self.finish(out, reasons, unknown, raw, scale, joints, limbs, links, min_sep, s_p_out, ttc, now_ns);
+    }
+
+    /// Speed scale on the SLOW ramp for urgency `x` ∈ [0, 1] (0 = most urgent).
+    #[inline]
+    fn ramp(&self, x: f64) -> f64 {
+        let s = &self.settings;
+        s.slow_scale_min + (s.slow_scale_max - s.slow_scale_min) * x
+    }
+
+    /// Robot link `l`'s speed toward the person's closest limb, m/s (max over the link's end
+    /// points; rigid-body velocity is affine along the segment).
+    fn speed_toward(&self, l: usize, cur: &HumanShapes, limb: usize) -> f64 {
+        let r = &self.robot;
+        let Some(link) = self.model.links.get(l) else { return 0.0 };
+        let cap = &r.caps_now[l];
+        let Some(cone) = cur.cones.get(limb) else { return f64::INFINITY };
+        let (s, t) = collision::closest_params_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
+        let h = lerp3(&cone.a, &cone.b, s);
+        let p = lerp3(&cap.a, &cap.b, t);
+        let dir = [h[0] - p[0], h[1] - p[1], h[2] - p[2]];
+        let dn = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        let mut best: f64 = 0.0;
+        for x in [cap.a, cap.b] {
+            let mut v = [0.0; 3];
+            for j in 0..link.frame.min(self.model.dof()) {
+                let fr = &r.frames_now[j];
+                let z = fr.r.column(2);
+                let o = fr.t;
+                let w = [x[0] - o.x, x[1] - o.y, x[2] - o.z];
+                let c = [z[1] * w[2] - z[2] * w[1], z[2] * w[0] - z[0] * w[2], z[0] * w[1] - z[1] * w[0]];
+                for k in 0..3 {
+                    v[k] += r.qd[j] * c[k];
+                }
+            }
+            let sp = if dn > 1e-9 {
+                (v[0] * dir[0] + v[1] * dir[1] + v[2] * dir[2]) / dn
+            } else {
+                (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+            };
+            if !(sp <= best) {
+                best = sp;
+            }
+        }
+        best
+    }
+
+    /// Applies the input-flag table and hysteresis and writes the output.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        out: &mut HazardFlags,
+        mut reasons: u32,
+        unknown: bool,
+        mut raw: Level,
+        mut scale: f64,
+        joints: u32,
+        limbs: u32,
+        links: u32,
+        min_sep: f64,
+        s_p: f64,
+        ttc: f64,
+        now_ns: u64,
+    ) {
+        if reasons & STOP_REASONS != 0 || unknown {
+            raw = Level::Stop;
+        }
+        if reasons & reason::GEOMETRY_FAILURE != 0 {
+            self.counters.geometry_failures += 1;
+        }
+        if raw == Level::Stop {
+            scale = 0.0;
+            self.last_stop_ns = Some(now_ns);
+            self.last_slow_ns = Some(now_ns);
+        } else if raw == Level::Slow {
+            self.last_slow_ns = Some(now_ns);
+            self.held_scale = self.held_scale.min(scale);
+        }
+        let s = &self.settings;
+        let within = |last: Option<u64>, hold_s: f64| match last {
+            None => false,
+            Some(t) => now_ns < t || rel_s(now_ns, t) < hold_s,
+        };
+        let mut level = raw;
+        if raw < Level::Stop && within(self.last_stop_ns, s.stop_release_s) {
+            level = Level::Stop;
+            scale = 0.0;
+            reasons |= reason::HYSTERESIS_HOLD;
+        } else if raw < Level::Slow
+            && (within(self.last_slow_ns, s.slow_release_s) || within(self.last_stop_ns, s.stop_release_s + s.slow_release_s))
+        {
+            level = Level::Slow;
+            scale = if within(self.last_stop_ns, s.stop_release_s + s.slow_release_s) {
+                s.slow_scale_min
+            } else {
+                self.held_scale
+            };
+            reasons |= reason::HYSTERESIS_HOLD;
+        } else if level == Level::Slow {
+            scale = scale.min(self.held_scale);
+        }
+        if level == Level::Clear {
+            self.held_scale = 1.0;
+            scale = 1.0;
+        }
+        match level {
+            Level::Stop => self.counters.stops += 1,
+            Level::Slow => self.counters.slows += 1,
+            Level::Clear => {}
+        }
+        out.level = level as u32;
+        out.reasons = reasons;
+        out.joints = joints;
+        out.limbs = limbs;
+        out.links = links;
+        out.min_separation_m = if min_sep.is_nan() { 0.0 } else { min_sep as f32 };
+        out.protective_distance_m = s_p as f32;
+        out.time_to_contact_s = ttc as f32;
+        out.speed_scale = scale.clamp(0.0, 1.0) as f32;
+    }
+}
+
+#[inline]
+fn lerp3(a: &Vec3, b: &Vec3, t: f64) -> Vec3 {
+    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
+}

@@ -112,8 +112,13 @@ impl Frame {
     /// Standard DH transform Rz(θ)·Tz(d)·Tx(a)·Rx(α).
     #[inline]
     pub fn dh(theta: f64, d: f64, a: f64, alpha: f64) -> Frame {
-        let (st, ct) = theta.sin_cos();
         let (sa, ca) = alpha.sin_cos();
+        Self::dh_sc(theta, d, a, sa, ca)
+    }
+    /// [`Frame::dh`] with sin α and cos α given.
+    #[inline]
+    pub fn dh_sc(theta: f64, d: f64, a: f64, sa: f64, ca: f64) -> Frame {
+        let (st, ct) = theta.sin_cos();
         Frame {
             r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
             t: Vector3::new(a * ct, a * st, d),
@@ -281,6 +286,8 @@ pub struct RobotModel {
     /// `rho[l][j]`: configuration-independent bound on the distance from any point of link l's
     /// segment to joint j's axis origin (0 when joint j does not move link l).
     rho: [[f64; MAX_JOINTS]; MAX_LINKS],
+    /// (sin α, cos α) per joint.
+    sc_alpha: [(f64, f64); MAX_JOINTS],
 }
 
 fn invalid(path: &str, key: impl Into<String>, value: impl std::fmt::Display, reason: &str) -> RobotFileError {
@@ -390,7 +397,12 @@ impl RobotModel {
                 rho[li][j] = chain + local;
             }
         }
+        let mut sc_alpha = [(0.0, 1.0); MAX_JOINTS];
+        for (o, j) in sc_alpha.iter_mut().zip(f.joints.iter()) {
+            *o = j.alpha.sin_cos();
+        }
         Ok(Self {
+            sc_alpha,
             name: f.name,
             source: f.source,
             base: Frame::from_xyz_rpy(f.base.xyz, f.base.rpy),
@@ -426,7 +438,8 @@ impl RobotModel {
         out[0] = self.base;
         for (i, j) in self.joints.iter().enumerate().take(MAX_JOINTS) {
             let qi = q.get(i).copied().unwrap_or(0.0);
-            out[i + 1] = out[i].compose(&Frame::dh(qi + j.theta_offset, j.d, j.a, j.alpha));
+            let (sa, ca) = self.sc_alpha[i];
+            out[i + 1] = out[i].compose(&Frame::dh_sc(qi + j.theta_offset, j.d, j.a, sa, ca));
         }
     }
 

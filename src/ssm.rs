@@ -1,1 +1,164 @@
-//! (not yet built)
+//! Speed and separation monitoring (ISO/TS 15066 §5.5.4): the protective separation distance.
+//!
+//! Input → output: the current separation of one robot link from the person, the robot's speed
+//! toward the person, the stopping time and distance, and the measured human speed →
+//! [`SsmTerms`] with
+//!
+//! `S_p = S_h + S_r + S_s + C + Z_d + Z_r`, where
+//! * `S_h = v_h · (T_r + T_s)` — the person's travel while the robot reacts and stops;
+//! * `S_r = v_r · T_r` — the robot's travel toward the person during the reaction time;
+//! * `S_s` — the robot's stopping distance (from the robot's stopping data, see
+//!   [`crate::hazard`] for how it is bounded per link);
+//! * `C` — intrusion distance (ISO 13855: how far a body part reaches past the detection);
+//! * `Z_d`, `Z_r` — position uncertainty of the person (sensing) and of the robot.
+//!
+//! Human speed `v_h`: 1.6 m/s, or 2.0 m/s when the separation is within 0.5 m (ISO 13855's
+//! approach speeds), or the measured/predicted speed when that is larger.
+//! Called by [`crate::hazard::HazardEngine`] once per link per frame; O(1), no allocation.
+
+use serde::Deserialize;
+
+/// Parameters of the S_p formula. Part of [`crate::hazard::HazardSettings`].
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SsmSettings {
+    /// T_r: time from a change of the scene to the robot starting to stop: sensing latency,
+    /// this sidecar, the robot controller's cycle, s.
+    pub reaction_time_s: f64,
+    /// T_s override, s; when absent the robot's stopping table is used.
+    pub stopping_time_s: Option<f64>,
+    /// Human approach speed far from the robot, m/s (ISO 13855: 1.6).
+    pub human_speed_mps: f64,
+    /// Human approach speed within `near_distance_m`, m/s (ISO 13855: 2.0).
+    pub human_speed_near_mps: f64,
+    /// Separation below which `human_speed_near_mps` applies, m (ISO 13855: 0.5).
+    pub near_distance_m: f64,
+    /// C: intrusion distance, m. The shapes' body margins already cover the hand beyond the
+    /// tracked wrist, so the default is small.
+    pub intrusion_distance_m: f64,
+    /// Z_d: position uncertainty of the person (tracker calibration to the cell frame), m.
+    pub human_uncertainty_m: f64,
+    /// Z_r: position uncertainty of the robot (joint sensing and tracking error), m. Also
+    /// added to every robot volume of the predicted-contact check.
+    pub robot_uncertainty_m: f64,
+}
+
+impl Default for SsmSettings {
+    fn default() -> Self {
+        Self {
+            reaction_time_s: 0.1,
+            stopping_time_s: None,
+            human_speed_mps: 1.6,
+            human_speed_near_mps: 2.0,
+            near_distance_m: 0.5,
+            intrusion_distance_m: 0.02,
+            human_uncertainty_m: 0.02,
+            robot_uncertainty_m: 0.01,
+        }
+    }
+}
+
+/// The terms of one S_p evaluation, m and m/s and s.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SsmTerms {
+    /// Human speed used.
+    pub v_h: f64,
+    /// Robot speed toward the person used.
+    pub v_r: f64,
+    /// Reaction time.
+    pub t_r: f64,
+    /// Stopping time.
+    pub t_s: f64,
+    /// S_h.
+    pub s_h: f64,
+    /// S_r.
+    pub s_r: f64,
+    /// S_s.
+    pub s_s: f64,
+    /// C.
+    pub c: f64,
+    /// Z_d.
+    pub z_d: f64,
+    /// Z_r.
+    pub z_r: f64,
+    /// S_p, the sum.
+    pub s_p: f64,
+}
+
+impl SsmSettings {
+    /// Human speed for a separation `d`, at least `measured` (NaN measured → the near speed is
+    /// not enough to trust: the larger of the two ISO speeds is used).
+    #[inline]
+    pub fn human_speed(&self, d: f64, measured: f64) -> f64 {
+        let iso = if d <= self.near_distance_m || !d.is_finite() { self.human_speed_near_mps } else { self.human_speed_mps };
+        if measured.is_nan() { iso.max(self.human_speed_near_mps) } else { iso.max(measured) }
+    }
+
+    /// S_p for one link: separation `d` (m), robot speed toward the person `v_r` (m/s, clamped
+    /// at 0), stopping time `t_s` (s) and stopping distance `s_s` (m), measured human speed.
+    /// Non-finite inputs give `s_p = +inf` (fail safe).
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn protective_distance(&self, d: f64, v_r: f64, t_s: f64, s_s: f64, measured_v_h: f64) -> SsmTerms {
+        let t_r = self.reaction_time_s;
+        let t_s = self.stopping_time_s.unwrap_or(t_s);
+        let v_h = self.human_speed(d, measured_v_h);
+        let v_r = if v_r.is_nan() { f64::INFINITY } else { v_r.max(0.0) };
+        let s_h = v_h * (t_r + t_s);
+        let s_r = v_r * t_r;
+        let c = self.intrusion_distance_m;
+        let z_d = self.human_uncertainty_m;
+        let z_r = self.robot_uncertainty_m;
+        let mut s_p = s_h + s_r + s_s + c + z_d + z_r;
+        if !s_p.is_finite() {
+            s_p = f64::INFINITY;
+        }
+        SsmTerms { v_h, v_r, t_r, t_s, s_h, s_r, s_s, c, z_d, z_r, s_p }
+    }
+
+    /// Checks the ranges; the error names the key and value.
+    ///
+    /// # Errors
+    /// A message `key = value: reason`.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |k: &str, v: f64| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(format!("ssm.{k} = {v}: must be finite and >= 0")) };
+        pos("reaction_time_s", self.reaction_time_s)?;
+        if let Some(t) = self.stopping_time_s {
+            pos("stopping_time_s", t)?;
+        }
+        pos("human_speed_mps", self.human_speed_mps)?;
+        pos("human_speed_near_mps", self.human_speed_near_mps)?;
+        pos("near_distance_m", self.near_distance_m)?;
+        pos("intrusion_distance_m", self.intrusion_distance_m)?;
+        pos("human_uncertainty_m", self.human_uncertainty_m)?;
+        pos("robot_uncertainty_m", self.robot_uncertainty_m)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sum_of_terms_matches_the_standard_example() {
+        let s = SsmSettings::default();
+        // Far: 1.6 m/s; T_r 0.1, T_s 0.3 → S_h 0.64; v_r 0.5 → S_r 0.05; S_s 0.1.
+        let t = s.protective_distance(1.0, 0.5, 0.3, 0.1, 0.0);
+        assert!((t.s_h - 0.64).abs() < 1e-12 && (t.s_r - 0.05).abs() < 1e-12);
+        assert!((t.s_p - (0.64 + 0.05 + 0.1 + 0.02 + 0.02 + 0.01)).abs() < 1e-12);
+        // Near: 2.0 m/s.
+        assert_eq!(s.protective_distance(0.4, 0.5, 0.3, 0.1, 0.0).v_h, 2.0);
+        // Measured speed wins when larger; robot moving away counts as 0.
+        let t = s.protective_distance(1.0, -1.0, 0.3, 0.1, 2.5);
+        assert_eq!((t.v_h, t.v_r), (2.5, 0.0));
+        // Fail safe.
+        assert!(s.protective_distance(1.0, f64::NAN, 0.3, 0.1, 0.0).s_p.is_infinite());
+        assert!(s.protective_distance(1.0, 0.1, f64::INFINITY, 0.1, 0.0).s_p.is_infinite());
+        let o = SsmSettings { stopping_time_s: Some(0.5), ..s.clone() };
+        assert_eq!(o.protective_distance(1.0, 0.0, 0.3, 0.0, 0.0).t_s, 0.5);
+        assert!(SsmSettings { reaction_time_s: -1.0, ..s }.validate().unwrap_err().contains("reaction_time_s"));
+    }
+}
