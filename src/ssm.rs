@@ -27,6 +27,9 @@ pub struct SsmSettings {
     pub reaction_time_s: f64,
     /// T_s override, s; when absent the robot's stopping table is used.
     pub stopping_time_s: Option<f64>,
+    /// S_s override, m; when absent each link's stopping distance is bounded from the robot's
+    /// stopping table (see [`crate::hazard`]).
+    pub stopping_distance_m: Option<f64>,
     /// Human approach speed far from the robot, m/s (ISO 13855: 1.6).
     pub human_speed_mps: f64,
     /// Human approach speed within `near_distance_m`, m/s (ISO 13855: 2.0).
@@ -48,6 +51,7 @@ impl Default for SsmSettings {
         Self {
             reaction_time_s: 0.1,
             stopping_time_s: None,
+            stopping_distance_m: None,
             human_speed_mps: 1.6,
             human_speed_near_mps: 2.0,
             near_distance_m: 0.5,
@@ -104,6 +108,7 @@ impl SsmSettings {
     pub fn protective_distance(&self, d: f64, v_r: f64, t_s: f64, s_s: f64, measured_v_h: f64) -> SsmTerms {
         let t_r = self.reaction_time_s;
         let t_s = self.stopping_time_s.unwrap_or(t_s);
+        let s_s = self.stopping_distance_m.unwrap_or(s_s);
         let v_h = self.human_speed(d, measured_v_h);
         let v_r = if v_r.is_nan() { f64::INFINITY } else { v_r.max(0.0) };
         let s_h = v_h * (t_r + t_s);
@@ -127,6 +132,9 @@ impl SsmSettings {
         pos("reaction_time_s", self.reaction_time_s)?;
         if let Some(t) = self.stopping_time_s {
             pos("stopping_time_s", t)?;
+        }
+        if let Some(d) = self.stopping_distance_m {
+            pos("stopping_distance_m", d)?;
         }
         pos("human_speed_mps", self.human_speed_mps)?;
         pos("human_speed_near_mps", self.human_speed_near_mps)?;
