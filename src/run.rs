@@ -1,1 +1,486 @@
-//! (not yet built)
+//! The sidecar loop behind `forewarn run`: pose frames in, one [`HazardFlags`] per frame out,
+//! heartbeats in between, over iceoryx2 shared memory.
+//!
+//! Input → output: the `pose` and `robot` services → the `hazard` service (one answer per pose
+//! frame, matched by `person` + `pose_seq`, plus heartbeats) and the `prediction` service.
+//! Called by `forewarn run` ([`crate::cli`]), `demo` (as a child process) and the tests.
+//!
+//! # How it waits
+//! One iceoryx2 [`WaitSet`] with the pose and robot event listeners attached as notifications
+//! and one interval tick (half the heartbeat period). A pose wake-up drains the robot queue
+//! (newest state wins), then every queued pose frame: each runs through the [`Pipeline`] and its
+//! answer is published and notified before the next frame is read. The tick drives the
+//! fail-safe timers ([`Pipeline::heartbeats`]) and the slow counter log. There is no sleep
+//! loop; an idle sidecar sleeps in the kernel until a frame or the tick arrives.
+//!
+//! # Fail safe
+//! * No pose frame of a person for longer than `watchdog.pose_ms` → `STOP` + `POSE_STALE`,
+//!   published on the tick although no frame arrives; nobody tracked at all → the same for
+//!   person [`crate::pipeline::NO_PERSON`].
+//! * No robot state, or none newer than `watchdog.robot_ms` (by receive time) → every answer
+//!   is `STOP` + `ROBOT_STATE_STALE`.
+//! * Heartbeat: every tracked person gets a `HazardFlags` at least every
+//!   `1 / watchdog.heartbeat_hz` (bit `HEARTBEAT` when it is not an answer to a new frame).
+//!
+//! ## What a robot control loop must do
+//! Keep the newest `HazardFlags` per person (and the newest overall) with the time it was
+//! *received*. Each control cycle, the commanded level is the most restrictive of:
+//! every kept level; `STOP` if nothing was received for longer than its own watchdog (e.g.
+//! 2–3 heartbeat periods — a missing heartbeat *is* a STOP); `STOP` for any `level` value it
+//! does not know. It resumes only when fresh flags say so. The sidecar exiting, hanging or
+//! losing its shared memory therefore stops the robot instead of leaving the last CLEAR in force.
+//!
+//! # Signals and errors
+//! SIGINT / SIGTERM (iceoryx2's handler, reported by the WaitSet) end the loop cleanly; the
+//! ports and services are released on return. Send or receive errors are counted; more than
+//! [`MAX_CONSECUTIVE_IPC_ERRORS`] in a row end the loop with an error (non-zero exit).
+//!
+//! # Cost and allocation
+//! Per frame: one pipeline step, one receive copy, one or two loan → write → send → notify.
+//! forewarn's code allocates nothing per frame; iceoryx2 0.10's WaitSet wake-up and
+//! `loan_uninit` allocate internally (measured and discussed in issue 7).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use crate::clock::monotonic_ns;
+use crate::config::Settings;
+use crate::ipc::{IpcService, Ipc, IpcSetupError, Receiver, Sender};
+use crate::pipeline::{ForecastStage, HazardStage, Pipeline};
+use crate::wire::{HazardFlags, PoseFrame, Prediction, RobotState};
+
+/// Consecutive IPC failures after which the loop gives up.
+pub const MAX_CONSECUTIVE_IPC_ERRORS: u32 = 1000;
+
+/// The loop could not start or had to stop.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RunError {
+    /// Opening a service or port failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcSetupError),
+    /// The WaitSet could not be created or an attachment failed.
+    #[error("iceoryx2 WaitSet: {0}")]
+    WaitSet(String),
+    /// IPC kept failing.
+    #[error("{count} consecutive IPC errors, last: {last}")]
+    IpcFailing {
+        /// How many in a row.
+        count: u32,
+        /// The last one.
+        last: String,
+    },
+}
+
+/// Counters of one run (also logged on the slow tick).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunCounters {
+    /// Pose frames received.
+    pub pose_frames: u64,
+    /// Robot states received.
+    pub robot_states: u64,
+    /// Hazard flags published (answers + heartbeats).
+    pub flags_published: u64,
+    /// Of which heartbeats.
+    pub heartbeats: u64,
+    /// Predictions published.
+    pub predictions_published: u64,
+    /// Failed sends.
+    pub send_errors: u64,
+    /// Failed receives.
+    pub receive_errors: u64,
+    /// Wake-ups handled.
+    pub wakeups: u64,
+    /// Frames answered while the robot state was missing or stale.
+    pub robot_stale_frames: u64,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunEnd {
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// The stop flag passed to [`serve`] was set.
+    StopFlag,
+}
+
+/// The result of [`serve`].
+#[derive(Debug, Clone, Copy)]
+pub struct RunReport {
+    /// Why it ended.
+    pub end: RunEnd,
+    /// IPC-side counters.
+    pub counters: RunCounters,
+}
+
+struct Loop<'a, F, H> {
+    pipeline: &'a mut Pipeline<F, H>,
+    pose_rx: &'a Receiver<PoseFrame>,
+    robot_rx: &'a Receiver<RobotState>,
+    hazard_tx: &'a Sender<HazardFlags>,
+    prediction_tx: Option<&'a Sender<Prediction>>,
+    robot: RobotState,
+    robot_rx_ns: u64,
+    have_robot: bool,
+    robot_watchdog_ns: u64,
+    seq: u64,
+    prediction: Box<Prediction>,
+    counters: RunCounters,
+    consecutive_errors: u32,
+    last_error: &'static str,
+}
+
+impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
+    fn error(&mut self, what: &'static str) {
+        self.consecutive_errors = self.consecutive_errors.saturating_add(1);
+        self.last_error = what;
+    }
+
+    fn drain_robot(&mut self) {
+        if self.robot_rx.consume_wakeups().is_err() {
+            self.counters.receive_errors += 1;
+        }
+        loop {
+            match self.robot_rx.receive() {
+                Ok(Some(r)) => {
+                    self.robot = r;
+                    self.robot_rx_ns = monotonic_ns();
+                    self.have_robot = true;
+                    self.counters.robot_states += 1;
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    self.counters.receive_errors += 1;
+                    self.error("robot receive failed");
+                    break;
+                }
+            }
+        }
+    }
+
+    fn fresh_robot(&self, now_ns: u64) -> Option<&RobotState> {
+        (self.have_robot && now_ns.saturating_sub(self.robot_rx_ns) <= self.robot_watchdog_ns).then_some(&self.robot)
+    }
+
+    fn publish(&mut self, flags: &HazardFlags, with_prediction: bool) {
+        self.seq += 1;
+        let mut out = *flags;
+        out.seq = self.seq;
+        out.publish_ns = monotonic_ns();
+        match self.hazard_tx.send(&out) {
+            Ok(_) => {
+                self.counters.flags_published += 1;
+                self.consecutive_errors = 0;
+            }
+            Err(_) => {
+                self.counters.send_errors += 1;
+                self.error("hazard send failed");
+            }
+        }
+        if with_prediction && let Some(tx) = self.prediction_tx {
+            self.pipeline.fill_prediction(&out, &mut self.prediction);
+            match tx.send(&self.prediction) {
+                Ok(_) => self.counters.predictions_published += 1,
+                Err(_) => {
+                    self.counters.send_errors += 1;
+                    self.error("prediction send failed");
+                }
+            }
+        }
+    }
+
+    fn on_pose(&mut self) {
+        self.counters.wakeups += 1;
+        self.drain_robot();
+        if self.pose_rx.consume_wakeups().is_err() {
+            self.counters.receive_errors += 1;
+        }
+        loop {
+            let frame = match self.pose_rx.receive() {
+                Ok(Some(f)) => f,
+                Ok(None) => break,
+                Err(_) => {
+                    self.counters.receive_errors += 1;
+                    self.error("pose receive failed");
+                    break;
+                }
+            };
+            self.counters.pose_frames += 1;
+            let now = monotonic_ns();
+            let robot = self.fresh_robot(now).copied();
+            if robot.is_none() {
+                self.counters.robot_stale_frames += 1;
+            }
+            // Copy out of the pipeline so `publish` can borrow it for the prediction.
+            let flags = *self.pipeline.step(&frame, robot.as_ref(), now);
+            self.publish(&flags, true);
+        }
+    }
+
+    fn on_tick(&mut self) {
+        self.drain_robot();
+        let now = monotonic_ns();
+        let robot = self.fresh_robot(now).copied();
+        // Heartbeats are collected first (the pipeline is borrowed while it emits them);
+        // at most max_people + 1 per tick, kept in a fixed array.
+        let mut due = [HazardFlags::default(); 65];
+        let mut n = 0usize;
+        self.pipeline.heartbeats(robot.as_ref(), now, |f| {
+            if let Some(slot) = due.get_mut(n) {
+                *slot = *f;
+                n += 1;
+            }
+        });
+        for f in due.iter().take(n) {
+            self.counters.heartbeats += 1;
+            self.publish(f, false);
+        }
+    }
+}
+
+/// Runs the sidecar loop on `ipc` until SIGINT/SIGTERM or until `stop` is set.
+///
+/// # Errors
+/// [`RunError`] when a service, port or the WaitSet cannot be set up, or IPC keeps failing.
+pub fn serve<F: ForecastStage, H: HazardStage>(
+    ipc: &Ipc,
+    pipeline: &mut Pipeline<F, H>,
+    settings: &Settings,
+    stop: Option<&AtomicBool>,
+) -> Result<RunReport, RunError> {
+    let pose_rx = ipc.pose_receiver()?;
+    let robot_rx = ipc.robot_receiver()?;
+    let hazard_tx = ipc.hazard_sender()?;
+    let prediction_tx = if settings.publish_prediction { Some(ipc.prediction_sender()?) } else { None };
+
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<IpcService>()
+        .map_err(|e| RunError::WaitSet(format!("create: {e:?}")))?;
+    let pose_guard =
+        waitset.attach_notification(pose_rx.listener()).map_err(|e| RunError::WaitSet(format!("attach pose: {e:?}")))?;
+    let robot_guard = waitset
+        .attach_notification(robot_rx.listener())
+        .map_err(|e| RunError::WaitSet(format!("attach robot: {e:?}")))?;
+    let tick_period = (settings.heartbeat_period / 2).max(Duration::from_millis(1));
+    let tick_guard =
+        waitset.attach_interval(tick_period).map_err(|e| RunError::WaitSet(format!("attach tick: {e:?}")))?;
+
+    let mut lp = Loop {
+        pipeline,
+        pose_rx: &pose_rx,
+        robot_rx: &robot_rx,
+        hazard_tx: &hazard_tx,
+        prediction_tx: prediction_tx.as_ref(),
+        robot: RobotState::default(),
+        robot_rx_ns: 0,
+        have_robot: false,
+        robot_watchdog_ns: u64::try_from(settings.robot_watchdog.as_nanos()).unwrap_or(u64::MAX),
+        seq: 0,
+        prediction: Box::new(Prediction::default()),
+        counters: RunCounters::default(),
+        consecutive_errors: 0,
+        last_error: "",
+    };
+    tracing::info!(
+        pose = %ipc.names().pose,
+        robot = %ipc.names().robot,
+        hazard = %ipc.names().hazard,
+        prediction = %ipc.names().prediction,
+        max_people = settings.max_people,
+        "sidecar ready"
+    );
+    // The first tick publishes the nobody-tracked STOP at once, so readers see the sidecar.
+    lp.on_tick();
+
+    let stats_ns = u64::try_from(settings.stats_interval.as_nanos()).unwrap_or(u64::MAX);
+    let mut last_stats = monotonic_ns();
+    let end = loop {
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            break RunEnd::StopFlag;
+        }
+        let result = waitset.wait_and_process_once_with_timeout(
+            |id| {
+                if id.has_event_from(&pose_guard) {
+                    lp.on_pose();
+                } else if id.has_event_from(&robot_guard) {
+                    lp.drain_robot();
+                } else if id.has_event_from(&tick_guard) {
+                    lp.on_tick();
+                }
+                CallbackProgression::Continue
+            },
+            tick_period,
+        );
+        match result {
+            Ok(WaitSetRunResult::TerminationRequest) | Ok(WaitSetRunResult::Interrupt) => break RunEnd::Signal,
+            Ok(_) => {}
+            Err(e) => {
+                lp.error("waitset wait failed");
+                tracing::warn!("waitset wait failed: {e:?}");
+            }
+        }
+        if lp.consecutive_errors >= MAX_CONSECUTIVE_IPC_ERRORS {
+            return Err(RunError::IpcFailing { count: lp.consecutive_errors, last: lp.last_error.to_string() });
+        }
+        let now = monotonic_ns();
+        if now.saturating_sub(last_stats) >= stats_ns {
+            last_stats = now;
+            log_counters(&lp.counters, lp.pipeline);
+        }
+    };
+    log_counters(&lp.counters, lp.pipeline);
+    Ok(RunReport { end, counters: lp.counters })
+}
+
+fn log_counters<F, H>(c: &RunCounters, p: &Pipeline<F, H>)
+where
+    F: ForecastStage,
+    H: HazardStage,
+{
+    let pc = p.counters();
+    tracing::info!(
+        frames = c.pose_frames,
+        robot_states = c.robot_states,
+        flags = c.flags_published,
+        heartbeats = c.heartbeats,
+        clear = pc.per_level[0],
+        slow = pc.per_level[1],
+        stop = pc.per_level[2],
+        people = p.people(),
+        capacity_refusals = pc.capacity_refusals,
+        robot_stale_frames = c.robot_stale_frames,
+        overruns = pc.overruns,
+        max_compute_us = pc.max_compute_ns / 1000,
+        send_errors = c.send_errors,
+        receive_errors = c.receive_errors,
+        "sidecar counters"
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RawConfig;
+    use crate::forecast::Forecast;
+    use crate::ipc::ServiceNames;
+    use crate::pipeline::{NO_PERSON, PipelineSettings};
+    use crate::wire::{ALL_JOINTS_VALID, Level, reason};
+    use std::sync::Arc;
+
+    struct Echo(Forecast);
+    impl ForecastStage for Echo {
+        fn step(&mut self, frame: &PoseFrame, _now: u64) -> &Forecast {
+            self.0.pose_seq = frame.seq;
+            self.0.current[9][0] = frame.joints[9][0] as f64;
+            &self.0
+        }
+        fn forecast(&self) -> &Forecast {
+            &self.0
+        }
+        fn reset(&mut self) {}
+    }
+    struct Clear;
+    impl HazardStage for Clear {
+        fn evaluate(&mut self, f: &Forecast, _r: Option<&RobotState>, _n: u64, out: &mut HazardFlags) {
+            out.level = 0;
+            out.min_separation_m = f.current[9][0] as f32;
+            out.speed_scale = 1.0;
+        }
+        fn sphere_radius(&self, s: f64) -> f64 {
+            s
+        }
+        fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn every_frame_is_answered_once_and_heartbeats_flow_when_frames_stop() {
+        let prefix = format!("forewarn-run-test-{}", std::process::id());
+        let mut raw = RawConfig::default();
+        raw.services.pose = format!("{prefix}/pose");
+        raw.services.robot = format!("{prefix}/robot");
+        raw.services.hazard = format!("{prefix}/hazard");
+        raw.services.prediction = format!("{prefix}/prediction");
+        raw.watchdog.pose_ms = 50;
+        raw.watchdog.heartbeat_hz = 40.0;
+        let settings = raw.validate().expect("valid");
+        let names = ServiceNames::with_prefix(&prefix);
+        let stop = Arc::new(AtomicBool::new(false));
+
+        let server = {
+            let settings = settings.clone();
+            let names = names.clone();
+            let stop = Arc::clone(&stop);
+            std::thread::spawn(move || {
+                let ipc = Ipc::open("forewarn-run-test-sidecar", &names, &settings.capacities).expect("ipc");
+                let mut p = Pipeline::from_stages(PipelineSettings::from(&settings), || {
+                    (Echo(Forecast::with_capacity(2)), Clear)
+                });
+                serve(&ipc, &mut p, &settings, Some(&stop)).expect("serve")
+            })
+        };
+
+        let ipc = Ipc::open("forewarn-run-test-client", &names, &settings.capacities).expect("ipc");
+        let flags_rx = ipc.hazard_receiver().expect("flags rx");
+        let robot_tx = ipc.robot_sender().expect("robot tx");
+        let pose_tx = ipc.pose_sender().expect("pose tx");
+        // Wait for the sidecar's first heartbeat (nobody tracked → STOP for NO_PERSON).
+        let t0 = std::time::Instant::now();
+        let first = loop {
+            if let Some(f) = flags_rx.receive().expect("rx") {
+                break f;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(10), "sidecar did not come up");
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        assert_eq!((first.person, first.level()), (NO_PERSON, Level::Stop));
+
+        let mut answers = Vec::new();
+        let mut heartbeats = Vec::new();
+        let n = 300u64;
+        for seq in 1..=n {
+            robot_tx.send(&RobotState { seq, ..Default::default() }).expect("robot send");
+            let mut f = PoseFrame { seq, stamp_ns: monotonic_ns(), person: 1, valid: ALL_JOINTS_VALID, ..Default::default() };
+            f.joints[9][0] = seq as f32;
+            pose_tx.send(&f).expect("pose send");
+            while let Some(a) = flags_rx.receive().expect("rx") {
+                if a.reasons & reason::HEARTBEAT != 0 { heartbeats.push(a) } else { answers.push(a) }
+            }
+        }
+        let t1 = std::time::Instant::now();
+        while answers.len() < n as usize && t1.elapsed() < Duration::from_secs(10) {
+            while let Some(a) = flags_rx.receive().expect("rx") {
+                if a.reasons & reason::HEARTBEAT != 0 { heartbeats.push(a) } else { answers.push(a) }
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let seqs: Vec<u64> = answers.iter().map(|a| a.pose_seq).collect();
+        assert_eq!(seqs, (1..=n).collect::<Vec<_>>(), "one answer per frame, in order");
+        assert!(answers.iter().all(|a| a.person == 1 && a.level() == Level::Clear && a.robot_seq > 0));
+        assert!(answers.iter().all(|a| a.min_separation_m == a.pose_seq as f32));
+
+        // Frames stop: within the watchdog (+ a tick) the heartbeat turns to pose-stale STOP.
+        let t2 = std::time::Instant::now();
+        let stale = loop {
+            if let Some(a) = flags_rx.receive().expect("rx") {
+                if a.person == 1 && a.reasons & reason::POSE_STALE != 0 {
+                    break a;
+                }
+            }
+            assert!(t2.elapsed() < Duration::from_secs(5), "no pose-stale STOP");
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        assert_eq!(stale.level(), Level::Stop);
+        assert_ne!(stale.reasons & reason::HEARTBEAT, 0);
+        assert_eq!(stale.pose_seq, n);
+
+        stop.store(true, Ordering::Relaxed);
+        let report = server.join().expect("join");
+        assert_eq!(report.end, RunEnd::StopFlag);
+        assert_eq!(report.counters.pose_frames, n);
+        assert_eq!(report.counters.send_errors, 0);
+    }
+}
