@@ -38,6 +38,18 @@ use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotS
 /// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
 pub const NO_PERSON: u32 = u32::MAX;
 
+impl ForecastStage for crate::predict::Predictor {
+    fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
+        crate::predict::Predictor::step(self, frame, now_ns)
+    }
+    fn forecast(&self) -> &Forecast {
+        crate::predict::Predictor::forecast(self)
+    }
+    fn reset(&mut self) {
+        crate::predict::Predictor::reset(self)
+    }
+}
+
 /// The prediction stage as the pipeline uses it (implemented by [`crate::predict::Predictor`]).
 pub trait ForecastStage {
     /// Consumes one frame and returns the updated forecast. Never fails, never allocates.
@@ -53,8 +65,9 @@ pub trait HazardStage {
     /// Fills `out` (level, reasons, joints, limbs, links, separation, S_p, time to contact,
     /// speed scale) from a forecast and the robot state. Never fails, never allocates.
     fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags);
-    /// Sphere radius of a joint with 1-σ spread `sigma_m`, m (for the `Prediction` payload).
-    fn sphere_radius(&self, sigma_m: f64) -> f64;
+    /// Sphere radius of joint `joint` with 1-σ spread `sigma_m`, m (for the `Prediction`
+    /// payload).
+    fn sphere_radius(&self, joint: usize, sigma_m: f64) -> f64;
     /// Forgets hysteresis state (a new person takes the slot).
     fn reset(&mut self);
 }
@@ -377,14 +390,14 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         out.step_dt_ns = if f.dt_s.is_finite() && f.dt_s > 0.0 { (f.dt_s * 1e9) as u64 } else { 0 };
         for j in 0..NUM_JOINTS {
             out.current[j] = [f.current[j][0] as f32, f.current[j][1] as f32, f.current[j][2] as f32];
-            out.current_radius[j] = h.sphere_radius(f.current_sigma[j]) as f32;
+            out.current_radius[j] = h.sphere_radius(j, f.current_sigma[j]) as f32;
         }
         for ((dst, dst_r), (src, sig)) in
             out.positions.iter_mut().zip(out.radii.iter_mut()).zip(f.positions.iter().zip(f.sigma.iter())).take(n)
         {
             for j in 0..NUM_JOINTS {
                 dst[j] = [src[j][0] as f32, src[j][1] as f32, src[j][2] as f32];
-                dst_r[j] = h.sphere_radius(sig[j]) as f32;
+                dst_r[j] = h.sphere_radius(j, sig[j]) as f32;
             }
         }
     }
@@ -470,7 +483,7 @@ mod tests {
             out.level = if d < 0.5 { 2 } else if d < 1.0 { 1 } else { 0 };
             out.speed_scale = if d < 1.0 { 0.5 } else { 1.0 };
         }
-        fn sphere_radius(&self, sigma_m: f64) -> f64 {
+        fn sphere_radius(&self, _joint: usize, sigma_m: f64) -> f64 {
             3.0 * sigma_m + 0.1
         }
         fn reset(&mut self) {}

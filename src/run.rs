@@ -390,7 +390,7 @@ mod tests {
             out.min_separation_m = f.current[9][0] as f32;
             out.speed_scale = 1.0;
         }
-        fn sphere_radius(&self, s: f64) -> f64 {
+        fn sphere_radius(&self, _j: usize, s: f64) -> f64 {
             s
         }
         fn reset(&mut self) {}
