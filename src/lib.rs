@@ -35,3 +35,4 @@ pub mod pipeline;
 pub mod ipc;
 pub mod run;
 pub mod eval;
+pub mod latency;

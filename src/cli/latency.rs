@@ -1,10 +1,336 @@
-//! `forewarn latency` (not yet built).
+//! `forewarn latency`: end-to-end latency over real shared memory, against the transport floor
+//! measured in the same run, with a Unix-socket baseline, allocation counts and a soak mode.
+//!
+//! The command spawns this same binary three times per mode (hidden `--role` arguments): the
+//! pose publisher, the sidecar and the flags subscriber, each its own process; see
+//! [`forewarn::latency`] for what they exchange and docs/latency.md for how to read the figures.
+//!
+//! This file also installs the binary's global allocator: the system allocator behind relaxed
+//! atomic counters (`stats_alloc`), always on, so that any `forewarn` process can report the heap
+//! allocations it makes per frame, IPC included.
 
-/// Arguments.
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use forewarn::latency::report::{self, ModeReport, RssSample};
+use forewarn::latency::{self, RunSpec, Transport, Wake};
+use stats_alloc::{INSTRUMENTED_SYSTEM, StatsAlloc};
+
+/// The binary's allocator: the system allocator with allocation counters.
+#[global_allocator]
+static GLOBAL: &StatsAlloc<std::alloc::System> = &INSTRUMENTED_SYSTEM;
+
+/// Allocations and bytes allocated by this process so far.
+pub fn alloc_counts() -> (u64, u64) {
+    let s = GLOBAL.stats();
+    (s.allocations as u64 + s.reallocations as u64, s.bytes_allocated as u64)
+}
+
+/// Which modes to measure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Pacing {
+    /// At the rate (`--rate`).
+    Paced,
+    /// Closed loop: next frame when the previous answer is back.
+    FlatOut,
+}
+
+/// Role of a spawned helper process (internal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    /// Pose publisher.
+    Publisher,
+    /// Sidecar (validate → compute → flags).
+    Sidecar,
+    /// Flags subscriber (measures).
+    Subscriber,
+}
+
+/// Arguments of `forewarn latency`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(
+    about = "Measure end-to-end latency (pose stamp → hazard flags received) over real shared memory",
+    long_about = "Starts a pose publisher, the sidecar and a flags subscriber as separate processes and \
+measures, per frame, pose stamp → flags received and the sidecar's own compute time. In the same run it \
+measures the transport floor (the same processes ping-ponging the same payloads with no compute) and \
+reports end-to-end ÷ floor. Modes: iceoryx2 and a Unix-domain-socket baseline; event wake-up and busy \
+polling; paced at --rate and flat out.\n\nExamples:\n  forewarn latency\n  forewarn latency --transport iceoryx2 \
+--wake event --pacing paced --duration 600 --json soak.json\n  forewarn latency --load 1 --json out/latency.json --picture out/latency.png"
+)]
+pub struct Args {
+    /// Transports to measure (repeatable).
+    #[arg(long, value_enum, num_args = 1.., default_values = ["iceoryx2", "unix-socket"])]
+    pub transport: Vec<Transport>,
+    /// Wake-ups to measure (repeatable).
+    #[arg(long, value_enum, num_args = 1.., default_values = ["event", "busy"])]
+    pub wake: Vec<Wake>,
+    /// Pacings to measure (repeatable).
+    #[arg(long, value_enum, num_args = 1.., default_values = ["paced", "flat-out"])]
+    pub pacing: Vec<Pacing>,
+    /// Frame rate of the paced modes, Hz (the synthetic task's recording rate).
+    #[arg(long, default_value_t = 60.0)]
+    pub rate: f64,
+    /// End-to-end frames per paced mode (as many floor frames are interleaved).
+    #[arg(long, default_value_t = 1200)]
+    pub frames: u64,
+    /// End-to-end frames per flat-out mode.
+    #[arg(long, default_value_t = 20000)]
+    pub flat_frames: u64,
+    /// Leading frames per stream left out of the statistics.
+    #[arg(long, default_value_t = 60)]
+    pub warmup: u64,
+    /// Soak: run each paced mode for this many seconds instead of --frames (RSS is sampled).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Background CPU load: this many busy threads in the parent process during the run.
+    #[arg(long, default_value_t = 0)]
+    pub load: usize,
+    /// Write the per-mode figures as JSON.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write the latency-by-percentile picture (PNG).
+    #[arg(long, default_value = "out/latency.png")]
+    pub picture: PathBuf,
+    /// Internal: run as one of the helper processes.
+    #[arg(long, value_enum, hide = true)]
+    pub role: Option<Role>,
+    /// Internal: the helper's run spec (JSON).
+    #[arg(long, hide = true)]
+    pub spec: Option<String>,
+}
 
 /// Entry point.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`forewarn latency` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(role) = args.role {
+        return run_role(role, &args);
+    }
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 10_000.0) {
+        bail!("--rate {} is out of range (0, 10000] Hz", args.rate);
+    }
+    if args.frames <= args.warmup || args.flat_frames <= args.warmup {
+        bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
+    }
+    let stop_load = Arc::new(AtomicBool::new(false));
+    let load: Vec<_> = (0..args.load)
+        .map(|_| {
+            let stop = stop_load.clone();
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+            })
+        })
+        .collect();
+    let mut rows = Vec::new();
+    let result = (|| -> anyhow::Result<()> {
+        for &pacing in &args.pacing {
+            for &transport in &args.transport {
+                for &wake in &args.wake {
+                    let rate_hz = match pacing {
+                        Pacing::Paced => Some(args.rate),
+                        Pacing::FlatOut => None,
+                    };
+                    let frames = match (pacing, args.duration) {
+                        (Pacing::Paced, Some(d)) => (d * args.rate).ceil() as u64,
+                        (Pacing::Paced, None) => args.frames,
+                        (Pacing::FlatOut, _) => args.flat_frames,
+                    };
+                    let spec = RunSpec {
+                        transport,
+                        wake,
+                        rate_hz,
+                        frames: frames.max(args.warmup + 1),
+                        warmup: args.warmup,
+                        channel: channel_for(transport, rows.len())?,
+                    };
+                    eprintln!("measuring {} ({} frames) …", spec.label(), spec.frames);
+                    let row = measure(&spec, args.load)?;
+                    eprint!("{}", report::table(std::slice::from_ref(&row)));
+                    rows.push(row);
+                }
+            }
+        }
+        Ok(())
+    })();
+    stop_load.store(true, Ordering::Relaxed);
+    for t in load {
+        let _ = t.join();
+    }
+    result?;
+    println!("forewarn latency — {} (load threads: {})", machine(), args.load);
+    print!("{}", report::table(&rows));
+    println!("(µs; flr = transport floor in the same run; ×p50 = end-to-end p50 ÷ floor p50; cmp = sidecar compute; alloc/f = heap allocations per message in the whole sidecar process)");
+    for r in &rows {
+        if let Some(m) = &r.memory {
+            println!(
+                "{}: sidecar RSS {:.0} → {:.0} KiB (max {}), slope {:+.1} KiB/min over {} samples: {}",
+                r.mode,
+                m.early_kib,
+                m.late_kib,
+                m.max_kib,
+                m.slope_kib_per_min,
+                m.samples,
+                if m.flat { "flat" } else { "GROWING" }
+            );
+        }
+    }
+    if let Some(dir) = args.picture.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    report::picture(&rows, &args.picture).with_context(|| format!("writing {}", args.picture.display()))?;
+    println!("picture: {}", args.picture.display());
+    if let Some(path) = &args.json {
+        let mut out: Vec<ModeReport> = rows.clone();
+        for r in &mut out {
+            r.e2e_hist.clear();
+            r.floor_hist.clear();
+        }
+        let doc = serde_json::json!({ "machine": machine(), "load_threads": args.load, "modes": out });
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("json: {}", path.display());
+    }
+    let lost: u64 = rows.iter().map(|r| r.lost + r.floor_lost).sum();
+    if lost > 0 {
+        bail!("{lost} frames were lost");
+    }
+    Ok(())
+}
+
+fn machine() -> String {
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0);
+    format!("{cores}-core {}", std::env::consts::ARCH)
+}
+
+fn channel_for(t: Transport, i: usize) -> anyhow::Result<String> {
+    let tag = format!("forewarn-latency-{}-{}", std::process::id(), i);
+    Ok(match t {
+        Transport::Iceoryx2 => tag,
+        Transport::UnixSocket => {
+            let d = std::env::temp_dir().join(tag);
+            std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
+            d.to_string_lossy().into_owned()
+        }
+    })
+}
+
+struct Helper {
+    child: Child,
+    out: BufReader<ChildStdout>,
+    role: Role,
+}
+
+impl Helper {
+    fn spawn(role: Role, spec: &RunSpec) -> anyhow::Result<Helper> {
+        let exe = std::env::current_exe().context("locating the forewarn binary")?;
+        let mut child = Command::new(exe)
+            .arg("latency")
+            .arg("--role")
+            .arg(match role {
+                Role::Publisher => "publisher",
+                Role::Sidecar => "sidecar",
+                Role::Subscriber => "subscriber",
+            })
+            .arg("--spec")
+            .arg(serde_json::to_string(spec)?)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .context("spawning a latency helper process")?;
+        let out = BufReader::new(child.stdout.take().context("helper stdout")?);
+        let mut h = Helper { child, out, role };
+        let line = h.line()?;
+        if line.trim() != "READY" {
+            bail!("{:?} helper did not come up: {line:?}", h.role);
+        }
+        Ok(h)
+    }
+    fn line(&mut self) -> anyhow::Result<String> {
+        let mut s = String::new();
+        self.out.read_line(&mut s)?;
+        Ok(s)
+    }
+    fn result<T: serde::de::DeserializeOwned>(mut self, timeout: Duration) -> anyhow::Result<T> {
+        let t0 = Instant::now();
+        loop {
+            if self.child.try_wait()?.is_some() {
+                break;
+            }
+            if t0.elapsed() > timeout {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                bail!("{:?} helper did not finish within {:?}", self.role, timeout);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let line = self.line()?;
+        let status = self.child.wait()?;
+        let json = line.strip_prefix("RESULT ").with_context(|| format!("{:?} helper ({status}) printed no result", self.role))?;
+        Ok(serde_json::from_str(json.trim())?)
+    }
+}
+
+fn measure(spec: &RunSpec, load: usize) -> anyhow::Result<ModeReport> {
+    let t0 = Instant::now();
+    let sub = Helper::spawn(Role::Subscriber, spec)?;
+    let sidecar = Helper::spawn(Role::Sidecar, spec)?;
+    let sidecar_pid = sidecar.child.id();
+    let mut publ = Helper::spawn(Role::Publisher, spec)?;
+    let mut rss = Vec::new();
+    let mut next_sample = Instant::now();
+    let expected = match spec.rate_hz {
+        Some(r) => Duration::from_secs_f64(spec.frames as f64 / r + 30.0),
+        None => Duration::from_secs(600),
+    };
+    let pb = indicatif::ProgressBar::new(expected.as_secs());
+    pb.set_style(indicatif::ProgressStyle::with_template("  {elapsed_precise} {wide_bar} {msg}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    loop {
+        if publ.child.try_wait()?.is_some() {
+            break;
+        }
+        if t0.elapsed() > expected {
+            let _ = publ.child.kill();
+            bail!("publisher for {} did not finish within {:?}", spec.label(), expected);
+        }
+        if Instant::now() >= next_sample {
+            if let Some(kib) = report::rss_kib(sidecar_pid) {
+                rss.push(RssSample { t_s: t0.elapsed().as_secs_f64(), rss_kib: kib });
+                pb.set_message(format!("sidecar RSS {kib} KiB"));
+            }
+            pb.set_position(t0.elapsed().as_secs());
+            next_sample += Duration::from_secs(1);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    pb.finish_and_clear();
+    let p: latency::PubResult = publ.result(Duration::from_secs(5))?;
+    let s: latency::SidecarResult = sidecar.result(Duration::from_secs(10))?;
+    let r: latency::SubResult = sub.result(Duration::from_secs(10))?;
+    if spec.transport == Transport::UnixSocket {
+        let _ = std::fs::remove_dir_all(&spec.channel);
+    }
+    Ok(ModeReport::new(spec, &p, &s, &r, load, t0.elapsed().as_secs_f64(), rss))
+}
+
+fn run_role(role: Role, args: &Args) -> anyhow::Result<()> {
+    let spec: RunSpec = serde_json::from_str(args.spec.as_deref().context("--role needs --spec")?).context("parsing --spec")?;
+    let line = match role {
+        Role::Publisher => serde_json::to_string(&latency::run_publisher(&spec)?)?,
+        Role::Sidecar => {
+            let mut compute = latency::ValidateCompute::default();
+            serde_json::to_string(&latency::run_sidecar(&spec, &mut compute, &alloc_counts)?)?
+        }
+        Role::Subscriber => serde_json::to_string(&latency::run_subscriber(&spec, Duration::from_secs(5))?)?,
+    };
+    println!("RESULT {line}");
+    Ok(())
 }

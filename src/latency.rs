@@ -1,0 +1,944 @@
+//! End-to-end latency measurement over real shared memory, against the measured transport floor.
+//!
+//! Input → output: a [`RunSpec`] (transport, wake-up, pacing, frame count) → three cooperating
+//! roles, each meant to run in its own process (`forewarn latency` spawns them):
+//!
+//! ```text
+//!  publisher ──PoseFrame──► sidecar ──HazardFlags──► subscriber (measures)
+//!     e2e stream:   validate → compute → flags         pose stamp → flags received
+//!     floor stream: the same payloads, no compute      (the transport floor, same run)
+//! ```
+//!
+//! The two streams are interleaved frame by frame (floor frames half a period after the
+//! end-to-end frames) so both see the same machine at the same moments; the ratio end to end ÷
+//! floor is what the figures mean on any machine. Transports: iceoryx2 shared memory
+//! ([`Transport::Iceoryx2`]) and, as the baseline a user might pick instead, a Unix-domain datagram
+//! socket carrying the same `repr(C)` bytes ([`Transport::UnixSocket`], see [`codec`]). Wake-up:
+//! blocking event wait or busy polling. Pacing: a fixed rate or flat out (closed loop: the
+//! publisher sends the next frame when the previous answer is back).
+//!
+//! Called by `src/cli/latency.rs`; costs what the run is configured to cost (a paced run of
+//! N frames at R Hz takes N / R seconds).
+//!
+//! # Allocation
+//! The roles allocate at start (histograms, sockets, ports). Per frame the sidecar role's own
+//! code allocates nothing; what iceoryx2 allocates per sample is counted by the binary's
+//! counting allocator and reported as `allocations_per_frame` (see docs/latency.md).
+
+pub mod codec;
+pub mod report;
+
+use std::io::Write;
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use hdrhistogram::Histogram;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::clock::monotonic_ns;
+use crate::skeleton::{self, NUM_JOINTS, Pose};
+use crate::wire::{self, HazardFlags, PoseFrame, reason};
+
+/// `seq` of the frame that tells the sidecar and the subscriber to finish.
+pub const STOP_SEQ: u64 = u64::MAX;
+
+/// Transport between the three processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Transport {
+    /// iceoryx2 publish-subscribe over shared memory (zero copy), event services for wake-up.
+    Iceoryx2,
+    /// Unix-domain datagram sockets carrying the structs' `repr(C)` bytes.
+    UnixSocket,
+}
+
+/// How a waiting process learns that a message arrived.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Wake {
+    /// Sleep in a blocking wait (iceoryx2 `Listener::blocking_wait`, blocking `recv`).
+    Event,
+    /// Spin on a non-blocking receive.
+    Busy,
+}
+
+/// One measured configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// Transport.
+    pub transport: Transport,
+    /// Wake-up.
+    pub wake: Wake,
+    /// Frames per second; `None` = flat out (closed loop).
+    pub rate_hz: Option<f64>,
+    /// End-to-end frames to publish (the same number of floor frames is interleaved).
+    pub frames: u64,
+    /// Leading frames of each stream left out of the statistics (connection set-up, caches).
+    pub warmup: u64,
+    /// Service-name prefix (iceoryx2) or socket directory (Unix socket); unique per run.
+    pub channel: String,
+}
+
+impl RunSpec {
+    /// Short mode label, e.g. `iceoryx2/event/60Hz`.
+    pub fn label(&self) -> String {
+        let t = match self.transport {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::UnixSocket => "uds",
+        };
+        let w = match self.wake {
+            Wake::Event => "event",
+            Wake::Busy => "busy",
+        };
+        let p = match self.rate_hz {
+            Some(r) => format!("{r:.0}Hz"),
+            None => "flat-out".to_string(),
+        };
+        format!("{t}/{w}/{p}")
+    }
+}
+
+/// Setup and protocol errors of the latency roles.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LatencyError {
+    /// An iceoryx2 node, service or port could not be created.
+    #[error("iceoryx2 {what} `{name}`: {detail} (is /dev/shm writable and not full?)")]
+    Ipc {
+        /// What was being created.
+        what: &'static str,
+        /// Service or node name.
+        name: String,
+        /// The iceoryx2 error.
+        detail: String,
+    },
+    /// A socket operation failed.
+    #[error("unix socket {path}: {source}")]
+    Socket {
+        /// Socket path.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A message could not be sent or received mid-run.
+    #[error("{0}")]
+    Transfer(String),
+    /// A datagram of the wrong shape.
+    #[error(transparent)]
+    Codec(#[from] codec::CodecError),
+}
+
+fn ipc_err(what: &'static str, name: &str, e: impl core::fmt::Debug) -> LatencyError {
+    LatencyError::Ipc { what, name: name.to_string(), detail: format!("{e:?}") }
+}
+
+/// What the publisher reports when it is done.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PubResult {
+    /// End-to-end frames sent.
+    pub e2e_sent: u64,
+    /// Floor frames sent.
+    pub floor_sent: u64,
+    /// Wall time of the run, s.
+    pub seconds: f64,
+}
+
+/// What the sidecar role reports when it is done.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SidecarResult {
+    /// Messages answered (both streams).
+    pub answered: u64,
+    /// Messages answered after the warm-up (the allocation window).
+    pub steady_answered: u64,
+    /// Heap allocations in the whole sidecar process during the steady window.
+    pub steady_allocations: u64,
+    /// Bytes allocated in the steady window.
+    pub steady_alloc_bytes: u64,
+    /// Name of the per-frame compute.
+    pub compute: String,
+}
+
+impl SidecarResult {
+    /// Heap allocations per answered message in steady state.
+    pub fn allocations_per_frame(&self) -> f64 {
+        if self.steady_answered == 0 { 0.0 } else { self.steady_allocations as f64 / self.steady_answered as f64 }
+    }
+}
+
+/// Percentiles of one histogram, ns.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50_ns: u64,
+    /// 90th percentile.
+    pub p90_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Largest.
+    pub max_ns: u64,
+    /// Mean.
+    pub mean_ns: f64,
+}
+
+impl Summary {
+    /// Percentiles of `h`.
+    pub fn of(h: &Histogram<u64>) -> Summary {
+        Summary {
+            count: h.len(),
+            p50_ns: h.value_at_quantile(0.50),
+            p90_ns: h.value_at_quantile(0.90),
+            p99_ns: h.value_at_quantile(0.99),
+            p999_ns: h.value_at_quantile(0.999),
+            max_ns: h.max(),
+            mean_ns: h.mean(),
+        }
+    }
+}
+
+/// What the subscriber measured.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SubResult {
+    /// Pose stamp → flags received, end-to-end stream (after warm-up).
+    pub e2e: Summary,
+    /// The same for the floor stream.
+    pub floor: Summary,
+    /// The sidecar's own compute time (`HazardFlags::compute_ns`), end-to-end stream.
+    pub compute: Summary,
+    /// Distinct end-to-end frames answered.
+    pub e2e_received: u64,
+    /// Distinct floor frames answered.
+    pub floor_received: u64,
+    /// Answers whose pose `seq` was not newer than the previous one of its stream.
+    pub duplicates_or_reordered: u64,
+    /// Union of the reason bits seen on the end-to-end stream.
+    pub reasons_seen: u32,
+    /// Recorded histogram of the end-to-end stream: (value ns, count).
+    pub e2e_hist: Vec<(u64, u64)>,
+    /// Recorded histogram of the floor stream: (value ns, count).
+    pub floor_hist: Vec<(u64, u64)>,
+}
+
+fn new_hist() -> Result<Histogram<u64>, LatencyError> {
+    // 1 ns .. 100 s at 3 significant digits; saturating records keep outliers as the max.
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).map_err(|e| LatencyError::Transfer(format!("histogram: {e}")))
+}
+
+fn recorded(h: &Histogram<u64>) -> Vec<(u64, u64)> {
+    h.iter_recorded().map(|v| (v.value_iterated_to(), v.count_at_value())).collect()
+}
+
+// ---------------------------------------------------------------------------------------------
+// The synthetic motion the publisher sends.
+
+/// The pose at time `t` seconds of a simple repetitive reach (right hand towards the task plate
+/// and back, 4 s cycle), standing at the near edge of the bench (BRIEF cell layout).
+pub fn reach_pose(t: f64) -> Pose {
+    let s = (std::f64::consts::TAU * t / 4.0).sin() * 0.5 + 0.5;
+    let hip = [0.0, -0.30, 1.0];
+    let spine = [0.0, -0.28, 1.25];
+    let neck = [0.0, -0.26, 1.50];
+    let head = [0.0, -0.25, 1.68];
+    let ls = [-0.20, -0.26, 1.47];
+    let le = [-0.25, -0.18, 1.22];
+    let lh = [-0.22, 0.00, 1.05];
+    let rs = [0.20, -0.26, 1.47];
+    let re = [0.26, -0.15 + 0.15 * s, 1.25 - 0.05 * s];
+    let rh = [0.18 - 0.1 * s, 0.05 + 0.25 * s, 1.05 - 0.10 * s];
+    [hip, spine, neck, head, ls, le, lh, rs, re, rh]
+}
+
+fn frame_at(seq: u64, t: f64) -> PoseFrame {
+    let p = reach_pose(t);
+    let mut f = PoseFrame { seq, stamp_ns: 0, person: 0, valid: wire::ALL_JOINTS_VALID, ..Default::default() };
+    for (dst, src) in f.joints.iter_mut().zip(p.iter()) {
+        *dst = [src[0] as f32, src[1] as f32, src[2] as f32];
+    }
+    f
+}
+
+// ---------------------------------------------------------------------------------------------
+// Per-frame compute of the sidecar role.
+
+/// What the sidecar role does with an end-to-end frame.
+pub trait FrameCompute {
+    /// Name for reports.
+    fn name(&self) -> &'static str;
+    /// Fills `out` (level, reasons, …) for `frame`.
+    ///
+    /// # Allocation
+    /// Implementations must not allocate.
+    fn compute(&mut self, frame: &PoseFrame, now_ns: u64, out: &mut HazardFlags);
+}
+
+/// Frame validation and the joint-angle transform (paper Eq. 4) with bone-length checks against
+/// the first valid frame — the stages of the online path available without a fitted model.
+///
+/// # Allocation
+/// None.
+#[derive(Debug, Default)]
+pub struct ValidateCompute {
+    ref_lengths: Option<skeleton::Lengths>,
+    last_seq: Option<u64>,
+    last_stamp: u64,
+}
+
+impl FrameCompute for ValidateCompute {
+    fn name(&self) -> &'static str {
+        "validate+angles"
+    }
+    fn compute(&mut self, frame: &PoseFrame, now_ns: u64, out: &mut HazardFlags) {
+        let mut reasons = 0u32;
+        let mut pose: Pose = [[0.0; 3]; NUM_JOINTS];
+        for (dst, src) in pose.iter_mut().zip(frame.joints.iter()) {
+            for v in 0..3 {
+                let x = src.get(v).copied().unwrap_or(f32::NAN);
+                if !x.is_finite() || x.abs() > 100.0 {
+                    reasons |= reason::POSE_INVALID;
+                }
+                if let Some(d) = dst.get_mut(v) {
+                    *d = f64::from(x);
+                }
+            }
+        }
+        if frame.valid & wire::ALL_JOINTS_VALID != wire::ALL_JOINTS_VALID {
+            reasons |= reason::POSE_INVALID;
+        }
+        match self.last_seq {
+            Some(s) if frame.seq != s.wrapping_add(1) => reasons |= reason::SEQUENCE_ANOMALY,
+            _ => {}
+        }
+        if frame.stamp_ns > now_ns.saturating_add(1_000_000) || frame.stamp_ns < self.last_stamp {
+            reasons |= reason::TIMING_ANOMALY;
+        }
+        self.last_seq = Some(frame.seq);
+        self.last_stamp = frame.stamp_ns;
+        let mut angles = [[0.0; 3]; NUM_JOINTS];
+        let mut lengths = [0.0; NUM_JOINTS];
+        let bad = skeleton::to_angles(&pose, &mut angles, &mut lengths);
+        if bad != 0 {
+            reasons |= reason::POSE_INVALID;
+            out.joints = bad;
+        }
+        if reasons & reason::POSE_INVALID == 0 {
+            match &self.ref_lengths {
+                None => self.ref_lengths = Some(lengths),
+                Some(r) => {
+                    for j in 1..NUM_JOINTS {
+                        let (a, b) = (lengths.get(j).copied().unwrap_or(0.0), r.get(j).copied().unwrap_or(0.0));
+                        if (a - b).abs() > 0.2 * b.max(0.05) {
+                            reasons |= reason::IMPLAUSIBLE_MOTION;
+                            out.joints |= 1 << j;
+                        }
+                    }
+                }
+            }
+        }
+        out.reasons = reasons;
+        out.level = if reasons != 0 { wire::Level::Stop as u32 } else { wire::Level::Clear as u32 };
+        out.speed_scale = if reasons != 0 { 0.0 } else { 1.0 };
+        out.phase = angles.first().and_then(|a| a.first()).copied().unwrap_or(0.0) as f32;
+    }
+}
+
+fn answer(frame: &PoseFrame, compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
+    let t0 = monotonic_ns();
+    let mut out = HazardFlags { seq, pose_seq: frame.seq, pose_stamp_ns: frame.stamp_ns, person: frame.person, ..Default::default() };
+    match compute {
+        Some(c) => c.compute(frame, t0, &mut out),
+        None => {
+            out.level = wire::Level::Clear as u32;
+        }
+    }
+    let t1 = monotonic_ns();
+    out.compute_ns = t1.saturating_sub(t0);
+    out.publish_ns = t1;
+    out
+}
+
+/// Prints `READY` on stdout (the parent waits for it before starting the next role).
+fn ready() {
+    let mut o = std::io::stdout().lock();
+    let _ = writeln!(o, "READY");
+    let _ = o.flush();
+}
+
+// ---------------------------------------------------------------------------------------------
+// iceoryx2 plumbing.
+
+type Svc = ipc::Service;
+
+struct IoxNames {
+    pose: String,
+    floor_pose: String,
+    hazard: String,
+    floor_hazard: String,
+    pose_ev: String,
+    hazard_ev: String,
+}
+
+impl IoxNames {
+    fn new(prefix: &str) -> Self {
+        Self {
+            pose: format!("{prefix}/pose"),
+            floor_pose: format!("{prefix}/floor/pose"),
+            hazard: format!("{prefix}/hazard"),
+            floor_hazard: format!("{prefix}/floor/hazard"),
+            pose_ev: format!("{prefix}/pose"),
+            hazard_ev: format!("{prefix}/hazard"),
+        }
+    }
+}
+
+fn node() -> Result<Node<Svc>, LatencyError> {
+    NodeBuilder::new().create::<Svc>().map_err(|e| ipc_err("node", "latency", e))
+}
+
+fn service_name(n: &str) -> Result<ServiceName, LatencyError> {
+    ServiceName::new(n).map_err(|e| ipc_err("service name", n, e))
+}
+
+fn publisher<T: ZeroCopySend + core::fmt::Debug + 'static>(node: &Node<Svc>, n: &str) -> Result<Publisher<Svc, T, ()>, LatencyError> {
+    let svc = node
+        .service_builder(&service_name(n)?)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(256)
+        .history_size(0)
+        .max_subscribers(4)
+        .max_publishers(2)
+        .open_or_create()
+        .map_err(|e| ipc_err("publish-subscribe service", n, e))?;
+    svc.publisher_builder().max_loaned_samples(4).create().map_err(|e| ipc_err("publisher", n, e))
+}
+
+fn subscriber<T: ZeroCopySend + core::fmt::Debug + 'static>(node: &Node<Svc>, n: &str) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
+    let svc = node
+        .service_builder(&service_name(n)?)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(256)
+        .history_size(0)
+        .max_subscribers(4)
+        .max_publishers(2)
+        .open_or_create()
+        .map_err(|e| ipc_err("publish-subscribe service", n, e))?;
+    svc.subscriber_builder().buffer_size(256).create().map_err(|e| ipc_err("subscriber", n, e))
+}
+
+fn event(node: &Node<Svc>, n: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, LatencyError> {
+    node.service_builder(&service_name(n)?).event().open_or_create().map_err(|e| ipc_err("event service", n, e))
+}
+
+fn notifier(node: &Node<Svc>, n: &str) -> Result<Notifier<Svc>, LatencyError> {
+    event(node, n)?.notifier_builder().create().map_err(|e| ipc_err("notifier", n, e))
+}
+
+fn listener(node: &Node<Svc>, n: &str) -> Result<Listener<Svc>, LatencyError> {
+    event(node, n)?.listener_builder().create().map_err(|e| ipc_err("listener", n, e))
+}
+
+fn send<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(p: &Publisher<Svc, T, ()>, v: T) -> Result<(), LatencyError> {
+    let s = p.loan_uninit().map_err(|e| LatencyError::Transfer(format!("loan: {e:?}")))?;
+    s.write_payload(v).send().map_err(|e| LatencyError::Transfer(format!("send: {e:?}")))?;
+    Ok(())
+}
+
+fn recv<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(s: &Subscriber<Svc, T, ()>) -> Result<Option<T>, LatencyError> {
+    match s.receive() {
+        Ok(Some(sample)) => Ok(Some(*sample.payload())),
+        Ok(None) => Ok(None),
+        Err(e) => Err(LatencyError::Transfer(format!("receive: {e:?}"))),
+    }
+}
+
+fn wait(l: Option<&Listener<Svc>>) -> Result<(), LatencyError> {
+    match l {
+        Some(l) => l
+            .timed_wait(|_| {}, Duration::from_millis(500))
+            .map(|_| ())
+            .map_err(|e| LatencyError::Transfer(format!("wait: {e:?}"))),
+        None => {
+            // Busy polling: give the core away only if another task is runnable (on a 2-core
+            // machine three processes share two cores), otherwise come straight back.
+            std::thread::yield_now();
+            Ok(())
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Unix-socket plumbing.
+
+fn sock_path(dir: &str, name: &str) -> PathBuf {
+    Path::new(dir).join(name)
+}
+
+fn bind(dir: &str, name: &str, wake: Wake) -> Result<UnixDatagram, LatencyError> {
+    let path = sock_path(dir, name);
+    let _ = std::fs::remove_file(&path);
+    let s = UnixDatagram::bind(&path).map_err(|source| LatencyError::Socket { path: path.clone(), source })?;
+    match wake {
+        Wake::Busy => s.set_nonblocking(true),
+        Wake::Event => s.set_read_timeout(Some(Duration::from_millis(500))),
+    }
+    .map_err(|source| LatencyError::Socket { path, source })?;
+    Ok(s)
+}
+
+/// Receives one datagram; `Ok(None)` when nothing is there (busy) or the wait timed out (event).
+fn dgram(s: &UnixDatagram, buf: &mut [u8]) -> Result<Option<usize>, LatencyError> {
+    match s.recv(buf) {
+        Ok(n) => Ok(Some(n)),
+        Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+            std::thread::yield_now();
+            Ok(None)
+        }
+        Err(e) => Err(LatencyError::Transfer(format!("recv: {e}"))),
+    }
+}
+
+fn send_dgram(s: &UnixDatagram, bytes: &[u8], to: &Path) -> Result<(), LatencyError> {
+    loop {
+        match s.send_to(bytes, to) {
+            Ok(_) => return Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => core::hint::spin_loop(),
+            Err(e) => return Err(LatencyError::Transfer(format!("send to {}: {e}", to.display()))),
+        }
+    }
+}
+
+/// Stream tags of the socket datagrams: byte 0; the struct bytes follow.
+const TAG_E2E: u8 = 1;
+const TAG_FLOOR: u8 = 2;
+
+// ---------------------------------------------------------------------------------------------
+// Roles.
+
+/// Runs the pose publisher until `spec.frames` end-to-end frames (and as many floor frames) are
+/// sent, then sends the stop frame.
+///
+/// # Errors
+/// Setup failures and mid-run transfer failures.
+pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
+    let start = monotonic_ns();
+    let period_ns = spec.rate_hz.map(|r| (1e9 / r.max(0.001)) as u64);
+    let mut res = PubResult::default();
+    match spec.transport {
+        Transport::Iceoryx2 => {
+            let n = IoxNames::new(&spec.channel);
+            let node = node()?;
+            let pose = publisher::<PoseFrame>(&node, &n.pose)?;
+            let floor = publisher::<PoseFrame>(&node, &n.floor_pose)?;
+            let notify = notifier(&node, &n.pose_ev)?;
+            // Closed loop (flat out): the publisher also reads the answers.
+            let back = if period_ns.is_none() {
+                Some((
+                    subscriber::<HazardFlags>(&node, &n.hazard)?,
+                    subscriber::<HazardFlags>(&node, &n.floor_hazard)?,
+                    if spec.wake == Wake::Event { Some(listener(&node, &n.hazard_ev)?) } else { None },
+                ))
+            } else {
+                None
+            };
+            ready();
+            std::thread::sleep(Duration::from_millis(50));
+            let mut next = monotonic_ns();
+            for k in 0..spec.frames {
+                for (stream, p) in [(0u8, &pose), (1u8, &floor)] {
+                    if let Some(period) = period_ns {
+                        let due = next + if stream == 0 { 0 } else { period / 2 };
+                        sleep_until(due);
+                    }
+                    let mut f = frame_at(k, k as f64 / spec.rate_hz.unwrap_or(60.0));
+                    f.stamp_ns = monotonic_ns();
+                    send(p, f)?;
+                    notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
+                    if let Some((hz, fhz, l)) = &back {
+                        let s = if stream == 0 { hz } else { fhz };
+                        let deadline = monotonic_ns() + 2_000_000_000;
+                        'wait: loop {
+                            while let Some(a) = recv(s)? {
+                                if a.pose_seq == k {
+                                    break 'wait;
+                                }
+                            }
+                            if monotonic_ns() > deadline {
+                                break; // a lost answer; the subscriber counts it
+                            }
+                            wait(l.as_ref())?;
+                        }
+                    }
+                }
+                res.e2e_sent += 1;
+                res.floor_sent += 1;
+                if let Some(period) = period_ns {
+                    next += period;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+            let stop = PoseFrame { seq: STOP_SEQ, stamp_ns: monotonic_ns(), ..Default::default() };
+            send(&floor, stop)?;
+            notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
+        }
+        Transport::UnixSocket => {
+            let me = bind(&spec.channel, "pub.sock", spec.wake)?;
+            let to = sock_path(&spec.channel, "pose.sock");
+            ready();
+            std::thread::sleep(Duration::from_millis(50));
+            let mut buf = [0u8; 1 + codec::POSE_BYTES];
+            let mut back = [0u8; 1 + codec::FLAGS_BYTES];
+            let mut next = monotonic_ns();
+            for k in 0..spec.frames {
+                for tag in [TAG_E2E, TAG_FLOOR] {
+                    if let Some(period) = period_ns {
+                        sleep_until(next + if tag == TAG_E2E { 0 } else { period / 2 });
+                    }
+                    let mut f = frame_at(k, k as f64 / spec.rate_hz.unwrap_or(60.0));
+                    f.stamp_ns = monotonic_ns();
+                    encode_tagged_pose(tag, &f, &mut buf);
+                    send_dgram(&me, &buf, &to)?;
+                    if period_ns.is_none() {
+                        let deadline = monotonic_ns() + 2_000_000_000;
+                        loop {
+                            if let Some(n) = dgram(&me, &mut back)? {
+                                let a = codec::decode_flags(back.get(1..n).unwrap_or(&[]))?;
+                                if a.pose_seq == k {
+                                    break;
+                                }
+                            }
+                            if monotonic_ns() > deadline {
+                                break;
+                            }
+                        }
+                    }
+                }
+                res.e2e_sent += 1;
+                res.floor_sent += 1;
+                if let Some(period) = period_ns {
+                    next += period;
+                }
+            }
+            std::thread::sleep(Duration::from_millis(20));
+            let stop = PoseFrame { seq: STOP_SEQ, stamp_ns: monotonic_ns(), ..Default::default() };
+            encode_tagged_pose(TAG_FLOOR, &stop, &mut buf);
+            send_dgram(&me, &buf, &to)?;
+        }
+    }
+    res.seconds = (monotonic_ns() - start) as f64 * 1e-9;
+    Ok(res)
+}
+
+fn encode_tagged_pose(tag: u8, f: &PoseFrame, buf: &mut [u8; 1 + codec::POSE_BYTES]) {
+    let mut body = [0u8; codec::POSE_BYTES];
+    codec::encode_pose(f, &mut body);
+    buf[0] = tag;
+    buf[1..].copy_from_slice(&body);
+}
+
+fn encode_tagged_flags(tag: u8, f: &HazardFlags, buf: &mut [u8; 1 + codec::FLAGS_BYTES]) {
+    let mut body = [0u8; codec::FLAGS_BYTES];
+    codec::encode_flags(f, &mut body);
+    buf[0] = tag;
+    buf[1..].copy_from_slice(&body);
+}
+
+fn sleep_until(due_ns: u64) {
+    let now = monotonic_ns();
+    if due_ns > now {
+        std::thread::sleep(Duration::from_nanos(due_ns - now));
+    }
+}
+
+/// Runs the sidecar role: answers every end-to-end frame through `compute` and every floor frame
+/// with no compute, until the stop frame. `alloc_count` reads the process's allocation counter
+/// (number of allocations, bytes); the binary passes its counting allocator's.
+///
+/// # Errors
+/// Setup failures and mid-run transfer failures.
+///
+/// # Allocation
+/// Per frame, none in this function; iceoryx2's per-sample residue is what `alloc_count` sees.
+pub fn run_sidecar(
+    spec: &RunSpec,
+    compute: &mut dyn FrameCompute,
+    alloc_count: &dyn Fn() -> (u64, u64),
+) -> Result<SidecarResult, LatencyError> {
+    let mut res = SidecarResult { compute: compute.name().to_string(), ..Default::default() };
+    let mut window_start: Option<(u64, u64)> = None;
+    let mut window_end = (0u64, 0u64);
+    let mut seq = 0u64;
+    let mut on_frame = |is_floor: bool, f: &PoseFrame, res: &mut SidecarResult| -> Option<HazardFlags> {
+        if f.seq == STOP_SEQ {
+            return None;
+        }
+        if window_start.is_none() && f.seq >= spec.warmup {
+            window_start = Some(alloc_count());
+        }
+        seq += 1;
+        let a = answer(f, if is_floor { None } else { Some(&mut *compute) }, seq);
+        res.answered += 1;
+        if window_start.is_some() {
+            res.steady_answered += 1;
+        }
+        Some(a)
+    };
+    match spec.transport {
+        Transport::Iceoryx2 => {
+            let n = IoxNames::new(&spec.channel);
+            let node = node()?;
+            let pose = subscriber::<PoseFrame>(&node, &n.pose)?;
+            let floor = subscriber::<PoseFrame>(&node, &n.floor_pose)?;
+            let hazard = publisher::<HazardFlags>(&node, &n.hazard)?;
+            let floor_hazard = publisher::<HazardFlags>(&node, &n.floor_hazard)?;
+            let notify = notifier(&node, &n.hazard_ev)?;
+            let l = if spec.wake == Wake::Event { Some(listener(&node, &n.pose_ev)?) } else { None };
+            ready();
+            'run: loop {
+                let mut any = false;
+                for (is_floor, s, p) in [(false, &pose, &hazard), (true, &floor, &floor_hazard)] {
+                    while let Some(f) = recv(s)? {
+                        any = true;
+                        match on_frame(is_floor, &f, &mut res) {
+                            Some(a) => {
+                                send(p, a)?;
+                                notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
+                                window_end = alloc_count();
+                            }
+                            None => {
+                                let mut a = HazardFlags { pose_seq: STOP_SEQ, ..Default::default() };
+                                a.publish_ns = monotonic_ns();
+                                send(&floor_hazard, a)?;
+                                notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
+                                break 'run;
+                            }
+                        }
+                    }
+                }
+                if !any {
+                    wait(l.as_ref())?;
+                }
+            }
+        }
+        Transport::UnixSocket => {
+            let me = bind(&spec.channel, "pose.sock", spec.wake)?;
+            let sub = sock_path(&spec.channel, "flags.sock");
+            let publ = sock_path(&spec.channel, "pub.sock");
+            let closed_loop = spec.rate_hz.is_none();
+            ready();
+            let mut buf = [0u8; 1 + codec::POSE_BYTES];
+            let mut out = [0u8; 1 + codec::FLAGS_BYTES];
+            loop {
+                let Some(nb) = dgram(&me, &mut buf)? else { continue };
+                let tag = buf[0];
+                let f = codec::decode_pose(buf.get(1..nb).unwrap_or(&[]))?;
+                match on_frame(tag == TAG_FLOOR, &f, &mut res) {
+                    Some(a) => {
+                        encode_tagged_flags(tag, &a, &mut out);
+                        send_dgram(&me, &out, &sub)?;
+                        if closed_loop {
+                            send_dgram(&me, &out, &publ)?;
+                        }
+                        window_end = alloc_count();
+                    }
+                    None => {
+                        let a = HazardFlags { pose_seq: STOP_SEQ, publish_ns: monotonic_ns(), ..Default::default() };
+                        encode_tagged_flags(TAG_FLOOR, &a, &mut out);
+                        send_dgram(&me, &out, &sub)?;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    if let Some((a0, b0)) = window_start {
+        res.steady_allocations = window_end.0.saturating_sub(a0);
+        res.steady_alloc_bytes = window_end.1.saturating_sub(b0);
+    }
+    Ok(res)
+}
+
+struct Tally {
+    e2e: Histogram<u64>,
+    floor: Histogram<u64>,
+    compute: Histogram<u64>,
+    last: [Option<u64>; 2],
+    received: [u64; 2],
+    dup: u64,
+    reasons: u32,
+    warmup: u64,
+}
+
+impl Tally {
+    fn new(warmup: u64) -> Result<Self, LatencyError> {
+        Ok(Self { e2e: new_hist()?, floor: new_hist()?, compute: new_hist()?, last: [None; 2], received: [0; 2], dup: 0, reasons: 0, warmup })
+    }
+    /// Returns false on the stop answer.
+    fn add(&mut self, is_floor: bool, a: &HazardFlags, now: u64) -> bool {
+        if a.pose_seq == STOP_SEQ {
+            return false;
+        }
+        let i = usize::from(is_floor);
+        if let Some(l) = self.last.get(i).copied().flatten() {
+            if a.pose_seq <= l {
+                self.dup += 1;
+                return true;
+            }
+        }
+        if let Some(l) = self.last.get_mut(i) {
+            *l = Some(a.pose_seq);
+        }
+        if let Some(r) = self.received.get_mut(i) {
+            *r += 1;
+        }
+        if a.pose_seq < self.warmup {
+            return true;
+        }
+        let lat = now.saturating_sub(a.pose_stamp_ns).max(1);
+        if is_floor {
+            self.floor.saturating_record(lat);
+        } else {
+            self.e2e.saturating_record(lat);
+            self.compute.saturating_record(a.compute_ns.max(1));
+            self.reasons |= a.reasons;
+        }
+        true
+    }
+    fn result(&self) -> SubResult {
+        SubResult {
+            e2e: Summary::of(&self.e2e),
+            floor: Summary::of(&self.floor),
+            compute: Summary::of(&self.compute),
+            e2e_received: self.received[0],
+            floor_received: self.received[1],
+            duplicates_or_reordered: self.dup,
+            reasons_seen: self.reasons,
+            e2e_hist: recorded(&self.e2e),
+            floor_hist: recorded(&self.floor),
+        }
+    }
+}
+
+/// Runs the flags subscriber: stamps every answer on arrival until the stop answer, or until
+/// nothing arrived for `idle_timeout`.
+///
+/// # Errors
+/// Setup failures and mid-run transfer failures.
+pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResult, LatencyError> {
+    let mut t = Tally::new(spec.warmup)?;
+    let idle_ns = idle_timeout.as_nanos() as u64;
+    let mut last_rx = monotonic_ns();
+    match spec.transport {
+        Transport::Iceoryx2 => {
+            let n = IoxNames::new(&spec.channel);
+            let node = node()?;
+            let hazard = subscriber::<HazardFlags>(&node, &n.hazard)?;
+            let floor = subscriber::<HazardFlags>(&node, &n.floor_hazard)?;
+            let l = if spec.wake == Wake::Event { Some(listener(&node, &n.hazard_ev)?) } else { None };
+            ready();
+            'run: loop {
+                let mut any = false;
+                for (is_floor, s) in [(false, &hazard), (true, &floor)] {
+                    while let Some(a) = recv(s)? {
+                        let now = monotonic_ns();
+                        any = true;
+                        last_rx = now;
+                        if !t.add(is_floor, &a, now) {
+                            break 'run;
+                        }
+                    }
+                }
+                if !any {
+                    if monotonic_ns() - last_rx > idle_ns {
+                        break;
+                    }
+                    wait(l.as_ref())?;
+                }
+            }
+        }
+        Transport::UnixSocket => {
+            let me = bind(&spec.channel, "flags.sock", spec.wake)?;
+            ready();
+            let mut buf = [0u8; 1 + codec::FLAGS_BYTES];
+            loop {
+                match dgram(&me, &mut buf)? {
+                    Some(nb) => {
+                        let now = monotonic_ns();
+                        last_rx = now;
+                        let a = codec::decode_flags(buf.get(1..nb).unwrap_or(&[]))?;
+                        if !t.add(buf[0] == TAG_FLOOR, &a, now) {
+                            break;
+                        }
+                    }
+                    None => {
+                        if monotonic_ns() - last_rx > idle_ns {
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(t.result())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reach_pose_keeps_bone_lengths_plausible_over_a_cycle() {
+        let l0 = skeleton::segment_lengths(&reach_pose(0.0));
+        for i in 0..80 {
+            let l = skeleton::segment_lengths(&reach_pose(i as f64 * 0.05));
+            for j in 1..NUM_JOINTS {
+                assert!((l[j] - l0[j]).abs() < 0.2 * l0[j], "joint {j} at step {i}: {} vs {}", l[j], l0[j]);
+            }
+        }
+    }
+
+    #[test]
+    fn validate_compute_clears_good_frames_and_flags_bad_ones() {
+        let mut c = ValidateCompute::default();
+        let mut out = HazardFlags::default();
+        for k in 0..5 {
+            let mut f = frame_at(k, k as f64 / 60.0);
+            f.stamp_ns = 1000 + k;
+            c.compute(&f, 2000, &mut out);
+            assert_eq!(out.reasons, 0, "frame {k}");
+            assert_eq!(out.level(), wire::Level::Clear);
+        }
+        let mut f = frame_at(5, 0.1);
+        f.stamp_ns = 1005;
+        f.joints[9][0] = f32::NAN;
+        c.compute(&f, 2000, &mut out);
+        assert_ne!(out.reasons & reason::POSE_INVALID, 0);
+        assert_eq!(out.level(), wire::Level::Stop);
+        let mut f = frame_at(9, 0.1);
+        f.stamp_ns = 1006;
+        c.compute(&f, 2000, &mut out);
+        assert_ne!(out.reasons & reason::SEQUENCE_ANOMALY, 0);
+    }
+
+    #[test]
+    fn tally_counts_distinct_answers_and_skips_warmup_in_the_histograms() {
+        let mut t = Tally::new(2).unwrap();
+        for s in 0..10u64 {
+            let a = HazardFlags { pose_seq: s, pose_stamp_ns: 100, compute_ns: 5, ..Default::default() };
+            assert!(t.add(false, &a, 100 + 1000 * (s + 1)));
+        }
+        let dup = HazardFlags { pose_seq: 4, ..Default::default() };
+        assert!(t.add(false, &dup, 0));
+        assert!(!t.add(true, &HazardFlags { pose_seq: STOP_SEQ, ..Default::default() }, 0));
+        let r = t.result();
+        assert_eq!(r.e2e_received, 10);
+        assert_eq!(r.e2e.count, 8);
+        assert_eq!(r.duplicates_or_reordered, 1);
+        assert!(r.e2e.max_ns >= 9990 && r.e2e.max_ns <= 10_010, "{}", r.e2e.max_ns);
+    }
+}
