@@ -250,8 +250,13 @@ pub fn reach_pose(t: f64) -> Pose {
     let le = [-0.25, -0.18, 1.22];
     let lh = [-0.22, 0.00, 1.05];
     let rs = [0.20, -0.26, 1.47];
-    let re = [0.26, -0.15 + 0.15 * s, 1.25 - 0.05 * s];
-    let rh = [0.18 - 0.1 * s, 0.05 + 0.25 * s, 1.05 - 0.10 * s];
+    // Right arm with fixed bone lengths: the upper arm swings from hanging down to pointing at
+    // the plate, the forearm follows further.
+    let (ua, fa) = (0.28, 0.26);
+    let a1 = 0.3 + 1.1 * s;
+    let a2 = 0.6 + 1.0 * s;
+    let re = [rs[0] - 0.02, rs[1] + ua * a1.sin(), rs[2] - ua * a1.cos()];
+    let rh = [re[0] - 0.05 * s, re[1] + fa * a2.sin(), re[2] - fa * a2.cos()];
     [hip, spine, neck, head, ls, le, lh, rs, re, rh]
 }
 
