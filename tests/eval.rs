@@ -1,0 +1,295 @@
+//! `forewarn::eval`: statistics, baselines, coverage, hazard scoring, and a small end-to-end run.
+
+mod common;
+
+use forewarn::eval::data::{self, Cycle, Split};
+use forewarn::eval::forecasters::{self, ConstantVelocity, PhaseReplay, ZeroVelocity};
+use forewarn::eval::hazard_score::{self, Capsule, HazardScore, RobotTrack};
+use forewarn::eval::metrics::{self, Calibration, CoverageCount, Residuals};
+use forewarn::eval::stats;
+use forewarn::skeleton::{NUM_JOINTS, Pose};
+
+fn standing_pose() -> Pose {
+    [
+        [0.0, -0.30, 1.00],
+        [0.0, -0.30, 1.25],
+        [0.0, -0.30, 1.50],
+        [0.0, -0.30, 1.70],
+        [-0.18, -0.30, 1.45],
+        [-0.20, -0.25, 1.20],
+        [-0.20, -0.05, 1.10],
+        [0.18, -0.30, 1.45],
+        [0.20, -0.25, 1.20],
+        [0.20, -0.05, 1.10],
+    ]
+}
+
+fn shifted(p: &Pose, d: [f64; 3]) -> Pose {
+    let mut q = *p;
+    for j in q.iter_mut() {
+        for v in 0..3 {
+            j[v] += d[v];
+        }
+    }
+    q
+}
+
+#[test]
+fn summary_statistics_match_hand_computed_values() {
+    // R: summary(c(4, 1, 3, 2, 10)) → 1, 2, 3, 4, 4, 10
+    let s = stats::summarize(&[4.0, 1.0, 3.0, 2.0, 10.0]);
+    assert_eq!(s.n, 5);
+    assert_eq!((s.min, s.q1, s.median, s.mean, s.q3, s.max), (1.0, 2.0, 3.0, 4.0, 4.0, 10.0));
+    // even count, interpolated quartiles: quantile(1:4, .25) = 1.75, median 2.5, q3 3.25
+    let s = stats::summarize(&[4.0, 2.0, 1.0, 3.0, f64::NAN]);
+    assert_eq!(s.non_finite, 1);
+    assert!((s.q1 - 1.75).abs() < 1e-12 && (s.median - 2.5).abs() < 1e-12 && (s.q3 - 3.25).abs() < 1e-12);
+    assert_eq!(stats::summarize(&[]).n, 0);
+    assert!(stats::summarize(&[]).median.is_nan());
+}
+
+#[test]
+fn nominal_shares_are_the_chi3_and_normal_values() {
+    // P(chi_3 ≤ z) for z = 1, 2, 3 and the 1-D two-sided normal shares
+    let want3 = [0.198748, 0.738536, 0.970709];
+    let want1 = [0.682689, 0.954500, 0.997300];
+    for (i, z) in [1.0, 2.0, 3.0].iter().enumerate() {
+        assert!((stats::chi3_cdf(*z) - want3[i]).abs() < 1e-5, "chi3 {z}: {}", stats::chi3_cdf(*z));
+        assert!((stats::normal_two_sided(*z) - want1[i]).abs() < 1e-5);
+    }
+    assert!((stats::erf(3.0) - 0.9999779095030014).abs() < 1e-12);
+}
+
+#[test]
+fn see_sums_joint_distances() {
+    let p = standing_pose();
+    // every joint moved by (0.03, 0.04, 0) → 0.05 m each, 10 joints
+    let q = shifted(&p, [0.03, 0.04, 0.0]);
+    assert!((forewarn::skeleton::see(&p, &q) - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn zero_velocity_is_exact_on_a_static_pose_and_constant_velocity_on_linear_motion() {
+    let p = standing_pose();
+    let still: Vec<Pose> = vec![p; 40];
+    let linear: Vec<Pose> = (0..40).map(|i| shifted(&p, [0.01 * i as f64, -0.005 * i as f64, 0.002 * i as f64])).collect();
+    let k = 10;
+    let mut zv = ZeroVelocity::new();
+    let mut cv = ConstantVelocity::new(1);
+    let sc = metrics::score_cycle(&mut zv, &still, 5, k, &[5, 10]);
+    assert!(sc.see.iter().flatten().all(|e| *e < 1e-12));
+    assert_eq!(sc.see[0].len(), 35, "frames t with t + 5 < 40");
+    let sc = metrics::score_cycle(&mut cv, &linear, 5, k, &[5, 10]);
+    // the first frame has only padded history (velocity 0): skip it
+    assert!(sc.see[0].iter().skip(1).all(|e| *e < 1e-9), "{:?}", &sc.see[0][..3]);
+    assert!(sc.see[1].iter().skip(1).all(|e| *e < 1e-9));
+    // and zero velocity is wrong on the linear motion by exactly 10 · |v| · h
+    let sc = metrics::score_cycle(&mut zv, &linear, 5, k, &[5]);
+    let v = (0.01f64.powi(2) + 0.005f64.powi(2) + 0.002f64.powi(2)).sqrt();
+    assert!(sc.see[0].iter().all(|e| (e - 10.0 * 5.0 * v).abs() < 1e-9));
+    // damped velocity lies between the two on linear motion
+    let mut dv = ConstantVelocity::damped(1, 0.2, 30.0);
+    let sc = metrics::score_cycle(&mut dv, &linear, 5, k, &[5]);
+    let e = sc.see[0][10];
+    assert!(e > 1e-3 && e < 10.0 * 5.0 * v, "damped error {e}");
+}
+
+#[test]
+fn phase_replay_follows_a_repeated_cycle() {
+    // a cycle where the right hand swings forward and back; the reference is made of two copies,
+    // the held-out cycle is the same motion: the replay must predict it almost exactly mid-cycle
+    let base = standing_pose();
+    let cyc: Vec<Pose> = (0..60)
+        .map(|i| {
+            let a = (i as f64 / 60.0 * std::f64::consts::TAU).sin() * 1.2;
+            let mut p = base;
+            // rotate the right forearm (0.25 m) about the elbow in the y–z plane
+            let e = p[8];
+            p[9] = [e[0], e[1] + 0.25 * a.sin(), e[2] - 0.25 * a.cos()];
+            p
+        })
+        .collect();
+    let r = forecasters::build_reference(&[&cyc, &cyc]).expect("reference");
+    assert_eq!(r.angles.len(), 60);
+    assert!(r.spread.iter().flatten().flatten().all(|s| s.abs() < 1e-12), "identical cycles: no spread");
+    let mut rp = PhaseReplay::new(r, 15);
+    let mut zv = ZeroVelocity::new();
+    let sc = metrics::score_cycle(&mut rp, &cyc, 15, 10, &[10]);
+    let sz = metrics::score_cycle(&mut zv, &cyc, 15, 10, &[10]);
+    let mid_r = stats::summarize(&sc.see[0][20..45]).median;
+    let mid_z = stats::summarize(&sz.see[0][20..45]).median;
+    assert!(mid_r < 0.2 * mid_z, "replay {mid_r} vs hold {mid_z}");
+}
+
+#[test]
+fn subsequence_dtw_finds_the_matching_segment() {
+    let r: Vec<[f64; 30]> = (0..50).map(|i| [i as f64 * 0.1; 30]).collect();
+    let w: Vec<[f64; 30]> = (20..30).map(|i| [i as f64 * 0.1; 30]).collect();
+    let (end, cost) = forecasters::dtw_subsequence_end(&w, &r, &mut Vec::new(), &mut Vec::new());
+    assert_eq!(end, 29);
+    assert!(cost < 1e-12);
+}
+
+#[test]
+fn coverage_counts_inside_the_z_sigma_balls() {
+    let mut c = CoverageCount::default();
+    for (d, s) in [(0.5, 1.0), (1.5, 1.0), (2.5, 1.0), (3.5, 1.0), (1.0, f64::NAN)] {
+        c.add(d, s);
+    }
+    assert_eq!(c.total, 4);
+    assert_eq!(c.inside, [1, 2, 3]);
+    assert_eq!(c.shares(), [0.25, 0.5, 0.75]);
+}
+
+#[test]
+fn calibration_widens_spreads_to_the_target_share() {
+    // residuals d = 0.01 · i for i in 1..=1000 with spread 0.1: the 99.5 % quantile of d/σ is
+    // ≈ 99.5, so the z = 3 scale is ≈ 33.2 and coverage after calibration ≈ 0.995
+    let mut res = Residuals::new(1);
+    for i in 1..=1000 {
+        res.dist[0].push(0.01 * i as f64);
+        res.sigma[0].push(0.1);
+        res.joint[0].push((i % NUM_JOINTS) as u8);
+    }
+    let cal = Calibration::fit(&res, 3.0, 0.995);
+    assert!((cal.scale[0] - 99.505 / 3.0).abs() < 0.01, "{}", cal.scale[0]);
+    let cov = metrics::coverage(&res, Some(&cal));
+    assert!((cov.shares()[2] - 0.995).abs() < 0.0015, "{:?}", cov.shares());
+    // without model spreads the floor is the per-joint quantile
+    let raw = metrics::coverage(&res, None);
+    assert!((raw.shares()[2] - 0.03).abs() < 1e-12, "3σ = 0.3 m covers d ≤ 0.3: 30 of 1000");
+}
+
+#[test]
+fn segment_distance_matches_brute_force_sampling() {
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    for _ in 0..200 {
+        let p1 = [rnd(), rnd(), rnd()];
+        let q1 = [rnd(), rnd(), rnd()];
+        let p2 = [rnd(), rnd(), rnd()];
+        let q2 = if rnd() > 0.8 { p2 } else { [rnd(), rnd(), rnd()] };
+        let d = hazard_score::segment_distance(&p1, &q1, &p2, &q2);
+        let mut best = f64::INFINITY;
+        let n = 200;
+        for i in 0..=n {
+            let s = i as f64 / n as f64;
+            let a = [p1[0] + s * (q1[0] - p1[0]), p1[1] + s * (q1[1] - p1[1]), p1[2] + s * (q1[2] - p1[2])];
+            for j in 0..=n {
+                let t = j as f64 / n as f64;
+                let b = [p2[0] + t * (q2[0] - p2[0]), p2[1] + t * (q2[1] - p2[1]), p2[2] + t * (q2[2] - p2[2])];
+                best = best.min(forewarn::skeleton::dist3(&a, &b));
+            }
+        }
+        assert!(d <= best + 1e-9, "over-estimate {d} > {best}");
+        assert!(best - d < 0.02, "far below sampling {d} vs {best}");
+    }
+}
+
+/// A bar robot sweeping along x at height 1.1 m, y = 0.2: x(t) = −1 + 0.5 t.
+struct Bar;
+impl RobotTrack for Bar {
+    fn links_at(&self, t: f64, out: &mut Vec<Capsule>) {
+        out.clear();
+        let x = -1.0 + 0.5 * t;
+        out.push(Capsule { a: [x, 0.2, 1.0], b: [x, 0.2, 1.2], r: 0.05 });
+    }
+}
+
+#[test]
+fn hazard_scoring_on_a_scripted_contact() {
+    // the person stands still with the right hand reaching to y = 0.1 at x = 0.2: the bar
+    // (x from −1 at 0.5 m/s) reaches the hand capsule at x ≈ 0.2 − 0.1 = 0.1, t ≈ 2.2 s
+    let mut p = standing_pose();
+    p[9] = [0.2, 0.1, 1.1];
+    let dt = 0.1;
+    let frames = vec![p; 40];
+    let contact = hazard_score::contact_frames(&frames, &Bar, 0.0, dt);
+    let first = contact.iter().position(|c| *c).expect("contact happens");
+    assert!((20..=24).contains(&first), "first contact frame {first}");
+    let truth = hazard_score::truth_within(&contact, 5);
+    assert!(truth[first - 5] && !truth[first - 6]);
+    // a flagger that warns 8 frames early: full recall, lead 0.8 s; precision < 1 (3 early frames)
+    let flag: Vec<bool> = (0..40).map(|t| t + 8 >= first && contact[t..].iter().any(|c| *c)).collect();
+    let mut s = HazardScore::default();
+    s.add_cycle(&flag, &truth, &contact, dt);
+    assert_eq!(s.events, 1);
+    assert_eq!(s.events_warned, 1);
+    assert!((s.lead_time_median_s() - 0.8).abs() < 1e-9);
+    assert_eq!(s.recall(), 1.0);
+    assert!(s.precision() < 1.0 && s.precision() > 0.5);
+    // a flagger that never warns: recall 0, lead 0
+    let mut n = HazardScore::default();
+    n.add_cycle(&vec![false; 40], &truth, &contact, dt);
+    assert_eq!(n.recall(), 0.0);
+    assert_eq!(n.events_warned, 0);
+    assert_eq!(n.lead_time_median_s(), 0.0);
+}
+
+#[test]
+fn hdm05_names_groups_and_splits() {
+    let n = data::parse_hdm05_name("train/3/HDM_bd_grabHighR_003_120.amc").expect("parse");
+    assert_eq!((n.subject.as_str(), n.task.as_str(), n.number, n.rate_hz), ("bd", "grabHighR", 3, 120));
+    assert!(data::parse_hdm05_name("walk_01.bvh").is_none());
+    let mk = |p: &str, t: &str, name: &str| Cycle {
+        person: p.into(),
+        task: t.into(),
+        name: name.into(),
+        rate_hz: 30.0,
+        frames: vec![standing_pose(); 3],
+    };
+    let cycles = vec![mk("bd", "a", "3"), mk("bk", "a", "1"), mk("bd", "a", "1"), mk("bd", "b", "2"), mk("bd", "a", "2")];
+    let groups = data::group_cycles(&cycles);
+    assert_eq!(groups.len(), 3);
+    assert_eq!((groups[0].person.as_str(), groups[0].task.as_str()), ("bd", "a"));
+    assert_eq!(groups[0].cycles, vec![2, 4, 0], "name order");
+    let loo = data::folds(&groups[0], Split::LeaveOneOut);
+    assert_eq!(loo.len(), 3);
+    assert_eq!(loo[1].held_out, vec![4]);
+    assert_eq!(loo[1].reference, vec![2, 0]);
+    let fh = data::folds(&groups[0], Split::FirstHalf);
+    assert_eq!(fh.len(), 1);
+    assert_eq!(fh[0].reference, vec![2, 4]);
+    assert_eq!(fh[0].held_out, vec![0]);
+    assert!(data::folds(&groups[1], Split::LeaveOneOut).is_empty(), "one cycle: nothing to hold out");
+}
+
+#[test]
+fn resampling_and_placement_keep_the_motion() {
+    let p = standing_pose();
+    let frames: Vec<Pose> = (0..121).map(|i| shifted(&p, [0.0, 0.0, 0.001 * i as f64])).collect();
+    let r = data::resample(&frames, 120.0, 30.0);
+    assert_eq!(r.len(), 31);
+    assert!((r[10][0][2] - frames[40][0][2]).abs() < 1e-12);
+    // a person facing −x (right shoulder towards +y) is turned to face +y, hip over (0, −0.3)
+    let mut turned: Vec<Pose> = frames.iter().map(|f| {
+        let mut q = *f;
+        for j in q.iter_mut() {
+            let (x, y) = (j[0], j[1]);
+            *j = [-y + 2.0, x + 1.0, j[2]];
+        }
+        q
+    }).collect();
+    data::place_in_cell(&mut turned);
+    for (a, b) in turned.iter().zip(&frames) {
+        for j in 0..NUM_JOINTS {
+            assert!(forewarn::skeleton::dist3(&a[j], &b[j]) < 1e-9, "placement restores the pose");
+        }
+    }
+}
+
+#[test]
+fn backtransform_error_is_zero_with_true_lengths_and_positive_with_median_lengths() {
+    let p = standing_pose();
+    let mut frames = vec![p; 5];
+    frames[4][9][1] += 0.05; // the right forearm stretches in one frame
+    let true_l = forewarn::skeleton::segment_lengths(&p);
+    let med = forewarn::skeleton::median_lengths(&frames);
+    let e = metrics::backtransform_see(&frames[..4], &true_l, true);
+    assert!(e.iter().all(|x| *x < 1e-12));
+    let e = metrics::backtransform_see(&frames, &med, true);
+    assert!(e[4] > 0.01 && e[0] < 1e-12, "{e:?}");
+}
