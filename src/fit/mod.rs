@@ -7,3 +7,4 @@
 
 pub mod rrr;
 pub mod bayes;
+pub mod segment;
