@@ -22,11 +22,13 @@
 //! μ + σ·L⁻ᵀz with A = LLᵀ the Cholesky factor of the system matrix — the same distribution.
 //! R's random streams cannot be reproduced; compare statistically (see the golden test).
 
-use faer::{Mat, MatRef, Par, Side};
+use faer::{Mat, MatRef, Par};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Gamma, StandardNormal};
 
-use super::rrr::{Engine, FastEngine, Factors, Moments, Problem, RrrError, mm, set_u, set_v, to_vec};
+use super::rrr::{
+    Engine, FastEngine, Factors, Moments, Problem, RrrError, cholesky_seq, cholesky_solve, mm, set_u, set_v, to_vec,
+};
 
 /// Settings of the Gibbs sampler.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,8 +89,8 @@ fn draw_gaussian(
     sigma: f64,
     rng: &mut impl rand::Rng,
 ) -> Option<Mat<f64>> {
-    let llt = a.llt(Side::Lower).ok()?;
-    let mut x = faer::prelude::Solve::solve(&llt, rhs);
+    let l = cholesky_seq(a)?;
+    let mut x = cholesky_solve(&l, rhs);
     // noise: L⁻ᵀ z has covariance (L Lᵀ)⁻¹ = A⁻¹
     let mut z = Mat::<f64>::zeros(rhs.nrows(), rhs.ncols());
     for j in 0..z.ncols() {
@@ -97,7 +99,6 @@ fn draw_gaussian(
             z[(i, j)] = sigma * v;
         }
     }
-    let l = llt.L();
     faer::linalg::triangular_solve::solve_upper_triangular_in_place(l.transpose(), z.as_mut(), Par::Seq);
     for j in 0..x.ncols() {
         for i in 0..x.nrows() {

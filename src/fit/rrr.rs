@@ -43,7 +43,7 @@
 
 use faer::linalg::matmul::matmul;
 use faer::prelude::*;
-use faer::{Accum, Mat, MatRef, Par, Side};
+use faer::{Accum, Mat, MatRef, Par};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -322,20 +322,19 @@ fn all_finite(m: MatRef<'_, f64>) -> bool {
 pub(crate) fn khatri_rao(mats: &[&Mat<f64>], rank: usize) -> Mat<f64> {
     let rows: usize = mats.iter().map(|m| m.nrows()).product();
     let mut out = Mat::<f64>::zeros(rows, rank);
-    let mut digits = vec![0usize; mats.len()];
-    for i in 0..rows {
-        let mut rem = i;
-        for (k, m) in mats.iter().enumerate() {
-            digits[k] = rem % m.nrows();
-            rem /= m.nrows();
-        }
-        for r in 0..rank {
-            let mut v = 1.0;
-            for (k, m) in mats.iter().enumerate() {
-                v *= m[(digits[k], r)];
+    let mut cur = Vec::with_capacity(rows);
+    let mut next = Vec::with_capacity(rows);
+    for r in 0..rank {
+        cur.clear();
+        cur.push(1.0);
+        for m in mats {
+            next.clear();
+            for &a in m.col_as_slice(r) {
+                next.extend(cur.iter().map(|c| c * a));
             }
-            out[(i, r)] = v;
+            std::mem::swap(&mut cur, &mut next);
         }
+        out.col_as_slice_mut(r).copy_from_slice(&cur);
     }
     out
 }
@@ -384,11 +383,32 @@ pub(crate) fn hadamard_grams<'m>(mats: impl Iterator<Item = &'m Mat<f64>>, rank:
     out
 }
 
+/// Cholesky factor L (lower triangle; A = LLᵀ) by faer's `llt`, sequentially (the collection
+/// parallelises over models), or `None` when A is not numerically positive definite.
+pub(crate) fn cholesky_seq(a: &Mat<f64>) -> Option<Mat<f64>> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt;
+    let n = a.nrows();
+    let mut l = a.clone();
+    let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default()));
+    let stack = MemStack::new(&mut buf);
+    llt::factor::cholesky_in_place(l.as_mut(), Default::default(), Par::Seq, stack, Default::default()).ok()?;
+    Some(l)
+}
+
+/// Solves L Lᵀ x = rhs with a factor from [`cholesky_seq`].
+pub(crate) fn cholesky_solve(l: &Mat<f64>, rhs: &Mat<f64>) -> Mat<f64> {
+    let mut x = rhs.clone();
+    faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref(), x.as_mut(), Par::Seq);
+    faer::linalg::triangular_solve::solve_upper_triangular_in_place(l.transpose(), x.as_mut(), Par::Seq);
+    x
+}
+
 /// Solves the symmetric system A x = rhs (Cholesky; LU when A is not positive definite).
 pub(crate) fn solve_sym(a: &Mat<f64>, rhs: &Mat<f64>) -> Option<Mat<f64>> {
-    let x = match a.llt(Side::Lower) {
-        Ok(llt) => llt.solve(rhs),
-        Err(_) => a.partial_piv_lu().solve(rhs),
+    let x = match cholesky_seq(a) {
+        Some(l) => cholesky_solve(&l, rhs),
+        None => a.partial_piv_lu().solve(rhs),
     };
     all_finite(x.as_ref()).then_some(x)
 }
@@ -563,17 +583,45 @@ impl Engine for NaiveEngine<'_> {
 }
 
 /// The fast engine: everything from XᵀX, XᵀY and ‖Y‖².
+///
+/// For each predictor mode l it keeps XᵀX and XᵀY with their predictor index permuted to
+/// (p_l, rest) order (p_l fastest), so that the U_l normal equations are built from contiguous
+/// slices.
 pub(crate) struct FastEngine<'a> {
     mo: &'a Moments,
-    p_split: Vec<Vec<(usize, usize)>>,
     q_split: Vec<Vec<(usize, usize)>>,
+    /// Per mode l: XᵀX with rows and columns in (p_l, rest) order.
+    xtx_perm: Vec<Mat<f64>>,
+    /// Per mode l: XᵀY with rows in (p_l, rest) order.
+    xty_perm: Vec<Mat<f64>>,
 }
 
 impl<'a> FastEngine<'a> {
     pub(crate) fn new(mo: &'a Moments) -> Self {
-        let p_split = (0..mo.p_dims.len()).map(|l| split_index(&mo.p_dims, l)).collect();
         let q_split = (0..mo.q_dims.len()).map(|m| split_index(&mo.q_dims, m)).collect();
-        Self { mo, p_split, q_split }
+        let mut xtx_perm = Vec::new();
+        let mut xty_perm = Vec::new();
+        for l in 0..mo.p_dims.len() {
+            let pl = mo.p_dims[l];
+            // perm[i] = position of original index i in (p_l, rest) order
+            let perm: Vec<usize> = split_index(&mo.p_dims, l).iter().map(|&(p, a)| p + pl * a).collect();
+            let p = perm.len();
+            let mut xx = Mat::<f64>::zeros(p, p);
+            let mut xy = Mat::<f64>::zeros(p, mo.xty.ncols());
+            for j in 0..p {
+                for i in 0..p {
+                    xx[(perm[i], perm[j])] = mo.xtx[(i, j)];
+                }
+            }
+            for j in 0..mo.xty.ncols() {
+                for i in 0..p {
+                    xy[(perm[i], j)] = mo.xty[(i, j)];
+                }
+            }
+            xtx_perm.push(xx);
+            xty_perm.push(xy);
+        }
+        Self { mo, q_split, xtx_perm, xty_perm }
     }
 }
 
@@ -592,36 +640,54 @@ impl Engine for FastEngine<'_> {
         let rank = f.rank();
         let pl = self.mo.p_dims[l];
         let p = self.mo.xtx.nrows();
+        let prest = p / pl;
         let others: Vec<&Mat<f64>> = f.u.iter().enumerate().filter(|(k, _)| *k != l).map(|(_, m)| m).collect();
-        let g = khatri_rao(&others, rank);
-        // selector K (P × P_l·R): K[i, p + P_l r] = G[a, r] where i = (p, a)
-        let mut k = Mat::<f64>::zeros(p, pl * rank);
-        for (i, &(pp, a)) in self.p_split[l].iter().enumerate() {
-            for r in 0..rank {
-                k[(i, pp + pl * r)] = g[(a, r)];
-            }
-        }
-        let xk = mm(self.mo.xtx.as_ref(), k.as_ref());
-        let mut a = mm(k.transpose(), xk.as_ref());
+        let g = khatri_rao(&others, rank); // P_{-l} × R
+        let xx = &self.xtx_perm[l];
         let wv = f.w_v();
         let wtw = gram(&wv);
-        for s in 0..rank {
-            for r in 0..rank {
-                let w = wtw[(r, s)];
-                for pp2 in 0..pl {
-                    for pp1 in 0..pl {
-                        a[(pp1 + pl * r, pp2 + pl * s)] *= w;
+        // X_redᵀX_red[(p,r),(p',s)] = Σ_{a,b} G[a,r] G[b,s] XᵀX[(p,a),(p',b)] (= K_lᵀ XᵀX K_l with
+        // the sparse selector K_l[(p,a),(p,r)] = G[a,r]); CᵀC multiplies it by (W_VᵀW_V)[r,s].
+        let mut a = Mat::<f64>::zeros(pl * rank, pl * rank);
+        let mut tcol = vec![0.0; p];
+        for s_ in 0..rank {
+            for pp2 in 0..pl {
+                // T[:, (p', s)] = Σ_b G[b,s] XᵀX[:, (p', b)]
+                tcol.iter_mut().for_each(|x| *x = 0.0);
+                for b in 0..prest {
+                    let gbs = g[(b, s_)];
+                    for (t, x) in tcol.iter_mut().zip(xx.col_as_slice(pp2 + pl * b)) {
+                        *t += gbs * x;
+                    }
+                }
+                let c = pp2 + pl * s_;
+                let acol = a.col_as_slice_mut(c);
+                for r in 0..rank {
+                    let w = wtw[(r, s_)];
+                    let dst = &mut acol[pl * r..pl * (r + 1)];
+                    for a_ in 0..prest {
+                        let coef = w * g[(a_, r)];
+                        for (d, t) in dst.iter_mut().zip(&tcol[pl * a_..pl * (a_ + 1)]) {
+                            *d += coef * t;
+                        }
                     }
                 }
             }
         }
         add_penalty_u(&mut a, f, l, lambda);
         // Cᵀy[(p, r)] = Σ_a G[a, r] (XᵀY W_V)[(p, a), r]
-        let xyw = mm(self.mo.xty.as_ref(), wv.as_ref());
+        let xyw = mm(self.xty_perm[l].as_ref(), wv.as_ref());
         let mut rhs = Mat::<f64>::zeros(pl * rank, 1);
-        for (i, &(pp, a_)) in self.p_split[l].iter().enumerate() {
+        {
+            let out = rhs.col_as_slice_mut(0);
             for r in 0..rank {
-                rhs[(pp + pl * r, 0)] += g[(a_, r)] * xyw[(i, r)];
+                let src = xyw.col_as_slice(r);
+                for a_ in 0..prest {
+                    let gar = g[(a_, r)];
+                    for (d, x) in out[pl * r..pl * (r + 1)].iter_mut().zip(&src[pl * a_..pl * (a_ + 1)]) {
+                        *d += gar * x;
+                    }
+                }
             }
         }
         Normal { a, rhs }
