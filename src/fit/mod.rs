@@ -9,14 +9,14 @@
 //! the collection: one `rrr` fit per model (≈ 1–10 ms each), parallel over models.
 
 pub mod bayes;
-
+pub mod collection;
 pub mod reference;
 pub mod rrr;
+pub mod uncertainty;
 
-
-
+pub use collection::{CollectionSettings, CollectionStats, StartMode, fit_collection, fit_collection_with_stats};
 pub use reference::{Reference, ReferenceSettings, build_reference};
-
+pub use uncertainty::UncertaintySettings;
 
 /// What can go wrong while fitting a model collection.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
