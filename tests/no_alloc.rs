@@ -1,0 +1,288 @@
+//! Proof that `Predictor::step` allocates nothing: a counting global allocator, a warm-up, then
+//! more than 10,000 frames per predictor configuration — a generated recording of the task with
+//! every bad-input case the predictor handles mixed in — with zero allocations, reallocations
+//! and deallocations asserted.
+//!
+//! Its own test binary because it owns the `#[global_allocator]`. The counter is per thread
+//! (only the test's own thread is counted) so the harness's other threads cannot disturb it.
+#![allow(unsafe_code)]
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use forewarn::predict::testkit;
+use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorSettings};
+use forewarn::skeleton::{NUM_JOINTS, Pose};
+use forewarn::wire::{PoseFrame, reason};
+
+struct Counting;
+
+thread_local! {
+    static ON: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+    static FREES: Cell<u64> = const { Cell::new(0) };
+}
+
+fn bump(c: &'static std::thread::LocalKey<Cell<u64>>) {
+    // try_with: thread-local storage may be gone while a thread shuts down
+    let _ = ON.try_with(|on| {
+        if on.get() {
+            let _ = c.try_with(|v| v.set(v.get() + 1));
+        }
+    });
+}
+
+// SAFETY: forwards every call to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        bump(&ALLOCS);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        bump(&ALLOCS);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        bump(&ALLOCS);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        bump(&FREES);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+const RATE: f64 = 30.0;
+
+fn to_frame(p: &Pose, seq: u64, stamp_ns: u64, person: u32) -> PoseFrame {
+    let mut joints = [[0.0f32; 3]; NUM_JOINTS];
+    for (d, s) in joints.iter_mut().zip(p) {
+        *d = [s[0] as f32, s[1] as f32, s[2] as f32];
+    }
+    PoseFrame { seq, stamp_ns, person, valid: forewarn::wire::ALL_JOINTS_VALID, joints }
+}
+
+/// The stream: (frame, now_ns). Every 150 frames one bad-input case, in rotation.
+fn stream(poses: &[Pose]) -> (Vec<(PoseFrame, u64)>, [u32; 19]) {
+    let dt = (1e9 / RATE) as u64;
+    let mut out = Vec::with_capacity(poses.len() + 2000);
+    let mut seq = 1u64;
+    let mut t = 10_000_000_000u64;
+    let mut person = 1u32;
+    let mut used = [0u32; 19];
+    let mut i = 0usize;
+    let mut case = 0usize;
+    while i < poses.len() {
+        let p = poses[i];
+        if i % 150 == 75 && i > 300 {
+            let c = case % 19;
+            used[c] += 1;
+            case += 1;
+            match c {
+                0 | 1 => {
+                    // right hand missing for 2 (held) or 10 (conservative) frames
+                    let n = if c == 0 { 2 } else { 10 };
+                    for k in 0..n {
+                        let mut f = to_frame(&poses[i + k], seq, t, person);
+                        f.valid &= !(1 << 9);
+                        out.push((f, t));
+                        seq += 1;
+                        t += dt;
+                    }
+                    i += n;
+                    continue;
+                }
+                2 => {
+                    for (k, bad) in [f32::NAN, f32::INFINITY, 1.0e6].into_iter().enumerate() {
+                        let mut f = to_frame(&poses[i + k], seq, t, person);
+                        f.joints[3 + 2 * k][2] = bad;
+                        out.push((f, t));
+                        seq += 1;
+                        t += dt;
+                    }
+                    i += 3;
+                    continue;
+                }
+                3 => {
+                    let mut f = to_frame(&p, seq, t, person);
+                    for v in 0..3 {
+                        f.joints[9][v] = f.joints[8][v] + 2.0 * (f.joints[9][v] - f.joints[8][v]);
+                    }
+                    out.push((f, t));
+                }
+                4 => {
+                    let mut f = to_frame(&p, seq, t, person);
+                    f.joints[3][0] += 0.5;
+                    out.push((f, t));
+                }
+                5 => {
+                    // the previous frame again
+                    if let Some(&(f, now)) = out.last() {
+                        out.push((f, now + 1000));
+                    }
+                    out.push((to_frame(&p, seq, t, person), t));
+                }
+                6 => {
+                    out.push((to_frame(&p, seq.saturating_sub(5), t - 5 * dt, person), t));
+                    out.push((to_frame(&p, seq, t, person), t));
+                }
+                7 => {
+                    // frames lost: seq and time jump by 3
+                    seq += 2;
+                    t += 2 * dt;
+                    i += 2;
+                    out.push((to_frame(&poses[i], seq, t, person), t));
+                }
+                8 => {
+                    // publisher restart
+                    seq = 0;
+                    out.push((to_frame(&p, seq, t, person), t));
+                }
+                9 => {
+                    person = if person == 1 { 2 } else { 1 };
+                    out.push((to_frame(&p, seq, t, person), t));
+                }
+                10 => {
+                    out.push((to_frame(&p, seq, t + 500_000_000, person), t));
+                }
+                11 => {
+                    out.push((to_frame(&p, seq, t, person), t + 300_000_000));
+                }
+                12 => {
+                    out.push((to_frame(&p, seq, t - 10 * dt, person), t));
+                }
+                13 | 14 => {
+                    // a 4-frame (filled) or 1-s (reset) gap in time, seq continuous
+                    let n = if c == 13 { 4 } else { 30 };
+                    t += n * dt;
+                    i += n as usize;
+                    out.push((to_frame(&poses[i], seq, t, person), t));
+                }
+                15 | 16 => {
+                    // 60 frames of something else (arms waving overhead) or of a pause
+                    for k in 0..60 {
+                        let mut q = p;
+                        if c == 15 {
+                            let a = 0.5 * (k as f64 * 0.3).sin();
+                            for (sh, el, ha, side) in [(4, 5, 6, -1.0), (7, 8, 9, 1.0)] {
+                                let s: [f64; 3] = q[sh];
+                                q[el] = [s[0] + side * 0.1, s[1] + 0.05 * a, s[2] + 0.28];
+                                q[ha] = [s[0] + side * (0.1 + 0.1 * a), s[1] + 0.05, s[2] + 0.53];
+                            }
+                        }
+                        out.push((to_frame(&q, seq, t, person), t));
+                        seq += 1;
+                        t += dt;
+                    }
+                    continue;
+                }
+                17 => {
+                    // 60 frames at twice the rate (interpolated)
+                    for k in 0..60 {
+                        let (a, b) = (poses[i + k / 2], poses[i + k / 2 + 1]);
+                        let w = if k % 2 == 0 { 0.0 } else { 0.5 };
+                        let mut q = a;
+                        for j in 0..NUM_JOINTS {
+                            for v in 0..3 {
+                                q[j][v] = a[j][v] + w * (b[j][v] - a[j][v]);
+                            }
+                        }
+                        out.push((to_frame(&q, seq, t, person), t));
+                        seq += 1;
+                        t += dt / 2;
+                    }
+                    i += 30;
+                    continue;
+                }
+                _ => {
+                    // every joint missing for 5 frames
+                    for _ in 0..5 {
+                        let mut f = to_frame(&p, seq, t, person);
+                        f.valid = 0;
+                        out.push((f, t));
+                        seq += 1;
+                        t += dt;
+                    }
+                    i += 5;
+                    continue;
+                }
+            }
+        } else {
+            out.push((to_frame(&p, seq, t, person), t));
+        }
+        seq += 1;
+        t += dt;
+        i += 1;
+    }
+    (out, used)
+}
+
+fn run(settings: &PredictorSettings) {
+    let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
+    // ~380 s of the task: > 11,000 frames
+    let mo = testkit::motion(RATE, 3.0, 127, 0.1, 0.05, 0.002, 97);
+    let (frames, used) = stream(&mo.poses);
+    assert!(used.iter().all(|u| *u >= 2), "every case at least twice: {used:?}");
+    let mut p = Predictor::new(&model, settings).unwrap();
+    let warm = 300;
+    for (f, now) in &frames[..warm] {
+        p.step(f, *now);
+    }
+    let mut seen = 0u32;
+    ON.with(|c| c.set(true));
+    for (f, now) in &frames[warm..] {
+        seen |= p.step(f, *now).reasons;
+    }
+    p.reset();
+    ON.with(|c| c.set(false));
+    let (a, d) = (ALLOCS.with(|c| c.get()), FREES.with(|c| c.get()));
+    let steps = frames.len() - warm;
+    assert!(steps >= 10_000, "{steps} steps");
+    assert_eq!((a, d), (0, 0), "{:?}: {a} allocations, {d} deallocations in {steps} steps", settings.phase_mode);
+    // the stream did reach every flag
+    for bit in [
+        reason::POSE_INVALID,
+        reason::PHASE_MATCH_POOR,
+        reason::SEQUENCE_ANOMALY,
+        reason::TIMING_ANOMALY,
+        reason::IMPLAUSIBLE_MOTION,
+        reason::CONSERVATIVE_FORECAST,
+        reason::WARMING_UP,
+    ] {
+        assert!(seen & bit != 0, "reason bit {bit:#x} never raised");
+    }
+    let c = p.counters();
+    assert!(c.predictions > 3_000 && c.gap_resets > 0 && c.resyncs > 0 && c.seq_back > 0, "{c:?}");
+}
+
+#[test]
+fn predictor_steps_allocate_nothing_in_any_mode_over_ten_thousand_frames_with_bad_input() {
+    run(&PredictorSettings { phase_mode: PhaseMode::Fast, ..PredictorSettings::default() });
+    run(&PredictorSettings { phase_mode: PhaseMode::Exact, update_every: 2, ..PredictorSettings::default() });
+    run(&PredictorSettings {
+        phase_mode: PhaseMode::Fast,
+        back_transform: BackTransform::Normalized,
+        anchor: Anchor::Hip,
+        update_every: 3,
+        ..PredictorSettings::default()
+    });
+}
+
+#[test]
+fn the_counter_sees_an_allocation() {
+    // the instrument itself works: a Vec made while counting is seen
+    ON.with(|c| c.set(true));
+    let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(16));
+    drop(v);
+    ON.with(|c| c.set(false));
+    assert!(ALLOCS.with(|c| c.get()) >= 1 && FREES.with(|c| c.get()) >= 1);
+}
