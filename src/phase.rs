@@ -69,6 +69,10 @@
 use crate::model::Model;
 use crate::skeleton::NUM_CHANNELS;
 
+/// Frames inside the matcher are f32 padded to 32 channels (two zeros), so that the distance
+/// runs on whole 8-lane chunks the compiler can vectorise.
+const PAD: usize = 32;
+
 /// Which phase matcher to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum PhaseMode {
@@ -269,15 +273,25 @@ impl AngleWindow {
     }
 }
 
-/// Euclidean distance of two 30-channel frames, f32.
+/// Euclidean distance of two padded frames, f32, eight independent partial sums.
 #[inline]
-fn dist(a: &[f32], b: &[f32]) -> f32 {
-    let mut s = 0.0f32;
-    for (x, y) in a.iter().zip(b) {
-        let d = x - y;
-        s += d * d;
+fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    for (ca, cb) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+        for ((s, x), y) in acc.iter_mut().zip(ca).zip(cb) {
+            let d = x - y;
+            *s += d * d;
+        }
     }
-    s.sqrt()
+    acc.iter().sum::<f32>().sqrt()
+}
+
+#[inline]
+fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
+    *out = [0.0; PAD];
+    for (d, s) in out.iter_mut().zip(x) {
+        *d = *s as f32;
+    }
 }
 
 /// Subsequence DTW (open begin, open end, symmetric1) over precomputed distance rows.
@@ -303,16 +317,14 @@ fn subsequence_dtw<'a>(
             for ((d, rd), rp) in dist_row.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
                 let up_d = *rd;
                 let up_p = *rp;
-                // min of diagonal, vertical (same reference frame), horizontal
-                let (mut best_d, mut best_p) = (diag_d, diag_p);
-                if up_d < best_d {
-                    best_d = up_d;
-                    best_p = up_p;
-                }
-                if left_d < best_d {
-                    best_d = left_d;
-                    best_p = left_p;
-                }
+                // min of diagonal, vertical (same reference frame), horizontal; written as
+                // selects so that it compiles without data-dependent branches
+                let c1 = up_d < diag_d;
+                let best_d = if c1 { up_d } else { diag_d };
+                let best_p = if c1 { up_p } else { diag_p };
+                let c2 = left_d < best_d;
+                let best_d = if c2 { left_d } else { best_d };
+                let best_p = if c2 { left_p } else { best_p };
                 let nd = d + best_d;
                 let np = best_p + 1.0;
                 diag_d = up_d;
@@ -376,10 +388,10 @@ pub struct PhaseMatcher {
     n: usize,
     /// L = l + n
     ext_len: usize,
-    /// Extended reference, L × 30, f32.
+    /// Extended reference, L × 32 (padded), f32.
     ext: Vec<f32>,
     /// The newest frame as f32.
-    x32: [f32; NUM_CHANNELS],
+    x32: [f32; PAD],
     /// Frames observed since the last reset.
     observed: u64,
 
@@ -450,13 +462,15 @@ impl PhaseMatcher {
             });
         }
         let ext_len = window + n;
-        let mut ext = Vec::with_capacity(ext_len * NUM_CHANNELS);
+        let mut ext = Vec::with_capacity(ext_len * PAD);
         let mut flat = [0.0f64; NUM_CHANNELS];
+        let mut padded = [0.0f32; PAD];
         for e in 0..ext_len {
             if let Some(a) = model.extended_frame(e) {
                 crate::skeleton::flatten_angles(a, &mut flat);
             }
-            ext.extend(flat.iter().map(|v| *v as f32));
+            to_padded(&flat, &mut padded);
+            ext.extend_from_slice(&padded);
         }
         let exact = s.mode == PhaseMode::Exact;
         let (ring_rows, row_len) = if exact { (window, ext_len) } else { (0, 0) };
@@ -464,9 +478,9 @@ impl PhaseMatcher {
         let step = s.coarse_step;
         let coarse_len = if exact { 0 } else { ext_len.div_ceil(step) };
         let coarse_cap = if exact { 0 } else { window.div_ceil(step) };
-        let mut coarse_ext = Vec::with_capacity(coarse_len * NUM_CHANNELS);
+        let mut coarse_ext = Vec::with_capacity(coarse_len * PAD);
         for c in 0..coarse_len {
-            if let Some(f) = ext.chunks_exact(NUM_CHANNELS).nth(c * step) {
+            if let Some(f) = ext.chunks_exact(PAD).nth(c * step) {
                 coarse_ext.extend_from_slice(f);
             }
         }
@@ -476,7 +490,7 @@ impl PhaseMatcher {
             n,
             ext_len,
             ext,
-            x32: [0.0; NUM_CHANNELS],
+            x32: [0.0; PAD],
             observed: 0,
             dist_ring: vec![0.0; ring_rows * row_len],
             dist_head: 0,
@@ -547,7 +561,7 @@ impl PhaseMatcher {
     #[inline]
     fn cyc_frame(&self, phase: usize) -> &[f32] {
         let e = self.window + phase % self.n;
-        self.ext.get(e * NUM_CHANNELS..(e + 1) * NUM_CHANNELS).unwrap_or(&[])
+        self.ext.get(e * PAD..e * PAD + NUM_CHANNELS).unwrap_or(&[])
     }
 
     fn quality(&self, cost: f64) -> MatchQuality {
@@ -569,9 +583,7 @@ impl PhaseMatcher {
     /// None.
     pub fn observe(&mut self, window: &AngleWindow) {
         let Some(x) = window.get(0) else { return };
-        for (d, s) in self.x32.iter_mut().zip(x) {
-            *d = *s as f32;
-        }
+        to_padded(x, &mut self.x32);
         self.observed += 1;
         match self.settings.mode {
             PhaseMode::Exact => self.observe_exact(),
@@ -583,7 +595,7 @@ impl PhaseMatcher {
         let l = self.ext_len;
         let x = self.x32;
         if let Some(row) = self.dist_ring.chunks_exact_mut(l).nth(self.dist_head) {
-            for (d, r) in row.iter_mut().zip(self.ext.chunks_exact(NUM_CHANNELS)) {
+            for (d, r) in row.iter_mut().zip(self.ext.chunks_exact(PAD)) {
                 *d = dist(&x, r);
             }
         }
@@ -633,7 +645,7 @@ impl PhaseMatcher {
             let cl = self.coarse_len;
             let x = self.x32;
             if let Some(row) = self.coarse_ring.chunks_exact_mut(cl).nth(self.coarse_head) {
-                for (d, r) in row.iter_mut().zip(self.coarse_ext.chunks_exact(NUM_CHANNELS)) {
+                for (d, r) in row.iter_mut().zip(self.coarse_ext.chunks_exact(PAD)) {
                     *d = dist(&x, r);
                 }
             }
@@ -654,7 +666,7 @@ impl PhaseMatcher {
     }
 
     /// One banded step with the band starting at `start` (cyclic). `fresh`: no history.
-    fn band_step(&mut self, x: &[f32; NUM_CHANNELS], start: usize, fresh: bool) {
+    fn band_step(&mut self, x: &[f32; PAD], start: usize, fresh: bool) {
         let n = self.n;
         let delta = cyc_diff(start, self.band_start, n);
         let gamma = self.gamma;
@@ -664,7 +676,7 @@ impl PhaseMatcher {
         for q in 0..self.w {
             let phase = (start + q) % n;
             let e = self.window + phase;
-            let d = match self.ext.get(e * NUM_CHANNELS..(e + 1) * NUM_CHANNELS) {
+            let d = match self.ext.get(e * PAD..(e + 1) * PAD) {
                 Some(r) => dist(x, r),
                 None => f32::INFINITY,
             };
@@ -776,10 +788,8 @@ impl PhaseMatcher {
         let mut fresh = true;
         for age in (0..r).rev() {
             let Some(f) = window.get(age) else { continue };
-            let mut x = [0.0f32; NUM_CHANNELS];
-            for (d, s) in x.iter_mut().zip(f) {
-                *d = *s as f32;
-            }
+            let mut x = [0.0f32; PAD];
+            to_padded(f, &mut x);
             self.band_step(&x, start, fresh);
             fresh = false;
             if self.band_match.quality == MatchQuality::None {
@@ -816,7 +826,7 @@ impl PhaseMatcher {
         self.n
     }
 
-    /// The cyclic reference frame at `phase` (f32, 30 channels).
+    /// The cyclic reference frame at `phase` (f32, the 30 channels).
     pub fn reference_frame(&self, phase: usize) -> &[f32] {
         self.cyc_frame(phase)
     }
