@@ -250,6 +250,11 @@ pub fn check_slot(
                 continue;
             }
             hit.exact_queries += 1;
+            // Coarse lower bound first (one piece at the larger radius); refine only if needed.
+            let coarse = dist_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b) - cone.ra.max(cone.rb) - cap.r;
+            if coarse > clearance {
+                continue;
+            }
             let d = dist_cone_capsule(cone, cap, taper_tol);
             // `!(d > c)`: a NaN distance counts as contact (fail safe).
             if !(d > clearance) {
@@ -288,21 +293,43 @@ pub fn min_distance_per_link(
         let lb = Aabb::of_capsule(cap);
         let mut best = f64::INFINITY;
         let mut arg = 0;
+        // Branch and bound: box gap, then the one-piece bound, are lower bounds of the cone's
+        // distance; the refined distance is computed only when they are below the best so far.
+        let mut coarse = [f64::INFINITY; NUM_BONES];
         for b in 0..NUM_BONES {
-            // Box gap is a lower bound on the distance between the contents of the boxes.
+            let cone = &human.cones[b];
             if human.cone_aabb[b].gap(&lb) >= best {
                 continue;
             }
-            let d = dist_cone_capsule(&human.cones[b], cap, taper_tol);
-            if d.is_nan() {
+            let cd = dist_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
+            let lo = cd - cone.ra.max(cone.rb) - cap.r;
+            let hi = cd - cone.ra.min(cone.rb) - cap.r; // ≥ the refined lower bound
+            if lo.is_nan() {
                 best = f64::NEG_INFINITY;
                 arg = b;
                 break;
             }
-            if d < best {
-                best = d;
+            coarse[b] = lo;
+            if hi < best {
+                // An upper bound of the refined value: tightens pruning early.
+                best = best.min(hi);
                 arg = b;
             }
+        }
+        if best > f64::NEG_INFINITY {
+            let mut refined = f64::INFINITY;
+            for b in 0..NUM_BONES {
+                if !(coarse[b] < refined) || coarse[b] > best {
+                    continue;
+                }
+                let cone = &human.cones[b];
+                let d = if cone.ra == cone.rb { coarse[b] } else { dist_cone_capsule(cone, cap, taper_tol) };
+                if d < refined {
+                    refined = d;
+                    arg = b;
+                }
+            }
+            best = refined;
         }
         per_link[l] = best;
         limb_of[l] = arg;

@@ -341,16 +341,59 @@ impl HazardEngine {
     pub fn counters(&self) -> HazardCounters {
         self.counters
     }
-    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps.
+    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps
+    /// (only slot 0 when the whole-horizon broad phase ruled out any contact; call
+    /// [`HazardEngine::build_all_shapes`] for pictures of every step).
     pub fn human_shapes(&self) -> &[HumanShapes] {
         self.shapes.slots()
+    }
+
+    /// Fills the robot volume of every slot of `f` (timing only) from the robot state of the
+    /// last evaluation, for pictures and checks; [`HazardEngine::slot_robot_volumes`] then has
+    /// one entry per slot. Empty when the last robot state was unusable.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn fill_all_slot_volumes(&mut self, f: &Forecast, now_ns: u64) -> &[[Capsule; MAX_LINKS]] {
+        if !self.robot.valid || self.robot.n_wp == 0 {
+            self.n_slots = 0;
+            return &[];
+        }
+        let mut steps = self.shapes.slots_available(f).saturating_sub(1);
+        let dt = f.dt_s;
+        if !(dt.is_finite() && dt > 0.0) {
+            steps = 0;
+        }
+        let t0 = rel_s(f.pose_stamp_ns, self.robot.stamp_ns);
+        let now_rel = rel_s(now_ns, self.robot.stamp_ns);
+        let mut caps = [Capsule::default(); MAX_LINKS];
+        let mut boxes = [Aabb::EMPTY; MAX_LINKS];
+        for k in 0..=steps.min(SLOTS - 1) {
+            let (ra, rb) = slot_interval(k, t0, dt, steps, now_rel);
+            self.slot_volume(ra, rb, &mut caps, &mut boxes);
+            self.slot_caps[k] = caps;
+            self.slot_boxes[k] = boxes;
+        }
+        self.n_slots = steps.min(SLOTS - 1) + 1;
+        self.slot_robot_volumes()
+    }
+
+    /// Builds every slot's shapes of `f` (for pictures); returns reason bits as
+    /// [`ShapeBuffer::build`].
+    ///
+    /// # Allocation
+    /// None.
+    pub fn build_all_shapes(&mut self, f: &Forecast) -> u32 {
+        self.shapes.build(f, &self.settings.shapes)
     }
     /// Robot link capsules at the last robot state's `q` (valid after an evaluation with a
     /// usable robot state).
     pub fn robot_capsules_now(&self) -> &[Capsule] {
         self.robot.caps_now.get(..self.model.n_links()).unwrap_or(&[])
     }
-    /// Conservative robot volume per link for each slot of the last evaluation.
+    /// Conservative robot volume per link for each slot checked in the last evaluation (up to
+    /// the first slot with a contact; empty when the whole-horizon broad phase ruled contact
+    /// out).
     pub fn slot_robot_volumes(&self) -> &[[Capsule; MAX_LINKS]] {
         self.slot_caps.get(..self.n_slots).unwrap_or(&[])
     }
@@ -600,9 +643,9 @@ impl HazardEngine {
 
         let mut reasons = f.reasons & !OUTPUT_REASONS;
         let unknown = reasons & !KNOWN_REASONS != 0;
-        reasons |= self.shapes.build(f, &self.settings.shapes);
+        reasons |= self.shapes.build_current(f, &self.settings.shapes);
         let mut dt = f.dt_s;
-        let mut steps = self.shapes.slots().len().saturating_sub(1);
+        let mut steps = self.shapes.slots_available(f).saturating_sub(1);
         if steps > 0 && !(dt.is_finite() && dt > 0.0) {
             reasons |= reason::GEOMETRY_FAILURE;
             steps = 0;
@@ -718,16 +761,37 @@ impl HazardEngine {
                 self.stop_caps[l] = sc;
                 self.stop_boxes[l] = Aabb::of_capsule(&sc);
             }
+            // Whole-horizon broad phase: every slot volume lies in the current capsule grown by
+            // the path bound to the horizon's end (and the stopping volume in its own growth).
+            let human_box = if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
+            let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
+            let j_end = self.wp_floor(end);
+            let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
+            let last_t = self.robot.wp_t[self.robot.n_wp.saturating_sub(1)];
+            let beyond = if !self.robot.stopped { (end - last_t).max(0.0) } else { 0.0 };
+            let mut can_touch = false;
+            for l in 0..nl {
+                let c = self.robot.caps_now[l];
+                let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l])
+                    .max(if use_stop { self.robot.stop_inflate[l] } else { 0.0 });
+                let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
+                if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
+                    can_touch = true;
+                    break;
+                }
+            }
+            let n_slots = if can_touch {
+                reasons |= self.shapes.build(f, &self.settings.shapes);
+                n_slots
+            } else {
+                0
+            };
             let mut first: Option<(usize, SlotHit)> = None;
+            let mut filled = 0;
             let mut slot_caps = [Capsule::default(); MAX_LINKS];
             let mut slot_boxes = [Aabb::EMPTY; MAX_LINKS];
             for k in 0..n_slots {
-                let tk = t0 + k as f64 * dt;
-                let (ra, rb) = if steps == 0 {
-                    (t0.min(now_rel), t0.max(now_rel))
-                } else {
-                    ((tk - 0.5 * dt).max(t0), (tk + 0.5 * dt).min(t_last))
-                };
+                let (ra, rb) = slot_interval(k, t0, dt, steps, now_rel);
                 self.slot_volume(ra, rb, &mut slot_caps, &mut slot_boxes);
                 if let (Some(dst), Some(bx), Some(t)) =
                     (self.slot_caps.get_mut(k), self.slot_boxes.get_mut(k), self.slot_t0_ns.get_mut(k))
@@ -735,9 +799,10 @@ impl HazardEngine {
                     *dst = slot_caps;
                     *bx = slot_boxes;
                     *t = ra;
+                    filled = k + 1;
                 }
                 if first.is_some() {
-                    continue; // keep filling volumes for pictures; the decision is made
+                    break;
                 }
                 let Some(h) = self.shapes.slots().get(k) else { break };
                 let mut hit = collision::check_slot(h, &slot_caps, &slot_boxes, nl, s_clear, taper);
@@ -754,7 +819,7 @@ impl HazardEngine {
                     first = Some((k, hit));
                 }
             }
-            self.n_slots = n_slots;
+            self.n_slots = filled;
             ttc = f64::INFINITY;
             if let Some((k, hit)) = first {
                 let tk = t0 + k as f64 * dt;
@@ -901,6 +966,18 @@ impl HazardEngine {
         out.time_to_contact_s = ttc as f32;
         out.speed_scale = scale.clamp(0.0, 1.0) as f32;
     }
+}
+
+/// Time interval of slot k, s relative to the robot stamp: halfway to the neighbours, clipped
+/// to the horizon; with no predicted steps, from the pose to now.
+#[inline]
+fn slot_interval(k: usize, t0: f64, dt: f64, steps: usize, now_rel: f64) -> (f64, f64) {
+    if steps == 0 {
+        return (t0.min(now_rel), t0.max(now_rel));
+    }
+    let tk = t0 + k as f64 * dt;
+    let t_last = t0 + steps as f64 * dt;
+    ((tk - 0.5 * dt).max(t0), (tk + 0.5 * dt).min(t_last))
 }
 
 #[inline]

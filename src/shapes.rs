@@ -144,54 +144,61 @@ impl ShapeBuffer {
         &self.horizon_aabb
     }
 
-    /// Builds the slots from a forecast (steps beyond the capacity are dropped). Returns
+    /// Builds all slots from a forecast (steps beyond the capacity are dropped). Returns
     /// [`reason::GEOMETRY_FAILURE`] if a position or spread is not finite or a spread is negative
-    /// (those slots still get shapes, with NaN in them, which every distance test treats as
-    /// contact), else 0.
+    /// (those slots get boxes that contain everything and NaN distances, which every test treats
+    /// as contact), else 0.
+    ///
+    /// # Allocation
+    /// None. Cost: one square root per joint and slot.
+    pub fn build(&mut self, f: &Forecast, s: &ShapeSettings) -> u32 {
+        self.build_first(f, s, usize::MAX)
+    }
+
+    /// Builds slot 0 (the current pose) only; [`ShapeBuffer::slots`] then has one entry.
     ///
     /// # Allocation
     /// None.
-    pub fn build(&mut self, f: &Forecast, s: &ShapeSettings) -> u32 {
-        let steps = f.steps.min(f.positions.len()).min(f.sigma.len()).min(self.slots.len().saturating_sub(1));
-        self.n = steps + 1;
+    pub fn build_current(&mut self, f: &Forecast, s: &ShapeSettings) -> u32 {
+        self.build_first(f, s, 1)
+    }
+
+    /// Number of slots the forecast provides (current + steps within capacity).
+    pub fn slots_available(&self, f: &Forecast) -> usize {
+        f.steps.min(f.positions.len()).min(f.sigma.len()).min(self.slots.len().saturating_sub(1)) + 1
+    }
+
+    fn build_first(&mut self, f: &Forecast, s: &ShapeSettings, limit: usize) -> u32 {
+        let n = self.slots_available(f);
+        let n_build = n.min(limit);
+        self.n = n_build;
         let mut bad = false;
-        let pose_at = |k: usize| -> (&Pose, &[f64; NUM_JOINTS]) {
-            if k == 0 {
-                (&f.current, &f.current_sigma)
-            } else {
-                match (f.positions.get(k - 1), f.sigma.get(k - 1)) {
-                    (Some(p), Some(sg)) => (p, sg),
-                    _ => (&f.current, &f.current_sigma),
-                }
-            }
-        };
-        let radius = |sg: f64, j: usize| s.z * sg + s.body_margin_m[j];
+        let mut back = [0.0f64; NUM_JOINTS];
         let mut horizon = Aabb::EMPTY;
-        for k in 0..self.n {
-            let (p, sg) = pose_at(k);
+        for k in 0..n_build {
+            let (p, sg) = pose_at(f, k);
+            let next = if k + 1 < n { Some(pose_at(f, k + 1)) } else { None };
             let slot = &mut self.slots[k];
             let mut all = Aabb::EMPTY;
             let mut slot_bad = false;
             for j in 0..NUM_JOINTS {
                 let sgj = sg[j];
-                if !(sgj >= 0.0 && sgj.is_finite()) || !p[j].iter().all(|v| v.is_finite()) {
+                if !(sgj >= 0.0 && sgj.is_finite()) || !(p[j][0].is_finite() && p[j][1].is_finite() && p[j][2].is_finite()) {
                     slot_bad = true;
                 }
-                let r = radius(sgj, j);
-                let mut grow: f64 = 0.0;
-                if s.temporal_inflation {
-                    for nb in [k.wrapping_sub(1), k + 1] {
-                        if nb < self.n && nb != usize::MAX {
-                            let (pn, sn) = pose_at(nb);
-                            let g = 0.5 * (dist3(&p[j], &pn[j]) + (radius(sn[j], j) - r).max(0.0));
-                            if !g.is_finite() {
-                                slot_bad = true;
-                            }
-                            grow = grow.max(g);
-                        }
+                let r = s.z * sgj + s.body_margin_m[j];
+                let mut g = if s.temporal_inflation { back[j] } else { 0.0 };
+                if let (true, Some((pn, sn))) = (s.temporal_inflation, next) {
+                    let rn = s.z * sn[j] + s.body_margin_m[j];
+                    let d = dist3(&p[j], &pn[j]);
+                    let fwd = 0.5 * (d + (rn - r).max(0.0));
+                    back[j] = 0.5 * (d + (r - rn).max(0.0));
+                    if !fwd.is_finite() {
+                        slot_bad = true;
                     }
+                    g = g.max(fwd);
                 }
-                let sp = Sphere { c: p[j], r: r + grow };
+                let sp = Sphere { c: p[j], r: r + g };
                 slot.spheres[j] = sp;
                 all.grow(&Aabb::of_sphere(&sp.c, sp.r));
             }
@@ -213,6 +220,61 @@ impl ShapeBuffer {
         }
         self.horizon_aabb = horizon;
         if bad { reason::GEOMETRY_FAILURE } else { 0 }
+    }
+
+    /// A box containing every slot's shapes that [`ShapeBuffer::build`] would make, computed
+    /// without building them: the box of all sample positions grown by the largest radius plus
+    /// the largest temporal inflation `(max |Δp| + max |Δr|) / 2`. Non-finite input gives
+    /// [`Aabb::EVERYTHING`].
+    ///
+    /// # Allocation
+    /// None. Cost: O(slots × joints), no square root but one.
+    pub fn horizon_bound(&self, f: &Forecast, s: &ShapeSettings) -> Aabb {
+        let n = self.slots_available(f);
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        let mut r_max = f64::NEG_INFINITY;
+        let mut d2_max: f64 = 0.0;
+        let mut dr_max: f64 = 0.0;
+        let mut finite = true;
+        let (mut pp, mut sp) = pose_at(f, 0);
+        for k in 0..n {
+            let (p, sg) = pose_at(f, k);
+            for j in 0..NUM_JOINTS {
+                let r = s.z * sg[j] + s.body_margin_m[j];
+                finite &= sg[j] >= 0.0;
+                r_max = r_max.max(r);
+                for d in 0..3 {
+                    lo[d] = lo[d].min(p[j][d]);
+                    hi[d] = hi[d].max(p[j][d]);
+                }
+                if k > 0 {
+                    let dx = [p[j][0] - pp[j][0], p[j][1] - pp[j][1], p[j][2] - pp[j][2]];
+                    d2_max = d2_max.max(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]);
+                    dr_max = dr_max.max((s.z * (sg[j] - sp[j])).abs());
+                }
+                finite &= r.is_finite() && p[j][0].is_finite() && p[j][1].is_finite() && p[j][2].is_finite();
+            }
+            pp = p;
+            sp = sg;
+        }
+        let g = if s.temporal_inflation { 0.5 * (d2_max.sqrt() + dr_max) } else { 0.0 };
+        let e = r_max + g;
+        if !finite || !e.is_finite() {
+            return Aabb::EVERYTHING;
+        }
+        Aabb { min: [lo[0] - e, lo[1] - e, lo[2] - e], max: [hi[0] + e, hi[1] + e, hi[2] + e] }
+    }
+}
+
+#[inline]
+fn pose_at(f: &Forecast, k: usize) -> (&Pose, &[f64; NUM_JOINTS]) {
+    if k == 0 {
+        return (&f.current, &f.current_sigma);
+    }
+    match (f.positions.get(k - 1), f.sigma.get(k - 1)) {
+        (Some(p), Some(sg)) => (p, sg),
+        _ => (&f.current, &f.current_sigma),
     }
 }
 
@@ -332,6 +394,28 @@ mod tests {
         let mut f = moving_forecast(5);
         f.positions[0][0][1] = f64::INFINITY;
         assert_eq!(buf.build(&f, &ShapeSettings::default()), reason::GEOMETRY_FAILURE);
+    }
+
+    #[test]
+    fn horizon_bound_contains_every_built_slot() {
+        let mut f = moving_forecast(30);
+        for k in 0..30 {
+            f.positions[k][6][2] += 0.05 * (k as f64).sin();
+            f.sigma[k][3] = 0.01 + 0.01 * (k % 3) as f64;
+        }
+        let s = ShapeSettings::default();
+        let mut buf = ShapeBuffer::new(40);
+        let hb = buf.horizon_bound(&f, &s);
+        buf.build(&f, &s);
+        for sl in buf.slots() {
+            for d in 0..3 {
+                assert!(sl.aabb.min[d] >= hb.min[d] - 1e-12 && sl.aabb.max[d] <= hb.max[d] + 1e-12);
+            }
+        }
+        assert_eq!(buf.build_current(&f, &s), 0);
+        assert_eq!(buf.slots().len(), 1);
+        f.sigma[4][0] = f64::NAN;
+        assert_eq!(buf.horizon_bound(&f, &s), Aabb::EVERYTHING);
     }
 
     #[test]

@@ -541,7 +541,8 @@ proptest! {
         for j in 0..NUM_JOINTS { f.current[j][0] += 50.0; }
         let mut out = HazardFlags::default();
         engine.evaluate(&f, Some(&st), stamp, &mut out);
-        let vols = engine.slot_robot_volumes();
+        prop_assert_eq!(engine.slot_robot_volumes().len(), 0, "far person: whole-horizon broad phase");
+        let vols = engine.fill_all_slot_volumes(&f, stamp).to_vec();
         prop_assert_eq!(vols.len(), STEPS + 1);
         let lead = s.robot_lead_ms as f64 * 1e-3;
         let mut caps = [Capsule::default(); MAX_LINKS];

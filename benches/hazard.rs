@@ -1,0 +1,188 @@
+//! Hazard stage benchmarks: `HazardEngine::evaluate` and shape building, 60 predicted steps,
+//! 10 spheres + 9 limb cones per step, the 6-link UR5e.
+//!
+//! * `hazard/far` — the person is more than 1 m from every link over the whole horizon; the
+//!   robot runs its pick-and-place plan (robot state unchanged between iterations, so the
+//!   per-state cache is warm: the common case when poses arrive faster than robot states or
+//!   the robot loop republishes the same plan).
+//! * `hazard/near` — limbs within 5 cm of several links (no contact), robot holding still, so
+//!   every slot reaches the exact distances; warm robot cache.
+//! * `hazard/far_new_state`, `hazard/near_new_state` — the same with a new robot state every
+//!   iteration (validation, waypoint path bounds and forward kinematics redone).
+//! * `hazard/shapes` — building the 61 slots of spheres and cones alone.
+//!
+//! Inputs are fixed and seeded (deterministic script; no randomness).
+//!
+//! Results history (median, `cargo bench --bench hazard`, 2-core x86_64, shared):
+//! | date       | far     | near    | far_new_state | near_new_state | shapes  |
+//! |------------|---------|---------|---------------|----------------|---------|
+//! | (see below: filled in when measured)                                      |
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use forewarn::forecast::Forecast;
+use forewarn::hazard::{HazardEngine, HazardSettings};
+use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::robot::{Capsule, MAX_LINKS, RobotModel};
+use forewarn::shapes::{ShapeBuffer, ShapeSettings};
+use forewarn::skeleton::{NUM_JOINTS, Pose, Vec3};
+use forewarn::wire::{HazardFlags, RobotState, reason};
+
+const DT: f64 = 1.0 / 60.0;
+const STEPS: usize = 60;
+const STAMP: u64 = 5_000_000_000;
+
+fn ur5e() -> RobotModel {
+    RobotModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/robots/ur5e.toml")).expect("ur5e")
+}
+
+const TEMPLATE: [Vec3; NUM_JOINTS] = [
+    [0.0, 0.0, 0.0],
+    [0.0, 0.02, 0.25],
+    [0.0, 0.04, 0.50],
+    [0.0, 0.05, 0.65],
+    [-0.18, 0.04, 0.45],
+    [-0.22, 0.10, 0.20],
+    [-0.20, 0.25, 0.02],
+    [0.18, 0.04, 0.45],
+    [0.22, 0.10, 0.20],
+    [0.20, 0.25, 0.02],
+];
+
+fn forecast_from(poses: impl Fn(f64) -> Pose, sigma_rate: f64) -> Forecast {
+    let mut f = Forecast::with_capacity(STEPS);
+    f.pose_seq = 1;
+    f.pose_stamp_ns = STAMP;
+    f.dt_s = DT;
+    f.steps = STEPS;
+    f.current = poses(0.0);
+    f.current_sigma = [0.01; NUM_JOINTS];
+    for k in 0..STEPS {
+        let t = (k + 1) as f64 * DT;
+        f.positions[k] = poses(t);
+        f.sigma[k] = [0.01 + sigma_rate * t; NUM_JOINTS];
+    }
+    f
+}
+
+fn far_scene(model: &RobotModel) -> (Forecast, RobotState) {
+    let plan = pick_and_place(model, &PickPlaceSettings::default()).expect("plan");
+    let t_mid = 0.5 * (plan.keyframes[2].2 + plan.keyframes[3].2);
+    let mut st = RobotState::default();
+    plan.fill_state(t_mid, STAMP, 1, 128, &mut st);
+    let f = forecast_from(
+        |t| {
+            let mut p = [[0.0; 3]; NUM_JOINTS];
+            for j in 0..NUM_JOINTS {
+                p[j] = [TEMPLATE[j][0] + 0.2 * t, -1.9 + TEMPLATE[j][1] + 0.1 * t, 1.0 + TEMPLATE[j][2]];
+            }
+            p
+        },
+        0.03,
+    );
+    (f, st)
+}
+
+/// The person's joints stacked alongside the robot's vertical column (links 0–2), on its −y
+/// side, `gap` from contact; bones run parallel to the links, so nothing crosses the robot.
+fn near_pose(caps: &[Capsule; MAX_LINKS], radii: &[f64; NUM_JOINTS], gap: f64) -> Pose {
+    // Joint → (link, position along it).
+    let at: [(usize, f64); NUM_JOINTS] =
+        [(0, 0.1), (0, 0.9), (1, 0.3), (1, 0.6), (1, 0.45), (1, 0.9), (2, 0.3), (1, 0.5), (2, 0.1), (2, 0.6)];
+    let mut p = [[0.0; 3]; NUM_JOINTS];
+    for j in 0..NUM_JOINTS {
+        let (l, u) = at[j];
+        let c = &caps[l];
+        let off = c.r + radii[j] + gap;
+        for d in 0..3 {
+            p[j][d] = c.a[d] + u * (c.b[d] - c.a[d]);
+        }
+        p[j][1] -= off;
+    }
+    p
+}
+
+fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, RobotState) {
+    // Arm stretched up (shoulder pan 90°, so the links' lateral offsets run along x), holding.
+    let mut st = RobotState::default();
+    let q = [std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0];
+    st.seq = 1;
+    st.stamp_ns = STAMP;
+    st.plan_start_ns = STAMP;
+    st.plan_dt_ns = 8_000_000;
+    st.n_joints = 6;
+    st.n_plan = 128;
+    for j in 0..8 {
+        st.q[j] = q[j] as f32;
+    }
+    for i in 0..128 {
+        st.plan[i] = st.q;
+    }
+    let mut caps = [Capsule::default(); MAX_LINKS];
+    model.capsules_into(&q, &mut caps);
+    let mut radii = [0.0; NUM_JOINTS];
+    for j in 0..NUM_JOINTS {
+        radii[j] = settings.shapes.z * 0.01 + settings.shapes.body_margin_m[j];
+    }
+    let mut gap = 0.005 + settings.ssm.robot_uncertainty_m;
+    loop {
+        let pose = near_pose(&caps, &radii, gap);
+        let f = forecast_from(|_| pose, 0.0);
+        let mut e = HazardEngine::new(model.clone(), settings.clone()).expect("engine");
+        let mut out = HazardFlags::default();
+        e.evaluate(&f, Some(&st), STAMP, &mut out);
+        if out.reasons & reason::PREDICTED_CONTACT == 0 {
+            let close = e.separation_per_link().iter().filter(|d| **d < 0.05).count();
+            assert!(close >= 3, "only {close} links within 5 cm at gap {gap}: {:?}", e.separation_per_link());
+            assert!(e.separation_per_link().iter().all(|d| *d > 0.0));
+            return (f, st);
+        }
+        gap += 0.005;
+        assert!(gap < 0.05, "no contact-free near scene: limbs {:#x} links {:#x} sep {:?}", out.limbs, out.links, e.separation_per_link());
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let model = ur5e();
+    let settings = HazardSettings::default();
+    let mut g = c.benchmark_group("hazard");
+
+    let (f_far, st_far) = far_scene(&model);
+    let mut engine = HazardEngine::new(model.clone(), settings.clone()).expect("engine");
+    let mut out = HazardFlags::default();
+    engine.evaluate(&f_far, Some(&st_far), STAMP, &mut out);
+    assert!(out.min_separation_m > 1.0 && out.reasons & reason::PREDICTED_CONTACT == 0, "far scene is not far: {out:?}");
+    g.bench_function("far", |b| b.iter(|| engine.evaluate(black_box(&f_far), Some(black_box(&st_far)), STAMP, &mut out)));
+    let mut st = st_far;
+    g.bench_function("far_new_state", |b| {
+        b.iter(|| {
+            st.seq += 1;
+            engine.evaluate(black_box(&f_far), Some(black_box(&st)), STAMP, &mut out)
+        })
+    });
+
+    let (f_near, st_near) = near_scene(&model, &settings);
+    let mut engine = HazardEngine::new(model.clone(), settings.clone()).expect("engine");
+    engine.evaluate(&f_near, Some(&st_near), STAMP, &mut out);
+    let q0 = engine.counters().exact_queries;
+    engine.evaluate(&f_near, Some(&st_near), STAMP, &mut out);
+    eprintln!("hazard/near: {} exact distance queries per evaluation", engine.counters().exact_queries - q0);
+    g.bench_function("near", |b| b.iter(|| engine.evaluate(black_box(&f_near), Some(black_box(&st_near)), STAMP, &mut out)));
+    let mut st = st_near;
+    g.bench_function("near_new_state", |b| {
+        b.iter(|| {
+            st.seq += 1;
+            engine.evaluate(black_box(&f_near), Some(black_box(&st)), STAMP, &mut out)
+        })
+    });
+
+    let mut buf = ShapeBuffer::new(STEPS);
+    let s = ShapeSettings::default();
+    g.bench_function("shapes", |b| b.iter(|| buf.build(black_box(&f_far), &s)));
+    g.finish();
+}
+
+criterion_group!(hazard, benches);
+criterion_main!(hazard);
