@@ -21,7 +21,8 @@
 use std::hint::black_box;
 use std::path::Path;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+use criterion::{BenchmarkGroup, Criterion, criterion_group, criterion_main};
 use forewarn::forecast::Forecast;
 use forewarn::hazard::{HazardEngine, HazardSettings};
 use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
@@ -144,11 +145,51 @@ fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, Robot
     }
 }
 
-fn benches(c: &mut Criterion) {
+/// Thread CPU time (`CLOCK_THREAD_CPUTIME_ID`): on a shared machine whose other users keep the
+/// two cores busy, wall time mostly measures waiting for a core; CPU time measures the work.
+struct ThreadCpu;
+
+static WALL: WallTime = WallTime;
+
+impl Measurement for ThreadCpu {
+    type Intermediate = std::time::Duration;
+    type Value = std::time::Duration;
+    fn start(&self) -> Self::Intermediate {
+        let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+        std::time::Duration::new(t.tv_sec as u64, t.tv_nsec as u32)
+    }
+    fn end(&self, i: Self::Intermediate) -> Self::Value {
+        self.start().saturating_sub(i)
+    }
+    fn add(&self, a: &Self::Value, b: &Self::Value) -> Self::Value {
+        *a + *b
+    }
+    fn zero(&self) -> Self::Value {
+        std::time::Duration::ZERO
+    }
+    fn to_f64(&self, v: &Self::Value) -> f64 {
+        v.as_nanos() as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        WALL.formatter()
+    }
+}
+
+fn benches_wall(c: &mut Criterion) {
+    let mut g = c.benchmark_group("hazard");
+    all(&mut g);
+    g.finish();
+}
+
+fn benches_cpu(c: &mut Criterion<ThreadCpu>) {
+    let mut g = c.benchmark_group("hazard_cpu");
+    all(&mut g);
+    g.finish();
+}
+
+fn all<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
     let model = ur5e();
     let settings = HazardSettings::default();
-    let mut g = c.benchmark_group("hazard");
-
     let (f_far, st_far) = far_scene(&model);
     let mut engine = HazardEngine::new(model.clone(), settings.clone()).expect("engine");
     let mut out = HazardFlags::default();
@@ -168,7 +209,7 @@ fn benches(c: &mut Criterion) {
     engine.evaluate(&f_near, Some(&st_near), STAMP, &mut out);
     let q0 = engine.counters().exact_queries;
     engine.evaluate(&f_near, Some(&st_near), STAMP, &mut out);
-    eprintln!("hazard/near: {} exact distance queries per evaluation", engine.counters().exact_queries - q0);
+    eprintln!("near: {} exact distance queries per evaluation", engine.counters().exact_queries - q0);
     g.bench_function("near", |b| b.iter(|| engine.evaluate(black_box(&f_near), Some(black_box(&st_near)), STAMP, &mut out)));
     let mut st = st_near;
     g.bench_function("near_new_state", |b| {
@@ -181,8 +222,12 @@ fn benches(c: &mut Criterion) {
     let mut buf = ShapeBuffer::new(STEPS);
     let s = ShapeSettings::default();
     g.bench_function("shapes", |b| b.iter(|| buf.build(black_box(&f_far), &s)));
-    g.finish();
 }
 
-criterion_group!(hazard, benches);
-criterion_main!(hazard);
+criterion_group!(wall, benches_wall);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = benches_cpu
+}
+criterion_main!(wall, cpu);

@@ -289,51 +289,55 @@ pub fn min_distance_per_link(
         limb_of[l] = 0;
     }
     for l in 0..n_links {
-        let cap = &links[l];
-        let lb = Aabb::of_capsule(cap);
-        let mut best = f64::INFINITY;
-        let mut arg = 0;
-        // Branch and bound: box gap, then the one-piece bound, are lower bounds of the cone's
-        // distance; the refined distance is computed only when they are below the best so far.
-        let mut coarse = [f64::INFINITY; NUM_BONES];
-        for b in 0..NUM_BONES {
-            let cone = &human.cones[b];
-            if human.cone_aabb[b].gap(&lb) >= best {
-                continue;
-            }
-            let cd = dist_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
-            let lo = cd - cone.ra.max(cone.rb) - cap.r;
-            let hi = cd - cone.ra.min(cone.rb) - cap.r; // ≥ the refined lower bound
-            if lo.is_nan() {
-                best = f64::NEG_INFINITY;
-                arg = b;
-                break;
-            }
-            coarse[b] = lo;
-            if hi < best {
-                // An upper bound of the refined value: tightens pruning early.
-                best = best.min(hi);
-                arg = b;
-            }
-        }
-        if best > f64::NEG_INFINITY {
-            let mut refined = f64::INFINITY;
-            for b in 0..NUM_BONES {
-                if !(coarse[b] < refined) || coarse[b] > best {
-                    continue;
-                }
-                let cone = &human.cones[b];
-                let d = if cone.ra == cone.rb { coarse[b] } else { dist_cone_capsule(cone, cap, taper_tol) };
-                if d < refined {
-                    refined = d;
-                    arg = b;
-                }
-            }
-            best = refined;
-        }
-        per_link[l] = best;
-        limb_of[l] = arg;
+        let (d, b) = min_distance_link(human, &links[l], taper_tol);
+        per_link[l] = d;
+        limb_of[l] = b;
     }
+}
+
+/// Minimum signed distance (lower bound, see the module doc) between a slot's limb cones and
+/// one capsule, and the limb attaining it; `-inf` for NaN input.
+///
+/// # Allocation
+/// None.
+pub fn min_distance_link(human: &HumanShapes, cap: &Capsule, taper_tol: f64) -> (f64, usize) {
+    let lb = Aabb::of_capsule(cap);
+    let mut best = f64::INFINITY;
+    let mut arg = 0;
+    // Branch and bound: box gap, then the one-piece bound, are lower bounds of the cone's
+    // distance; the refined distance is computed only when they are below the best so far.
+    let mut coarse = [f64::INFINITY; NUM_BONES];
+    for b in 0..NUM_BONES {
+        let cone = &human.cones[b];
+        if human.cone_aabb[b].gap(&lb) >= best {
+            continue;
+        }
+        let cd = dist_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
+        let lo = cd - cone.ra.max(cone.rb) - cap.r;
+        let hi = cd - cone.ra.min(cone.rb) - cap.r; // ≥ the refined lower bound
+        if lo.is_nan() {
+            return (f64::NEG_INFINITY, b);
+        }
+        coarse[b] = lo;
+        if hi < best {
+            // An upper bound of the refined value: tightens pruning early.
+            best = hi;
+            arg = b;
+        }
+    }
+    let mut refined = f64::INFINITY;
+    for b in 0..NUM_BONES {
+        if !(coarse[b] < refined) || coarse[b] > best {
+            continue;
+        }
+        let cone = &human.cones[b];
+        let d = if cone.ra == cone.rb { coarse[b] } else { dist_cone_capsule(cone, cap, taper_tol) };
+        if d < refined {
+            refined = d;
+            arg = b;
+        }
+    }
+    (refined, arg)
 }
 
 /// Joints of the skeleton as a bit mask (all ten).

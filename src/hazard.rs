@@ -254,6 +254,10 @@ struct RobotCache {
     t_s: f64,
     /// Σ_j v_max,j ρ_j per link: growth rate past the plan's end, m/s.
     beyond_rate: [f64; MAX_LINKS],
+    /// World velocity of each link's two segment end points now, m/s.
+    vel: [[Vec3; 2]; MAX_LINKS],
+    /// Largest end-point speed per link, m/s (the link's speed toward anything is at most this).
+    speed_max: [f64; MAX_LINKS],
 }
 
 /// The hazard stage for one person against one robot.
@@ -308,6 +312,8 @@ impl HazardEngine {
             s_s: [0.0; MAX_LINKS],
             t_s: 0.0,
             beyond_rate: [0.0; MAX_LINKS],
+            vel: [[[0.0; 3]; 2]; MAX_LINKS],
+            speed_max: [0.0; MAX_LINKS],
         };
         Ok(Self {
             shapes: ShapeBuffer::new(settings.max_steps),
@@ -581,6 +587,24 @@ impl HazardEngine {
             }
             r.stop_inflate[l] = infl;
             r.s_s[l] = ss;
+            // End-point velocities: v = Σ_j q̇_j z_j × (x − o_j).
+            let mut vmax: f64 = 0.0;
+            for (e, x) in [p0, p1].iter().enumerate() {
+                let mut v = [0.0; 3];
+                for j in 0..link.frame.min(n) {
+                    let fr = &r.frames_now[j];
+                    let z = fr.r.column(2);
+                    let o = fr.t;
+                    let w = [x[0] - o.x, x[1] - o.y, x[2] - o.z];
+                    let c = [z[1] * w[2] - z[2] * w[1], z[2] * w[0] - z[0] * w[2], z[0] * w[1] - z[1] * w[0]];
+                    for k in 0..3 {
+                        v[k] += qd[j] * c[k];
+                    }
+                }
+                vmax = vmax.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+                r.vel[l][e] = v;
+            }
+            r.speed_max[l] = vmax;
         }
         r.valid = true;
         0
@@ -691,8 +715,6 @@ impl HazardEngine {
                 reasons |= reason::GEOMETRY_FAILURE;
                 return self.finish(out, reasons, unknown, Level::Stop, 0.0, 0, 0, 0, 0.0, f64::INFINITY, 0.0, now_ns);
             };
-            collision::min_distance_per_link(&cur, &caps_now, nl, taper, &mut d, &mut limb_of);
-            self.per_link_d = d;
             // Measured human speed: mean over the stopping window of the forecast.
             let window = self.settings.ssm.reaction_time_s + self.robot.t_s;
             let v_meas = if steps > 0 {
@@ -706,13 +728,55 @@ impl HazardEngine {
             } else {
                 0.0
             };
+            // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
+            // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d), so a link with
+            // g − S_p(g) ≥ slow_margin (and, with a degraded forecast, beyond reach over the
+            // horizon) cannot change the decision: its exact distance is computed only if it
+            // could be the minimum separation reported.
+            let degraded = reasons & DEGRADED_REASONS != 0;
+            let horizon = steps as f64 * dt;
+            let mut exact = [false; MAX_LINKS];
+            let mut min_exact = f64::INFINITY;
+            for l in 0..nl {
+                let g = cur.aabb.gap(&Aabb::of_capsule(&caps_now[l]));
+                let t = self.settings.ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
+                let needed = !(g - t.s_p >= self.settings.slow_margin_m)
+                    || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0));
+                d[l] = g;
+                if needed {
+                    let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
+                    d[l] = dl;
+                    limb_of[l] = b;
+                    exact[l] = true;
+                    min_exact = min_exact.min(dl);
+                }
+            }
+            // The reported minimum: refine the remaining links in order of their gaps while a
+            // gap is below the smallest exact distance so far.
+            loop {
+                let mut next = None;
+                let mut gmin = min_exact;
+                for l in 0..nl {
+                    if !exact[l] && d[l] < gmin {
+                        gmin = d[l];
+                        next = Some(l);
+                    }
+                }
+                let Some(l) = next else { break };
+                let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
+                d[l] = dl;
+                limb_of[l] = b;
+                exact[l] = true;
+                min_exact = min_exact.min(dl);
+            }
+            self.per_link_d = d;
             let mut worst_margin = f64::INFINITY;
             min_sep = f64::INFINITY;
             let mut sep_links = 0u32;
             let mut sep_limbs = 0u32;
             let mut reach_needed = f64::INFINITY;
             for l in 0..nl {
-                let v_r = self.speed_toward(l, &cur, limb_of[l]);
+                let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
                 let t = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas);
                 let margin = d[l] - t.s_p;
                 if !(margin >= worst_margin) {
@@ -727,7 +791,6 @@ impl HazardEngine {
                     sep_links |= 1 << l;
                     sep_limbs |= 1 << limb_of[l];
                 }
-                let horizon = steps as f64 * dt;
                 reach_needed = reach_needed.min(d[l] - t.s_p - t.v_h * horizon);
             }
             if sep_links != 0 {
@@ -860,32 +923,19 @@ impl HazardEngine {
     /// points; rigid-body velocity is affine along the segment).
     fn speed_toward(&self, l: usize, cur: &HumanShapes, limb: usize) -> f64 {
         let r = &self.robot;
-        let Some(link) = self.model.links.get(l) else { return 0.0 };
-        let cap = &r.caps_now[l];
+        let (Some(cap), Some(vel)) = (r.caps_now.get(l), r.vel.get(l)) else { return f64::INFINITY };
         let Some(cone) = cur.cones.get(limb) else { return f64::INFINITY };
         let (s, t) = collision::closest_params_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
         let h = lerp3(&cone.a, &cone.b, s);
         let p = lerp3(&cap.a, &cap.b, t);
         let dir = [h[0] - p[0], h[1] - p[1], h[2] - p[2]];
         let dn = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        if !(dn > 1e-9) {
+            return r.speed_max[l];
+        }
         let mut best: f64 = 0.0;
-        for x in [cap.a, cap.b] {
-            let mut v = [0.0; 3];
-            for j in 0..link.frame.min(self.model.dof()) {
-                let fr = &r.frames_now[j];
-                let z = fr.r.column(2);
-                let o = fr.t;
-                let w = [x[0] - o.x, x[1] - o.y, x[2] - o.z];
-                let c = [z[1] * w[2] - z[2] * w[1], z[2] * w[0] - z[0] * w[2], z[0] * w[1] - z[1] * w[0]];
-                for k in 0..3 {
-                    v[k] += r.qd[j] * c[k];
-                }
-            }
-            let sp = if dn > 1e-9 {
-                (v[0] * dir[0] + v[1] * dir[1] + v[2] * dir[2]) / dn
-            } else {
-                (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-            };
+        for v in vel {
+            let sp = (v[0] * dir[0] + v[1] * dir[1] + v[2] * dir[2]) / dn;
             if !(sp <= best) {
                 best = sp;
             }

@@ -230,40 +230,67 @@ impl ShapeBuffer {
     /// # Allocation
     /// None. Cost: O(slots × joints), no square root but one.
     pub fn horizon_bound(&self, f: &Forecast, s: &ShapeSettings) -> Aabb {
+        const N3: usize = NUM_JOINTS * 3;
         let n = self.slots_available(f);
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        let mut r_max = f64::NEG_INFINITY;
-        let mut d2_max: f64 = 0.0;
-        let mut dr_max: f64 = 0.0;
-        let mut finite = true;
-        let (mut pp, mut sp) = pose_at(f, 0);
+        // Element-wise accumulators (vectorise well); reduced at the end. Plain comparisons
+        // skip NaN, so finiteness is checked separately through a running sum.
+        let mut lo = [f64::INFINITY; N3];
+        let mut hi = [f64::NEG_INFINITY; N3];
+        let mut d2 = [0.0f64; N3];
+        let mut sg_max = [f64::NEG_INFINITY; NUM_JOINTS];
+        let mut sg_min = [f64::INFINITY; NUM_JOINTS];
+        let mut dsg = [0.0f64; NUM_JOINTS];
+        let mut acc = [0.0f64; N3]; // element-wise sums: NaN/inf stay visible
+        let (p0, s0) = pose_at(f, 0);
+        let Ok(mut prev) = <&[f64; N3]>::try_from(p0.as_flattened()) else { return Aabb::EVERYTHING };
+        let mut prev_s: &[f64; NUM_JOINTS] = s0;
+        let mut acc_s = [0.0f64; NUM_JOINTS];
         for k in 0..n {
             let (p, sg) = pose_at(f, k);
-            for j in 0..NUM_JOINTS {
-                let r = s.z * sg[j] + s.body_margin_m[j];
-                finite &= sg[j] >= 0.0;
-                r_max = r_max.max(r);
-                for d in 0..3 {
-                    lo[d] = lo[d].min(p[j][d]);
-                    hi[d] = hi[d].max(p[j][d]);
-                }
-                if k > 0 {
-                    let dx = [p[j][0] - pp[j][0], p[j][1] - pp[j][1], p[j][2] - pp[j][2]];
-                    d2_max = d2_max.max(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]);
-                    dr_max = dr_max.max((s.z * (sg[j] - sp[j])).abs());
-                }
-                finite &= r.is_finite() && p[j][0].is_finite() && p[j][1].is_finite() && p[j][2].is_finite();
+            let Ok(cur) = <&[f64; N3]>::try_from(p.as_flattened()) else { return Aabb::EVERYTHING };
+            for i in 0..N3 {
+                let v = cur[i];
+                acc[i] += v;
+                lo[i] = lo[i].min(v);
+                hi[i] = hi[i].max(v);
+                let d = v - prev[i];
+                d2[i] = d2[i].max(d * d);
             }
-            pp = p;
-            sp = sg;
+            for j in 0..NUM_JOINTS {
+                let v = sg[j];
+                acc_s[j] += v;
+                sg_max[j] = sg_max[j].max(v);
+                sg_min[j] = sg_min[j].min(v);
+                dsg[j] = dsg[j].max((v - prev_s[j]).abs());
+            }
+            prev = cur;
+            prev_s = sg;
+        }
+        let sum: f64 = acc.iter().sum::<f64>() + acc_s.iter().sum::<f64>();
+        let mut r_max = f64::NEG_INFINITY;
+        let mut dr_max: f64 = 0.0;
+        let mut s_min = f64::INFINITY;
+        for j in 0..NUM_JOINTS {
+            r_max = r_max.max(s.z * sg_max[j] + s.body_margin_m[j]);
+            dr_max = dr_max.max(s.z * dsg[j]);
+            s_min = s_min.min(sg_min[j]);
+        }
+        let mut d2_max: f64 = 0.0;
+        let mut box_lo = [f64::INFINITY; 3];
+        let mut box_hi = [f64::NEG_INFINITY; 3];
+        for j in 0..NUM_JOINTS {
+            d2_max = d2_max.max(d2[3 * j] + d2[3 * j + 1] + d2[3 * j + 2]);
+            for d in 0..3 {
+                box_lo[d] = box_lo[d].min(lo[3 * j + d]);
+                box_hi[d] = box_hi[d].max(hi[3 * j + d]);
+            }
         }
         let g = if s.temporal_inflation { 0.5 * (d2_max.sqrt() + dr_max) } else { 0.0 };
         let e = r_max + g;
-        if !finite || !e.is_finite() {
+        if !sum.is_finite() || !e.is_finite() || !(s_min >= 0.0) {
             return Aabb::EVERYTHING;
         }
-        Aabb { min: [lo[0] - e, lo[1] - e, lo[2] - e], max: [hi[0] + e, hi[1] + e, hi[2] + e] }
+        Aabb { min: [box_lo[0] - e, box_lo[1] - e, box_lo[2] - e], max: [box_hi[0] + e, box_hi[1] + e, box_hi[2] + e] }
     }
 }
 
