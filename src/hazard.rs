@@ -740,7 +740,9 @@ impl HazardEngine {
             for l in 0..nl {
                 let g = cur.aabb.gap(&Aabb::of_capsule(&caps_now[l]));
                 let t = self.settings.ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
-                let needed = !(g - t.s_p >= self.settings.slow_margin_m)
+                // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
+                // boxes says nothing about penetration depth).
+                let needed = !(g > 0.0 && g - t.s_p >= self.settings.slow_margin_m)
                     || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0));
                 d[l] = g;
                 if needed {
@@ -1033,4 +1035,190 @@ fn slot_interval(k: usize, t0: f64, dt: f64, steps: usize, now_rel: f64) -> (f64
 #[inline]
 fn lerp3(a: &Vec3, b: &Vec3, t: f64) -> Vec3 {
     [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::tests::ur5e;
+
+    const T0: u64 = 10_000_000_000;
+
+    fn robot_state(stamp: u64) -> RobotState {
+        let mut st = RobotState::default();
+        let q = [0.5f32, -1.3, 1.9, -2.17, -1.57, 0.0, 0.0, 0.0];
+        st.seq = 1;
+        st.stamp_ns = stamp;
+        st.plan_start_ns = stamp;
+        st.plan_dt_ns = 10_000_000;
+        st.n_joints = 6;
+        st.n_plan = 100;
+        st.q = q;
+        for i in 0..100 {
+            st.plan[i] = q;
+            st.plan[i][0] += 0.003 * i as f32;
+        }
+        st.qd[0] = 0.3;
+        st
+    }
+
+    /// A person standing still with the hip at (x, y, 1.0).
+    fn forecast(x: f64, y: f64, stamp: u64) -> Forecast {
+        let mut f = Forecast::with_capacity(60);
+        f.pose_seq = 1;
+        f.pose_stamp_ns = stamp;
+        f.dt_s = 1.0 / 60.0;
+        f.steps = 60;
+        let mut p = [[0.0; 3]; NUM_JOINTS];
+        for (j, pj) in p.iter_mut().enumerate() {
+            *pj = [x + 0.05 * (j % 3) as f64, y, 1.0 + 0.07 * j as f64];
+        }
+        f.current = p;
+        f.current_sigma = [0.01; NUM_JOINTS];
+        for k in 0..60 {
+            f.positions[k] = p;
+            f.sigma[k] = [0.02; NUM_JOINTS];
+        }
+        f
+    }
+
+    fn engine() -> HazardEngine {
+        HazardEngine::new(ur5e(), HazardSettings::default()).unwrap()
+    }
+
+    #[test]
+    fn far_person_is_clear_with_full_speed() {
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        e.evaluate(&forecast(0.0, -3.0, T0), Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!(out.level(), Level::Clear, "{out:?}");
+        assert_eq!((out.reasons, out.speed_scale), (0, 1.0));
+        assert!(out.min_separation_m > 2.0 && out.protective_distance_m > 0.5 && out.time_to_contact_s.is_infinite());
+    }
+
+    #[test]
+    fn missing_stale_or_invalid_robot_state_is_stop() {
+        let f = forecast(0.0, -3.0, T0);
+        let mut out = HazardFlags::default();
+        let mut e = engine();
+        e.evaluate(&f, None, T0, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+        assert_eq!(out.reasons & reason::ROBOT_STATE_STALE, reason::ROBOT_STATE_STALE);
+        assert_eq!((out.min_separation_m, out.speed_scale), (0.0, 0.0));
+        assert!(out.protective_distance_m.is_infinite());
+        let stale = robot_state(T0 - 200_000_000);
+        let mut e = engine();
+        e.evaluate(&f, Some(&stale), T0, &mut out);
+        assert!(out.level() == Level::Stop && out.reasons & reason::ROBOT_STATE_STALE != 0);
+        let bad: [fn(&mut RobotState); 6] = [
+            |s| s.n_joints = 5,
+            |s| s.q[2] = f32::NAN,
+            |s| s.q[1] = 7.0,
+            |s| s.qd[0] = 10.0,
+            |s| s.plan[40][3] = f32::INFINITY,
+            |s| s.n_plan = 500,
+        ];
+        for (i, m) in bad.iter().enumerate() {
+            let mut st = robot_state(T0);
+            m(&mut st);
+            let mut e = engine();
+            e.evaluate(&f, Some(&st), T0, &mut out);
+            assert_eq!(out.level(), Level::Stop, "case {i}");
+            assert!(out.reasons & reason::ROBOT_STATE_INVALID != 0, "case {i}");
+            assert_eq!(e.counters().robot_invalid, 1);
+        }
+    }
+
+    #[test]
+    fn predictor_stop_bits_and_unknown_bits_are_stop() {
+        for bit in [reason::POSE_STALE, reason::POSE_INVALID, reason::PERSON_CAPACITY, reason::GEOMETRY_FAILURE, 1 << 25] {
+            let mut f = forecast(0.0, -3.0, T0);
+            f.reasons = bit;
+            let mut e = engine();
+            let mut out = HazardFlags::default();
+            e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+            assert_eq!(out.level(), Level::Stop, "bit {bit:#x}");
+            assert!(out.reasons & bit != 0, "bit {bit:#x} passed through");
+        }
+        // Output bits in the input are ignored, a heartbeat passes through.
+        let mut f = forecast(0.0, -3.0, T0);
+        f.reasons = reason::PREDICTED_CONTACT | reason::HYSTERESIS_HOLD | reason::HEARTBEAT;
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!((out.level(), out.reasons), (Level::Clear, reason::HEARTBEAT));
+    }
+
+    #[test]
+    fn degraded_forecast_slows_only_within_reach() {
+        for bit in [reason::PHASE_MATCH_POOR, reason::CONSERVATIVE_FORECAST, reason::WARMING_UP, reason::TIMING_ANOMALY] {
+            let mut out = HazardFlags::default();
+            let mut f = forecast(0.0, -4.5, T0);
+            f.reasons = bit;
+            let mut e = engine();
+            e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+            assert_eq!(out.level(), Level::Clear, "far, bit {bit:#x}: {out:?}");
+            let mut f = forecast(0.0, -1.6, T0);
+            f.reasons = bit;
+            let mut e = engine();
+            e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+            assert_eq!(out.level(), Level::Slow, "within reach, bit {bit:#x}: {out:?}");
+            assert!(out.speed_scale <= 0.5 && out.speed_scale > 0.0);
+        }
+    }
+
+    #[test]
+    fn non_finite_forecast_is_a_geometry_failure_stop() {
+        let mut f = forecast(0.0, -3.0, T0);
+        f.positions[30][4][0] = f64::NAN;
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+        assert!(out.reasons & reason::GEOMETRY_FAILURE != 0);
+        let mut f = forecast(0.0, -3.0, T0);
+        f.dt_s = f64::NAN;
+        e.reset();
+        e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+        assert!(out.level() == Level::Stop && out.reasons & reason::GEOMETRY_FAILURE != 0);
+    }
+
+    #[test]
+    fn close_person_is_stop_and_hysteresis_releases_in_two_stages() {
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        let near = forecast(0.1, 0.35, T0);
+        e.evaluate(&near, Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+        assert!(out.reasons & (reason::SEPARATION_BELOW_PROTECTIVE | reason::PREDICTED_CONTACT) != 0);
+        assert!(out.links != 0 && out.limbs != 0 && out.joints != 0);
+        let at = |dt_ms: u64| T0 + dt_ms * 1_000_000;
+        let mut level_at = |ms: u64| {
+            let t = at(ms);
+            e.evaluate(&forecast(0.0, -3.0, t), Some(&robot_state(t)), t, &mut out);
+            (out.level(), out.reasons & reason::HYSTERESIS_HOLD != 0, out.speed_scale)
+        };
+        assert_eq!(level_at(100), (Level::Stop, true, 0.0));
+        let (l, hold, scale) = level_at(500);
+        assert!(l == Level::Slow && hold && scale > 0.0 && scale < 1.0);
+        assert_eq!(level_at(900), (Level::Clear, false, 1.0));
+        // A clock going backwards keeps a hold.
+        let mut e = engine();
+        e.evaluate(&near, Some(&robot_state(T0)), T0, &mut out);
+        let t = T0 - 5_000_000_000;
+        e.evaluate(&forecast(0.0, -3.0, t), Some(&robot_state(t)), t, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+    }
+
+    #[test]
+    fn settings_parse_with_defaults_and_reject_unknown_keys_and_bad_values() {
+        let s: HazardSettings = toml::from_str("clearance_m = 0.01\n[ssm]\nreaction_time_s = 0.2\n").unwrap();
+        assert_eq!((s.clearance_m, s.ssm.reaction_time_s, s.slow_margin_m), (0.01, 0.2, 0.2));
+        assert!(toml::from_str::<HazardSettings>("bogus = 1").unwrap_err().to_string().contains("bogus"));
+        assert!(toml::from_str::<HazardSettings>("[shapes]\nzz = 1").unwrap_err().to_string().contains("zz"));
+        let bad = HazardSettings { slow_scale_min: 1.5, ..HazardSettings::default() };
+        let err = HazardEngine::new(ur5e(), bad).unwrap_err().to_string();
+        assert!(err.contains("slow_scale_min") && err.contains("1.5"), "{err}");
+        assert!(HazardSettings::default().validate().is_ok());
+    }
 }

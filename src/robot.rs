@@ -527,7 +527,7 @@ impl RobotModel {
 pub const DEFAULT_ROBOT_FILE: &str = "models/robots/ur5e.toml";
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     pub(crate) fn ur5e() -> RobotModel {

@@ -469,6 +469,18 @@ proptest! {
         let mut out = HazardFlags::default();
         engine.evaluate(&f, Some(&st), stamp, &mut out);
         prop_assert_eq!(out.reasons & (reason::ROBOT_STATE_INVALID | reason::GEOMETRY_FAILURE), 0);
+        // The reported separation is the exact minimum over all links (the link-level branch
+        // and bound may skip links, never the minimum).
+        let mut caps = [Capsule::default(); MAX_LINKS];
+        caps[..model.n_links()].copy_from_slice(engine.robot_capsules_now());
+        let mut d = [0.0; MAX_LINKS];
+        let mut limb = [0usize; MAX_LINKS];
+        forewarn::collision::min_distance_per_link(&engine.human_shapes()[0], &caps, model.n_links(), engine.settings().taper_tol_m, &mut d, &mut limb);
+        let dmin = d.iter().take(model.n_links()).cloned().fold(f64::INFINITY, f64::min);
+        prop_assert!((out.min_separation_m as f64 - dmin).abs() <= 1e-5 * (1.0 + dmin.abs()), "{} vs {}", out.min_separation_m, dmin);
+        for (l, dl) in engine.separation_per_link().iter().enumerate() {
+            prop_assert!(*dl <= d[l] + 1e-9, "link {} reported {} above exact {}", l, dl, d[l]);
+        }
         let lead = s.robot_lead_ms as f64 * 1e-3;
         if brute_force_overlap(&model, &st, &f, lead, &like) {
             prop_assert_ne!(out.level(), Level::Clear, "overlap sampled but CLEAR: {:?}", out);
