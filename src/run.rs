@@ -92,7 +92,7 @@ pub struct RunCounters {
     pub send_errors: u64,
     /// Failed receives.
     pub receive_errors: u64,
-    /// Wake-ups handled.
+    /// Pose-queue drains (wake-ups and ticks).
     pub wakeups: u64,
     /// Frames answered while the robot state was missing or stale.
     pub robot_stale_frames: u64,
@@ -221,7 +221,10 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
     }
 
     fn on_tick(&mut self) {
-        self.drain_robot();
+        // Also drains the pose queue: it attaches the subscriber to publishers that appeared
+        // since the last receive (a publisher waits on a full queue only once the subscriber
+        // has attached) and answers frames whose wake-up was missed.
+        self.on_pose();
         let now = monotonic_ns();
         let robot = self.fresh_robot(now).copied();
         // Heartbeats are collected first (the pipeline is borrowed while it emits them);
@@ -427,16 +430,19 @@ mod tests {
         let flags_rx = ipc.hazard_receiver().expect("flags rx");
         let robot_tx = ipc.robot_sender().expect("robot tx");
         let pose_tx = ipc.pose_sender().expect("pose tx");
-        // Wait for the sidecar's first heartbeat (nobody tracked → STOP for NO_PERSON).
+        // Wait for the sidecar's heartbeats (nobody tracked → STOP for NO_PERSON); after the
+        // third, a tick has drained the pose queue since `pose_tx` exists, so its subscriber
+        // is attached and a burst larger than the queue waits instead of being cut.
         let t0 = std::time::Instant::now();
-        let first = loop {
+        let mut beats = 0;
+        while beats < 3 {
             if let Some(f) = flags_rx.receive().expect("rx") {
-                break f;
+                assert_eq!((f.person, f.level()), (NO_PERSON, Level::Stop));
+                beats += 1;
             }
             assert!(t0.elapsed() < Duration::from_secs(10), "sidecar did not come up");
             std::thread::sleep(Duration::from_millis(2));
-        };
-        assert_eq!((first.person, first.level()), (NO_PERSON, Level::Stop));
+        }
 
         let mut answers = Vec::new();
         let mut heartbeats = Vec::new();
