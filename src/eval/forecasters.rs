@@ -176,6 +176,8 @@ pub struct Reference {
     pub spread: Vec<Angles>,
     /// Median segment lengths over every frame of the cycles, m.
     pub lengths: Lengths,
+    /// Mean joint positions per step (the cycles resampled the same way), m, cell frame.
+    pub positions: Vec<Pose>,
 }
 
 /// Builds a reference the seed's way (§4.2.1): every cycle's angles resampled linearly to the
@@ -190,6 +192,7 @@ pub fn build_reference(cycles: &[&[Pose]]) -> Option<Reference> {
     let n = n.max(2);
     let mut all_frames: Vec<Pose> = Vec::new();
     let mut resampled: Vec<Vec<Angles>> = Vec::new();
+    let mut positions = vec![[[0.0; 3]; NUM_JOINTS]; n];
     for c in &used {
         all_frames.extend_from_slice(c);
         let mut ang: Vec<Angles> = Vec::with_capacity(c.len());
@@ -209,6 +212,7 @@ pub fn build_reference(cycles: &[&[Pose]]) -> Option<Reference> {
             for j in 0..NUM_JOINTS {
                 for v in 0..3 {
                     a[j][v] = ang[lo][j][v] + w * (ang[hi][j][v] - ang[lo][j][v]);
+                    positions[i][j][v] += (c[lo][j][v] + w * (c[hi][j][v] - c[lo][j][v])) / used.len() as f64;
                 }
             }
             r.push(a);
@@ -229,7 +233,7 @@ pub fn build_reference(cycles: &[&[Pose]]) -> Option<Reference> {
             }
         }
     }
-    Some(Reference { angles, spread, lengths: skeleton::median_lengths(&all_frames) })
+    Some(Reference { angles, spread, lengths: skeleton::median_lengths(&all_frames), positions })
 }
 
 /// Subsequence DTW, open begin and open end: the window `w` (oldest first) against the whole
@@ -282,24 +286,58 @@ pub fn dtw_subsequence_end(
     (bj, prev[bj] / w.len() as f64)
 }
 
+/// How [`PhaseReplay`] turns the matched reference continuation into positions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReplayMode {
+    /// The reference's angles back-transformed with fixed lengths, hip held at the last observed
+    /// position (the seed's back-transform and anchoring).
+    Angles,
+    /// The reference's own displacement in the cell frame added to the last observed pose:
+    /// `p(t+h) = p(t) + P_ref(e+h) − P_ref(e)` (every joint, hip included).
+    Displacement,
+    /// [`ReplayMode::Displacement`] plus a decaying velocity correction: the difference between
+    /// the observed velocity and the reference's at the matched index, extrapolated with time
+    /// constant `tau` frames: `+ (v_obs − v_ref) · τ (1 − e^{−h/τ})`.
+    DisplacementVelocity {
+        /// Time constant, frames.
+        tau: f64,
+    },
+    /// [`ReplayMode::DisplacementVelocity`] replayed at the person's tempo: the reference is
+    /// advanced by `rate · h` frames, `rate` = the matched index's advance over the last
+    /// `lag` frames divided by `lag`, clamped to [0.5, 2].
+    Tempo {
+        /// Time constant, frames.
+        tau: f64,
+        /// Frames over which the tempo is measured.
+        lag: usize,
+    },
+}
+
 /// Phase-matched replay of the reference, without regression (see module doc).
 #[derive(Debug, Clone)]
 pub struct PhaseReplay {
+    mode: ReplayMode,
     reference: Reference,
     /// Extended reference, flattened (last `window` frames of the cycle prepended).
     ext: Vec<[f64; NUM_CHANNELS]>,
     window: usize,
     hist: Vec<[f64; NUM_CHANNELS]>,
     last_pose: Option<Pose>,
+    prev_pose: Option<Pose>,
     prev: Vec<f64>,
     cur: Vec<f64>,
     /// Last matched extended index and cost (for reports).
     pub last_match: (usize, f64),
+    matches: Vec<usize>,
 }
 
 impl PhaseReplay {
-    /// From a reference and a window of `window` frames.
+    /// From a reference and a window of `window` frames, in [`ReplayMode::Angles`].
     pub fn new(reference: Reference, window: usize) -> Self {
+        Self::with_mode(reference, window, ReplayMode::Angles)
+    }
+    /// With an explicit mode.
+    pub fn with_mode(reference: Reference, window: usize, mode: ReplayMode) -> Self {
         let n = reference.angles.len();
         let window = window.max(1);
         let mut ext = Vec::with_capacity(window + n);
@@ -310,14 +348,17 @@ impl PhaseReplay {
             ext.push(x);
         }
         Self {
+            mode,
             reference,
             ext,
             window,
             hist: Vec::with_capacity(window),
             last_pose: None,
+            prev_pose: None,
             prev: Vec::new(),
             cur: Vec::new(),
             last_match: (0, 0.0),
+            matches: Vec::new(),
         }
     }
     /// The reference it replays.
@@ -328,11 +369,18 @@ impl PhaseReplay {
 
 impl Forecaster for PhaseReplay {
     fn name(&self) -> String {
-        "phase_replay".into()
+        match self.mode {
+            ReplayMode::Angles => "phase_replay".into(),
+            ReplayMode::Displacement => "phase_replay_displacement".into(),
+            ReplayMode::DisplacementVelocity { .. } => "phase_replay_velocity".into(),
+            ReplayMode::Tempo { .. } => "phase_replay_tempo".into(),
+        }
     }
     fn reset(&mut self) {
         self.hist.clear();
         self.last_pose = None;
+        self.prev_pose = None;
+        self.matches.clear();
     }
     fn push(&mut self, pose: &Pose) {
         let mut a = [[0.0; 3]; NUM_JOINTS];
@@ -344,6 +392,7 @@ impl Forecaster for PhaseReplay {
             self.hist.remove(0);
         }
         self.hist.push(x);
+        self.prev_pose = self.last_pose.or(Some(*pose));
         self.last_pose = Some(*pose);
     }
     fn predict(&mut self, out: &mut [Pose], _sigma: &mut [[f64; NUM_JOINTS]]) -> bool {
@@ -352,11 +401,55 @@ impl Forecaster for PhaseReplay {
         };
         let (e, cost) = dtw_subsequence_end(&self.hist, &self.ext, &mut self.prev, &mut self.cur);
         self.last_match = (e, cost);
+        self.matches.push(e);
         let n = self.reference.angles.len();
+        let rate = match self.mode {
+            ReplayMode::Tempo { lag, .. } if self.matches.len() > lag && lag > 0 => {
+                let old = self.matches[self.matches.len() - 1 - lag];
+                ((e as f64 - old as f64) / lag as f64).clamp(0.5, 2.0)
+            }
+            _ => 1.0,
+        };
+        let w = self.window % n;
+        let at = |fe: usize| (fe % n + n - w) % n;
+        let base = self.reference.positions[at(e)];
+        let before = self.reference.positions[at(e + n - 1)];
+        let prev = self.prev_pose.unwrap_or(now);
+        let lerp_ref = |x: f64| -> Pose {
+            let lo = x.floor() as usize;
+            let w = x - lo as f64;
+            let a = &self.reference.positions[at(lo)];
+            let b = &self.reference.positions[at(lo + 1)];
+            let mut p = [[0.0; 3]; NUM_JOINTS];
+            for j in 0..NUM_JOINTS {
+                for v in 0..3 {
+                    p[j][v] = a[j][v] + w * (b[j][v] - a[j][v]);
+                }
+            }
+            p
+        };
         for (i, o) in out.iter_mut().enumerate() {
-            let fe = e + i + 1;
-            let idx = (fe % n + n - self.window % n) % n;
-            skeleton::from_angles(&self.reference.angles[idx], &self.reference.lengths, Some(now[0]), o);
+            let idx = at(e + i + 1);
+            match self.mode {
+                ReplayMode::Angles => {
+                    skeleton::from_angles(&self.reference.angles[idx], &self.reference.lengths, Some(now[0]), o)
+                }
+                ReplayMode::Displacement | ReplayMode::DisplacementVelocity { .. } | ReplayMode::Tempo { .. } => {
+                    let g = match self.mode {
+                        ReplayMode::DisplacementVelocity { tau } | ReplayMode::Tempo { tau, .. } => {
+                            tau * (1.0 - (-((i + 1) as f64) / tau).exp())
+                        }
+                        _ => 0.0,
+                    };
+                    let r = &lerp_ref(e as f64 + rate * (i + 1) as f64);
+                    for j in 0..NUM_JOINTS {
+                        for v in 0..3 {
+                            let dv = (now[j][v] - prev[j][v]) - (base[j][v] - before[j][v]);
+                            o[j][v] = now[j][v] + r[j][v] - base[j][v] + g * dv;
+                        }
+                    }
+                }
+            }
         }
         false
     }

@@ -26,7 +26,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use data::{Cycle, Fold, Split};
-use forecasters::{ConstantVelocity, Forecaster, PhaseReplay, ZeroVelocity};
+use forecasters::{ConstantVelocity, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
 use metrics::{Calibration, CoverageCount, Residuals};
 use stats::Summary;
 
@@ -42,6 +42,12 @@ pub enum Method {
     DampedVelocity,
     /// Phase-matched replay of the reference, no regression.
     PhaseReplay,
+    /// Phase-matched replay of the reference's displacement (anchored at the current pose).
+    PhaseReplayDisplacement,
+    /// The displacement replay with a decaying velocity correction.
+    PhaseReplayVelocity,
+    /// The velocity-corrected displacement replay at the person's tempo.
+    PhaseReplayTempo,
 }
 
 impl Method {
@@ -52,6 +58,9 @@ impl Method {
             Method::ConstantVelocity => "constant_velocity",
             Method::DampedVelocity => "damped_velocity",
             Method::PhaseReplay => "phase_replay",
+            Method::PhaseReplayDisplacement => "phase_replay_displacement",
+            Method::PhaseReplayVelocity => "phase_replay_velocity",
+            Method::PhaseReplayTempo => "phase_replay_tempo",
         }
     }
 }
@@ -96,6 +105,9 @@ impl Default for EvalSettings {
                 Method::ConstantVelocity,
                 Method::DampedVelocity,
                 Method::PhaseReplay,
+                Method::PhaseReplayDisplacement,
+                Method::PhaseReplayVelocity,
+                Method::PhaseReplayTempo,
             ],
             calibration_z: 3.0,
             calibration_target: 0.995,
@@ -132,10 +144,16 @@ pub fn build_method(m: Method, s: &EvalSettings, reference: &[&Cycle]) -> Option
         Method::ZeroVelocity => Box::new(ZeroVelocity::new()),
         Method::ConstantVelocity => Box::new(ConstantVelocity::new(s.cv_lag)),
         Method::DampedVelocity => Box::new(ConstantVelocity::damped(s.cv_lag, s.damped_tau_s, s.rate_hz)),
-        Method::PhaseReplay => {
+        Method::PhaseReplay | Method::PhaseReplayDisplacement | Method::PhaseReplayVelocity | Method::PhaseReplayTempo => {
             let frames: Vec<&[crate::skeleton::Pose]> = reference.iter().map(|c| c.frames.as_slice()).collect();
             let r = forecasters::build_reference(&frames)?;
-            Box::new(PhaseReplay::new(r, s.window()))
+            let mode = match m {
+                Method::PhaseReplay => ReplayMode::Angles,
+                Method::PhaseReplayDisplacement => ReplayMode::Displacement,
+                Method::PhaseReplayVelocity => ReplayMode::DisplacementVelocity { tau: s.damped_tau_s * s.rate_hz },
+                _ => ReplayMode::Tempo { tau: s.damped_tau_s * s.rate_hz, lag: (0.3 * s.rate_hz).round() as usize },
+            };
+            Box::new(PhaseReplay::with_mode(r, s.window(), mode))
         }
     })
 }
