@@ -454,3 +454,4 @@ impl Forecaster for PhaseReplay {
         false
     }
 }
+

@@ -30,6 +30,8 @@ use crate::skeleton::{BONES, Joint, NUM_JOINTS, Pose, Vec3};
 pub const BODY_RADIUS_M: f64 = 0.05;
 /// Radius of the head sphere of the truth, m.
 pub const HEAD_RADIUS_M: f64 = 0.12;
+/// The truth in one sentence (reports).
+pub const HAZARD_TRUTH_DOC: &str = "contact within the horizon: some frame in (t, t+K] where a limb capsule (r = 0.05 m) or the head sphere (r = 0.12 m) of the true skeleton overlaps a robot link capsule swept over that frame interval";
 /// Robot samples between two frames when sweeping.
 pub const SWEEP_SUBSTEPS: usize = 2;
 

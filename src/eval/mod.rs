@@ -18,8 +18,11 @@
 
 pub mod data;
 pub mod forecasters;
+pub mod forewarn;
+pub mod hazard_run;
 pub mod hazard_score;
 pub mod metrics;
+pub mod report;
 pub mod stats;
 
 use rayon::prelude::*;
@@ -48,6 +51,15 @@ pub enum Method {
     PhaseReplayVelocity,
     /// The velocity-corrected displacement replay at the person's tempo.
     PhaseReplayTempo,
+    /// forewarn: dense rrr collection + online predictor (fast phase, offset anchoring,
+    /// faithful back-transform: the predictor's defaults).
+    Forewarn,
+    /// forewarn with the exact (full subsequence DTW) phase matcher.
+    ForewarnExact,
+    /// forewarn with the normalised direction-cosine back-transform.
+    ForewarnNormalized,
+    /// The seed as published: exact DTW, faithful back-transform, hip anchoring.
+    ForewarnSeed,
 }
 
 impl Method {
@@ -61,6 +73,10 @@ impl Method {
             Method::PhaseReplayDisplacement => "phase_replay_displacement",
             Method::PhaseReplayVelocity => "phase_replay_velocity",
             Method::PhaseReplayTempo => "phase_replay_tempo",
+            Method::Forewarn => "forewarn",
+            Method::ForewarnExact => "forewarn_exact_phase",
+            Method::ForewarnNormalized => "forewarn_normalized",
+            Method::ForewarnSeed => "forewarn_seed",
         }
     }
 }
@@ -82,8 +98,16 @@ pub struct EvalSettings {
     pub cv_lag: usize,
     /// Damped velocity time constant, s.
     pub damped_tau_s: f64,
-    /// Methods run (baselines).
+    /// Methods run.
     pub methods: Vec<Method>,
+    /// m: one model every `stride` frames.
+    pub stride: usize,
+    /// CP rank R.
+    pub rank: usize,
+    /// Ridge λ.
+    pub lambda: f64,
+    /// ALS sweep guard per model.
+    pub max_sweeps: usize,
     /// z at which spreads are calibrated.
     pub calibration_z: f64,
     /// Share of calibration residuals inside z·σ after calibration.
@@ -108,7 +132,15 @@ impl Default for EvalSettings {
                 Method::PhaseReplayDisplacement,
                 Method::PhaseReplayVelocity,
                 Method::PhaseReplayTempo,
+                Method::Forewarn,
+                Method::ForewarnExact,
+                Method::ForewarnNormalized,
+                Method::ForewarnSeed,
             ],
+            stride: 2,
+            rank: 13,
+            lambda: 50.0,
+            max_sweeps: 500,
             calibration_z: 3.0,
             calibration_target: 0.995,
         }
@@ -138,24 +170,62 @@ impl EvalSettings {
     }
 }
 
-/// Builds one method's forecaster for a fold. `None` when the reference is unusable.
-pub fn build_method(m: Method, s: &EvalSettings, reference: &[&Cycle]) -> Option<Box<dyn Forecaster + Send>> {
-    Some(match m {
-        Method::ZeroVelocity => Box::new(ZeroVelocity::new()),
-        Method::ConstantVelocity => Box::new(ConstantVelocity::new(s.cv_lag)),
-        Method::DampedVelocity => Box::new(ConstantVelocity::damped(s.cv_lag, s.damped_tau_s, s.rate_hz)),
-        Method::PhaseReplay | Method::PhaseReplayDisplacement | Method::PhaseReplayVelocity | Method::PhaseReplayTempo => {
-            let frames: Vec<&[crate::skeleton::Pose]> = reference.iter().map(|c| c.frames.as_slice()).collect();
-            let r = forecasters::build_reference(&frames)?;
-            let mode = match m {
-                Method::PhaseReplay => ReplayMode::Angles,
-                Method::PhaseReplayDisplacement => ReplayMode::Displacement,
-                Method::PhaseReplayVelocity => ReplayMode::DisplacementVelocity { tau: s.damped_tau_s * s.rate_hz },
-                _ => ReplayMode::Tempo { tau: s.damped_tau_s * s.rate_hz, lag: (0.3 * s.rate_hz).round() as usize },
+/// The collection settings of a run (k = the largest horizon).
+pub fn collection_settings(s: &EvalSettings) -> forewarn::CollectionSettings {
+    forewarn::CollectionSettings {
+        rate_hz: s.rate_hz,
+        window: s.window(),
+        horizon: s.k().min(s.window()),
+        stride: s.stride,
+        rank: s.rank,
+        lambda: s.lambda,
+        max_sweeps: s.max_sweeps,
+    }
+}
+
+/// Builds every method's forecaster for one fold: the reference once, the model collection
+/// once (only when a forewarn method is asked for). A method whose inputs are unusable is `None`.
+pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) -> Vec<Option<Box<dyn Forecaster + Send>>> {
+    let frames: Vec<&[crate::skeleton::Pose]> = reference.iter().map(|c| c.frames.as_slice()).collect();
+    let r = forecasters::build_reference(&frames);
+    let needs_model = methods.iter().any(|m| {
+        matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed)
+    });
+    let model = match (&r, needs_model) {
+        (Some(r), true) => forewarn::fit_fold_model(r, &collection_settings(s)),
+        _ => None,
+    };
+    methods
+        .iter()
+        .map(|&m| -> Option<Box<dyn Forecaster + Send>> {
+            use crate::predict::{Anchor, BackTransform, PhaseMode, PredictorSettings};
+            let tau = s.damped_tau_s * s.rate_hz;
+            let replay = |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);
+            let pred = |ps: PredictorSettings| {
+                model.as_ref().and_then(|md| forewarn::PredictorForecaster::new(m.name(), md, &ps)).map(|f| Box::new(f) as Box<dyn Forecaster + Send>)
             };
-            Box::new(PhaseReplay::with_mode(r, s.window(), mode))
-        }
-    })
+            match m {
+                Method::ZeroVelocity => Some(Box::new(ZeroVelocity::new())),
+                Method::ConstantVelocity => Some(Box::new(ConstantVelocity::new(s.cv_lag))),
+                Method::DampedVelocity => Some(Box::new(ConstantVelocity::damped(s.cv_lag, s.damped_tau_s, s.rate_hz))),
+                Method::PhaseReplay => replay(ReplayMode::Angles),
+                Method::PhaseReplayDisplacement => replay(ReplayMode::Displacement),
+                Method::PhaseReplayVelocity => replay(ReplayMode::DisplacementVelocity { tau }),
+                Method::PhaseReplayTempo => replay(ReplayMode::Tempo { tau, lag: (0.3 * s.rate_hz).round() as usize }),
+                Method::Forewarn => pred(PredictorSettings::default()),
+                Method::ForewarnExact => pred(PredictorSettings { phase_mode: PhaseMode::Exact, ..Default::default() }),
+                Method::ForewarnNormalized => {
+                    pred(PredictorSettings { back_transform: BackTransform::Normalized, ..Default::default() })
+                }
+                Method::ForewarnSeed => pred(PredictorSettings {
+                    phase_mode: PhaseMode::Exact,
+                    anchor: Anchor::Hip,
+                    back_transform: BackTransform::Faithful,
+                    ..Default::default()
+                }),
+            }
+        })
+        .collect()
 }
 
 /// One method's scores on one held-out cycle.
