@@ -1164,19 +1164,6 @@ impl Predictor {
     }
 }
 
-/// The pipeline's view of the predictor (same methods, no extra cost).
-impl crate::pipeline::ForecastStage for Predictor {
-    fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
-        Predictor::step(self, frame, now_ns)
-    }
-    fn forecast(&self) -> &Forecast {
-        Predictor::forecast(self)
-    }
-    fn reset(&mut self) {
-        Predictor::reset(self)
-    }
-}
-
 /// Test and benchmark fixtures: a synthetic periodic reach-and-place motion and a model fitted
 /// to it by plain ridge least squares (one 30 × 30 `Bmat` per window, no CP rank constraint).
 ///
