@@ -40,7 +40,7 @@
 //! D_t[j] = d(x_t, r_j) + min(γ·D_{t−1}[j−1], γ·D_{t−1}[j], D_t[j−1])     j in the band
 //! P_t[j] = 1 + P of the chosen predecessor (γ-discounted the same way)     (path length)
 //! γ      = 1 − 1/l                                                      (memory ≈ the window)
-//! band_t = [m_{t−1} + 1 − B, m_{t−1} + 1 + B]                            (follows the match)
+//! band_t = [m_{t−1} + 1 − b, m_{t−1} + 1 − b + 2B]     (follows the match; b = B/2 behind)
 //! m_t    = argmin_{j ∈ band_t} D_t[j],   cost_t = D_t[m_t] / P_t[m_t]
 //! ```
 //!
@@ -49,13 +49,15 @@
 //!
 //! **Re-localisation** (when the person starts over, skips or pauses): every `coarse_step`-th
 //! frame also adds one row to a *coarse* distance ring (the window and the extended reference
-//! both subsampled by `coarse_step`, ≈ 6 at 60 Hz). Every `relocalize_every` frames (0.5 s by
+//! both subsampled by `coarse_step`, 8 at 60 Hz). Every `relocalize_every` frames (0.5 s by
 //! default), and after every `coarse_step` frames while the match is poor or not yet seeded,
-//! the exact subsequence DTW runs on the coarse ring (`(l/s) × (L/s)` cells, ≈ 18,000 at the
-//! paper settings, tens of µs). If its best end lies outside the band and is clearly cheaper
+//! the exact subsequence DTW runs on the coarse ring (`(l/s) × (L/s)` cells, ≈ 10,000 at the
+//! paper settings, ≈ 15 µs). If its best end lies outside the band and is clearly cheaper
 //! than the best coarse end inside the band (`relocalize_ratio`), or the band is unseeded, the
-//! band is re-seeded there and the last `replay` frames of the window are replayed through the
-//! banded recurrence (B × w cells, ≈ 3,200 at 60 Hz). Re-seeding is counted and reported in
+//! band is re-seeded there (the larger of that and the band's own recency-weighted cost is the
+//! reference: the coarse costs average over the whole window and react late when the band has
+//! just lost the path, e.g. at the end of a static stretch longer than B), and the last
+//! `replay` frames of the window are replayed through the banded recurrence (B × w cells, ≈ 3,200 at 60 Hz). Re-seeding is counted and reported in
 //! [`PhaseMatch::relocalized`].
 //!
 //! # Quality
@@ -88,8 +90,12 @@ pub enum PhaseMode {
 pub struct PhaseSettings {
     /// Exact or fast.
     pub mode: PhaseMode,
-    /// B: half-width of the band in reference frames (fast mode).
+    /// B: half-width of the band in reference frames (fast mode); the band has 2B + 1 cells.
     pub band_half_width: usize,
+    /// Cells of the band behind the expected position (match + 1), at most 2B; the rest lie
+    /// ahead. Default B/2: people move forward through the task, and a path that runs ahead
+    /// through a static stretch must stay in the band.
+    pub band_behind: usize,
     /// Memory of the streaming recurrence, frames (γ = 1 − 1/memory). Default: the window.
     pub memory: usize,
     /// Subsampling factor of the coarse search.
@@ -107,7 +113,7 @@ pub struct PhaseSettings {
 
 impl PhaseSettings {
     /// Defaults scaled to the model's rate and window: B = 2/3 s (at most (n − 1)/2), coarse
-    /// step ≈ rate/10, periodic re-localisation every 0.5 s, replay B frames, poor cost from the
+    /// step ≈ rate/7.5, periodic re-localisation every 0.5 s, replay B frames, poor cost from the
     /// reference spread (see [`default_poor_cost`]).
     ///
     /// The band width matters: on the synthetic task at 60 Hz, B = 0.33 s agreed with the exact
@@ -118,11 +124,12 @@ impl PhaseSettings {
         let rate = model.rate_hz.max(1.0);
         let n = model.reference_len();
         let band = ((rate * 2.0 / 3.0).round() as usize).max(4).min(n.saturating_sub(1) / 2);
-        let coarse = ((rate / 10.0).round() as usize).max(1);
+        let coarse = ((rate / 7.5).round() as usize).max(1);
         let every = ((rate / 2.0).round() as usize).max(coarse);
         Self {
             mode,
             band_half_width: band,
+            band_behind: band / 2,
             memory: model.window.max(2),
             coarse_step: coarse,
             relocalize_every: every,
@@ -294,10 +301,78 @@ fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
     }
 }
 
+/// One cell of the symmetric1 recurrence: min of diagonal, vertical, horizontal (ties in
+/// that order), written as selects so that it compiles without data-dependent branches.
+#[inline(always)]
+fn cell(d: f32, diag: (f32, f32), up: (f32, f32), left: (f32, f32)) -> (f32, f32) {
+    let c1 = up.0 < diag.0;
+    let b = if c1 { up } else { diag };
+    let c2 = left.0 < b.0;
+    let b = if c2 { left } else { b };
+    (d + b.0, b.1 + 1.0)
+}
+
 /// Subsequence DTW (open begin, open end, symmetric1) over precomputed distance rows.
 /// Leaves the last row of accumulated costs in `row_d` and path lengths in `row_p`.
 /// Returns the number of rows processed.
+///
+/// Rows are processed two at a time, skewed by one column, so that the two horizontal
+/// dependency chains (each cell needs its left neighbour) run interleaved: about twice the
+/// throughput of the one-row loop, identical results (tested).
 fn subsequence_dtw<'a>(
+    rows: impl Iterator<Item = &'a [f32]>,
+    row_d: &mut [f32],
+    row_p: &mut [f32],
+) -> usize {
+    const INF: (f32, f32) = (f32::INFINITY, 0.0);
+    let mut rows = rows;
+    let Some(first) = rows.next() else { return 0 };
+    for ((d, rd), rp) in first.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+        *rd = *d;
+        *rp = 1.0;
+    }
+    let mut count = 1usize;
+    loop {
+        let Some(r1) = rows.next() else { break };
+        match rows.next() {
+            Some(r2) => {
+                let mut diag1 = INF; // D_{i−1}[j−1]
+                let mut left1 = INF; // D_i[j−1]
+                let mut left2 = INF; // D_{i+1}[j−1]
+                for (((d1, d2), rd), rp) in r1.iter().zip(r2).zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+                    let up1 = (*rd, *rp);
+                    let a = cell(*d1, diag1, up1, left1);
+                    let b = cell(*d2, left1, a, left2);
+                    diag1 = up1;
+                    left1 = a;
+                    left2 = b;
+                    *rd = b.0;
+                    *rp = b.1;
+                }
+                count += 2;
+            }
+            None => {
+                let mut diag = INF;
+                let mut left = INF;
+                for ((d, rd), rp) in r1.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+                    let up = (*rd, *rp);
+                    let a = cell(*d, diag, up, left);
+                    diag = up;
+                    left = a;
+                    *rd = a.0;
+                    *rp = a.1;
+                }
+                count += 1;
+                break;
+            }
+        }
+    }
+    count
+}
+
+/// The plain one-row-at-a-time recurrence (reference for the paired version).
+#[cfg(test)]
+fn subsequence_dtw_rowwise<'a>(
     rows: impl Iterator<Item = &'a [f32]>,
     row_d: &mut [f32],
     row_p: &mut [f32],
@@ -404,6 +479,7 @@ pub struct PhaseMatcher {
 
     // fast: band
     w: usize,
+    behind: usize,
     gamma: f32,
     band_start: usize,
     band_seeded: bool,
@@ -498,6 +574,7 @@ impl PhaseMatcher {
             row_d: vec![0.0; row_len],
             row_p: vec![0.0; row_len],
             w,
+            behind: s.band_behind.min(2 * s.band_half_width),
             gamma: (1.0 - 1.0 / s.memory as f64) as f32,
             band_start: 0,
             band_seeded: false,
@@ -634,7 +711,7 @@ impl PhaseMatcher {
 
     fn observe_fast(&mut self, window: &AngleWindow) {
         if self.band_seeded {
-            let next = (self.band_match.phase + 1 + self.n - self.settings.band_half_width) % self.n;
+            let next = (self.band_match.phase + 1 + self.n - self.behind) % self.n;
             let x = self.x32;
             self.band_step(&x, next, false);
         }
@@ -771,7 +848,10 @@ impl PhaseMatcher {
                         cost_here = cost_here.min(f64::from(*d) / f64::from(p.max(1.0)));
                     }
                 }
-                cost_best < self.settings.relocalize_ratio * cost_here
+                // the coarse costs average over the whole window and react slowly to a band
+                // that has just lost the path; the band's own (recency-weighted) cost does not
+                let reference = cost_here.max(self.band_match.cost);
+                cost_best < self.settings.relocalize_ratio * reference
                     || (self.band_match.quality == MatchQuality::Poor && cost_best < cost_here)
             }
         };
@@ -782,7 +862,7 @@ impl PhaseMatcher {
         // candidate would have been
         let r = self.settings.replay.max(1).min(window.len());
         let n = self.n;
-        let b_half = self.settings.band_half_width;
+        let b_half = self.behind;
         let first_centre = (cand + n - (r - 1) % n) % n;
         let mut start = (first_centre + n - b_half % n) % n;
         let mut fresh = true;
@@ -869,6 +949,13 @@ pub struct Agreement {
     pub max_phase_diff: usize,
     /// Re-seeds of the fast band.
     pub relocalizations: u64,
+    /// Frames where the exact match ended on the last frame of the extended reference. The
+    /// extended reference has no continuation past the cycle's end, so a person who has already
+    /// started the next cycle is pinned there until the window has moved on; the cyclic fast
+    /// matcher is not. Disagreements on these frames are the exact mode's.
+    pub exact_at_reference_end: usize,
+    /// `within_one_model / frames` over the frames not pinned at the reference end.
+    pub fraction_within_one_excluding_end: f64,
 }
 
 /// Runs the fast and the exact matcher side by side over `frames` (flattened angles at the
@@ -893,6 +980,7 @@ pub fn agreement(
     let mut win = AngleWindow::new(model.window);
     let mut out = Agreement::default();
     let mut phase_sum = 0usize;
+    let mut within_free = 0usize;
     for f in frames {
         win.push(f);
         mf.observe(&win);
@@ -909,8 +997,15 @@ pub fn agreement(
         let ib = table.get(b.phase).copied().unwrap_or(0);
         let dm = cyclic_distance(ia, ib, count);
         out.frames += 1;
+        let pinned = b.phase + 1 == model.reference_len();
+        if pinned {
+            out.exact_at_reference_end += 1;
+        }
         if dm <= 1 {
             out.within_one_model += 1;
+            if !pinned {
+                within_free += 1;
+            }
         }
         if dm == 0 {
             out.same_model += 1;
@@ -922,6 +1017,8 @@ pub fn agreement(
     if out.frames > 0 {
         out.fraction_within_one = out.within_one_model as f64 / out.frames as f64;
         out.mean_phase_diff = phase_sum as f64 / out.frames as f64;
+        let free = out.frames - out.exact_at_reference_end;
+        out.fraction_within_one_excluding_end = if free > 0 { within_free as f64 / free as f64 } else { 0.0 };
     }
     out.relocalizations = mf.relocalizations();
     Ok(out)
@@ -1054,6 +1151,27 @@ mod tests {
             }
             let r = pm.current();
             assert_eq!(r.quality, MatchQuality::Poor, "{mode:?}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn paired_dtw_equals_the_row_by_row_recurrence() {
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 1000) as f32 / 100.0
+        };
+        for rows in [1usize, 2, 3, 7, 10] {
+            let cols = 57;
+            let data: Vec<f32> = (0..rows * cols).map(|_| rnd()).collect();
+            let (mut a_d, mut a_p) = (vec![0.0; cols], vec![0.0; cols]);
+            let (mut b_d, mut b_p) = (vec![0.0; cols], vec![0.0; cols]);
+            assert_eq!(subsequence_dtw(data.chunks_exact(cols), &mut a_d, &mut a_p), rows);
+            subsequence_dtw_rowwise(data.chunks_exact(cols), &mut b_d, &mut b_p);
+            assert_eq!(a_d, b_d, "{rows} rows");
+            assert_eq!(a_p, b_p, "{rows} rows");
         }
     }
 

@@ -1066,7 +1066,8 @@ impl Predictor {
     fn mf_at(&self, m: f64, pose: &mut Pose, sigma: &mut [f64; NUM_JOINTS]) -> f64 {
         let k = self.horizon as f64;
         let mc = m.clamp(0.0, k);
-        let i0 = mc.floor() as usize;
+        // truncation = floor for mc ≥ 0 (a cast, not a library call)
+        let i0 = mc as usize;
         let i1 = (i0 + 1).min(self.horizon);
         let t = mc - i0 as f64;
         let (Some(p0), Some(p1), Some(s0), Some(s1)) =
@@ -1120,7 +1121,7 @@ impl Predictor {
             let beyond = self.mf_at(f + (i + 1) as f64, &mut pose, &mut sig);
             if paused {
                 let mc = (f + (i + 1) as f64).clamp(0.0, self.horizon as f64);
-                let i0 = mc.floor() as usize;
+                let i0 = mc as usize;
                 let i1 = (i0 + 1).min(self.horizon);
                 if let (Some(a0), Some(a1)) = (self.alt_poses.get(i0), self.alt_poses.get(i1)) {
                     lerp_pose(a0, a1, mc - i0 as f64, &mut alt);

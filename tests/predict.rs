@@ -122,6 +122,22 @@ fn fast_and_exact_phase_pick_the_same_model_on_a_generated_recording() {
 }
 
 #[test]
+fn fast_and_exact_phase_agree_at_the_paper_rate_and_window() {
+    // 60 Hz, l = 4 s, k = 1 s, a 6 s cycle with a 0.9 s static hold; ±15 % speed between
+    // cycles; three streams (seeds)
+    let m = testkit::task_model(60.0, 6.0, 4.0, 1.0);
+    let s = forewarn::phase::PhaseSettings::for_model(&m, PhaseMode::Fast);
+    for seed in [3u64, 4, 5] {
+        let mo = testkit::motion(60.0, 6.0, 6, 0.15, 0.05, 0.002, seed);
+        let frames: Vec<_> = mo.poses.iter().map(testkit::flat_angles).collect();
+        let a = forewarn::phase::agreement(&m, &s, &frames).unwrap();
+        assert!(a.frames > 1500, "{a:?}");
+        assert!(a.fraction_within_one_excluding_end >= 0.99, "seed {seed}: {a:?}");
+        assert!(a.fraction_within_one >= 0.98, "seed {seed}: {a:?}");
+    }
+}
+
+#[test]
 fn missing_joint_is_held_then_the_forecast_turns_conservative() {
     let m = model();
     let mo = held_out(41, 4);
