@@ -42,8 +42,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
+use crate::hazard::HazardSettings;
 use crate::ipc::{Capacities, ServiceNames};
 
 /// Reading or checking a configuration failed.
@@ -79,7 +80,7 @@ pub enum ConfigError {
 }
 
 /// `[services]`: iceoryx2 service names.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawServices {
     /// Pose frames in.
@@ -102,7 +103,7 @@ impl Default for RawServices {
 }
 
 /// `[ipc]`: queue capacities (fixed when the services are created).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawIpc {
     /// Pose frames queued per subscriber before the publisher must wait.
@@ -125,7 +126,7 @@ impl Default for RawIpc {
 }
 
 /// `[watchdog]`: fail-safe timing.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawWatchdog {
     /// No pose frame of a person for longer than this → STOP with `POSE_STALE`, ms.
@@ -145,7 +146,7 @@ impl Default for RawWatchdog {
 }
 
 /// `[log]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawLog {
     /// Counters are logged this often, s.
@@ -159,7 +160,7 @@ impl Default for RawLog {
 }
 
 /// The configuration file as read, before checking.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawConfig {
     /// Model file (`forewarn fit` output).
@@ -178,6 +179,9 @@ pub struct RawConfig {
     pub watchdog: RawWatchdog,
     /// Logging.
     pub log: RawLog,
+    /// Hazard stage (`[hazard]`, `[hazard.shapes]`, `[hazard.ssm]`; see
+    /// [`crate::hazard::HazardSettings`]).
+    pub hazard: HazardSettings,
 }
 
 impl Default for RawConfig {
@@ -191,6 +195,7 @@ impl Default for RawConfig {
             ipc: RawIpc::default(),
             watchdog: RawWatchdog::default(),
             log: RawLog::default(),
+            hazard: HazardSettings::default(),
         }
     }
 }
@@ -282,6 +287,8 @@ pub struct Settings {
     pub person_forget: Duration,
     /// Counter log interval.
     pub stats_interval: Duration,
+    /// Hazard-stage settings (checked).
+    pub hazard: HazardSettings,
 }
 
 fn invalid(key: &'static str, value: impl ToString, expected: impl ToString) -> ConfigError {
@@ -319,11 +326,6 @@ impl RawConfig {
         let text =
             std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
         Self::from_toml_str(&text, &path.display().to_string())
-    }
-
-    /// The configuration as TOML (what `forewarn run --print-config` shows).
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
     }
 
     /// Applies command-line overrides (flags win over the file).
@@ -444,6 +446,9 @@ impl RawConfig {
         let forget_min = pose_ms as f64 / 1000.0;
         let forget = float_in("watchdog.person_forget_s", w.person_forget_s, forget_min, 86_400.0)?;
         let stats = float_in("log.stats_interval_s", self.log.stats_interval_s, 0.1, 86_400.0)?;
+        if let Err(e) = self.hazard.validate() {
+            return Err(invalid("hazard", e.to_string(), "see the [hazard] keys in the README"));
+        }
 
         Ok(Settings {
             model_path: self.model.clone(),
@@ -458,6 +463,7 @@ impl RawConfig {
             heartbeat_period: Duration::from_secs_f64(1.0 / hz),
             person_forget: Duration::from_secs_f64(forget),
             stats_interval: Duration::from_secs_f64(stats),
+            hazard: self.hazard.clone(),
         })
     }
 }
@@ -478,12 +484,27 @@ mod tests {
     }
 
     #[test]
-    fn bundled_sample_config_is_valid_and_round_trips() {
+    fn bundled_sample_config_is_valid_and_states_the_defaults() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/forewarn.toml");
         let raw = RawConfig::from_file(&path).expect("sample parses");
         raw.validate().expect("sample valid");
-        let again = RawConfig::from_toml_str(&raw.to_toml(), "<round trip>").expect("re-parse");
-        assert_eq!(again, raw);
+        assert_eq!(raw, RawConfig::default());
+    }
+
+    #[test]
+    fn hazard_section_is_checked_by_the_hazard_stage() {
+        let raw = RawConfig::from_toml_str("[hazard]\nslow_margin_m = 0.3\n", "<t>").expect("parse");
+        assert_eq!(raw.validate().expect("valid").hazard.slow_margin_m, 0.3);
+        let err = RawConfig::from_toml_str("[hazard]\nslow_margn_m = 0.3\n", "<t>").expect_err("unknown");
+        assert!(err.to_string().contains("slow_margn_m"), "{err}");
+        let raw = RawConfig::from_toml_str("[hazard]\nslow_scale_min = 2.0\n", "<t>").expect("parse");
+        match raw.validate() {
+            Err(ConfigError::Invalid { key, value, .. }) => {
+                assert_eq!(key, "hazard");
+                assert!(value.contains("slow_scale_min"), "{value}");
+            }
+            other => panic!("expected Invalid(hazard), got {other:?}"),
+        }
     }
 
     #[test]

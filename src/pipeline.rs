@@ -32,6 +32,10 @@ use std::time::Duration;
 use crate::clock::monotonic_ns;
 use crate::config::Settings;
 use crate::forecast::Forecast;
+use crate::hazard::{HazardEngine, HazardSettings};
+use crate::model::Model;
+use crate::predict::{Predictor, PredictorSettings};
+use crate::robot::RobotModel;
 use crate::skeleton::NUM_JOINTS;
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotState, reason};
 
@@ -47,6 +51,116 @@ impl ForecastStage for crate::predict::Predictor {
     }
     fn reset(&mut self) {
         crate::predict::Predictor::reset(self)
+    }
+}
+
+impl HazardStage for crate::hazard::HazardEngine {
+    fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags) {
+        crate::hazard::HazardEngine::evaluate(self, forecast, robot, now_ns, out)
+    }
+    fn sphere_radius(&self, joint: usize, sigma_m: f64) -> f64 {
+        let s = &self.settings().shapes;
+        s.z * sigma_m + s.body_margin_m.get(joint).copied().unwrap_or(0.0)
+    }
+    fn reset(&mut self) {
+        crate::hazard::HazardEngine::reset(self)
+    }
+}
+
+/// The sidecar's pipeline: the model's predictor and the robot's hazard engine per person.
+pub type SidecarPipeline = Pipeline<Predictor, HazardEngine>;
+
+/// Building the pipeline failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PipelineError {
+    /// The predictor rejected the model or its settings.
+    #[error("predictor: {0}")]
+    Predictor(#[from] crate::predict::PredictorError),
+    /// The hazard engine rejected its settings.
+    #[error("hazard engine: {0}")]
+    Hazard(#[from] crate::hazard::HazardSettingsError),
+    /// The robot model could not be loaded.
+    #[error("robot model: {0}")]
+    Robot(#[from] crate::robot::RobotFileError),
+}
+
+/// Builds a [`SidecarPipeline`]: `PipelineBuilder::new(&model).settings(&settings).build()`.
+#[derive(Debug, Clone)]
+pub struct PipelineBuilder<'m> {
+    model: &'m Model,
+    pipeline: PipelineSettings,
+    predictor: PredictorSettings,
+    hazard: HazardSettings,
+    robot: Option<RobotModel>,
+    robot_path: Option<std::path::PathBuf>,
+}
+
+impl<'m> PipelineBuilder<'m> {
+    /// Starts from the defaults for `model`.
+    pub fn new(model: &'m Model) -> Self {
+        Self {
+            model,
+            pipeline: PipelineSettings::default(),
+            predictor: PredictorSettings::default(),
+            hazard: HazardSettings::default(),
+            robot: None,
+            robot_path: None,
+        }
+    }
+
+    /// Takes people, watchdogs, budget, hazard settings and the robot file from `settings`.
+    pub fn settings(mut self, settings: &Settings) -> Self {
+        self.pipeline = PipelineSettings::from(settings);
+        self.hazard = settings.hazard.clone();
+        self.robot_path = Some(settings.robot_path.clone());
+        self
+    }
+
+    /// Overrides the pipeline's share of the settings.
+    pub fn pipeline_settings(mut self, s: PipelineSettings) -> Self {
+        self.pipeline = s;
+        self
+    }
+
+    /// Predictor settings (default: [`PredictorSettings::default`]).
+    pub fn predictor_settings(mut self, s: PredictorSettings) -> Self {
+        self.predictor = s;
+        self
+    }
+
+    /// Hazard settings (default: [`HazardSettings::default`]).
+    pub fn hazard_settings(mut self, s: HazardSettings) -> Self {
+        self.hazard = s;
+        self
+    }
+
+    /// The robot model (else it is loaded from the settings' robot file, else the bundled
+    /// UR5e file).
+    pub fn robot(mut self, robot: RobotModel) -> Self {
+        self.robot = Some(robot);
+        self
+    }
+
+    /// Builds one predictor and one hazard engine per person slot. Allocates everything the
+    /// per-frame path uses.
+    ///
+    /// # Errors
+    /// [`PipelineError`] naming the stage that refused.
+    pub fn build(self) -> Result<SidecarPipeline, PipelineError> {
+        let robot = match self.robot {
+            Some(r) => r,
+            None => {
+                let path = self.robot_path.unwrap_or_else(|| crate::robot::DEFAULT_ROBOT_FILE.into());
+                RobotModel::load(&path)?
+            }
+        };
+        let n = self.pipeline.max_people.max(1);
+        let mut stages = Vec::with_capacity(n);
+        for _ in 0..n {
+            stages.push((Predictor::new(self.model, &self.predictor)?, HazardEngine::new(robot.clone(), self.hazard.clone())?));
+        }
+        Ok(Pipeline::from_pairs(self.pipeline, stages))
     }
 }
 
@@ -178,9 +292,15 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     /// Allocates; call once at start-up.
     pub fn from_stages(settings: PipelineSettings, mut make: impl FnMut() -> (F, H)) -> Self {
         let n = settings.max_people.max(1);
+        Self::from_pairs(settings, (0..n).map(|_| make()).collect())
+    }
+
+    /// A pipeline with one slot per stage pair (`max_people` = `pairs.len()`, at least one
+    /// pair expected; with none, every frame is a capacity refusal).
+    pub fn from_pairs(settings: PipelineSettings, pairs: Vec<(F, H)>) -> Self {
+        let n = pairs.len();
         let mut slots = Vec::with_capacity(n);
-        for _ in 0..n {
-            let (predictor, hazard) = make();
+        for (predictor, hazard) in pairs {
             slots.push(Slot {
                 active: false,
                 person: 0,

@@ -364,6 +364,130 @@ where
     );
 }
 
+/// Model spec that builds the synthetic-task model at start-up instead of reading a file.
+pub const BUILTIN_SYNTHETIC_MODEL: &str = "builtin:synthetic";
+
+/// Getting the model failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelLoadError {
+    /// The model file could not be read or is invalid.
+    #[error("model file {path}: {cause}")]
+    File {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        cause: String,
+    },
+    /// The built-in synthetic model could not be built.
+    #[error("built-in synthetic model: {0}")]
+    Builtin(String),
+}
+
+/// The model named by `spec`: a model file written by `forewarn fit`, or
+/// [`BUILTIN_SYNTHETIC_MODEL`] ([`builtin_synthetic_model`]).
+///
+/// # Errors
+/// [`ModelLoadError`] naming the file and the cause.
+pub fn load_model(spec: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
+    if spec.as_os_str() == BUILTIN_SYNTHETIC_MODEL {
+        return builtin_synthetic_model();
+    }
+    model_file_load(spec)
+}
+
+fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
+    if !path.exists() {
+        return Err(ModelLoadError::File {
+            path: path.display().to_string(),
+            cause: format!("no such file (fit one with `forewarn fit`, or use `--model {BUILTIN_SYNTHETIC_MODEL}`)"),
+        });
+    }
+    Err(ModelLoadError::File {
+        path: path.display().to_string(),
+        cause: "this build cannot read model files yet (the model-file reader is not part of it); \
+                use `--model builtin:synthetic`"
+            .to_string(),
+    })
+}
+
+/// A model of the bundled synthetic task built at start-up (≈ 1 s): the default synthetic
+/// recording ([`crate::synth::SynthSettings::default`], 60 Hz, 9 cycles) → joint angles →
+/// cycles at the generator's true boundaries, each resampled to the median cycle length →
+/// reference = per-step mean, spread = per-step standard deviation across cycles → a dense
+/// collection (l = 4 s, k = 1 s, m = 2) of closed-form ridge regressions
+/// ([`crate::predict::testkit::ridge_model`], λ = 1e-3). Used by `demo` and the tests when no
+/// fitted model file is at hand; it is not the paper's CP-rank-constrained `rrr` fit.
+///
+/// # Errors
+/// [`ModelLoadError::Builtin`] if the generator fails (cannot happen with its defaults).
+pub fn builtin_synthetic_model() -> Result<crate::model::Model, ModelLoadError> {
+    use crate::skeleton::{Angles, NUM_JOINTS, median_lengths, to_angles};
+    let settings = crate::synth::SynthSettings::default();
+    let rec = crate::synth::generate(&settings).map_err(|e| ModelLoadError::Builtin(e.to_string()))?;
+    let track = rec.people.first().ok_or_else(|| ModelLoadError::Builtin("no track".into()))?;
+    let starts = rec.cycle_starts.clone().unwrap_or_default();
+    let angles: Vec<Angles> = track
+        .frames
+        .iter()
+        .map(|p| {
+            let mut a = [[0.0; 3]; NUM_JOINTS];
+            let mut l = [0.0; NUM_JOINTS];
+            to_angles(p, &mut a, &mut l);
+            a
+        })
+        .collect();
+    let mut cycles: Vec<(usize, usize)> =
+        starts.windows(2).map(|w| (w[0], w[1])).filter(|(a, b)| b > a && *b <= angles.len()).collect();
+    if cycles.is_empty() {
+        cycles.push((0, angles.len()));
+    }
+    let mut lens: Vec<usize> = cycles.iter().map(|(a, b)| b - a).collect();
+    lens.sort_unstable();
+    let n = lens[lens.len() / 2].max(2);
+    let mut mean = vec![[[0.0; 3]; NUM_JOINTS]; n];
+    let mut sq = vec![[[0.0; 3]; NUM_JOINTS]; n];
+    for &(a, b) in &cycles {
+        let len = b - a;
+        for t in 0..n {
+            let u = t as f64 * len as f64 / n as f64;
+            let i0 = a + (u.floor() as usize).min(len - 1);
+            let i1 = (i0 + 1).min(angles.len() - 1);
+            let f = u - u.floor();
+            for j in 0..NUM_JOINTS {
+                for v in 0..3 {
+                    let x = angles[i0][j][v] * (1.0 - f) + angles[i1][j][v] * f;
+                    mean[t][j][v] += x;
+                    sq[t][j][v] += x * x;
+                }
+            }
+        }
+    }
+    let k = cycles.len() as f64;
+    let mut spread = vec![[[0.0; 3]; NUM_JOINTS]; n];
+    for t in 0..n {
+        for j in 0..NUM_JOINTS {
+            for v in 0..3 {
+                let m = mean[t][j][v] / k;
+                let var = (sq[t][j][v] / k - m * m).max(0.0);
+                mean[t][j][v] = m;
+                spread[t][j][v] = var.sqrt().max(0.01);
+            }
+        }
+    }
+    let lengths = median_lengths(&track.frames);
+    let rate = rec.rate_hz;
+    let window = (4.0 * rate).round() as usize;
+    let horizon = (1.0 * rate).round() as usize;
+    let mut model = crate::predict::testkit::ridge_model(mean, spread, lengths, rate, window, horizon, 2, 1e-3);
+    model.provenance.synthetic = true;
+    model.provenance.settings = format!(
+        "built-in: synthetic default recording ({} cycles at {rate} Hz), ridge collection l = {window}, k = {horizon}, m = 2, lambda = 1e-3",
+        cycles.len()
+    );
+    Ok(model)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,10 +1,194 @@
-//! `forewarn replay` (not yet built).
+//! `forewarn replay RECORDING`: publishes a recording as `PoseFrame`s on the `pose` service
+//! (+ wake-up) at the recording's real rate (or `--speed` times it), every person of the
+//! recording (and `--clones` copies of each) at once, optionally looped.
+//!
+//! Frames are stamped with the host's CLOCK_MONOTONIC at the moment they are sent, `seq`
+//! counts +1 per frame and person, and person ids are `--person-base + index` in track order
+//! (copy c of track t is index `c · tracks + t`). The first frame waits (up to
+//! `--wait-subscriber`) until a subscriber (the sidecar) is connected, so nothing is lost to a
+//! sidecar that is still starting. A frame the sidecar's queue could not take within the
+//! backpressure bound is counted as dropped and reported at the end.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use forewarn::clock::monotonic_ns;
+use forewarn::ipc::{Capacities, Ipc, ServiceNames};
+use forewarn::recording::{self, LoadOptions};
+use forewarn::skeleton::NUM_JOINTS;
+use forewarn::wire::PoseFrame;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Recording to publish (CSV, ASF/AMC, BVH or a KTH folder).
+    #[arg(value_name = "RECORDING")]
+    pub recording: PathBuf,
+    /// Playback speed factor (2 = twice the real rate; `inf` = as fast as the sidecar takes them).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Start again from the first frame at the end (until SIGINT/SIGTERM, `--frames` or `--duration`).
+    #[arg(long = "loop")]
+    pub looped: bool,
+    /// Publish this many copies of every person (each its own person id, time-shifted).
+    #[arg(long, default_value_t = 1)]
+    pub clones: usize,
+    /// Person id of the first track.
+    #[arg(long, default_value_t = 1)]
+    pub person_base: u32,
+    /// Stop after this many frames per person.
+    #[arg(long, value_name = "N")]
+    pub frames: Option<u64>,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Start at this frame of the recording.
+    #[arg(long, default_value_t = 0)]
+    pub start_frame: usize,
+    /// Override the recording's frame rate, Hz.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
+    /// Seconds to wait for a subscriber before the first frame.
+    #[arg(long, default_value_t = 10.0)]
+    pub wait_subscriber: f64,
+    /// Service name prefix (`PREFIX/pose`).
+    #[arg(long, default_value = "forewarn", value_name = "PREFIX")]
+    pub service_prefix: String,
+    /// Pose service name (overrides the prefix).
+    #[arg(long, value_name = "NAME")]
+    pub pose_service: Option<String>,
+}
 
 /// Entry point.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`forewarn replay` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.speed > 0.0 && !args.speed.is_nan(), "--speed {} must be > 0 (or inf)", args.speed);
+    anyhow::ensure!((1..=64).contains(&args.clones), "--clones {} must be in 1..=64", args.clones);
+    let opts = LoadOptions { rate_hz: args.rate, ..LoadOptions::default() };
+    let rec = recording::load(&args.recording, &opts)
+        .with_context(|| format!("loading recording {}", args.recording.display()))?;
+    let tracks: Vec<&recording::Track> = rec.people.iter().filter(|t| !t.frames.is_empty()).collect();
+    anyhow::ensure!(!tracks.is_empty(), "recording {} has no frames", args.recording.display());
+    anyhow::ensure!(rec.rate_hz.is_finite() && rec.rate_hz > 0.0, "recording rate {} Hz is not usable", rec.rate_hz);
+    let len = tracks.iter().map(|t| t.frames.len()).min().unwrap_or(0);
+    anyhow::ensure!(args.start_frame < len, "--start-frame {} is past the end ({len} frames)", args.start_frame);
+
+    let mut names = ServiceNames::with_prefix(&args.service_prefix);
+    if let Some(n) = &args.pose_service {
+        names.pose = n.clone();
+    }
+    let ipc = Ipc::open("forewarn-replay", &names, &Capacities::default())?;
+    let tx = ipc.pose_sender()?;
+    let n_people = tracks.len() * args.clones;
+    tracing::info!(
+        recording = %args.recording.display(),
+        rate_hz = rec.rate_hz,
+        speed = args.speed,
+        frames = len,
+        people = n_people,
+        service = %names.pose,
+        synthetic = rec.synthetic,
+        "replay publishing"
+    );
+
+    let period_ns = if args.speed.is_infinite() { 0.0 } else { 1e9 / (rec.rate_hz * args.speed) };
+    let mut seqs = vec![0u64; n_people];
+    let mut sent = 0u64;
+    let mut dropped = 0u64;
+    let mut unreached = 0u64;
+    let mut frame = PoseFrame::default();
+    let mut tick = 0u64;
+    let mut waited_for_subscriber = false;
+    let t0 = monotonic_ns();
+    let end_ns = args.duration.map(|d| t0.saturating_add((d.max(0.0) * 1e9) as u64));
+    'outer: loop {
+        if args.frames.is_some_and(|n| tick >= n) {
+            break;
+        }
+        let pos = args.start_frame as u64 + tick;
+        if !args.looped && pos >= len as u64 {
+            break;
+        }
+        for (p, seq) in seqs.iter_mut().enumerate() {
+            let track = tracks[p % tracks.len()];
+            let clone = (p / tracks.len()) as u64;
+            let shift = clone * len as u64 / args.clones as u64;
+            let i = ((pos + shift) % len as u64) as usize;
+            *seq += 1;
+            frame.seq = *seq;
+            frame.person = args.person_base.wrapping_add(p as u32);
+            frame.valid = track.valid.get(i).copied().unwrap_or(0);
+            if let Some(pose) = track.frames.get(i) {
+                for j in 0..NUM_JOINTS {
+                    frame.joints[j] = [pose[j][0] as f32, pose[j][1] as f32, pose[j][2] as f32];
+                }
+            }
+            frame.stamp_ns = monotonic_ns();
+            if !waited_for_subscriber {
+                waited_for_subscriber = true;
+                let deadline = monotonic_ns().saturating_add((args.wait_subscriber.max(0.0) * 1e9) as u64);
+                loop {
+                    frame.stamp_ns = monotonic_ns();
+                    match tx.send(&frame) {
+                        Ok(n) if n > 0 => {
+                            // Give the subscriber a moment to attach to this publisher (it
+                            // does on its next receive); until then a full queue would cut a
+                            // burst instead of making it wait.
+                            if ipc.termination_requested(Duration::from_millis(100)) {
+                                break 'outer;
+                            }
+                            break;
+                        }
+                        Ok(_) if monotonic_ns() < deadline => {
+                            if ipc.termination_requested(Duration::from_millis(5)) {
+                                break 'outer;
+                            }
+                        }
+                        Ok(_) => {
+                            unreached += 1;
+                            tracing::warn!("no subscriber on {} after {} s; publishing anyway", names.pose, args.wait_subscriber);
+                            break;
+                        }
+                        Err(e) => {
+                            dropped += 1;
+                            tracing::warn!("pose send failed: {e}");
+                            break;
+                        }
+                    }
+                }
+                sent += 1;
+                continue;
+            }
+            match tx.send(&frame) {
+                Ok(0) => unreached += 1,
+                Ok(_) => {}
+                Err(_) => dropped += 1,
+            }
+            sent += 1;
+        }
+        tick += 1;
+        let now = monotonic_ns();
+        if end_ns.is_some_and(|e| now >= e) {
+            break;
+        }
+        let due = t0 + (tick as f64 * period_ns) as u64;
+        let wait = due.saturating_sub(now);
+        if (wait > 0 || tick % 256 == 0) && ipc.termination_requested(Duration::from_nanos(wait)) {
+            break;
+        }
+    }
+    let secs = (monotonic_ns() - t0) as f64 * 1e-9;
+    tracing::info!(
+        frames = sent,
+        people = n_people,
+        seconds = secs,
+        rate_hz = sent as f64 / secs.max(1e-9),
+        dropped,
+        unreached,
+        "replay done"
+    );
+    if dropped > 0 {
+        tracing::warn!("{dropped} frames were dropped: the sidecar's queue stayed full past the backpressure bound");
+    }
+    Ok(())
 }

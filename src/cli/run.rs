@@ -1,10 +1,68 @@
-//! `forewarn run` (not yet built).
+//! `forewarn run`: the sidecar. Reads the TOML config (`--config`), applies the flag overrides,
+//! validates everything, loads the model and the robot, builds the pipeline and serves over
+//! iceoryx2 until SIGINT/SIGTERM (see [`forewarn::run`] for the loop and the fail-safe rules).
+//! `--check-config` stops after validating (config, model, robot, pipeline) and prints a summary.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use forewarn::config::{Overrides, RawConfig};
+use forewarn::ipc::Ipc;
+use forewarn::pipeline::PipelineBuilder;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// TOML configuration (see config/forewarn.toml); without it, the defaults.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Only validate the configuration (and load the model and robot), then exit.
+    #[arg(long)]
+    pub check_config: bool,
+    /// iceoryx2 node name of this sidecar.
+    #[arg(long, default_value = "forewarn-sidecar")]
+    pub node_name: String,
+    /// Configuration overrides: one flag per key.
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
 
 /// Entry point.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`forewarn run` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut raw = match &args.config {
+        Some(path) => RawConfig::from_file(path)?,
+        None => RawConfig::default(),
+    };
+    raw.apply(&args.overrides);
+    let settings = raw.validate()?;
+    let model = forewarn::run::load_model(&settings.model_path)?;
+    let mut pipeline = PipelineBuilder::new(&model)
+        .settings(&settings)
+        .build()
+        .with_context(|| format!("building the pipeline (robot {})", settings.robot_path.display()))?;
+    if args.check_config {
+        println!(
+            "configuration OK: model {} ({} models, {} Hz, window {}, horizon {}), robot {}, \
+             {} people, services {} / {} / {} / {}, pose watchdog {:?}, robot watchdog {:?}, heartbeat every {:?}",
+            settings.model_path.display(),
+            model.models.len(),
+            model.rate_hz,
+            model.window,
+            model.horizon,
+            settings.robot_path.display(),
+            settings.max_people,
+            settings.services.pose,
+            settings.services.robot,
+            settings.services.hazard,
+            settings.services.prediction,
+            settings.pose_watchdog,
+            settings.robot_watchdog,
+            settings.heartbeat_period,
+        );
+        return Ok(());
+    }
+    let ipc = Ipc::open(&args.node_name, &settings.services, &settings.capacities)?;
+    let report = forewarn::run::serve(&ipc, &mut pipeline, &settings, None)?;
+    tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
+    Ok(())
 }
