@@ -254,6 +254,21 @@ pub fn serve<F: ForecastStage, H: HazardStage>(
     settings: &Settings,
     stop: Option<&AtomicBool>,
 ) -> Result<RunReport, RunError> {
+    serve_counting(ipc, pipeline, settings, stop, None)
+}
+
+/// [`serve`], logging the process's heap allocations per frame on the slow tick:
+/// `alloc_count` returns the allocations made so far (the binary's counting allocator).
+///
+/// # Errors
+/// As [`serve`].
+pub fn serve_counting<F: ForecastStage, H: HazardStage>(
+    ipc: &Ipc,
+    pipeline: &mut Pipeline<F, H>,
+    settings: &Settings,
+    stop: Option<&AtomicBool>,
+    alloc_count: Option<&dyn Fn() -> u64>,
+) -> Result<RunReport, RunError> {
     let pose_rx = ipc.pose_receiver()?;
     let robot_rx = ipc.robot_receiver()?;
     let hazard_tx = ipc.hazard_sender()?;
@@ -301,6 +316,8 @@ pub fn serve<F: ForecastStage, H: HazardStage>(
 
     let stats_ns = u64::try_from(settings.stats_interval.as_nanos()).unwrap_or(u64::MAX);
     let mut last_stats = monotonic_ns();
+    let mut last_allocs = alloc_count.map_or(0, |f| f());
+    let mut last_frames = 0u64;
     let end = loop {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             break RunEnd::StopFlag;
@@ -333,6 +350,20 @@ pub fn serve<F: ForecastStage, H: HazardStage>(
         if now.saturating_sub(last_stats) >= stats_ns {
             last_stats = now;
             log_counters(&lp.counters, lp.pipeline);
+            if let Some(count) = alloc_count {
+                let a = count();
+                let frames = lp.counters.pose_frames - last_frames;
+                if frames > 0 {
+                    tracing::info!(
+                        allocations = a - last_allocs,
+                        frames,
+                        allocations_per_frame = (a - last_allocs) as f64 / frames as f64,
+                        "sidecar heap allocations since the last tick (whole process, IPC and logging included)"
+                    );
+                }
+                last_allocs = a;
+                last_frames = lp.counters.pose_frames;
+            }
         }
     };
     log_counters(&lp.counters, lp.pipeline);

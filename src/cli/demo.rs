@@ -1,10 +1,419 @@
-//! `forewarn demo` (not yet built).
+//! `forewarn demo`: the whole sidecar on the bundled default, in one command, in about 20 s.
+//!
+//! 1. `forewarn synth` writes the synthetic screwing task (one person, 60 Hz) to `--out`.
+//! 2. Three child processes of this binary talk over real iceoryx2 shared memory under a
+//!    private service prefix: `forewarn run` (the default model `models/synthetic-default.fwm`
+//!    when present, else the built-in synthetic model), `forewarn robot-sim` (the UR5e's
+//!    pick-and-place plan) and `forewarn replay --loop` (the synthetic recording).
+//! 3. This process subscribes to the hazard, prediction and robot services, shows a live
+//!    one-line status (level, separation, S_p, time to contact, per-frame compute and end-to-end
+//!    latency) and, at the end, a summary: frames, flags per level, latency percentiles
+//!    (HdrHistogram), the sidecar's heap allocations per frame (from its counter log).
+//! 4. Pictures (PNG, plotters): `moment.png` — a 3D view of the closest moment: the person's
+//!    current and predicted joint spheres and limbs, and the robot's link capsules (cf. the
+//!    seed paper's Fig. 8); `separation.png` — separation and S_p over time with the levels.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use forewarn::clock::monotonic_ns;
+use forewarn::ipc::{Capacities, Ipc, ServiceNames};
+use forewarn::pipeline::NO_PERSON;
+use forewarn::robot::{Capsule, MAX_LINKS, RobotModel};
+use forewarn::skeleton::{BONES, NUM_JOINTS};
+use forewarn::wire::{HazardFlags, Level, Prediction, RobotState, reason};
+use hdrhistogram::Histogram;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// How long the replay runs, s.
+    #[arg(long, default_value_t = 20.0)]
+    pub duration: f64,
+    /// Output folder (recording, logs, pictures).
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+}
+
+struct ChildProc {
+    child: Child,
+}
+
+impl ChildProc {
+    fn spawn(exe: &Path, args: &[&str], log: &Path) -> anyhow::Result<ChildProc> {
+        let err = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+        let child = Command::new(exe)
+            .args(args)
+            .env("FOREWARN_LOG", "info")
+            .stdout(Stdio::null())
+            .stderr(err)
+            .spawn()
+            .with_context(|| format!("starting `forewarn {}`", args.first().copied().unwrap_or("")))?;
+        Ok(ChildProc { child })
+    }
+
+    fn stop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            if let Some(pid) = rustix::process::Pid::from_raw(self.child.id() as i32) {
+                let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
+            }
+            let t0 = Instant::now();
+            while t0.elapsed() < Duration::from_secs(3) {
+                if let Ok(Some(_)) = self.child.try_wait() {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+    }
+
+    fn exited(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(Some(_)))
+    }
+}
+
+impl Drop for ChildProc {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+struct Sample {
+    t_s: f64,
+    level: Level,
+    separation: f32,
+    s_p: f32,
+}
 
 /// Entry point.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`forewarn demo` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0, "--duration must be in (0, 3600] s");
+    let exe = std::env::current_exe().context("locating the forewarn binary")?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let out = &args.out;
+    let recording = out.join("synthetic-task.csv");
+    let status = Command::new(&exe)
+        .args(["synth", "--cycles", "3", "--out"])
+        .arg(&recording)
+        .stderr(Stdio::null())
+        .status()
+        .context("running `forewarn synth`")?;
+    anyhow::ensure!(status.success(), "`forewarn synth` failed");
+    let model = if Path::new("models/synthetic-default.fwm").exists()
+        && forewarn::run::load_model(Path::new("models/synthetic-default.fwm")).is_ok()
+    {
+        "models/synthetic-default.fwm".to_string()
+    } else {
+        forewarn::run::BUILTIN_SYNTHETIC_MODEL.to_string()
+    };
+    let prefix = format!("forewarn-demo-{}", std::process::id());
+    let names = ServiceNames::with_prefix(&prefix);
+    let ipc = Ipc::open("forewarn-demo", &names, &Capacities::default())?;
+    let flags_rx = ipc.hazard_receiver()?;
+    let pred_rx = ipc.prediction_receiver()?;
+    let robot_rx = ipc.robot_receiver()?;
+    println!("forewarn demo: synthetic screwing task (generated, not real capture), model {model}, UR5e pick-and-place");
+    println!("  processes: forewarn run | forewarn robot-sim | forewarn replay, services {prefix}/*; logs and pictures in {}", out.display());
+
+    let mut sidecar = ChildProc::spawn(
+        &exe,
+        &["run", "--model", &model, "--service-prefix", &prefix, "--stats-interval-s", "2"],
+        &out.join("sidecar.log"),
+    )?;
+    let t_up = Instant::now();
+    loop {
+        if let Some(f) = flags_rx.receive().ok().flatten()
+            && f.person == NO_PERSON
+        {
+            break;
+        }
+        anyhow::ensure!(!sidecar.exited(), "the sidecar exited; see {}", out.join("sidecar.log").display());
+        anyhow::ensure!(t_up.elapsed() < Duration::from_secs(60), "the sidecar did not come up within 60 s");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut robot_sim = ChildProc::spawn(&exe, &["robot-sim", "--service-prefix", &prefix], &out.join("robot-sim.log"))?;
+    std::thread::sleep(Duration::from_millis(200));
+    let dur = format!("{}", args.duration);
+    let mut replay = ChildProc::spawn(
+        &exe,
+        &["replay", recording.to_str().context("recording path is not UTF-8")?, "--loop", "--duration", &dur, "--service-prefix", &prefix],
+        &out.join("replay.log"),
+    )?;
+
+    let mut compute = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).context("histogram")?;
+    let mut e2e = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).context("histogram")?;
+    let mut per_level = [0u64; 3];
+    let mut heartbeats = 0u64;
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut robot = RobotState::default();
+    let mut closest: Option<(f32, HazardFlags, Box<Prediction>, RobotState)> = None;
+    let mut last_pred = Box::new(Prediction::default());
+    let t0 = monotonic_ns();
+    let mut last_status = Instant::now();
+    let mut last: Option<HazardFlags> = None;
+    let deadline = Instant::now() + Duration::from_secs_f64(args.duration + 10.0);
+    let mut stderr = std::io::stderr();
+    while !replay.exited() && Instant::now() < deadline {
+        let _ = flags_rx.wait_wakeup(Duration::from_millis(20));
+        while let Ok(Some(r)) = robot_rx.receive() {
+            robot = r;
+        }
+        while let Ok(Some(p)) = pred_rx.receive() {
+            *last_pred = p;
+        }
+        while let Ok(Some(f)) = flags_rx.receive() {
+            let now = monotonic_ns();
+            if f.reasons & reason::HEARTBEAT != 0 {
+                heartbeats += 1;
+                continue;
+            }
+            per_level[f.level() as usize] += 1;
+            let _ = compute.record(f.compute_ns.max(1));
+            let _ = e2e.record(now.saturating_sub(f.pose_stamp_ns).max(1));
+            samples.push(Sample {
+                t_s: (now - t0) as f64 * 1e-9,
+                level: f.level(),
+                separation: f.min_separation_m,
+                s_p: f.protective_distance_m,
+            });
+            if last_pred.pose_seq == f.pose_seq
+                && last_pred.n_steps > 0
+                && f.min_separation_m.is_finite()
+                && closest.as_ref().is_none_or(|c| f.min_separation_m < c.0)
+            {
+                closest = Some((f.min_separation_m, f, last_pred.clone(), robot));
+            }
+            last = Some(f);
+        }
+        if last_status.elapsed() >= Duration::from_millis(100)
+            && let Some(f) = &last
+        {
+            last_status = Instant::now();
+            let ttc = if f.time_to_contact_s.is_finite() { format!("{:5.2} s", f.time_to_contact_s) } else { "  none ".into() };
+            let _ = write!(
+                stderr,
+                "\r  t {:5.1} s  {:5}  separation {:5.2} m  S_p {:5.2} m  contact in {ttc}  compute {:4} µs  end-to-end {:5} µs  frames {:6}",
+                (monotonic_ns() - t0) as f64 * 1e-9,
+                f.level().name(),
+                f.min_separation_m,
+                f.protective_distance_m,
+                f.compute_ns / 1000,
+                monotonic_ns().saturating_sub(f.pose_stamp_ns) / 1000,
+                samples.len(),
+            );
+            let _ = stderr.flush();
+        }
+    }
+    let _ = writeln!(stderr);
+    replay.stop();
+    robot_sim.stop();
+    sidecar.stop();
+
+    let frames: u64 = per_level.iter().sum();
+    anyhow::ensure!(frames > 0, "no hazard flags received; see the logs in {}", out.display());
+    let allocs = allocations_per_frame(&out.join("sidecar.log"));
+    println!("summary");
+    println!("  pose frames answered {frames}, heartbeats {heartbeats}");
+    println!(
+        "  flags per level: CLEAR {} ({:.0} %), SLOW {} ({:.0} %), STOP {} ({:.0} %)",
+        per_level[0],
+        100.0 * per_level[0] as f64 / frames as f64,
+        per_level[1],
+        100.0 * per_level[1] as f64 / frames as f64,
+        per_level[2],
+        100.0 * per_level[2] as f64 / frames as f64
+    );
+    for (name, h) in [("sidecar compute per frame", &compute), ("pose stamp -> flags received", &e2e)] {
+        println!(
+            "  {name}: p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs",
+            h.value_at_quantile(0.5) as f64 / 1e3,
+            h.value_at_quantile(0.9) as f64 / 1e3,
+            h.value_at_quantile(0.99) as f64 / 1e3,
+            h.value_at_quantile(0.999) as f64 / 1e3,
+            h.max() as f64 / 1e3
+        );
+    }
+    match allocs {
+        Some(a) => println!("  sidecar heap allocations per frame (whole process, IPC included, last log tick): {a:.2}"),
+        None => println!("  sidecar heap allocations per frame: not logged (run was shorter than one log tick)"),
+    }
+    let robot_model = RobotModel::load(Path::new(forewarn::robot::DEFAULT_ROBOT_FILE))?;
+    let sep_png = out.join("separation.png");
+    separation_picture(&samples, &sep_png)?;
+    println!("  wrote {}", sep_png.display());
+    if let Some((d, f, pred, rs)) = &closest {
+        let png = out.join("moment.png");
+        moment_picture(&robot_model, f, pred, rs, &png)?;
+        println!("  wrote {} (closest moment: separation {d:.2} m, level {})", png.display(), f.level().name());
+    }
+    Ok(())
+}
+
+/// The last `allocations_per_frame=` value the sidecar logged.
+fn allocations_per_frame(log: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(log).ok()?;
+    text.lines().rev().find_map(|l| {
+        let i = l.find("allocations_per_frame")?;
+        let rest = &l[i + "allocations_per_frame".len()..];
+        let rest = rest.trim_start_matches(|c: char| !c.is_ascii_digit());
+        let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(rest.len());
+        rest[..end].parse().ok()
+    })
+}
+
+const FONT_PATHS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+/// Registers a system TrueType font with plotters once; false when none is found (the
+/// pictures are then drawn without text).
+fn font_available() -> bool {
+    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FONT.get_or_init(|| {
+        for p in FONT_PATHS {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("drawing: {e:?}")
+}
+
+fn separation_picture(samples: &[Sample], path: &Path) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let text = font_available();
+    let root = BitMapBackend::new(path, (1100, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(pe)?;
+    let t_max = samples.last().map_or(1.0, |s| s.t_s).max(1.0);
+    let y_max = samples
+        .iter()
+        .flat_map(|s| [s.separation, s.s_p])
+        .filter(|v| v.is_finite())
+        .fold(0.5f32, f32::max)
+        .min(4.0) as f64
+        * 1.1;
+    let mut b = ChartBuilder::on(&root);
+    b.margin(15);
+    if text {
+        b.caption("separation (blue) vs protective distance S_p (red); level band: green CLEAR, orange SLOW, red STOP", ("sans-serif", 16))
+            .x_label_area_size(35)
+            .y_label_area_size(45);
+    }
+    let mut chart = b.build_cartesian_2d(0f64..t_max, -0.12 * y_max..y_max).map_err(pe)?;
+    if text {
+        chart.configure_mesh().x_desc("time, s").y_desc("m").label_style(("sans-serif", 12)).draw().map_err(pe)?;
+    }
+    let band = -0.1 * y_max;
+    chart
+        .draw_series(samples.windows(2).map(|w| {
+            let c = match w[0].level {
+                Level::Clear => RGBColor(40, 170, 60),
+                Level::Slow => RGBColor(240, 150, 20),
+                Level::Stop => RGBColor(210, 30, 30),
+            };
+            Rectangle::new([(w[0].t_s, band), (w[1].t_s, 0.0)], c.filled())
+        }))
+        .map_err(pe)?;
+    let clamp = |v: f32| if v.is_finite() { (v as f64).min(y_max) } else { y_max };
+    chart
+        .draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s, clamp(s.separation))), BLUE.stroke_width(2)))
+        .map_err(pe)?;
+    chart
+        .draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s, clamp(s.s_p))), RED.stroke_width(2)))
+        .map_err(pe)?;
+    root.present().map_err(pe)?;
+    Ok(())
+}
+
+fn moment_picture(robot: &RobotModel, f: &HazardFlags, pred: &Prediction, rs: &RobotState, path: &Path) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    let text = font_available();
+    let root = BitMapBackend::new(path, (900, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(pe)?;
+    let mut b = ChartBuilder::on(&root);
+    b.margin(20);
+    if text {
+        b.caption(
+            format!(
+                "{}: separation {:.2} m, S_p {:.2} m; person now (black), predicted spheres (blue, fading), robot (grey)",
+                f.level().name(),
+                f.min_separation_m,
+                f.protective_distance_m
+            ),
+            ("sans-serif", 15),
+        );
+    }
+    // Cell frame: x across the bench, y towards the robot, z up (plotters' 3D y axis is up).
+    let mut chart = b.build_cartesian_3d(-0.8f64..0.8, 0.0f64..2.0, -0.6f64..1.3).map_err(pe)?;
+    chart.with_projection(|mut p| {
+        p.yaw = 0.6;
+        p.pitch = 0.35;
+        p.scale = 0.9;
+        p.into_matrix()
+    });
+    let mut mesh = chart.configure_axes();
+    if text {
+        mesh.label_style(("sans-serif", 11)).draw().map_err(pe)?;
+    } else {
+        mesh.x_labels(0).y_labels(0).z_labels(0).draw().map_err(pe)?;
+    }
+    let to = |p: [f32; 3]| (p[0] as f64, p[2] as f64, p[1] as f64);
+    // Bench top outline.
+    let bench = [[-0.6, 0.0, 0.9], [0.6, 0.0, 0.9], [0.6, 0.8, 0.9], [-0.6, 0.8, 0.9], [-0.6, 0.0, 0.9]];
+    chart.draw_series(LineSeries::new(bench.iter().map(|p| to(*p)), BLACK.mix(0.4))).map_err(pe)?;
+    // Robot link capsules at the moment's configuration: the axis as a thick line.
+    let n = (rs.n_joints as usize).min(forewarn::wire::MAX_ROBOT_JOINTS);
+    let mut q = [0.0f64; forewarn::wire::MAX_ROBOT_JOINTS];
+    for (d, s) in q.iter_mut().zip(rs.q.iter()).take(n) {
+        *d = *s as f64;
+    }
+    let mut caps = [Capsule::default(); MAX_LINKS];
+    robot.capsules_into(&q, &mut caps);
+    for c in caps.iter().take(robot.n_links()) {
+        let w = ((c.r * 120.0) as u32).max(2);
+        let a = [c.a[0] as f32, c.a[1] as f32, c.a[2] as f32];
+        let bb = [c.b[0] as f32, c.b[1] as f32, c.b[2] as f32];
+        chart.draw_series(LineSeries::new([to(a), to(bb)], RGBColor(120, 120, 120).stroke_width(w))).map_err(pe)?;
+    }
+    // Predicted spheres and limbs, every 10th step, fading with the horizon.
+    let steps = (pred.n_steps as usize).min(forewarn::wire::MAX_HORIZON);
+    for (k, i) in (0..steps).step_by(10).enumerate() {
+        let alpha = (0.6 - 0.08 * k as f64).max(0.12);
+        let pos = &pred.positions[i];
+        for &(a, c) in BONES.iter() {
+            chart.draw_series(LineSeries::new([to(pos[a]), to(pos[c])], BLUE.mix(alpha).stroke_width(2))).map_err(pe)?;
+        }
+        chart
+            .draw_series((0..NUM_JOINTS).map(|j| {
+                let r = ((pred.radii[i][j] as f64) * 110.0).clamp(2.0, 60.0) as i32;
+                Circle::new(to(pos[j]), r, BLUE.mix(alpha * 0.4).filled())
+            }))
+            .map_err(pe)?;
+    }
+    // The current pose.
+    for &(a, c) in BONES.iter() {
+        chart.draw_series(LineSeries::new([to(pred.current[a]), to(pred.current[c])], BLACK.stroke_width(3))).map_err(pe)?;
+    }
+    chart
+        .draw_series((0..NUM_JOINTS).map(|j| {
+            let r = ((pred.current_radius[j] as f64) * 110.0).clamp(2.0, 60.0) as i32;
+            Circle::new(to(pred.current[j]), r, BLACK.mix(0.25).filled())
+        }))
+        .map_err(pe)?;
+    root.present().map_err(pe)?;
+    Ok(())
 }

@@ -62,7 +62,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let ipc = Ipc::open(&args.node_name, &settings.services, &settings.capacities)?;
-    let report = forewarn::run::serve(&ipc, &mut pipeline, &settings, None)?;
+    let count = || super::latency::alloc_counts().0;
+    let report = forewarn::run::serve_counting(&ipc, &mut pipeline, &settings, None, Some(&count))?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
     Ok(())
 }
