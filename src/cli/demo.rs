@@ -256,7 +256,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// The last `allocations_per_frame=` value the sidecar logged.
 fn allocations_per_frame(log: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(log).ok()?;
+    let raw = std::fs::read_to_string(log).ok()?;
+    // Drop ANSI colour sequences (ESC [ ... m) the log may carry.
+    let mut text = String::with_capacity(raw.len());
+    let mut in_esc = false;
+    for c in raw.chars() {
+        match (in_esc, c) {
+            (false, '\u{1b}') => in_esc = true,
+            (true, 'm') => in_esc = false,
+            (true, _) => {}
+            (false, c) => text.push(c),
+        }
+    }
     text.lines().rev().find_map(|l| {
         let i = l.find("allocations_per_frame")?;
         let rest = &l[i + "allocations_per_frame".len()..];
@@ -416,4 +427,23 @@ fn moment_picture(robot: &RobotModel, f: &HazardFlags, pred: &Prediction, rs: &R
         .map_err(pe)?;
     root.present().map_err(pe)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn allocations_per_frame_is_read_from_a_coloured_log() {
+        let dir = std::env::temp_dir().join(format!("forewarn-demo-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let log = dir.join("sidecar.log");
+        std::fs::write(
+            &log,
+            "x allocations_per_frame\u{1b}[0m\u{1b}[2m=\u{1b}[0m7.25\n\
+             y \u{1b}[3mallocations_per_frame\u{1b}[0m\u{1b}[2m=\u{1b}[0m7.616666\n",
+        )
+        .expect("write");
+        assert_eq!(super::allocations_per_frame(&log), Some(7.616666));
+        std::fs::write(&log, "no counters yet\n").expect("write");
+        assert_eq!(super::allocations_per_frame(&log), None);
+    }
 }
