@@ -254,6 +254,10 @@ struct RobotCache {
     t_s: f64,
     /// Σ_j v_max,j ρ_j per link: growth rate past the plan's end, m/s.
     beyond_rate: [f64; MAX_LINKS],
+    /// World velocity of each link's two segment end points now, m/s.
+    vel: [[Vec3; 2]; MAX_LINKS],
+    /// Largest end-point speed per link, m/s (the link's speed toward anything is at most this).
+    speed_max: [f64; MAX_LINKS],
 }
 
 /// The hazard stage for one person against one robot.
@@ -308,6 +312,8 @@ impl HazardEngine {
             s_s: [0.0; MAX_LINKS],
             t_s: 0.0,
             beyond_rate: [0.0; MAX_LINKS],
+            vel: [[[0.0; 3]; 2]; MAX_LINKS],
+            speed_max: [0.0; MAX_LINKS],
         };
         Ok(Self {
             shapes: ShapeBuffer::new(settings.max_steps),
@@ -341,16 +347,59 @@ impl HazardEngine {
     pub fn counters(&self) -> HazardCounters {
         self.counters
     }
-    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps.
+    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps
+    /// (only slot 0 when the whole-horizon broad phase ruled out any contact; call
+    /// [`HazardEngine::build_all_shapes`] for pictures of every step).
     pub fn human_shapes(&self) -> &[HumanShapes] {
         self.shapes.slots()
+    }
+
+    /// Fills the robot volume of every slot of `f` (timing only) from the robot state of the
+    /// last evaluation, for pictures and checks; [`HazardEngine::slot_robot_volumes`] then has
+    /// one entry per slot. Empty when the last robot state was unusable.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn fill_all_slot_volumes(&mut self, f: &Forecast, now_ns: u64) -> &[[Capsule; MAX_LINKS]] {
+        if !self.robot.valid || self.robot.n_wp == 0 {
+            self.n_slots = 0;
+            return &[];
+        }
+        let mut steps = self.shapes.slots_available(f).saturating_sub(1);
+        let dt = f.dt_s;
+        if !(dt.is_finite() && dt > 0.0) {
+            steps = 0;
+        }
+        let t0 = rel_s(f.pose_stamp_ns, self.robot.stamp_ns);
+        let now_rel = rel_s(now_ns, self.robot.stamp_ns);
+        let mut caps = [Capsule::default(); MAX_LINKS];
+        let mut boxes = [Aabb::EMPTY; MAX_LINKS];
+        for k in 0..=steps.min(SLOTS - 1) {
+            let (ra, rb) = slot_interval(k, t0, dt, steps, now_rel);
+            self.slot_volume(ra, rb, &mut caps, &mut boxes);
+            self.slot_caps[k] = caps;
+            self.slot_boxes[k] = boxes;
+        }
+        self.n_slots = steps.min(SLOTS - 1) + 1;
+        self.slot_robot_volumes()
+    }
+
+    /// Builds every slot's shapes of `f` (for pictures); returns reason bits as
+    /// [`ShapeBuffer::build`].
+    ///
+    /// # Allocation
+    /// None.
+    pub fn build_all_shapes(&mut self, f: &Forecast) -> u32 {
+        self.shapes.build(f, &self.settings.shapes)
     }
     /// Robot link capsules at the last robot state's `q` (valid after an evaluation with a
     /// usable robot state).
     pub fn robot_capsules_now(&self) -> &[Capsule] {
         self.robot.caps_now.get(..self.model.n_links()).unwrap_or(&[])
     }
-    /// Conservative robot volume per link for each slot of the last evaluation.
+    /// Conservative robot volume per link for each slot checked in the last evaluation (up to
+    /// the first slot with a contact; empty when the whole-horizon broad phase ruled contact
+    /// out).
     pub fn slot_robot_volumes(&self) -> &[[Capsule; MAX_LINKS]] {
         self.slot_caps.get(..self.n_slots).unwrap_or(&[])
     }
@@ -538,6 +587,24 @@ impl HazardEngine {
             }
             r.stop_inflate[l] = infl;
             r.s_s[l] = ss;
+            // End-point velocities: v = Σ_j q̇_j z_j × (x − o_j).
+            let mut vmax: f64 = 0.0;
+            for (e, x) in [p0, p1].iter().enumerate() {
+                let mut v = [0.0; 3];
+                for j in 0..link.frame.min(n) {
+                    let fr = &r.frames_now[j];
+                    let z = fr.r.column(2);
+                    let o = fr.t;
+                    let w = [x[0] - o.x, x[1] - o.y, x[2] - o.z];
+                    let c = [z[1] * w[2] - z[2] * w[1], z[2] * w[0] - z[0] * w[2], z[0] * w[1] - z[1] * w[0]];
+                    for k in 0..3 {
+                        v[k] += qd[j] * c[k];
+                    }
+                }
+                vmax = vmax.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+                r.vel[l][e] = v;
+            }
+            r.speed_max[l] = vmax;
         }
         r.valid = true;
         0
@@ -600,9 +667,9 @@ impl HazardEngine {
 
         let mut reasons = f.reasons & !OUTPUT_REASONS;
         let unknown = reasons & !KNOWN_REASONS != 0;
-        reasons |= self.shapes.build(f, &self.settings.shapes);
+        reasons |= self.shapes.build_current(f, &self.settings.shapes);
         let mut dt = f.dt_s;
-        let mut steps = self.shapes.slots().len().saturating_sub(1);
+        let mut steps = self.shapes.slots_available(f).saturating_sub(1);
         if steps > 0 && !(dt.is_finite() && dt > 0.0) {
             reasons |= reason::GEOMETRY_FAILURE;
             steps = 0;
@@ -648,8 +715,6 @@ impl HazardEngine {
                 reasons |= reason::GEOMETRY_FAILURE;
                 return self.finish(out, reasons, unknown, Level::Stop, 0.0, 0, 0, 0, 0.0, f64::INFINITY, 0.0, now_ns);
             };
-            collision::min_distance_per_link(&cur, &caps_now, nl, taper, &mut d, &mut limb_of);
-            self.per_link_d = d;
             // Measured human speed: mean over the stopping window of the forecast.
             let window = self.settings.ssm.reaction_time_s + self.robot.t_s;
             let v_meas = if steps > 0 {
@@ -663,13 +728,57 @@ impl HazardEngine {
             } else {
                 0.0
             };
+            // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
+            // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d), so a link with
+            // g − S_p(g) ≥ slow_margin (and, with a degraded forecast, beyond reach over the
+            // horizon) cannot change the decision: its exact distance is computed only if it
+            // could be the minimum separation reported.
+            let degraded = reasons & DEGRADED_REASONS != 0;
+            let horizon = steps as f64 * dt;
+            let mut exact = [false; MAX_LINKS];
+            let mut min_exact = f64::INFINITY;
+            for l in 0..nl {
+                let g = cur.aabb.gap(&Aabb::of_capsule(&caps_now[l]));
+                let t = self.settings.ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
+                // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
+                // boxes says nothing about penetration depth).
+                let needed = !(g > 0.0 && g - t.s_p >= self.settings.slow_margin_m)
+                    || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0));
+                d[l] = g;
+                if needed {
+                    let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
+                    d[l] = dl;
+                    limb_of[l] = b;
+                    exact[l] = true;
+                    min_exact = min_exact.min(dl);
+                }
+            }
+            // The reported minimum: refine the remaining links in order of their gaps while a
+            // gap is below the smallest exact distance so far.
+            loop {
+                let mut next = None;
+                let mut gmin = min_exact;
+                for l in 0..nl {
+                    if !exact[l] && d[l] < gmin {
+                        gmin = d[l];
+                        next = Some(l);
+                    }
+                }
+                let Some(l) = next else { break };
+                let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
+                d[l] = dl;
+                limb_of[l] = b;
+                exact[l] = true;
+                min_exact = min_exact.min(dl);
+            }
+            self.per_link_d = d;
             let mut worst_margin = f64::INFINITY;
             min_sep = f64::INFINITY;
             let mut sep_links = 0u32;
             let mut sep_limbs = 0u32;
             let mut reach_needed = f64::INFINITY;
             for l in 0..nl {
-                let v_r = self.speed_toward(l, &cur, limb_of[l]);
+                let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
                 let t = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas);
                 let margin = d[l] - t.s_p;
                 if !(margin >= worst_margin) {
@@ -684,7 +793,6 @@ impl HazardEngine {
                     sep_links |= 1 << l;
                     sep_limbs |= 1 << limb_of[l];
                 }
-                let horizon = steps as f64 * dt;
                 reach_needed = reach_needed.min(d[l] - t.s_p - t.v_h * horizon);
             }
             if sep_links != 0 {
@@ -718,16 +826,37 @@ impl HazardEngine {
                 self.stop_caps[l] = sc;
                 self.stop_boxes[l] = Aabb::of_capsule(&sc);
             }
+            // Whole-horizon broad phase: every slot volume lies in the current capsule grown by
+            // the path bound to the horizon's end (and the stopping volume in its own growth).
+            let human_box = if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
+            let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
+            let j_end = self.wp_floor(end);
+            let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
+            let last_t = self.robot.wp_t[self.robot.n_wp.saturating_sub(1)];
+            let beyond = if !self.robot.stopped { (end - last_t).max(0.0) } else { 0.0 };
+            let mut can_touch = false;
+            for l in 0..nl {
+                let c = self.robot.caps_now[l];
+                let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l])
+                    .max(if use_stop { self.robot.stop_inflate[l] } else { 0.0 });
+                let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
+                if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
+                    can_touch = true;
+                    break;
+                }
+            }
+            let n_slots = if can_touch {
+                reasons |= self.shapes.build(f, &self.settings.shapes);
+                n_slots
+            } else {
+                0
+            };
             let mut first: Option<(usize, SlotHit)> = None;
+            let mut filled = 0;
             let mut slot_caps = [Capsule::default(); MAX_LINKS];
             let mut slot_boxes = [Aabb::EMPTY; MAX_LINKS];
             for k in 0..n_slots {
-                let tk = t0 + k as f64 * dt;
-                let (ra, rb) = if steps == 0 {
-                    (t0.min(now_rel), t0.max(now_rel))
-                } else {
-                    ((tk - 0.5 * dt).max(t0), (tk + 0.5 * dt).min(t_last))
-                };
+                let (ra, rb) = slot_interval(k, t0, dt, steps, now_rel);
                 self.slot_volume(ra, rb, &mut slot_caps, &mut slot_boxes);
                 if let (Some(dst), Some(bx), Some(t)) =
                     (self.slot_caps.get_mut(k), self.slot_boxes.get_mut(k), self.slot_t0_ns.get_mut(k))
@@ -735,9 +864,10 @@ impl HazardEngine {
                     *dst = slot_caps;
                     *bx = slot_boxes;
                     *t = ra;
+                    filled = k + 1;
                 }
                 if first.is_some() {
-                    continue; // keep filling volumes for pictures; the decision is made
+                    break;
                 }
                 let Some(h) = self.shapes.slots().get(k) else { break };
                 let mut hit = collision::check_slot(h, &slot_caps, &slot_boxes, nl, s_clear, taper);
@@ -754,7 +884,7 @@ impl HazardEngine {
                     first = Some((k, hit));
                 }
             }
-            self.n_slots = n_slots;
+            self.n_slots = filled;
             ttc = f64::INFINITY;
             if let Some((k, hit)) = first {
                 let tk = t0 + k as f64 * dt;
@@ -795,32 +925,19 @@ impl HazardEngine {
     /// points; rigid-body velocity is affine along the segment).
     fn speed_toward(&self, l: usize, cur: &HumanShapes, limb: usize) -> f64 {
         let r = &self.robot;
-        let Some(link) = self.model.links.get(l) else { return 0.0 };
-        let cap = &r.caps_now[l];
+        let (Some(cap), Some(vel)) = (r.caps_now.get(l), r.vel.get(l)) else { return f64::INFINITY };
         let Some(cone) = cur.cones.get(limb) else { return f64::INFINITY };
         let (s, t) = collision::closest_params_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
         let h = lerp3(&cone.a, &cone.b, s);
         let p = lerp3(&cap.a, &cap.b, t);
         let dir = [h[0] - p[0], h[1] - p[1], h[2] - p[2]];
         let dn = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        if !(dn > 1e-9) {
+            return r.speed_max[l];
+        }
         let mut best: f64 = 0.0;
-        for x in [cap.a, cap.b] {
-            let mut v = [0.0; 3];
-            for j in 0..link.frame.min(self.model.dof()) {
-                let fr = &r.frames_now[j];
-                let z = fr.r.column(2);
-                let o = fr.t;
-                let w = [x[0] - o.x, x[1] - o.y, x[2] - o.z];
-                let c = [z[1] * w[2] - z[2] * w[1], z[2] * w[0] - z[0] * w[2], z[0] * w[1] - z[1] * w[0]];
-                for k in 0..3 {
-                    v[k] += r.qd[j] * c[k];
-                }
-            }
-            let sp = if dn > 1e-9 {
-                (v[0] * dir[0] + v[1] * dir[1] + v[2] * dir[2]) / dn
-            } else {
-                (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-            };
+        for v in vel {
+            let sp = (v[0] * dir[0] + v[1] * dir[1] + v[2] * dir[2]) / dn;
             if !(sp <= best) {
                 best = sp;
             }
@@ -903,7 +1020,205 @@ impl HazardEngine {
     }
 }
 
+/// Time interval of slot k, s relative to the robot stamp: halfway to the neighbours, clipped
+/// to the horizon; with no predicted steps, from the pose to now.
+#[inline]
+fn slot_interval(k: usize, t0: f64, dt: f64, steps: usize, now_rel: f64) -> (f64, f64) {
+    if steps == 0 {
+        return (t0.min(now_rel), t0.max(now_rel));
+    }
+    let tk = t0 + k as f64 * dt;
+    let t_last = t0 + steps as f64 * dt;
+    ((tk - 0.5 * dt).max(t0), (tk + 0.5 * dt).min(t_last))
+}
+
 #[inline]
 fn lerp3(a: &Vec3, b: &Vec3, t: f64) -> Vec3 {
     [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::tests::ur5e;
+
+    const T0: u64 = 10_000_000_000;
+
+    fn robot_state(stamp: u64) -> RobotState {
+        let mut st = RobotState::default();
+        let q = [0.5f32, -1.3, 1.9, -2.17, -1.57, 0.0, 0.0, 0.0];
+        st.seq = 1;
+        st.stamp_ns = stamp;
+        st.plan_start_ns = stamp;
+        st.plan_dt_ns = 10_000_000;
+        st.n_joints = 6;
+        st.n_plan = 100;
+        st.q = q;
+        for i in 0..100 {
+            st.plan[i] = q;
+            st.plan[i][0] += 0.003 * i as f32;
+        }
+        st.qd[0] = 0.3;
+        st
+    }
+
+    /// A person standing still with the hip at (x, y, 1.0).
+    fn forecast(x: f64, y: f64, stamp: u64) -> Forecast {
+        let mut f = Forecast::with_capacity(60);
+        f.pose_seq = 1;
+        f.pose_stamp_ns = stamp;
+        f.dt_s = 1.0 / 60.0;
+        f.steps = 60;
+        let mut p = [[0.0; 3]; NUM_JOINTS];
+        for (j, pj) in p.iter_mut().enumerate() {
+            *pj = [x + 0.05 * (j % 3) as f64, y, 1.0 + 0.07 * j as f64];
+        }
+        f.current = p;
+        f.current_sigma = [0.01; NUM_JOINTS];
+        for k in 0..60 {
+            f.positions[k] = p;
+            f.sigma[k] = [0.02; NUM_JOINTS];
+        }
+        f
+    }
+
+    fn engine() -> HazardEngine {
+        HazardEngine::new(ur5e(), HazardSettings::default()).unwrap()
+    }
+
+    #[test]
+    fn far_person_is_clear_with_full_speed() {
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        e.evaluate(&forecast(0.0, -3.0, T0), Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!(out.level(), Level::Clear, "{out:?}");
+        assert_eq!((out.reasons, out.speed_scale), (0, 1.0));
+        assert!(out.min_separation_m > 2.0 && out.protective_distance_m > 0.5 && out.time_to_contact_s.is_infinite());
+    }
+
+    #[test]
+    fn missing_stale_or_invalid_robot_state_is_stop() {
+        let f = forecast(0.0, -3.0, T0);
+        let mut out = HazardFlags::default();
+        let mut e = engine();
+        e.evaluate(&f, None, T0, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+        assert_eq!(out.reasons & reason::ROBOT_STATE_STALE, reason::ROBOT_STATE_STALE);
+        assert_eq!((out.min_separation_m, out.speed_scale), (0.0, 0.0));
+        assert!(out.protective_distance_m.is_infinite());
+        let stale = robot_state(T0 - 200_000_000);
+        let mut e = engine();
+        e.evaluate(&f, Some(&stale), T0, &mut out);
+        assert!(out.level() == Level::Stop && out.reasons & reason::ROBOT_STATE_STALE != 0);
+        let bad: [fn(&mut RobotState); 6] = [
+            |s| s.n_joints = 5,
+            |s| s.q[2] = f32::NAN,
+            |s| s.q[1] = 7.0,
+            |s| s.qd[0] = 10.0,
+            |s| s.plan[40][3] = f32::INFINITY,
+            |s| s.n_plan = 500,
+        ];
+        for (i, m) in bad.iter().enumerate() {
+            let mut st = robot_state(T0);
+            m(&mut st);
+            let mut e = engine();
+            e.evaluate(&f, Some(&st), T0, &mut out);
+            assert_eq!(out.level(), Level::Stop, "case {i}");
+            assert!(out.reasons & reason::ROBOT_STATE_INVALID != 0, "case {i}");
+            assert_eq!(e.counters().robot_invalid, 1);
+        }
+    }
+
+    #[test]
+    fn predictor_stop_bits_and_unknown_bits_are_stop() {
+        for bit in [reason::POSE_STALE, reason::POSE_INVALID, reason::PERSON_CAPACITY, reason::GEOMETRY_FAILURE, 1 << 25] {
+            let mut f = forecast(0.0, -3.0, T0);
+            f.reasons = bit;
+            let mut e = engine();
+            let mut out = HazardFlags::default();
+            e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+            assert_eq!(out.level(), Level::Stop, "bit {bit:#x}");
+            assert!(out.reasons & bit != 0, "bit {bit:#x} passed through");
+        }
+        // Output bits in the input are ignored, a heartbeat passes through.
+        let mut f = forecast(0.0, -3.0, T0);
+        f.reasons = reason::PREDICTED_CONTACT | reason::HYSTERESIS_HOLD | reason::HEARTBEAT;
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!((out.level(), out.reasons), (Level::Clear, reason::HEARTBEAT));
+    }
+
+    #[test]
+    fn degraded_forecast_slows_only_within_reach() {
+        for bit in [reason::PHASE_MATCH_POOR, reason::CONSERVATIVE_FORECAST, reason::WARMING_UP, reason::TIMING_ANOMALY] {
+            let mut out = HazardFlags::default();
+            let mut f = forecast(0.0, -4.5, T0);
+            f.reasons = bit;
+            let mut e = engine();
+            e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+            assert_eq!(out.level(), Level::Clear, "far, bit {bit:#x}: {out:?}");
+            let mut f = forecast(0.0, -1.6, T0);
+            f.reasons = bit;
+            let mut e = engine();
+            e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+            assert_eq!(out.level(), Level::Slow, "within reach, bit {bit:#x}: {out:?}");
+            assert!(out.speed_scale <= 0.5 && out.speed_scale > 0.0);
+        }
+    }
+
+    #[test]
+    fn non_finite_forecast_is_a_geometry_failure_stop() {
+        let mut f = forecast(0.0, -3.0, T0);
+        f.positions[30][4][0] = f64::NAN;
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+        assert!(out.reasons & reason::GEOMETRY_FAILURE != 0);
+        let mut f = forecast(0.0, -3.0, T0);
+        f.dt_s = f64::NAN;
+        e.reset();
+        e.evaluate(&f, Some(&robot_state(T0)), T0, &mut out);
+        assert!(out.level() == Level::Stop && out.reasons & reason::GEOMETRY_FAILURE != 0);
+    }
+
+    #[test]
+    fn close_person_is_stop_and_hysteresis_releases_in_two_stages() {
+        let mut e = engine();
+        let mut out = HazardFlags::default();
+        let near = forecast(0.1, 0.35, T0);
+        e.evaluate(&near, Some(&robot_state(T0)), T0, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+        assert!(out.reasons & (reason::SEPARATION_BELOW_PROTECTIVE | reason::PREDICTED_CONTACT) != 0);
+        assert!(out.links != 0 && out.limbs != 0 && out.joints != 0);
+        let at = |dt_ms: u64| T0 + dt_ms * 1_000_000;
+        let mut level_at = |ms: u64| {
+            let t = at(ms);
+            e.evaluate(&forecast(0.0, -3.0, t), Some(&robot_state(t)), t, &mut out);
+            (out.level(), out.reasons & reason::HYSTERESIS_HOLD != 0, out.speed_scale)
+        };
+        assert_eq!(level_at(100), (Level::Stop, true, 0.0));
+        let (l, hold, scale) = level_at(500);
+        assert!(l == Level::Slow && hold && scale > 0.0 && scale < 1.0);
+        assert_eq!(level_at(900), (Level::Clear, false, 1.0));
+        // A clock going backwards keeps a hold.
+        let mut e = engine();
+        e.evaluate(&near, Some(&robot_state(T0)), T0, &mut out);
+        let t = T0 - 5_000_000_000;
+        e.evaluate(&forecast(0.0, -3.0, t), Some(&robot_state(t)), t, &mut out);
+        assert_eq!(out.level(), Level::Stop);
+    }
+
+    #[test]
+    fn settings_parse_with_defaults_and_reject_unknown_keys_and_bad_values() {
+        let s: HazardSettings = toml::from_str("clearance_m = 0.01\n[ssm]\nreaction_time_s = 0.2\n").unwrap();
+        assert_eq!((s.clearance_m, s.ssm.reaction_time_s, s.slow_margin_m), (0.01, 0.2, 0.2));
+        assert!(toml::from_str::<HazardSettings>("bogus = 1").unwrap_err().to_string().contains("bogus"));
+        assert!(toml::from_str::<HazardSettings>("[shapes]\nzz = 1").unwrap_err().to_string().contains("zz"));
+        let bad = HazardSettings { slow_scale_min: 1.5, ..HazardSettings::default() };
+        let err = HazardEngine::new(ur5e(), bad).unwrap_err().to_string();
+        assert!(err.contains("slow_scale_min") && err.contains("1.5"), "{err}");
+        assert!(HazardSettings::default().validate().is_ok());
+    }
 }
