@@ -10,7 +10,7 @@
 # New interesting inputs land in fuzz/corpus/<target>/; keep the small ones in the repo.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PROPTEST_CASES="${PROPTEST_CASES:-}" cargo test --test fuzz_smoke 2>&1
+cargo test --test fuzz_smoke 2>&1
 if command -v cargo-fuzz >/dev/null && rustup toolchain list 2>/dev/null | grep -q nightly; then
   for t in recording_csv recording_acclaim recording_kth config frame_validation; do
     cargo +nightly fuzz run "$t" -- -max_total_time="${FUZZ_SECONDS:-30}"
