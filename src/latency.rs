@@ -403,6 +403,9 @@ impl IoxNames {
 }
 
 fn node() -> Result<Node<Svc>, LatencyError> {
+    // iceoryx2 warns on the console about its default config; keep it to errors unless
+    // `IOX2_LOG_LEVEL` says otherwise.
+    set_log_level_from_env_or(LogLevel::Error);
     NodeBuilder::new().create::<Svc>().map_err(|e| ipc_err("node", "latency", e))
 }
 
