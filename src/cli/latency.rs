@@ -259,22 +259,26 @@ impl Helper {
         self.out.read_line(&mut s)?;
         Ok(s)
     }
-    fn result<T: serde::de::DeserializeOwned>(mut self, timeout: Duration) -> anyhow::Result<T> {
-        let t0 = Instant::now();
-        loop {
-            if self.child.try_wait()?.is_some() {
-                break;
+    /// Reads the helper's `RESULT` line (on a thread, so a large result cannot fill the pipe
+    /// while we wait for the exit) and then its exit status; kills it after `timeout`.
+    fn result<T: serde::de::DeserializeOwned>(self, timeout: Duration) -> anyhow::Result<T> {
+        let Helper { mut child, mut out, role } = self;
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut s = String::new();
+            let r = out.read_line(&mut s).map(|_| s);
+            let _ = tx.send(r);
+        });
+        let line = match rx.recv_timeout(timeout) {
+            Ok(r) => r?,
+            Err(_) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                bail!("{role:?} helper did not finish within {timeout:?}");
             }
-            if t0.elapsed() > timeout {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                bail!("{:?} helper did not finish within {:?}", self.role, timeout);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let line = self.line()?;
-        let status = self.child.wait()?;
-        let json = line.strip_prefix("RESULT ").with_context(|| format!("{:?} helper ({status}) printed no result", self.role))?;
+        };
+        let status = child.wait()?;
+        let json = line.strip_prefix("RESULT ").with_context(|| format!("{role:?} helper ({status}) printed no result"))?;
         Ok(serde_json::from_str(json.trim())?)
     }
 }
