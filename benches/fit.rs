@@ -93,5 +93,37 @@ fn rrr_case_a(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rrr_case_a);
+/// A 2,700-frame reference at 60 Hz: the synthetic task's cycles (seeded) resampled to 2,700.
+fn reference_2700() -> forewarn::fit::Reference {
+    let rec = forewarn::synth::generate(&forewarn::synth::SynthSettings { rate_hz: 60.0, cycles: 4, seed: 3, ..Default::default() })
+        .expect("synthetic recording");
+    let starts = rec.cycle_starts.clone().expect("cycle starts");
+    let frames = &rec.people[0].frames;
+    let cycles: Vec<&[forewarn::skeleton::Pose]> = starts.windows(2).map(|w| &frames[w[0]..w[1]]).collect();
+    forewarn::fit::build_reference(&cycles, &forewarn::fit::ReferenceSettings { length: Some(2700) }).expect("reference")
+}
+
+fn collection(c: &mut Criterion) {
+    use forewarn::fit::{CollectionSettings, fit_collection_with_stats};
+    let reference = reference_2700();
+    // the full collection (1,350 models) takes tens of seconds per iteration: opt in with
+    // FOREWARN_BENCH_COLLECTION=1; by default every 20th model (stride 20, 135 models)
+    let full = std::env::var_os("FOREWARN_BENCH_COLLECTION").is_some();
+    let stride = if full { 2 } else { 20 };
+    let s = CollectionSettings::from_seconds(4.0, 1.0, 60.0, stride).expect("settings");
+    let mut g = c.benchmark_group("fit");
+    g.sample_size(10);
+    g.measurement_time(std::time::Duration::from_secs(if full { 400 } else { 40 }));
+    let id = if full { "collection_2700" } else { "collection_2700_every20" };
+    g.bench_function(id, |b| {
+        b.iter(|| {
+            let (m, st) = fit_collection_with_stats(&reference, 60.0, &s, Default::default()).expect("collection");
+            assert_eq!(m.models.len(), 2700usize.div_ceil(stride));
+            st
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, rrr_case_a, collection);
 criterion_main!(benches);

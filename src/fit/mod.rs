@@ -10,6 +10,7 @@
 
 pub mod bayes;
 pub mod collection;
+pub mod recordings;
 pub mod reference;
 pub mod rrr;
 pub mod uncertainty;

@@ -43,8 +43,8 @@ pub struct ReferenceSettings {
     pub length: Option<usize>,
 }
 
-/// Cycle ranges from explicit start frames: cycle i = `starts[i] .. starts[i+1]`; the last
-/// start closes the last cycle (frames after it are not a complete cycle and are dropped).
+/// Cycle ranges from explicit start frames: cycle i = `starts[i] .. starts[i+1]`, and the last
+/// cycle runs from the last start to the end of the recording (when at least 2 frames remain).
 /// Starts must be strictly increasing and within the recording.
 ///
 /// # Errors
@@ -65,7 +65,13 @@ pub fn cycles_from_starts(starts: &[usize], frames: usize) -> Result<Vec<Range<u
             return Err(FitError::Cycles(format!("cycle start {last} is beyond the {frames} frames")));
         }
     }
-    Ok(starts.windows(2).map(|w| w[0]..w[1]).collect())
+    let mut out: Vec<Range<usize>> = starts.windows(2).map(|w| w[0]..w[1]).collect();
+    if let Some(&last) = starts.last() {
+        if frames >= last + 2 {
+            out.push(last..frames);
+        }
+    }
+    Ok(out)
 }
 
 /// Joint angles of each frame.
@@ -251,7 +257,8 @@ mod tests {
 
     #[test]
     fn starts_give_cycles_and_bad_starts_are_errors() {
-        assert_eq!(cycles_from_starts(&[0, 10, 25], 30).unwrap(), vec![0..10, 10..25]);
+        assert_eq!(cycles_from_starts(&[0, 10, 25], 30).unwrap(), vec![0..10, 10..25, 25..30]);
+        assert_eq!(cycles_from_starts(&[0, 10, 29], 30).unwrap(), vec![0..10, 10..29]);
         assert!(cycles_from_starts(&[0, 10, 10], 30).is_err());
         assert!(cycles_from_starts(&[0, 40], 30).is_err());
     }
