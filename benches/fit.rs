@@ -10,8 +10,19 @@
 //! Inputs: the golden files in `$FOREWARN_LOCK_REFS` (default `../shared/refs/lock`); the
 //! collection uses a seeded synthetic reference.
 //!
-//! # Results history (machine: 2-core x86_64, shared)
-//! (filled in below as measured)
+//! # Results history (machine: 2-core x86_64, shared; load average 10–17 from other builds,
+//! so wall-clock medians overstate the cost: CPU time is quoted beside them)
+//! * 2026-12-13 `fit/rrr_case_a` (fast path): criterion median 49.8 ms wall at load ≈ 11
+//!   (perf stat: 0.33 CPUs utilised); 16.8 ms CPU per 94-sweep fit after the permuted-moment
+//!   U update (cargo run --release timing loop, 50 fits) → ≈ 330× R's 5.5 s, within the 20 ms
+//!   target on CPU time; first version (dense selector, faer `llt` with global parallelism)
+//!   20–26 ms CPU. `fit/rrr_case_a_naive`: ≈ 1.3 s wall per fit (design matrices formed).
+//! * 2026-12-13 collection, 2,700-frame reference, 60 Hz, l = 4 s, k = 1 s, m = 2, R = 13,
+//!   λ = 50, closed form, 1,350 models, seeded starts, 2 rayon threads, via
+//!   `forewarn fit target/bench4.csv --reference-len 2700 --report …` (synth --rate 60 --cycles 4
+//!   --seed 3): 202 s wall at load ≈ 16–18, **26.9 s user CPU** (`/usr/bin/time -v`), i.e. ≈ 14 s
+//!   wall on two free cores (target ≤ 60 s); 92 sweeps/model; peak RSS 69.6 MB; file 19.1 MB (f32).
+//!   The default model (822-frame reference, 411 models): 46 s wall under the same load, 34 MB peak.
 
 use std::path::PathBuf;
 
