@@ -16,7 +16,7 @@
 //!   (perf stat: 0.33 CPUs utilised); 16.8 ms CPU per 94-sweep fit after the permuted-moment
 //!   U update (cargo run --release timing loop, 50 fits) → ≈ 330× R's 5.5 s, within the 20 ms
 //!   target on CPU time; first version (dense selector, faer `llt` with global parallelism)
-//!   20–26 ms CPU. `fit/rrr_case_a_naive`: ≈ 1.3 s wall per fit (design matrices formed).
+//!   20–26 ms CPU. `fit/rrr_case_a_naive`: its run did not finish under this load (not quoted).
 //! * 2026-12-13 collection, 2,700-frame reference, 60 Hz, l = 4 s, k = 1 s, m = 2, R = 13,
 //!   λ = 50, closed form, 1,350 models, seeded starts, 2 rayon threads, via
 //!   `forewarn fit target/bench4.csv --reference-len 2700 --report …` (synth --rate 60 --cycles 4
