@@ -17,10 +17,27 @@
 //! `phase/…`) and thread CPU time (`predict_cpu/…`, `phase_cpu/…`), because the 2-core machine
 //! is shared and its load inflates the wall-clock figures.
 //!
-//! # Results history (medians)
-//! | date       | machine                 | predict/step | step_exact | contract | phase/fast | phase/exact | exact_row |
-//! |------------|-------------------------|--------------|------------|----------|------------|-------------|-----------|
-//! | (see benches/README.md for the latest run; this table is updated with it)                                           |
+//! # Results history (criterion medians; machine `2-core x86_64, shared`, load average 13–17
+//! during every run, so the wall-clock column is inflated by other people's builds; the CPU
+//! column is thread CPU time)
+//!
+//! 2026-12-13, build with the f32 transposed contraction and a scalar polynomial cosine:
+//!
+//! | id                 | wall clock | thread CPU |
+//! |--------------------|------------|------------|
+//! | predict/step       | 87.8 µs    | 23.8 µs    |
+//! | predict/step_exact | 5.8 ms     | 1.53 ms    |
+//! | phase/fast         | 10.0 µs    | 2.82 µs    |
+//! | phase/exact        | 5.4 ms     | 1.49 ms    |
+//! | phase/exact_row    | 74.9 µs    | 19.1 µs    |
+//!
+//! (`predict/contract` of that run is not quoted: its loop let the compiler drop 29 of the 30
+//! output lanes; fixed since. The f64 column-major product measured 54.8 µs wall / 15.0 µs CPU
+//! for the 61 products.) A `perf stat` of 200,000 `step` calls of the same build
+//! (`task-clock` / calls, setup included) gave 12.5 µs CPU per step once the cosines ran in
+//! vectorised f32 lanes (before the paired-row DTW and the band changes). The targets: `predict/step` ≤ 10 µs in
+//! fast mode is **not yet shown** on this loaded machine; `phase/exact` ≈ 1.5 ms CPU against
+//! ≈ 8 ms for the naive full DTW.
 
 use std::hint::black_box;
 use std::time::Duration;
