@@ -11,12 +11,21 @@
 //!   iteration (validation, waypoint path bounds and forward kinematics redone).
 //! * `hazard/shapes` — building the 61 slots of spheres and cones alone.
 //!
-//! Inputs are fixed and seeded (deterministic script; no randomness).
+//! Inputs are fixed and deterministic (scripted scenes, no randomness). Each id is measured
+//! twice: `hazard/*` in wall time (criterion's default) and `hazard_cpu/*` in thread CPU time,
+//! because the shared machine ran at a load average of 10–13 on its 2 cores during these runs,
+//! which inflates wall time by 3–6× with waiting for a core.
 //!
-//! Results history (median, `cargo bench --bench hazard`, 2-core x86_64, shared):
-//! | date       | far     | near    | far_new_state | near_new_state | shapes  |
-//! |------------|---------|---------|---------------|----------------|---------|
-//! | (see below: filled in when measured)                                      |
+//! Results history (median, `cargo bench --bench hazard -- --warm-up-time 1
+//! --measurement-time 4`, 2-core x86_64, shared):
+//! | date (UTC)       | what                                 | far     | far_new_state | near     | near_new_state | shapes  |
+//! |------------------|--------------------------------------|---------|---------------|----------|----------------|---------|
+//! | 2026-12-13 18:06 | first version, wall, load 12.7       | 26.6 µs | 40.7 µs       | 202.7 µs | 260.6 µs       | 32.7 µs |
+//! | 2026-12-13 18:08 | same code, CPU time                  | 6.71 µs | 10.65 µs      | 50.9 µs  | 63.2 µs        | 7.68 µs |
+//! | 2026-12-13 18:14 | + link-level branch and bound, CPU   | 3.44 µs | 7.49 µs       | 49.4 µs  | 62.7 µs        | 7.89 µs |
+//!
+//! `near` makes 430 exact cone–capsule distance queries per evaluation (printed on stderr).
+//! Targets (issue 5): far ≤ 5 µs, near ≤ 60 µs median.
 
 use std::hint::black_box;
 use std::path::Path;

@@ -24,6 +24,10 @@
 //! Every routine is tested against dense brute-force sampling (never above it by more than
 //! 1e-5 m) here and with random scenes in `tests/hazard.rs`.
 
+// `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
+// link loops index several parallel arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use crate::robot::{Capsule, MAX_LINKS};
 use crate::shapes::{HumanShapes, LimbCone};
 use crate::skeleton::{BONES, NUM_BONES, NUM_JOINTS, Vec3};

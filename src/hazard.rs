@@ -54,6 +54,10 @@
 //! speed above 1.2 × the velocity limit, or a stamp more than `robot_stale_s` in the future →
 //! `ROBOT_STATE_INVALID`.
 
+// `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
+// link loops index several parallel arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use serde::Deserialize;
 
 use crate::collision::{self, Aabb, SlotHit};
@@ -1017,6 +1021,20 @@ impl HazardEngine {
         out.protective_distance_m = s_p as f32;
         out.time_to_contact_s = ttc as f32;
         out.speed_scale = scale.clamp(0.0, 1.0) as f32;
+    }
+}
+
+impl crate::pipeline::HazardStage for HazardEngine {
+    fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags) {
+        HazardEngine::evaluate(self, forecast, robot, now_ns, out);
+    }
+    fn sphere_radius(&self, joint: usize, sigma_m: f64) -> f64 {
+        let s = &self.settings.shapes;
+        let margin = s.body_margin_m.get(joint).copied().unwrap_or_else(|| s.body_margin_m.iter().cloned().fold(0.0, f64::max));
+        s.z * sigma_m + margin
+    }
+    fn reset(&mut self) {
+        HazardEngine::reset(self);
     }
 }
 

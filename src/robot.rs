@@ -64,6 +64,10 @@
 //! most `e_j` (reaction travel `|q̇_j|·T_r` plus its stopping angle) in either direction, every
 //! link point stays within `Σ_j e_j ρ_j` of where it is now.
 
+// `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
+// link loops index several parallel arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 pub mod plan;
 
 use std::path::Path;

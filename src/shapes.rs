@@ -17,6 +17,10 @@
 //!   `temporal_inflation` (default on) each sphere grows by `(|Δp| + max(0, Δr)) / 2` toward the
 //!   farther neighbour, so the slot's shapes contain the person over its whole interval.
 
+// `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
+// link loops index several parallel arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use parry3d::math::Vector;
 use parry3d::shape::SupportMap;
 use serde::Deserialize;
@@ -183,7 +187,7 @@ impl ShapeBuffer {
             let mut slot_bad = false;
             for j in 0..NUM_JOINTS {
                 let sgj = sg[j];
-                if !(sgj >= 0.0 && sgj.is_finite()) || !(p[j][0].is_finite() && p[j][1].is_finite() && p[j][2].is_finite()) {
+                if !(sgj >= 0.0 && sgj.is_finite() && p[j][0].is_finite() && p[j][1].is_finite() && p[j][2].is_finite()) {
                     slot_bad = true;
                 }
                 let r = s.z * sgj + s.body_margin_m[j];

@@ -16,6 +16,10 @@
 //! approach speeds), or the measured/predicted speed when that is larger.
 //! Called by [`crate::hazard::HazardEngine`] once per link per frame; O(1), no allocation.
 
+// `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
+// link loops index several parallel arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use serde::Deserialize;
 
 /// Parameters of the S_p formula. Part of [`crate::hazard::HazardSettings`].

@@ -12,6 +12,10 @@
 //! next waypoints). Building a plan allocates (a few thousand samples); [`Plan::config_at`] and
 //! [`Plan::fill_state`] allocate nothing.
 
+// `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
+// link loops index several parallel arrays at once.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use nalgebra::{SMatrix, SVector, Vector3};
 
 use super::{Frame, MAX_JOINTS, RobotModel};
@@ -176,7 +180,7 @@ pub fn pick_and_place(model: &RobotModel, s: &PickPlaceSettings) -> Result<Plan,
     let seed_for = |p: Vec3| {
         let phi = (p[1] - base.y).atan2(p[0] - base.x);
         let mut q = [0.0; MAX_JOINTS];
-        let init = [phi - std::f64::consts::PI, -1.3, 1.9, -2.17, -1.5708, 0.0];
+        let init = [phi - std::f64::consts::PI, -1.3, 1.9, -2.17, -std::f64::consts::FRAC_PI_2, 0.0];
         q[..6].copy_from_slice(&init);
         q
     };
