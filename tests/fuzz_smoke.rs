@@ -46,6 +46,11 @@ fn config_entry(data: &[u8]) {
     }
 }
 
+fn model_file_entry(data: &[u8]) {
+    let _ = forewarn::model_file::header_of(data);
+    let _ = forewarn::model_file::from_bytes(data);
+}
+
 fn model() -> &'static forewarn::model::Model {
     static M: std::sync::OnceLock<forewarn::model::Model> = std::sync::OnceLock::new();
     M.get_or_init(|| task_model(30.0, 3.0, 1.0, 0.5))
@@ -66,6 +71,13 @@ fn frames_entry(data: &[u8]) {
     }
 }
 
+fn small_model_bytes() -> &'static Vec<u8> {
+    static B: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    B.get_or_init(|| {
+        forewarn::model_file::to_bytes(&task_model(10.0, 2.0, 0.5, 0.3), forewarn::model_file::Precision::F32).expect("encode")
+    })
+}
+
 fn corpus(target: &str) -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz").join("corpus").join(target);
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -79,7 +91,8 @@ fn corpus(target: &str) -> Vec<PathBuf> {
 
 #[test]
 fn every_seed_in_the_corpus_runs_through_its_entry_point() {
-    let targets: [(&str, fn(&[u8])); 5] = [
+    let targets: [(&str, fn(&[u8])); 6] = [
+        ("model_file", model_file_entry),
         ("recording_csv", csv_entry),
         ("recording_acclaim", acclaim_entry),
         ("recording_kth", kth_entry),
@@ -212,11 +225,28 @@ proptest! {
     }
 
     #[test]
+    fn model_loader_never_panics_on_mutated_files(cut in 0usize..100_000, flips in prop::collection::vec((0usize..100_000, any::<u8>()), 0..6), reseal in any::<bool>()) {
+        let mut b = small_model_bytes().clone();
+        for (i, x) in flips {
+            let n = b.len();
+            b[i % n] ^= x;
+        }
+        if reseal && b.len() > 4 {
+            let n = b.len() - 4;
+            let crc = crc32fast::hash(&b[..n]);
+            b[n..].copy_from_slice(&crc.to_le_bytes());
+        }
+        b.truncate(cut.min(b.len()));
+        model_file_entry(&b);
+    }
+
+    #[test]
     fn arbitrary_bytes_never_panic_any_parser(data in prop::collection::vec(any::<u8>(), 0..600)) {
         csv_entry(&data);
         kth_entry(&data);
         acclaim_entry(&data);
         config_entry(&data);
+        model_file_entry(&data);
     }
 }
 

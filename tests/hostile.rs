@@ -260,3 +260,85 @@ fn bone_twice_the_models_length_is_implausible_motion() {
     assert_ne!(out.reasons & reason::IMPLAUSIBLE_MOTION, 0, "{:#x}", out.reasons);
     assert_eq!(out.valid_joints & (1 << 9), 0);
 }
+
+mod model_files {
+    use super::model;
+    use forewarn::model_file::{self, FORMAT_VERSION, ModelFileError, Precision};
+
+    fn bytes() -> Vec<u8> {
+        model_file::to_bytes(&model(), Precision::F32).expect("encode the test model")
+    }
+
+    /// Recomputes the trailing CRC so that a deliberate edit is judged on its content.
+    fn reseal(b: &mut Vec<u8>) {
+        let n = b.len() - 4;
+        let crc = crc32fast::hash(&b[..n]);
+        b[n..].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    #[test]
+    fn intact_file_loads() {
+        let m = model_file::from_bytes(&bytes()).expect("round trip");
+        assert_eq!(m.models.len(), model().models.len());
+    }
+
+    #[test]
+    fn truncated_file_is_truncated_at_every_length() {
+        let b = bytes();
+        let cuts = [0, 3, 8, 12, 15, 16, 40, b.len() / 2, b.len() - 5, b.len() - 1];
+        for cut in cuts {
+            let e = model_file::from_bytes(&b[..cut]).expect_err("truncated file accepted");
+            assert!(
+                matches!(e, ModelFileError::Truncated { .. } | ModelFileError::BadMagic { .. } | ModelFileError::Header { .. }),
+                "cut at {cut}: {e:?}"
+            );
+            assert!(!e.to_string().is_empty());
+        }
+    }
+
+    #[test]
+    fn corrupted_byte_fails_the_checksum() {
+        let mut b = bytes();
+        let i = b.len() * 3 / 4;
+        b[i] ^= 0x40;
+        let e = model_file::from_bytes(&b).unwrap_err();
+        assert!(matches!(e, ModelFileError::Checksum { .. }), "{e:?}");
+    }
+
+    #[test]
+    fn file_of_another_version_is_refused_by_version() {
+        let mut b = bytes();
+        b[8..12].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
+        reseal(&mut b);
+        let e = model_file::from_bytes(&b).unwrap_err();
+        assert!(matches!(e, ModelFileError::UnsupportedVersion { .. }), "{e:?}");
+        assert!(e.to_string().contains(&(FORMAT_VERSION + 1).to_string()), "{e}");
+    }
+
+    #[test]
+    fn file_for_another_skeleton_is_refused_by_skeleton() {
+        let mut m = model();
+        m.skeleton = "coco-17: nose eyes ears shoulders elbows wrists hips knees ankles".to_string();
+        // Writing may refuse it already; if it writes, loading must refuse it.
+        match model_file::to_bytes(&m, Precision::F32) {
+            Err(e) => assert!(e.to_string().contains("skeleton") || e.to_string().contains("coco"), "{e}"),
+            Ok(b) => {
+                let e = model_file::from_bytes(&b).unwrap_err();
+                assert!(matches!(e, ModelFileError::Skeleton { .. }), "{e:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn garbage_is_bad_magic() {
+        let e = model_file::from_bytes(b"this is not a model file, it is some text....").unwrap_err();
+        assert!(matches!(e, ModelFileError::BadMagic { .. }), "{e:?}");
+    }
+
+    #[test]
+    fn missing_file_names_the_path() {
+        let p = std::path::Path::new("/nonexistent/forewarn/model.fwm");
+        let e = model_file::load(p).unwrap_err();
+        assert!(e.to_string().contains("model.fwm"), "{e}");
+    }
+}
