@@ -22,6 +22,7 @@ pub mod forewarn;
 pub mod hazard_run;
 pub mod hazard_score;
 pub mod metrics;
+pub mod plot;
 pub mod report;
 pub mod stats;
 

@@ -403,8 +403,8 @@ fn hazard_section(
                 for ph in hazard_run::PHASES {
                     let t0 = ph * period;
                     let (contact, within) = hazard_run::truth(robot, &plan, &placed, s.rate_hz, t0, k);
-                    for (pi, (f, cal)) in [(&mut fs[0], cal_p), (&mut fs[1], cal_c)].into_iter().enumerate() {
-                        if let (Some(f), Some(cal)) = (f.as_mut(), cal) {
+                    for (pi, cal) in [cal_p, cal_c].into_iter().enumerate() {
+                        if let (Some(Some(f)), Some(cal)) = (fs.get_mut(pi), cal) {
                             let flags = hazard_run::flags_for_cycle(
                                 &mut engine,
                                 &plan,
