@@ -293,3 +293,74 @@ fn backtransform_error_is_zero_with_true_lengths_and_positive_with_median_length
     let e = metrics::backtransform_see(&frames, &med, true);
     assert!(e[4] > 0.01 && e[0] < 1e-12, "{e:?}");
 }
+
+#[test]
+fn end_to_end_on_a_few_hdm05_clips() {
+    use forewarn::eval::report::{self, RunOptions};
+    use forewarn::eval::{EvalSettings, Method};
+    let root = common::data("hdm05-grab-deposit");
+    let clips = [
+        "train/1/HDM_bd_depositFloorR_001_120.amc",
+        "train/1/HDM_bd_depositFloorR_002_120.amc",
+        "train/1/HDM_bd_depositFloorR_003_120.amc",
+        "train/1/HDM_bk_depositFloorR_007_120.amc",
+        "train/1/HDM_bk_depositFloorR_008_120.amc",
+        "train/1/HDM_bk_depositFloorR_009_120.amc",
+    ];
+    let s = EvalSettings {
+        methods: vec![Method::ZeroVelocity, Method::ConstantVelocity, Method::DampedVelocity, Method::PhaseReplayTempo, Method::ForewarnSeed],
+        max_sweeps: 100,
+        ..EvalSettings::default()
+    };
+    let mut cycles = Vec::new();
+    for c in clips {
+        let rec = forewarn::recording::load(&root.join(c), &Default::default()).expect("load HDM05 clip");
+        cycles.extend(data::cycles_from_recording(&rec, s.rate_hz));
+    }
+    assert_eq!(cycles.len(), 6);
+    assert!(cycles.iter().all(|c| c.task == "depositFloorR"));
+    let robot = forewarn::robot::RobotModel::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE))
+        .expect("robot");
+    let o = RunOptions {
+        primary: Method::PhaseReplayTempo,
+        sweep_rank: vec![],
+        sweep_lambda: vec![],
+        sweep_method: Method::ForewarnSeed,
+        robot: Some(robot),
+        progress: false,
+    };
+    let rep = report::evaluate(&cycles, &s, &o);
+    assert_eq!((rep.groups, rep.held_out), (2, 6));
+    let h05 = &rep.horizons["h0.5"];
+    let h10 = &rep.horizons["h1.0"];
+    assert!(h05.frames > 100 && h10.frames > 50, "{} {}", h05.frames, h10.frames);
+    assert!(h05.see_q1_m <= h05.see_median_m && h05.see_median_m <= h05.see_q3_m);
+    // every method scored on the same frames
+    for per_h in rep.methods.values() {
+        assert_eq!(per_h["h0.5"].frames, h05.frames);
+    }
+    // real reaching motion: the 1 s constant-velocity extrapolation overshoots, damping helps
+    let b = &rep.baselines;
+    assert!(b["damped_velocity"]["h1.0"].see_median_m < b["constant_velocity"]["h1.0"].see_median_m);
+    // the phase-matched forecast knows the reach comes back: better than holding at 1 s
+    assert!(h10.see_median_m < b["zero_velocity"]["h1.0"].see_median_m, "{} vs {}", h10.see_median_m, b["zero_velocity"]["h1.0"].see_median_m);
+    // the seed's method ran through the online predictor on every held-out cycle
+    assert!(rep.methods["forewarn_seed"]["h0.5"].see_median_m.is_finite());
+    // coverage with leave-one-person-out calibration is near its 99.5 % target at z = 3
+    assert!(rep.coverage.z3 > 0.9 && rep.coverage.z3 <= 1.0, "z3 coverage {}", rep.coverage.z3);
+    assert!(rep.coverage.z1 <= rep.coverage.z2 && rep.coverage.z2 <= rep.coverage.z3);
+    // hazard: the reach is placed on the robot's path, so contacts happen and are scored
+    let hz = rep.hazard.as_ref().expect("hazard section");
+    let f = &hz.pipelines["forecast"];
+    assert!(f.counts.events > 0 && f.counts.tp > 0);
+    assert!(f.recall >= 0.9, "recall {}", f.recall);
+    // back-transformation error is a few cm at most with median lengths
+    assert!(rep.backtransform.iter().all(|r| r.anchored.median < 0.05 && r.anchored.median > 0.0));
+    let json = serde_json::to_value(&rep).expect("json");
+    for key in ["see_median_m", "see_q1_m", "see_q3_m"] {
+        assert!(json["h0.5"][key].is_number() && json["h1.0"][key].is_number());
+    }
+    assert!(json["baselines"]["zero_velocity"]["h0.5"]["see_median_m"].is_number());
+    assert!(json["h0.5"]["baselines"]["constant_velocity"]["see_median_m"].is_number());
+    assert!(json["coverage"]["z3"].is_number() && json["hazard"]["recall"].is_number() && json["hazard"]["lead_time_s"].is_number());
+}

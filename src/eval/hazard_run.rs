@@ -17,7 +17,8 @@
 //!   **constant velocity** (the same engine fed constant-velocity forecasts, spreads calibrated
 //!   the same way on its own residuals), and **SSM only** (a one-step forecast of the current
 //!   pose with the tracking spread: the engine's separation-vs-S_p check without prediction).
-//! * A frame is **flagged** when the level is not CLEAR (SLOW or STOP).
+//! * A frame is **flagged** when the level is not CLEAR (SLOW or STOP); the scores for STOP
+//!   alone are reported next to them (`*_stop`).
 //!
 //! Cost: one engine evaluation per frame and pipeline, plus the truth (O(K · links) per frame).
 
@@ -88,8 +89,7 @@ pub enum Pipeline {
     SsmOnly,
 }
 
-/// Runs one pipeline over one placed cycle and one robot phase; returns the flag per frame and
-/// the count of STOP frames.
+/// Runs one pipeline over one placed cycle and one robot phase; returns the level per frame.
 #[allow(clippy::too_many_arguments)]
 pub fn flags_for_cycle(
     engine: &mut HazardEngine,
@@ -101,13 +101,13 @@ pub fn flags_for_cycle(
     t0_s: f64,
     f: Option<(&mut dyn Forecaster, &Calibration)>,
     pipeline: Pipeline,
-) -> Vec<bool> {
+) -> Vec<Level> {
     engine.reset();
     let dt = 1.0 / rate_hz;
     let mut fc = Forecast::with_capacity(k);
     let mut state = RobotState::default();
     let mut out_flags = HazardFlags::default();
-    let mut flags = vec![false; frames.len()];
+    let mut flags = vec![Level::Clear; frames.len()];
     let base_ns: u64 = 10_000_000_000;
     let mut step_frame = |t: usize, pos: &[Pose], sig: &[[f64; NUM_JOINTS]], steps: usize, engine: &mut HazardEngine| {
         let stamp = base_ns + ((t + pad) as f64 * dt * 1e9).round() as u64;
@@ -126,7 +126,7 @@ pub fn flags_for_cycle(
         fc.valid_joints = ALL_JOINTS_VALID;
         plan.fill_state(t0_s + t as f64 * dt, stamp, (t + pad) as u64 + 1, 128, &mut state);
         engine.evaluate(&fc, Some(&state), stamp, &mut out_flags);
-        Level::from_u32(out_flags.level) != Level::Clear
+        Level::from_u32(out_flags.level)
     };
     match (pipeline, f) {
         (Pipeline::Forecast, Some((fore, cal))) => {
@@ -174,7 +174,10 @@ pub fn truth(model: &RobotModel, plan: &Plan, frames: &[Pose], rate_hz: f64, t0_
     (contact, within)
 }
 
-/// Adds one cycle's flags to a score.
-pub fn score(score: &mut HazardScore, flags: &[bool], within: &[bool], contact: &[bool], rate_hz: f64) {
-    score.add_cycle(flags, within, contact, 1.0 / rate_hz);
+/// Adds one cycle's levels to two scores: flag = not CLEAR (`warn`) and flag = STOP (`stop`).
+pub fn score(warn: &mut HazardScore, stop: &mut HazardScore, levels: &[Level], within: &[bool], contact: &[bool], rate_hz: f64) {
+    let w: Vec<bool> = levels.iter().map(|l| *l != Level::Clear).collect();
+    let s: Vec<bool> = levels.iter().map(|l| *l == Level::Stop).collect();
+    warn.add_cycle(&w, within, contact, 1.0 / rate_hz);
+    stop.add_cycle(&s, within, contact, 1.0 / rate_hz);
 }

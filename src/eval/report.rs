@@ -387,12 +387,12 @@ fn hazard_section(
     let period = plan.duration_s();
     let pb = bar(folds.len(), o.progress, "hazard");
     let want = [o.primary, Method::ConstantVelocity];
-    let per_fold: Vec<[HazardScore; 3]> = folds
+    let per_fold: Vec<[HazardScore; 6]> = folds
         .par_iter()
         .map(|fold| {
             let refs: Vec<&Cycle> = fold.reference.iter().map(|&i| &cycles[i]).collect();
             let mut fs = super::build_fold(&want, s, &refs);
-            let mut scores: [HazardScore; 3] = Default::default();
+            let mut scores: [HazardScore; 6] = Default::default();
             let Ok(mut engine) = crate::hazard::HazardEngine::new(robot.clone(), hs.clone()) else {
                 return scores;
             };
@@ -416,11 +416,13 @@ fn hazard_section(
                                 Some((f.as_mut(), cal)),
                                 Pipeline::Forecast,
                             );
-                            hazard_run::score(&mut scores[pi], &flags, &within, &contact, s.rate_hz);
+                            let (a, b) = scores.split_at_mut(3);
+                            hazard_run::score(&mut a[pi], &mut b[pi], &flags, &within, &contact, s.rate_hz);
                         }
                     }
                     let flags = hazard_run::flags_for_cycle(&mut engine, &plan, &placed, pad, k, s.rate_hz, t0, None, Pipeline::SsmOnly);
-                    hazard_run::score(&mut scores[2], &flags, &within, &contact, s.rate_hz);
+                    let (a, b) = scores.split_at_mut(3);
+                    hazard_run::score(&mut a[2], &mut b[2], &flags, &within, &contact, s.rate_hz);
                 }
             }
             if let Some(p) = &pb {
@@ -432,9 +434,9 @@ fn hazard_section(
     if let Some(b) = pb {
         b.finish_and_clear();
     }
-    let mut tot: [HazardScore; 3] = Default::default();
+    let mut tot: [HazardScore; 6] = Default::default();
     for f in &per_fold {
-        for i in 0..3 {
+        for i in 0..6 {
             tot[i].merge(&f[i]);
         }
     }
@@ -442,6 +444,9 @@ fn hazard_section(
     pipelines.insert("forecast".to_string(), HazardReport::from(&tot[0]));
     pipelines.insert("constant_velocity".to_string(), HazardReport::from(&tot[1]));
     pipelines.insert("ssm_only".to_string(), HazardReport::from(&tot[2]));
+    pipelines.insert("forecast_stop".to_string(), HazardReport::from(&tot[3]));
+    pipelines.insert("constant_velocity_stop".to_string(), HazardReport::from(&tot[4]));
+    pipelines.insert("ssm_only_stop".to_string(), HazardReport::from(&tot[5]));
     let _ = methods;
     Some(HazardSection {
         recall: tot[0].recall(),
