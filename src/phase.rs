@@ -40,7 +40,7 @@
 //! D_t[j] = d(x_t, r_j) + min(γ·D_{t−1}[j−1], γ·D_{t−1}[j], D_t[j−1])     j in the band
 //! P_t[j] = 1 + P of the chosen predecessor (γ-discounted the same way)     (path length)
 //! γ      = 1 − 1/l                                                      (memory ≈ the window)
-//! band_t = [m_{t−1} + 1 − B, m_{t−1} + 1 + B]                            (follows the match)
+//! band_t = [m_{t−1} + 1 − b, m_{t−1} + 1 − b + 2B]     (follows the match; b = B/2 behind)
 //! m_t    = argmin_{j ∈ band_t} D_t[j],   cost_t = D_t[m_t] / P_t[m_t]
 //! ```
 //!
@@ -49,13 +49,15 @@
 //!
 //! **Re-localisation** (when the person starts over, skips or pauses): every `coarse_step`-th
 //! frame also adds one row to a *coarse* distance ring (the window and the extended reference
-//! both subsampled by `coarse_step`, ≈ 6 at 60 Hz). Every `relocalize_every` frames (0.5 s by
+//! both subsampled by `coarse_step`, 8 at 60 Hz). Every `relocalize_every` frames (0.5 s by
 //! default), and after every `coarse_step` frames while the match is poor or not yet seeded,
-//! the exact subsequence DTW runs on the coarse ring (`(l/s) × (L/s)` cells, ≈ 18,000 at the
-//! paper settings, tens of µs). If its best end lies outside the band and is clearly cheaper
+//! the exact subsequence DTW runs on the coarse ring (`(l/s) × (L/s)` cells, ≈ 10,000 at the
+//! paper settings, ≈ 15 µs). If its best end lies outside the band and is clearly cheaper
 //! than the best coarse end inside the band (`relocalize_ratio`), or the band is unseeded, the
-//! band is re-seeded there and the last `replay` frames of the window are replayed through the
-//! banded recurrence (B × w cells, ≈ 3,200 at 60 Hz). Re-seeding is counted and reported in
+//! band is re-seeded there (the larger of that and the band's own recency-weighted cost is the
+//! reference: the coarse costs average over the whole window and react late when the band has
+//! just lost the path, e.g. at the end of a static stretch longer than B), and the last
+//! `replay` frames of the window are replayed through the banded recurrence (B × w cells, ≈ 3,200 at 60 Hz). Re-seeding is counted and reported in
 //! [`PhaseMatch::relocalized`].
 //!
 //! # Quality
@@ -68,6 +70,10 @@
 
 use crate::model::Model;
 use crate::skeleton::NUM_CHANNELS;
+
+/// Frames inside the matcher are f32 padded to 32 channels (two zeros), so that the distance
+/// runs on whole 8-lane chunks the compiler can vectorise.
+const PAD: usize = 32;
 
 /// Which phase matcher to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -84,8 +90,12 @@ pub enum PhaseMode {
 pub struct PhaseSettings {
     /// Exact or fast.
     pub mode: PhaseMode,
-    /// B: half-width of the band in reference frames (fast mode).
+    /// B: half-width of the band in reference frames (fast mode); the band has 2B + 1 cells.
     pub band_half_width: usize,
+    /// Cells of the band behind the expected position (match + 1), at most 2B; the rest lie
+    /// ahead. Default B/2: people move forward through the task, and a path that runs ahead
+    /// through a static stretch must stay in the band.
+    pub band_behind: usize,
     /// Memory of the streaming recurrence, frames (γ = 1 − 1/memory). Default: the window.
     pub memory: usize,
     /// Subsampling factor of the coarse search.
@@ -103,7 +113,7 @@ pub struct PhaseSettings {
 
 impl PhaseSettings {
     /// Defaults scaled to the model's rate and window: B = 2/3 s (at most (n − 1)/2), coarse
-    /// step ≈ rate/10, periodic re-localisation every 0.5 s, replay B frames, poor cost from the
+    /// step ≈ rate/7.5, periodic re-localisation every 0.5 s, replay B frames, poor cost from the
     /// reference spread (see [`default_poor_cost`]).
     ///
     /// The band width matters: on the synthetic task at 60 Hz, B = 0.33 s agreed with the exact
@@ -114,11 +124,12 @@ impl PhaseSettings {
         let rate = model.rate_hz.max(1.0);
         let n = model.reference_len();
         let band = ((rate * 2.0 / 3.0).round() as usize).max(4).min(n.saturating_sub(1) / 2);
-        let coarse = ((rate / 10.0).round() as usize).max(1);
+        let coarse = ((rate / 7.5).round() as usize).max(1);
         let every = ((rate / 2.0).round() as usize).max(coarse);
         Self {
             mode,
             band_half_width: band,
+            band_behind: band / 2,
             memory: model.window.max(2),
             coarse_step: coarse,
             relocalize_every: every,
@@ -269,21 +280,99 @@ impl AngleWindow {
     }
 }
 
-/// Euclidean distance of two 30-channel frames, f32.
+/// Euclidean distance of two padded frames, f32, eight independent partial sums.
 #[inline]
-fn dist(a: &[f32], b: &[f32]) -> f32 {
-    let mut s = 0.0f32;
-    for (x, y) in a.iter().zip(b) {
-        let d = x - y;
-        s += d * d;
+fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    for (ca, cb) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+        for ((s, x), y) in acc.iter_mut().zip(ca).zip(cb) {
+            let d = x - y;
+            *s += d * d;
+        }
     }
-    s.sqrt()
+    acc.iter().sum::<f32>().sqrt()
+}
+
+#[inline]
+fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
+    *out = [0.0; PAD];
+    for (d, s) in out.iter_mut().zip(x) {
+        *d = *s as f32;
+    }
+}
+
+/// One cell of the symmetric1 recurrence: min of diagonal, vertical, horizontal (ties in
+/// that order), written as selects so that it compiles without data-dependent branches.
+#[inline(always)]
+fn cell(d: f32, diag: (f32, f32), up: (f32, f32), left: (f32, f32)) -> (f32, f32) {
+    let c1 = up.0 < diag.0;
+    let b = if c1 { up } else { diag };
+    let c2 = left.0 < b.0;
+    let b = if c2 { left } else { b };
+    (d + b.0, b.1 + 1.0)
 }
 
 /// Subsequence DTW (open begin, open end, symmetric1) over precomputed distance rows.
 /// Leaves the last row of accumulated costs in `row_d` and path lengths in `row_p`.
 /// Returns the number of rows processed.
+///
+/// Rows are processed two at a time, skewed by one column, so that the two horizontal
+/// dependency chains (each cell needs its left neighbour) run interleaved: about twice the
+/// throughput of the one-row loop, identical results (tested).
 fn subsequence_dtw<'a>(
+    rows: impl Iterator<Item = &'a [f32]>,
+    row_d: &mut [f32],
+    row_p: &mut [f32],
+) -> usize {
+    const INF: (f32, f32) = (f32::INFINITY, 0.0);
+    let mut rows = rows;
+    let Some(first) = rows.next() else { return 0 };
+    for ((d, rd), rp) in first.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+        *rd = *d;
+        *rp = 1.0;
+    }
+    let mut count = 1usize;
+    loop {
+        let Some(r1) = rows.next() else { break };
+        match rows.next() {
+            Some(r2) => {
+                let mut diag1 = INF; // D_{i−1}[j−1]
+                let mut left1 = INF; // D_i[j−1]
+                let mut left2 = INF; // D_{i+1}[j−1]
+                for (((d1, d2), rd), rp) in r1.iter().zip(r2).zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+                    let up1 = (*rd, *rp);
+                    let a = cell(*d1, diag1, up1, left1);
+                    let b = cell(*d2, left1, a, left2);
+                    diag1 = up1;
+                    left1 = a;
+                    left2 = b;
+                    *rd = b.0;
+                    *rp = b.1;
+                }
+                count += 2;
+            }
+            None => {
+                let mut diag = INF;
+                let mut left = INF;
+                for ((d, rd), rp) in r1.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
+                    let up = (*rd, *rp);
+                    let a = cell(*d, diag, up, left);
+                    diag = up;
+                    left = a;
+                    *rd = a.0;
+                    *rp = a.1;
+                }
+                count += 1;
+                break;
+            }
+        }
+    }
+    count
+}
+
+/// The plain one-row-at-a-time recurrence (reference for the paired version).
+#[cfg(test)]
+fn subsequence_dtw_rowwise<'a>(
     rows: impl Iterator<Item = &'a [f32]>,
     row_d: &mut [f32],
     row_p: &mut [f32],
@@ -303,16 +392,14 @@ fn subsequence_dtw<'a>(
             for ((d, rd), rp) in dist_row.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
                 let up_d = *rd;
                 let up_p = *rp;
-                // min of diagonal, vertical (same reference frame), horizontal
-                let (mut best_d, mut best_p) = (diag_d, diag_p);
-                if up_d < best_d {
-                    best_d = up_d;
-                    best_p = up_p;
-                }
-                if left_d < best_d {
-                    best_d = left_d;
-                    best_p = left_p;
-                }
+                // min of diagonal, vertical (same reference frame), horizontal; written as
+                // selects so that it compiles without data-dependent branches
+                let c1 = up_d < diag_d;
+                let best_d = if c1 { up_d } else { diag_d };
+                let best_p = if c1 { up_p } else { diag_p };
+                let c2 = left_d < best_d;
+                let best_d = if c2 { left_d } else { best_d };
+                let best_p = if c2 { left_p } else { best_p };
                 let nd = d + best_d;
                 let np = best_p + 1.0;
                 diag_d = up_d;
@@ -376,10 +463,10 @@ pub struct PhaseMatcher {
     n: usize,
     /// L = l + n
     ext_len: usize,
-    /// Extended reference, L × 30, f32.
+    /// Extended reference, L × 32 (padded), f32.
     ext: Vec<f32>,
     /// The newest frame as f32.
-    x32: [f32; NUM_CHANNELS],
+    x32: [f32; PAD],
     /// Frames observed since the last reset.
     observed: u64,
 
@@ -392,6 +479,7 @@ pub struct PhaseMatcher {
 
     // fast: band
     w: usize,
+    behind: usize,
     gamma: f32,
     band_start: usize,
     band_seeded: bool,
@@ -450,13 +538,15 @@ impl PhaseMatcher {
             });
         }
         let ext_len = window + n;
-        let mut ext = Vec::with_capacity(ext_len * NUM_CHANNELS);
+        let mut ext = Vec::with_capacity(ext_len * PAD);
         let mut flat = [0.0f64; NUM_CHANNELS];
+        let mut padded = [0.0f32; PAD];
         for e in 0..ext_len {
             if let Some(a) = model.extended_frame(e) {
                 crate::skeleton::flatten_angles(a, &mut flat);
             }
-            ext.extend(flat.iter().map(|v| *v as f32));
+            to_padded(&flat, &mut padded);
+            ext.extend_from_slice(&padded);
         }
         let exact = s.mode == PhaseMode::Exact;
         let (ring_rows, row_len) = if exact { (window, ext_len) } else { (0, 0) };
@@ -464,9 +554,9 @@ impl PhaseMatcher {
         let step = s.coarse_step;
         let coarse_len = if exact { 0 } else { ext_len.div_ceil(step) };
         let coarse_cap = if exact { 0 } else { window.div_ceil(step) };
-        let mut coarse_ext = Vec::with_capacity(coarse_len * NUM_CHANNELS);
+        let mut coarse_ext = Vec::with_capacity(coarse_len * PAD);
         for c in 0..coarse_len {
-            if let Some(f) = ext.chunks_exact(NUM_CHANNELS).nth(c * step) {
+            if let Some(f) = ext.chunks_exact(PAD).nth(c * step) {
                 coarse_ext.extend_from_slice(f);
             }
         }
@@ -476,7 +566,7 @@ impl PhaseMatcher {
             n,
             ext_len,
             ext,
-            x32: [0.0; NUM_CHANNELS],
+            x32: [0.0; PAD],
             observed: 0,
             dist_ring: vec![0.0; ring_rows * row_len],
             dist_head: 0,
@@ -484,6 +574,7 @@ impl PhaseMatcher {
             row_d: vec![0.0; row_len],
             row_p: vec![0.0; row_len],
             w,
+            behind: s.band_behind.min(2 * s.band_half_width),
             gamma: (1.0 - 1.0 / s.memory as f64) as f32,
             band_start: 0,
             band_seeded: false,
@@ -547,7 +638,7 @@ impl PhaseMatcher {
     #[inline]
     fn cyc_frame(&self, phase: usize) -> &[f32] {
         let e = self.window + phase % self.n;
-        self.ext.get(e * NUM_CHANNELS..(e + 1) * NUM_CHANNELS).unwrap_or(&[])
+        self.ext.get(e * PAD..e * PAD + NUM_CHANNELS).unwrap_or(&[])
     }
 
     fn quality(&self, cost: f64) -> MatchQuality {
@@ -569,9 +660,7 @@ impl PhaseMatcher {
     /// None.
     pub fn observe(&mut self, window: &AngleWindow) {
         let Some(x) = window.get(0) else { return };
-        for (d, s) in self.x32.iter_mut().zip(x) {
-            *d = *s as f32;
-        }
+        to_padded(x, &mut self.x32);
         self.observed += 1;
         match self.settings.mode {
             PhaseMode::Exact => self.observe_exact(),
@@ -583,7 +672,7 @@ impl PhaseMatcher {
         let l = self.ext_len;
         let x = self.x32;
         if let Some(row) = self.dist_ring.chunks_exact_mut(l).nth(self.dist_head) {
-            for (d, r) in row.iter_mut().zip(self.ext.chunks_exact(NUM_CHANNELS)) {
+            for (d, r) in row.iter_mut().zip(self.ext.chunks_exact(PAD)) {
                 *d = dist(&x, r);
             }
         }
@@ -622,7 +711,7 @@ impl PhaseMatcher {
 
     fn observe_fast(&mut self, window: &AngleWindow) {
         if self.band_seeded {
-            let next = (self.band_match.phase + 1 + self.n - self.settings.band_half_width) % self.n;
+            let next = (self.band_match.phase + 1 + self.n - self.behind) % self.n;
             let x = self.x32;
             self.band_step(&x, next, false);
         }
@@ -633,7 +722,7 @@ impl PhaseMatcher {
             let cl = self.coarse_len;
             let x = self.x32;
             if let Some(row) = self.coarse_ring.chunks_exact_mut(cl).nth(self.coarse_head) {
-                for (d, r) in row.iter_mut().zip(self.coarse_ext.chunks_exact(NUM_CHANNELS)) {
+                for (d, r) in row.iter_mut().zip(self.coarse_ext.chunks_exact(PAD)) {
                     *d = dist(&x, r);
                 }
             }
@@ -654,7 +743,7 @@ impl PhaseMatcher {
     }
 
     /// One banded step with the band starting at `start` (cyclic). `fresh`: no history.
-    fn band_step(&mut self, x: &[f32; NUM_CHANNELS], start: usize, fresh: bool) {
+    fn band_step(&mut self, x: &[f32; PAD], start: usize, fresh: bool) {
         let n = self.n;
         let delta = cyc_diff(start, self.band_start, n);
         let gamma = self.gamma;
@@ -664,7 +753,7 @@ impl PhaseMatcher {
         for q in 0..self.w {
             let phase = (start + q) % n;
             let e = self.window + phase;
-            let d = match self.ext.get(e * NUM_CHANNELS..(e + 1) * NUM_CHANNELS) {
+            let d = match self.ext.get(e * PAD..(e + 1) * PAD) {
                 Some(r) => dist(x, r),
                 None => f32::INFINITY,
             };
@@ -759,7 +848,10 @@ impl PhaseMatcher {
                         cost_here = cost_here.min(f64::from(*d) / f64::from(p.max(1.0)));
                     }
                 }
-                cost_best < self.settings.relocalize_ratio * cost_here
+                // the coarse costs average over the whole window and react slowly to a band
+                // that has just lost the path; the band's own (recency-weighted) cost does not
+                let reference = cost_here.max(self.band_match.cost);
+                cost_best < self.settings.relocalize_ratio * reference
                     || (self.band_match.quality == MatchQuality::Poor && cost_best < cost_here)
             }
         };
@@ -770,16 +862,14 @@ impl PhaseMatcher {
         // candidate would have been
         let r = self.settings.replay.max(1).min(window.len());
         let n = self.n;
-        let b_half = self.settings.band_half_width;
+        let b_half = self.behind;
         let first_centre = (cand + n - (r - 1) % n) % n;
         let mut start = (first_centre + n - b_half % n) % n;
         let mut fresh = true;
         for age in (0..r).rev() {
             let Some(f) = window.get(age) else { continue };
-            let mut x = [0.0f32; NUM_CHANNELS];
-            for (d, s) in x.iter_mut().zip(f) {
-                *d = *s as f32;
-            }
+            let mut x = [0.0f32; PAD];
+            to_padded(f, &mut x);
             self.band_step(&x, start, fresh);
             fresh = false;
             if self.band_match.quality == MatchQuality::None {
@@ -816,7 +906,7 @@ impl PhaseMatcher {
         self.n
     }
 
-    /// The cyclic reference frame at `phase` (f32, 30 channels).
+    /// The cyclic reference frame at `phase` (f32, the 30 channels).
     pub fn reference_frame(&self, phase: usize) -> &[f32] {
         self.cyc_frame(phase)
     }
@@ -859,6 +949,13 @@ pub struct Agreement {
     pub max_phase_diff: usize,
     /// Re-seeds of the fast band.
     pub relocalizations: u64,
+    /// Frames where the exact match ended on the last frame of the extended reference. The
+    /// extended reference has no continuation past the cycle's end, so a person who has already
+    /// started the next cycle is pinned there until the window has moved on; the cyclic fast
+    /// matcher is not. Disagreements on these frames are the exact mode's.
+    pub exact_at_reference_end: usize,
+    /// `within_one_model / frames` over the frames not pinned at the reference end.
+    pub fraction_within_one_excluding_end: f64,
 }
 
 /// Runs the fast and the exact matcher side by side over `frames` (flattened angles at the
@@ -883,6 +980,7 @@ pub fn agreement(
     let mut win = AngleWindow::new(model.window);
     let mut out = Agreement::default();
     let mut phase_sum = 0usize;
+    let mut within_free = 0usize;
     for f in frames {
         win.push(f);
         mf.observe(&win);
@@ -899,8 +997,15 @@ pub fn agreement(
         let ib = table.get(b.phase).copied().unwrap_or(0);
         let dm = cyclic_distance(ia, ib, count);
         out.frames += 1;
+        let pinned = b.phase + 1 == model.reference_len();
+        if pinned {
+            out.exact_at_reference_end += 1;
+        }
         if dm <= 1 {
             out.within_one_model += 1;
+            if !pinned {
+                within_free += 1;
+            }
         }
         if dm == 0 {
             out.same_model += 1;
@@ -912,6 +1017,8 @@ pub fn agreement(
     if out.frames > 0 {
         out.fraction_within_one = out.within_one_model as f64 / out.frames as f64;
         out.mean_phase_diff = phase_sum as f64 / out.frames as f64;
+        let free = out.frames - out.exact_at_reference_end;
+        out.fraction_within_one_excluding_end = if free > 0 { within_free as f64 / free as f64 } else { 0.0 };
     }
     out.relocalizations = mf.relocalizations();
     Ok(out)
@@ -1044,6 +1151,27 @@ mod tests {
             }
             let r = pm.current();
             assert_eq!(r.quality, MatchQuality::Poor, "{mode:?}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn paired_dtw_equals_the_row_by_row_recurrence() {
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 1000) as f32 / 100.0
+        };
+        for rows in [1usize, 2, 3, 7, 10] {
+            let cols = 57;
+            let data: Vec<f32> = (0..rows * cols).map(|_| rnd()).collect();
+            let (mut a_d, mut a_p) = (vec![0.0; cols], vec![0.0; cols]);
+            let (mut b_d, mut b_p) = (vec![0.0; cols], vec![0.0; cols]);
+            assert_eq!(subsequence_dtw(data.chunks_exact(cols), &mut a_d, &mut a_p), rows);
+            subsequence_dtw_rowwise(data.chunks_exact(cols), &mut b_d, &mut b_p);
+            assert_eq!(a_d, b_d, "{rows} rows");
+            assert_eq!(a_p, b_p, "{rows} rows");
         }
     }
 

@@ -92,7 +92,7 @@ pub struct RunCounters {
     pub send_errors: u64,
     /// Failed receives.
     pub receive_errors: u64,
-    /// Wake-ups handled.
+    /// Pose-queue drains (wake-ups and ticks).
     pub wakeups: u64,
     /// Frames answered while the robot state was missing or stale.
     pub robot_stale_frames: u64,
@@ -221,7 +221,10 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
     }
 
     fn on_tick(&mut self) {
-        self.drain_robot();
+        // Also drains the pose queue: it attaches the subscriber to publishers that appeared
+        // since the last receive (a publisher waits on a full queue only once the subscriber
+        // has attached) and answers frames whose wake-up was missed.
+        self.on_pose();
         let now = monotonic_ns();
         let robot = self.fresh_robot(now).copied();
         // Heartbeats are collected first (the pipeline is borrowed while it emits them);
@@ -250,6 +253,21 @@ pub fn serve<F: ForecastStage, H: HazardStage>(
     pipeline: &mut Pipeline<F, H>,
     settings: &Settings,
     stop: Option<&AtomicBool>,
+) -> Result<RunReport, RunError> {
+    serve_counting(ipc, pipeline, settings, stop, None)
+}
+
+/// [`serve`], logging the process's heap allocations per frame on the slow tick:
+/// `alloc_count` returns the allocations made so far (the binary's counting allocator).
+///
+/// # Errors
+/// As [`serve`].
+pub fn serve_counting<F: ForecastStage, H: HazardStage>(
+    ipc: &Ipc,
+    pipeline: &mut Pipeline<F, H>,
+    settings: &Settings,
+    stop: Option<&AtomicBool>,
+    alloc_count: Option<&dyn Fn() -> u64>,
 ) -> Result<RunReport, RunError> {
     let pose_rx = ipc.pose_receiver()?;
     let robot_rx = ipc.robot_receiver()?;
@@ -298,6 +316,8 @@ pub fn serve<F: ForecastStage, H: HazardStage>(
 
     let stats_ns = u64::try_from(settings.stats_interval.as_nanos()).unwrap_or(u64::MAX);
     let mut last_stats = monotonic_ns();
+    let mut last_allocs = alloc_count.map_or(0, |f| f());
+    let mut last_frames = 0u64;
     let end = loop {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             break RunEnd::StopFlag;
@@ -330,6 +350,20 @@ pub fn serve<F: ForecastStage, H: HazardStage>(
         if now.saturating_sub(last_stats) >= stats_ns {
             last_stats = now;
             log_counters(&lp.counters, lp.pipeline);
+            if let Some(count) = alloc_count {
+                let a = count();
+                let frames = lp.counters.pose_frames - last_frames;
+                if frames > 0 {
+                    tracing::info!(
+                        allocations = a - last_allocs,
+                        frames,
+                        allocations_per_frame = (a - last_allocs) as f64 / frames as f64,
+                        "sidecar heap allocations since the last tick (whole process, IPC and logging included)"
+                    );
+                }
+                last_allocs = a;
+                last_frames = lp.counters.pose_frames;
+            }
         }
     };
     log_counters(&lp.counters, lp.pipeline);
@@ -359,6 +393,130 @@ where
         receive_errors = c.receive_errors,
         "sidecar counters"
     );
+}
+
+/// Model spec that builds the synthetic-task model at start-up instead of reading a file.
+pub const BUILTIN_SYNTHETIC_MODEL: &str = "builtin:synthetic";
+
+/// Getting the model failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelLoadError {
+    /// The model file could not be read or is invalid.
+    #[error("model file {path}: {cause}")]
+    File {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        cause: String,
+    },
+    /// The built-in synthetic model could not be built.
+    #[error("built-in synthetic model: {0}")]
+    Builtin(String),
+}
+
+/// The model named by `spec`: a model file written by `forewarn fit`, or
+/// [`BUILTIN_SYNTHETIC_MODEL`] ([`builtin_synthetic_model`]).
+///
+/// # Errors
+/// [`ModelLoadError`] naming the file and the cause.
+pub fn load_model(spec: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
+    if spec.as_os_str() == BUILTIN_SYNTHETIC_MODEL {
+        return builtin_synthetic_model();
+    }
+    model_file_load(spec)
+}
+
+fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
+    if !path.exists() {
+        return Err(ModelLoadError::File {
+            path: path.display().to_string(),
+            cause: format!("no such file (fit one with `forewarn fit`, or use `--model {BUILTIN_SYNTHETIC_MODEL}`)"),
+        });
+    }
+    Err(ModelLoadError::File {
+        path: path.display().to_string(),
+        cause: "this build cannot read model files yet (the model-file reader is not part of it); \
+                use `--model builtin:synthetic`"
+            .to_string(),
+    })
+}
+
+/// A model of the bundled synthetic task built at start-up (≈ 1 s): the default synthetic
+/// recording ([`crate::synth::SynthSettings::default`], 60 Hz, 9 cycles) → joint angles →
+/// cycles at the generator's true boundaries, each resampled to the median cycle length →
+/// reference = per-step mean, spread = per-step standard deviation across cycles → a dense
+/// collection (l = 4 s, k = 1 s, m = 2) of closed-form ridge regressions
+/// ([`crate::predict::testkit::ridge_model`], λ = 1e-3). Used by `demo` and the tests when no
+/// fitted model file is at hand; it is not the paper's CP-rank-constrained `rrr` fit.
+///
+/// # Errors
+/// [`ModelLoadError::Builtin`] if the generator fails (cannot happen with its defaults).
+pub fn builtin_synthetic_model() -> Result<crate::model::Model, ModelLoadError> {
+    use crate::skeleton::{Angles, NUM_JOINTS, median_lengths, to_angles};
+    let settings = crate::synth::SynthSettings::default();
+    let rec = crate::synth::generate(&settings).map_err(|e| ModelLoadError::Builtin(e.to_string()))?;
+    let track = rec.people.first().ok_or_else(|| ModelLoadError::Builtin("no track".into()))?;
+    let starts = rec.cycle_starts.clone().unwrap_or_default();
+    let angles: Vec<Angles> = track
+        .frames
+        .iter()
+        .map(|p| {
+            let mut a = [[0.0; 3]; NUM_JOINTS];
+            let mut l = [0.0; NUM_JOINTS];
+            to_angles(p, &mut a, &mut l);
+            a
+        })
+        .collect();
+    let mut cycles: Vec<(usize, usize)> =
+        starts.windows(2).map(|w| (w[0], w[1])).filter(|(a, b)| b > a && *b <= angles.len()).collect();
+    if cycles.is_empty() {
+        cycles.push((0, angles.len()));
+    }
+    let mut lens: Vec<usize> = cycles.iter().map(|(a, b)| b - a).collect();
+    lens.sort_unstable();
+    let n = lens[lens.len() / 2].max(2);
+    let mut mean = vec![[[0.0; 3]; NUM_JOINTS]; n];
+    let mut sq = vec![[[0.0; 3]; NUM_JOINTS]; n];
+    for &(a, b) in &cycles {
+        let len = b - a;
+        for t in 0..n {
+            let u = t as f64 * len as f64 / n as f64;
+            let i0 = a + (u.floor() as usize).min(len - 1);
+            let i1 = (i0 + 1).min(angles.len() - 1);
+            let f = u - u.floor();
+            for j in 0..NUM_JOINTS {
+                for v in 0..3 {
+                    let x = angles[i0][j][v] * (1.0 - f) + angles[i1][j][v] * f;
+                    mean[t][j][v] += x;
+                    sq[t][j][v] += x * x;
+                }
+            }
+        }
+    }
+    let k = cycles.len() as f64;
+    let mut spread = vec![[[0.0; 3]; NUM_JOINTS]; n];
+    for t in 0..n {
+        for j in 0..NUM_JOINTS {
+            for v in 0..3 {
+                let m = mean[t][j][v] / k;
+                let var = (sq[t][j][v] / k - m * m).max(0.0);
+                mean[t][j][v] = m;
+                spread[t][j][v] = var.sqrt().max(0.01);
+            }
+        }
+    }
+    let lengths = median_lengths(&track.frames);
+    let rate = rec.rate_hz;
+    let window = (4.0 * rate).round() as usize;
+    let horizon = (1.0 * rate).round() as usize;
+    let mut model = crate::predict::testkit::ridge_model(mean, spread, lengths, rate, window, horizon, 2, 1e-3);
+    model.provenance.synthetic = true;
+    model.provenance.settings = format!(
+        "built-in: synthetic default recording ({} cycles at {rate} Hz), ridge collection l = {window}, k = {horizon}, m = 2, lambda = 1e-3",
+        cycles.len()
+    );
+    Ok(model)
 }
 
 #[cfg(test)]
@@ -427,16 +585,19 @@ mod tests {
         let flags_rx = ipc.hazard_receiver().expect("flags rx");
         let robot_tx = ipc.robot_sender().expect("robot tx");
         let pose_tx = ipc.pose_sender().expect("pose tx");
-        // Wait for the sidecar's first heartbeat (nobody tracked → STOP for NO_PERSON).
+        // Wait for the sidecar's heartbeats (nobody tracked → STOP for NO_PERSON); after the
+        // third, a tick has drained the pose queue since `pose_tx` exists, so its subscriber
+        // is attached and a burst larger than the queue waits instead of being cut.
         let t0 = std::time::Instant::now();
-        let first = loop {
+        let mut beats = 0;
+        while beats < 3 {
             if let Some(f) = flags_rx.receive().expect("rx") {
-                break f;
+                assert_eq!((f.person, f.level()), (NO_PERSON, Level::Stop));
+                beats += 1;
             }
             assert!(t0.elapsed() < Duration::from_secs(10), "sidecar did not come up");
             std::thread::sleep(Duration::from_millis(2));
-        };
-        assert_eq!((first.person, first.level()), (NO_PERSON, Level::Stop));
+        }
 
         let mut answers = Vec::new();
         let mut heartbeats = Vec::new();

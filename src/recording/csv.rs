@@ -74,7 +74,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
     let mut synthetic = false;
     let mut cycle_starts: Option<(usize, Vec<usize>)> = None;
     // column index of t, person, and each joint axis
-    let mut header: Option<(usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS])> = None;
+    let mut header: Option<Header> = None;
     let mut names: Vec<String> = Vec::new();
     let mut name_idx: HashMap<String, usize> = HashMap::new();
     let mut rows: Vec<Row> = Vec::new();
@@ -239,6 +239,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
         }
         n_frames = n_frames.max(f as usize + 1);
     }
+    if tracks.len().saturating_mul(n_frames) > 50_000_000 {
+        return Err(RecordingError::invalid(
+            path,
+            format!("{} people × {n_frames} frames is more than this reader holds (50 million person-frames)", tracks.len()),
+        ));
+    }
     for (tr, seen) in tracks.iter_mut().zip(seen_line.iter_mut()) {
         tr.frames = vec![[[f64::NAN; 3]; NUM_JOINTS]; n_frames];
         tr.valid = vec![0; n_frames];
@@ -284,11 +290,14 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
     })
 }
 
+/// Column count, `t` column, `person` column, joint-axis columns.
+type Header = (usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS]);
+
 fn parse_header(
     path: &Path,
     ln: usize,
     line: &str,
-) -> Result<(usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS]), RecordingError> {
+) -> Result<Header, RecordingError> {
     let cols: Vec<&str> = line.split(',').map(|s| s.trim()).collect();
     let find = |name: &str| cols.iter().position(|c| c.eq_ignore_ascii_case(name));
     let expected = "a header row `t,person,hip_x,hip_y,hip_z,…` naming t and the 30 joint columns";
