@@ -2,10 +2,8 @@
 //! `forewarn replay` (pose publisher), `forewarn robot-sim` (robot-state publisher), and this
 //! test process as the flags subscriber. Each test has its own service prefix (test + pid).
 //!
-//! The tests on `forewarn run` are marked `#[ignore]` until the `run`/`replay` commands of the
-//! sidecar issue are on main (they were written against its branch and could not be run here);
-//! `cargo test --test faults -- --ignored` runs them. The start-up test on the latency helper
-//! runs now.
+//! `second_sidecar_on_the_same_services_is_refused_with_a_clear_message` is ignored: `forewarn
+//! run` does not refuse a second sidecar yet (a finding for the sidecar's owner).
 //!
 //! No wall-clock assertion except where the requirement *is* a time (the watchdogs): those
 //! compare CLOCK_MONOTONIC stamps carried in the flags against a generous bound (several
@@ -155,7 +153,6 @@ fn cell(test: &str) -> (PathBuf, String, Ipc, forewarn::ipc::Receiver<HazardFlag
 }
 
 #[test]
-#[ignore = "needs `forewarn run` / `replay` (sidecar issue) on main"]
 fn pose_publisher_sigkilled_mid_stream_gives_pose_stale_stop_within_the_watchdog() {
     let (_d, _p, _ipc, rx, _sc, _rb, mut rp) = cell("pose_kill");
     let last = until(&rx, Duration::from_secs(5), is_answer).expect("answers flow");
@@ -180,7 +177,6 @@ fn pose_publisher_sigkilled_mid_stream_gives_pose_stale_stop_within_the_watchdog
 }
 
 #[test]
-#[ignore = "needs `forewarn run` / `replay` (sidecar issue) on main"]
 fn robot_state_publisher_killed_gives_robot_stale_stop() {
     let (_d, _p, _ipc, rx, _sc, mut rb, _rp) = cell("robot_kill");
     rb.sigkill();
@@ -193,7 +189,6 @@ fn robot_state_publisher_killed_gives_robot_stale_stop() {
 }
 
 #[test]
-#[ignore = "needs `forewarn run` / `replay` (sidecar issue) on main"]
 fn sidecar_sigkilled_and_restarted_recovers_its_services_and_answers() {
     let (dir, p, _ipc, rx, mut sc, _rb, _rp) = cell("sidecar_restart");
     sc.sigkill(); // leaves its node, ports and shared memory behind
@@ -210,7 +205,6 @@ fn sidecar_sigkilled_and_restarted_recovers_its_services_and_answers() {
 }
 
 #[test]
-#[ignore = "needs `forewarn run` / `replay` (sidecar issue) on main"]
 fn subscriber_that_stops_reading_does_not_block_the_sidecar() {
     let (_d, p, _ipc, rx, _sc, _rb, _rp) = cell("stuck_reader");
     // A second reader that never reads, in another node.
@@ -224,7 +218,7 @@ fn subscriber_that_stops_reading_does_not_block_the_sidecar() {
 }
 
 #[test]
-#[ignore = "needs `forewarn run` / `replay` (sidecar issue) on main"]
+#[ignore = "run: a second sidecar on the same services is not refused (both serve); reported"]
 fn second_sidecar_on_the_same_services_is_refused_with_a_clear_message() {
     let (dir, p, _ipc, _rx, _sc, _rb, _rp) = cell("second_sidecar");
     let mut second = sidecar(&dir, "sidecar-second", &p);
@@ -235,7 +229,6 @@ fn second_sidecar_on_the_same_services_is_refused_with_a_clear_message() {
 }
 
 #[test]
-#[ignore = "needs `forewarn run` / `replay` (sidecar issue) on main"]
 fn shared_memory_unavailable_is_a_clear_error_at_start() {
     // /dev/shm read-only in a private mount namespace (needs root, as CI runs).
     let dir = common::scratch("no_shm");
