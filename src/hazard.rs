@@ -1024,20 +1024,6 @@ impl HazardEngine {
     }
 }
 
-impl crate::pipeline::HazardStage for HazardEngine {
-    fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags) {
-        HazardEngine::evaluate(self, forecast, robot, now_ns, out);
-    }
-    fn sphere_radius(&self, joint: usize, sigma_m: f64) -> f64 {
-        let s = &self.settings.shapes;
-        let margin = s.body_margin_m.get(joint).copied().unwrap_or_else(|| s.body_margin_m.iter().cloned().fold(0.0, f64::max));
-        s.z * sigma_m + margin
-    }
-    fn reset(&mut self) {
-        HazardEngine::reset(self);
-    }
-}
-
 /// Time interval of slot k, s relative to the robot stamp: halfway to the neighbours, clipped
 /// to the horizon; with no predicted steps, from the pose to now.
 #[inline]
