@@ -434,12 +434,8 @@ fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelL
             cause: format!("no such file (fit one with `forewarn fit`, or use `--model {BUILTIN_SYNTHETIC_MODEL}`)"),
         });
     }
-    Err(ModelLoadError::File {
-        path: path.display().to_string(),
-        cause: "this build cannot read model files yet (the model-file reader is not part of it); \
-                use `--model builtin:synthetic`"
-            .to_string(),
-    })
+    crate::model_file::load(path)
+        .map_err(|e| ModelLoadError::File { path: path.display().to_string(), cause: e.to_string() })
 }
 
 /// A model of the bundled synthetic task built at start-up (≈ 1 s): the default synthetic
@@ -552,6 +548,21 @@ mod tests {
             s
         }
         fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn model_spec_loads_a_model_file_or_builds_the_builtin_one() {
+        let builtin = load_model(std::path::Path::new(BUILTIN_SYNTHETIC_MODEL)).expect("builtin");
+        assert!(builtin.provenance.synthetic);
+        assert_eq!((builtin.window, builtin.horizon), (240, 60));
+        let dir = std::env::temp_dir().join(format!("forewarn-run-model-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("m.fwm");
+        crate::model_file::save(&path, &builtin).expect("save");
+        let again = load_model(&path).expect("load file");
+        assert_eq!(again.models.len(), builtin.models.len());
+        let missing = load_model(&dir.join("absent.fwm")).expect_err("missing file");
+        assert!(missing.to_string().contains("absent.fwm"), "{missing}");
     }
 
     #[test]
