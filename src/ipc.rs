@@ -170,6 +170,17 @@ impl fmt::Display for Topic {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum IpcSetupError {
+    /// Another live sidecar already publishes hazard flags on this service.
+    #[error(
+        "another sidecar is already running: the hazard service {name:?} already has {publishers} \
+         live publisher(s); stop it or choose other service names (--service-prefix)"
+    )]
+    AlreadyServed {
+        /// The hazard service name.
+        name: String,
+        /// Live publishers found.
+        publishers: usize,
+    },
     /// A service name is not valid for iceoryx2.
     #[error("invalid {topic} service name {name:?}: {cause}")]
     ServiceName {
@@ -462,6 +473,15 @@ impl Ipc {
 
     fn sender<T: fmt::Debug + ZeroCopySend + Copy + 'static>(&self, topic: Topic) -> Result<Sender<T>, IpcSetupError> {
         let service = self.ps_service::<T>(topic)?;
+        if topic == Topic::Hazard {
+            // One sidecar per set of services: a second one would answer every frame twice.
+            // Publishers of dead processes were removed by the dead-node cleanup in `open`.
+            use iceoryx2::service::port_factory::PortFactory as _;
+            let existing = service.dynamic_config().number_of_publishers();
+            if existing > 0 {
+                return Err(IpcSetupError::AlreadyServed { name: self.name_of(topic).to_string(), publishers: existing });
+            }
+        }
         let event = self.event_service(topic)?;
         let builder = service.publisher_builder().max_loaned_samples(2);
         let discarded = Arc::new(AtomicU64::new(0));

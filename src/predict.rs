@@ -112,9 +112,9 @@ pub struct PredictorSettings {
     pub max_joint_speed_mps: f64,
     /// Slack added to the joint-jump limit, m (default 0.05).
     pub jump_margin_m: f64,
-    /// Relative bone-length tolerance against the model's lengths (default 0.35).
+    /// Relative bone-length tolerance against the model's lengths (default 0.25).
     pub bone_tolerance_rel: f64,
-    /// Absolute bone-length slack, m (default 0.05).
+    /// Absolute bone-length slack, m (default 0.03).
     pub bone_tolerance_abs_m: f64,
     /// Coordinates beyond ±this are invalid, m (default 20).
     pub coordinate_limit_m: f64,
@@ -145,8 +145,8 @@ impl Default for PredictorSettings {
             max_human_speed_mps: 2.0,
             max_joint_speed_mps: 6.0,
             jump_margin_m: 0.05,
-            bone_tolerance_rel: 0.35,
-            bone_tolerance_abs_m: 0.05,
+            bone_tolerance_rel: 0.25,
+            bone_tolerance_abs_m: 0.03,
             coordinate_limit_m: 20.0,
             max_hold_s: 0.1,
             max_fill_s: 0.25,

@@ -2,9 +2,6 @@
 //! `forewarn replay` (pose publisher), `forewarn robot-sim` (robot-state publisher), and this
 //! test process as the flags subscriber. Each test has its own service prefix (test + pid).
 //!
-//! `second_sidecar_on_the_same_services_is_refused_with_a_clear_message` is ignored: `forewarn
-//! run` does not refuse a second sidecar yet (a finding for the sidecar's owner).
-//!
 //! No wall-clock assertion except where the requirement *is* a time (the watchdogs): those
 //! compare CLOCK_MONOTONIC stamps carried in the flags against a generous bound (several
 //! watchdog periods), never a benchmark figure.
@@ -218,7 +215,6 @@ fn subscriber_that_stops_reading_does_not_block_the_sidecar() {
 }
 
 #[test]
-#[ignore = "run: a second sidecar on the same services is not refused (both serve); reported"]
 fn second_sidecar_on_the_same_services_is_refused_with_a_clear_message() {
     let (dir, p, _ipc, _rx, _sc, _rb, _rp) = cell("second_sidecar");
     let mut second = sidecar(&dir, "sidecar-second", &p);

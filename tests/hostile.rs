@@ -113,12 +113,9 @@ fn joint_jumping_two_metres_is_implausible_motion() {
     assert_forecast_sane(&p, "2 m jump");
 }
 
-/// Fails on the predictor's defaults (`bone_tolerance_rel` 0.35 + `bone_tolerance_abs_m` 0.05):
-/// a bone is only rejected when it is off by more than 35 % + 5 cm, so with this skeleton's
-/// bones (0.18–0.29 m) no single bone 50 % longer than the model's is ever flagged — it is
-/// accepted silently. Reported to the predictor's owner; run with `--ignored` to see it.
+/// The predictor's defaults (`bone_tolerance_rel` 0.25 + `bone_tolerance_abs_m` 0.03) reject a
+/// bone that is 50 % longer than the model's for every bone of this skeleton (0.18–0.29 m).
 #[test]
-#[ignore = "predict: default bone tolerance (35 % + 5 cm) accepts a bone 50 % longer than the model's without a flag"]
 fn bone_fifty_percent_longer_than_the_model_is_implausible_motion() {
     let (mut p, fr) = warm(150);
     let mut f = fr[150];
