@@ -575,6 +575,10 @@ mod tests {
         raw.services.prediction = format!("{prefix}/prediction");
         raw.watchdog.pose_ms = 50;
         raw.watchdog.heartbeat_hz = 40.0;
+        // The hazard service drops the oldest answer when a reader falls behind (by design: a
+        // stuck reader must not stall the sidecar). On a loaded machine this test's reader can
+        // lag a whole burst, so give it room for every answer and heartbeat of the run.
+        raw.ipc.hazard_buffer = 1024;
         let settings = raw.validate().expect("valid");
         let names = ServiceNames::with_prefix(&prefix);
         let stop = Arc::new(AtomicBool::new(false));
