@@ -277,27 +277,10 @@ fn allocations_per_frame(log: &Path) -> Option<f64> {
     })
 }
 
-const FONT_PATHS: [&str; 3] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-];
-
-/// Registers a system TrueType font with plotters once; false when none is found (the
-/// pictures are then drawn without text).
+/// Registers a TrueType font with plotters once (shared with the eval figures); false when none
+/// is found (the pictures are then drawn without text).
 fn font_available() -> bool {
-    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *FONT.get_or_init(|| {
-        for p in FONT_PATHS {
-            if let Ok(bytes) = std::fs::read(p) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, bytes).is_ok() {
-                    return true;
-                }
-            }
-        }
-        false
-    })
+    forewarn::eval::plot::ensure_font()
 }
 
 fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
