@@ -600,15 +600,21 @@ mod tests {
         let flags_rx = ipc.hazard_receiver().expect("flags rx");
         let robot_tx = ipc.robot_sender().expect("robot tx");
         let pose_tx = ipc.pose_sender().expect("pose tx");
-        // Wait for the sidecar's heartbeats (nobody tracked → STOP for NO_PERSON); after the
-        // third, a tick has drained the pose queue since `pose_tx` exists, so its subscriber
-        // is attached and a burst larger than the queue waits instead of being cut.
+        // A publisher's samples reach a subscriber only once the subscriber has attached to it
+        // (before that, iceoryx2 drops what does not fit the queue without a word). The
+        // sidecar attaches on every tick, before it publishes that tick's heartbeats. So two
+        // heartbeats published after `pose_tx` exists prove a tick drained the pose queue
+        // since then; heartbeats queued before it (a loaded machine is slow to create ports)
+        // prove nothing and are skipped.
+        let pose_tx_ns = monotonic_ns();
         let t0 = std::time::Instant::now();
         let mut beats = 0;
-        while beats < 3 {
+        while beats < 2 {
             if let Some(f) = flags_rx.receive().expect("rx") {
                 assert_eq!((f.person, f.level()), (NO_PERSON, Level::Stop));
-                beats += 1;
+                if f.publish_ns > pose_tx_ns {
+                    beats += 1;
+                }
             }
             assert!(t0.elapsed() < Duration::from_secs(10), "sidecar did not come up");
             std::thread::sleep(Duration::from_millis(2));
