@@ -25,12 +25,20 @@ pub struct Forecast {
     pub steps: usize,
     /// The current (newest accepted, possibly held) pose, m.
     pub current: Pose,
-    /// 1-σ uncertainty of the current pose per joint, m (tracking noise, held-joint growth).
+    /// 1-σ uncertainty of the current pose per joint, m (tracking noise).
     pub current_sigma: [f64; NUM_JOINTS],
+    /// Hard reach bound of the current pose per joint, m: how far the joint can have moved
+    /// since it was last seen at the bounded human speed (held joints, late frames). Unlike σ
+    /// it is a distance, not a spread: a sphere's radius is `z · σ + reach + margin`.
+    pub current_reach: [f64; NUM_JOINTS],
     /// Predicted positions per step, m. Length = capacity (the model's horizon).
     pub positions: Vec<Pose>,
     /// Predicted 1-σ spread per step and joint, m. Same length as `positions`.
     pub sigma: Vec<[f64; NUM_JOINTS]>,
+    /// Hard reach bound per step and joint, m, added to the radius unscaled (see
+    /// `current_reach`): the conservative forecast's speed bound, a held joint's growth, the
+    /// distance to the alternative a paused person may resume. Same length as `positions`.
+    pub reach: Vec<[f64; NUM_JOINTS]>,
     /// [`crate::wire::reason`] bits raised by validation and prediction (pose invalid,
     /// stale, phase match poor, conservative forecast, warming up, …).
     pub reasons: u32,
@@ -57,8 +65,10 @@ impl Forecast {
             steps: 0,
             current: [[0.0; 3]; NUM_JOINTS],
             current_sigma: [0.0; NUM_JOINTS],
+            current_reach: [0.0; NUM_JOINTS],
             positions: vec![[[0.0; 3]; NUM_JOINTS]; horizon],
             sigma: vec![[0.0; NUM_JOINTS]; horizon],
+            reach: vec![[0.0; NUM_JOINTS]; horizon],
             reasons: 0,
             valid_joints: 0,
             phase_index: 0,

@@ -58,9 +58,9 @@ impl HazardStage for crate::hazard::HazardEngine {
     fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags) {
         crate::hazard::HazardEngine::evaluate(self, forecast, robot, now_ns, out)
     }
-    fn sphere_radius(&self, joint: usize, sigma_m: f64) -> f64 {
+    fn sphere_radius(&self, joint: usize, sigma_m: f64, reach_m: f64) -> f64 {
         let s = &self.settings().shapes;
-        s.z * sigma_m + s.body_margin_m.get(joint).copied().unwrap_or(0.0)
+        s.z * sigma_m + reach_m + s.body_margin_m.get(joint).copied().unwrap_or(0.0)
     }
     fn reset(&mut self) {
         crate::hazard::HazardEngine::reset(self)
@@ -179,9 +179,9 @@ pub trait HazardStage {
     /// Fills `out` (level, reasons, joints, limbs, links, separation, S_p, time to contact,
     /// speed scale) from a forecast and the robot state. Never fails, never allocates.
     fn evaluate(&mut self, forecast: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags);
-    /// Sphere radius of joint `joint` with 1-σ spread `sigma_m`, m (for the `Prediction`
+    /// Sphere radius of joint `joint` with 1-σ spread `sigma_m` and reach bound `reach_m`, m (for the `Prediction`
     /// payload).
-    fn sphere_radius(&self, joint: usize, sigma_m: f64) -> f64;
+    fn sphere_radius(&self, joint: usize, sigma_m: f64, reach_m: f64) -> f64;
     /// Forgets hysteresis state (a new person takes the slot).
     fn reset(&mut self);
 }
@@ -505,19 +505,18 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         };
         let f = slot.predictor.forecast();
         let h = &slot.hazard;
-        let n = f.steps.min(MAX_HORIZON).min(f.positions.len()).min(f.sigma.len());
+        let n = f.steps.min(MAX_HORIZON).min(f.positions.len()).min(f.sigma.len()).min(f.reach.len());
         out.n_steps = n as u32;
         out.step_dt_ns = if f.dt_s.is_finite() && f.dt_s > 0.0 { (f.dt_s * 1e9) as u64 } else { 0 };
         for j in 0..NUM_JOINTS {
             out.current[j] = [f.current[j][0] as f32, f.current[j][1] as f32, f.current[j][2] as f32];
-            out.current_radius[j] = h.sphere_radius(j, f.current_sigma[j]) as f32;
+            out.current_radius[j] = h.sphere_radius(j, f.current_sigma[j], f.current_reach[j]) as f32;
         }
-        for ((dst, dst_r), (src, sig)) in
-            out.positions.iter_mut().zip(out.radii.iter_mut()).zip(f.positions.iter().zip(f.sigma.iter())).take(n)
-        {
+        let src = f.positions.iter().zip(f.sigma.iter()).zip(f.reach.iter());
+        for ((dst, dst_r), ((pos, sig), rc)) in out.positions.iter_mut().zip(out.radii.iter_mut()).zip(src).take(n) {
             for j in 0..NUM_JOINTS {
-                dst[j] = [src[j][0] as f32, src[j][1] as f32, src[j][2] as f32];
-                dst_r[j] = h.sphere_radius(j, sig[j]) as f32;
+                dst[j] = [pos[j][0] as f32, pos[j][1] as f32, pos[j][2] as f32];
+                dst_r[j] = h.sphere_radius(j, sig[j], rc[j]) as f32;
             }
         }
     }
@@ -603,8 +602,8 @@ mod tests {
             out.level = if d < 0.5 { 2 } else if d < 1.0 { 1 } else { 0 };
             out.speed_scale = if d < 1.0 { 0.5 } else { 1.0 };
         }
-        fn sphere_radius(&self, _joint: usize, sigma_m: f64) -> f64 {
-            3.0 * sigma_m + 0.1
+        fn sphere_radius(&self, _joint: usize, sigma_m: f64, reach_m: f64) -> f64 {
+            3.0 * sigma_m + reach_m + 0.1
         }
         fn reset(&mut self) {}
     }

@@ -12,13 +12,13 @@
 //!    flagged. A change of `person` id re-syncs too.
 //! 2. **Timing**: a stamp more than `max_future_s` ahead of `now_ns` is replaced by `now_ns`
 //!    and the forecast is conservative; a stamp older than `max_age_s` keeps the frame but makes
-//!    the forecast conservative with σ grown by the age; a stamp that does not advance is
+//!    the forecast conservative with the reach bound grown by the age; a stamp that does not advance is
 //!    dropped. All set `TIMING_ANOMALY`.
 //! 3. **Pose**: a joint is rejected when its `valid` bit is clear, a coordinate is non-finite or
 //!    beyond `coordinate_limit_m` (`POSE_INVALID`), it moved faster than `max_joint_speed_mps`
 //!    since it was last accepted, or its bone left the model's length by more than the
 //!    tolerance (`IMPLAUSIBLE_MOTION`). A rejected joint is **held** at its last accepted
-//!    position; its σ grows as `max_human_speed_mps × age`. While every held joint is younger
+//!    position; its reach bound grows as `max_human_speed_mps × age`. While every held joint is younger
 //!    than `max_hold_s` the model forecast is used for the other joints (held ones get the
 //!    conservative treatment); beyond that the whole forecast is conservative.
 //! 4. **Resampling** onto the model's time grid (`dt = 1/rate_hz`): a frame within ¼ dt of the
@@ -43,16 +43,24 @@
 //!    from the predicted angles (the paper's literal reading).
 //! 8. **Between model updates** (and for frames between grid slots) the last model forecast is
 //!    shifted to the frame's time (linear interpolation between its steps, its tail held with σ
-//!    growing at the conservative speed) and re-anchored at the current pose.
+//!    with its reach bound growing at the conservative speed) and re-anchored at the current pose.
 //! 9. **Pause**: when the mean joint speed over the last ~0.5 s is below `pause_speed_mps`, the
 //!    model (which maps each frame to the frame k later) predicts that the person stays. Each
-//!    predicted σ is then widened to reach the current pose and the reference cycle's own
+//!    predicted step's reach bound is then widened to reach the current pose and the reference cycle's own
 //!    continuation from the matched phase (unit speed, anchored the same way), so the forecast
 //!    covers both "stays" and "resumes".
 //!
-//! The **conservative forecast** holds the current pose with
-//! `σ_i = σ_current + max_human_speed_mps · ((i + 1) · dt + extra age)` and sets
+//! The **conservative forecast** holds the current pose with the tracking spread
+//! `σ_i = σ_current` and the reach bound
+//! `reach_i = reach_current + max_human_speed_mps · (i + 1) · dt` and sets
 //! `CONSERVATIVE_FORECAST`. The spread of a model forecast is the model's `sigma_m`.
+//!
+//! # Spread and reach
+//! [`Forecast::sigma`] is statistical (1-σ, scaled by the sphere's z); [`Forecast::reach`] is a
+//! hard distance bound (the bounded human speed times a time, or the distance to a second
+//! hypothesis) and is added to the sphere radius unscaled. Folding the speed bound into σ would
+//! multiply the assumed human speed by z (×3 at the default z: 6 m/s), which stops the robot
+//! for people well outside any reach they could make.
 //! A forecast with `steps == 0` means "no pose yet" (never all joints seen).
 //!
 //! # Cost
@@ -729,9 +737,10 @@ impl Predictor {
         // current pose and its spread
         let v = self.settings.max_human_speed_mps;
         self.out.current = self.held;
-        for (j, cs) in self.out.current_sigma.iter_mut().enumerate() {
+        for (j, (cs, cr)) in self.out.current_sigma.iter_mut().zip(self.out.current_reach.iter_mut()).enumerate() {
             let age = held_age.get(j).copied().unwrap_or(0.0);
-            *cs = self.settings.tracking_sigma_m + v * (age + extra_age_s);
+            *cs = self.settings.tracking_sigma_m;
+            *cr = v * (age + extra_age_s);
         }
 
         if !self.win.is_full() {
@@ -1087,11 +1096,14 @@ impl Predictor {
         let v = self.settings.max_human_speed_mps;
         let cur = self.out.current;
         let cs = self.out.current_sigma;
-        for (i, (p, s)) in self.out.positions.iter_mut().zip(self.out.sigma.iter_mut()).enumerate() {
+        let cr = self.out.current_reach;
+        let slots = self.out.positions.iter_mut().zip(self.out.sigma.iter_mut()).zip(self.out.reach.iter_mut());
+        for (i, ((p, s), r)) in slots.enumerate() {
             *p = cur;
+            *s = cs;
             let t = (i + 1) as f64 * self.dt_s;
-            for (sj, c) in s.iter_mut().zip(&cs) {
-                *sj = c + v * t;
+            for (rj, c) in r.iter_mut().zip(&cr) {
+                *rj = c + v * t;
             }
         }
     }
@@ -1128,13 +1140,16 @@ impl Predictor {
                 }
             }
             let t = (i + 1) as f64 * self.dt_s;
-            let (Some(po), Some(so)) = (self.out.positions.get_mut(i), self.out.sigma.get_mut(i)) else {
+            let (Some(po), Some(so), Some(ro)) =
+                (self.out.positions.get_mut(i), self.out.sigma.get_mut(i), self.out.reach.get_mut(i))
+            else {
                 break;
             };
             for j in 0..NUM_JOINTS {
-                let (Some(pj), Some(sj), Some(pm), Some(smj), Some(o), Some(c), Some(csj)) = (
+                let (Some(pj), Some(sj), Some(rj), Some(pm), Some(smj), Some(o), Some(c), Some(csj)) = (
                     po.get_mut(j),
                     so.get_mut(j),
+                    ro.get_mut(j),
                     pose.get(j),
                     sig.get(j),
                     off.get(j),
@@ -1146,20 +1161,26 @@ impl Predictor {
                 if held_mask & (1 << j) != 0 {
                     *pj = *c;
                     let age = held_age.get(j).copied().unwrap_or(0.0);
-                    *sj = self.settings.tracking_sigma_m + v * (age + t);
+                    *sj = self.settings.tracking_sigma_m;
+                    *rj = v * (age + t);
                     continue;
                 }
                 for a in 0..3 {
                     pj[a] = pm[a] + o[a];
                 }
-                let mut s = smj + v * beyond;
+                // past the model's own horizon: its last step, held, reachable at the bound speed
+                let mut r = v * beyond;
+                let mut sg = *smj;
                 if paused {
                     // cover both "stays" (the current pose) and "resumes" (the reference's
-                    // continuation, re-anchored like the model forecast)
+                    // continuation, re-anchored like the model forecast): the sphere reaches
+                    // both, each with its own spread
                     let resumed = alt.get(j).map_or(*c, |a| [a[0] + o[0], a[1] + o[1], a[2] + o[2]]);
-                    s = s.max(skeleton::dist3(pj, c) + csj).max(skeleton::dist3(pj, &resumed) + smj);
+                    r = r.max(skeleton::dist3(pj, c)).max(skeleton::dist3(pj, &resumed));
+                    sg = sg.max(*csj);
                 }
-                *sj = s;
+                *sj = sg;
+                *rj = r;
             }
         }
     }

@@ -544,8 +544,8 @@ mod tests {
             out.min_separation_m = f.current[9][0] as f32;
             out.speed_scale = 1.0;
         }
-        fn sphere_radius(&self, _j: usize, s: f64) -> f64 {
-            s
+        fn sphere_radius(&self, _j: usize, s: f64, r: f64) -> f64 {
+            s + r
         }
         fn reset(&mut self) {}
     }

@@ -6,7 +6,7 @@
 //! `pose_stamp_ns + k·dt`. Called by [`crate::hazard::HazardEngine::evaluate`] every frame; cost
 //! O(slots × 19) with no allocation (≈ 1–3 µs for 61 slots).
 //!
-//! * Sphere of joint j: radius `z · σ_j + body_margin_j` (σ: the forecast's spread).
+//! * Sphere of joint j: radius `z · σ_j + reach_j + body_margin_j` (σ: the forecast's spread; reach: its hard distance bound, unscaled).
 //! * Limb cone of bone (p, c): the convex hull of the two joint spheres, a tapered capsule
 //!   ([`LimbCone`]; it implements parry3d's [`SupportMap`] so that parry's GJK-based queries
 //!   can use it, but the hazard stage itself uses the closed-form distances of
@@ -180,20 +180,27 @@ impl ShapeBuffer {
         let mut back = [0.0f64; NUM_JOINTS];
         let mut horizon = Aabb::EMPTY;
         for k in 0..n_build {
-            let (p, sg) = pose_at(f, k);
+            let (p, sg, rc) = pose_at(f, k);
             let next = if k + 1 < n { Some(pose_at(f, k + 1)) } else { None };
             let slot = &mut self.slots[k];
             let mut all = Aabb::EMPTY;
             let mut slot_bad = false;
             for j in 0..NUM_JOINTS {
-                let sgj = sg[j];
-                if !(sgj >= 0.0 && sgj.is_finite() && p[j][0].is_finite() && p[j][1].is_finite() && p[j][2].is_finite()) {
+                let (sgj, rcj) = (sg[j], rc[j]);
+                if !(sgj >= 0.0
+                    && sgj.is_finite()
+                    && rcj >= 0.0
+                    && rcj.is_finite()
+                    && p[j][0].is_finite()
+                    && p[j][1].is_finite()
+                    && p[j][2].is_finite())
+                {
                     slot_bad = true;
                 }
-                let r = s.z * sgj + s.body_margin_m[j];
+                let r = s.z * sgj + rcj + s.body_margin_m[j];
                 let mut g = if s.temporal_inflation { back[j] } else { 0.0 };
-                if let (true, Some((pn, sn))) = (s.temporal_inflation, next) {
-                    let rn = s.z * sn[j] + s.body_margin_m[j];
+                if let (true, Some((pn, sn, rn_c))) = (s.temporal_inflation, next) {
+                    let rn = s.z * sn[j] + rn_c[j] + s.body_margin_m[j];
                     let d = dist3(&p[j], &pn[j]);
                     let fwd = 0.5 * (d + (rn - r).max(0.0));
                     back[j] = 0.5 * (d + (r - rn).max(0.0));
@@ -245,12 +252,22 @@ impl ShapeBuffer {
         let mut sg_min = [f64::INFINITY; NUM_JOINTS];
         let mut dsg = [0.0f64; NUM_JOINTS];
         let mut acc = [0.0f64; N3]; // element-wise sums: NaN/inf stay visible
-        let (p0, s0) = pose_at(f, 0);
+        // Per joint the radius without margin, z·σ + reach; the check for negative σ or reach
+        // goes through sg_min.
+        let spread = |sg: &[f64; NUM_JOINTS], rc: &[f64; NUM_JOINTS]| {
+            let mut out = [0.0f64; NUM_JOINTS];
+            for j in 0..NUM_JOINTS {
+                out[j] = s.z * sg[j] + rc[j];
+            }
+            out
+        };
+        let (p0, s0, r0) = pose_at(f, 0);
         let Ok(mut prev) = <&[f64; N3]>::try_from(p0.as_flattened()) else { return Aabb::EVERYTHING };
-        let mut prev_s: &[f64; NUM_JOINTS] = s0;
+        let mut prev_s = spread(s0, r0);
         let mut acc_s = [0.0f64; NUM_JOINTS];
         for k in 0..n {
-            let (p, sg) = pose_at(f, k);
+            let (p, sg_raw, rc) = pose_at(f, k);
+            let sg = spread(sg_raw, rc);
             let Ok(cur) = <&[f64; N3]>::try_from(p.as_flattened()) else { return Aabb::EVERYTHING };
             for i in 0..N3 {
                 let v = cur[i];
@@ -264,7 +281,7 @@ impl ShapeBuffer {
                 let v = sg[j];
                 acc_s[j] += v;
                 sg_max[j] = sg_max[j].max(v);
-                sg_min[j] = sg_min[j].min(v);
+                sg_min[j] = sg_min[j].min(sg_raw[j].min(rc[j]));
                 dsg[j] = dsg[j].max((v - prev_s[j]).abs());
             }
             prev = cur;
@@ -275,8 +292,8 @@ impl ShapeBuffer {
         let mut dr_max: f64 = 0.0;
         let mut s_min = f64::INFINITY;
         for j in 0..NUM_JOINTS {
-            r_max = r_max.max(s.z * sg_max[j] + s.body_margin_m[j]);
-            dr_max = dr_max.max(s.z * dsg[j]);
+            r_max = r_max.max(sg_max[j] + s.body_margin_m[j]);
+            dr_max = dr_max.max(dsg[j]);
             s_min = s_min.min(sg_min[j]);
         }
         let mut d2_max: f64 = 0.0;
@@ -298,14 +315,15 @@ impl ShapeBuffer {
     }
 }
 
+/// Slot k's pose, 1-σ spread and reach bound (slot 0 = the current pose).
 #[inline]
-fn pose_at(f: &Forecast, k: usize) -> (&Pose, &[f64; NUM_JOINTS]) {
+fn pose_at(f: &Forecast, k: usize) -> (&Pose, &[f64; NUM_JOINTS], &[f64; NUM_JOINTS]) {
     if k == 0 {
-        return (&f.current, &f.current_sigma);
+        return (&f.current, &f.current_sigma, &f.current_reach);
     }
-    match (f.positions.get(k - 1), f.sigma.get(k - 1)) {
-        (Some(p), Some(sg)) => (p, sg),
-        _ => (&f.current, &f.current_sigma),
+    match (f.positions.get(k - 1), f.sigma.get(k - 1), f.reach.get(k - 1)) {
+        (Some(p), Some(sg), Some(rc)) => (p, sg, rc),
+        _ => (&f.current, &f.current_sigma, &f.current_reach),
     }
 }
 

@@ -57,11 +57,12 @@ fn warm_up_is_conservative_until_the_window_is_full_then_model_forecasts_follow(
         if i + 1 < m.window {
             assert!(has(out, reason::WARMING_UP | reason::CONSERVATIVE_FORECAST), "frame {i}");
             assert_eq!(out.steps, m.horizon);
-            // conservative: held pose, σ growing at 2 m/s
+            // conservative: held pose, tracking σ, reach bound growing at 2 m/s
             let last = out.steps - 1;
             assert_eq!(out.positions[last], out.current);
-            let want = 0.01 + 2.0 * (last + 1) as f64 / RATE;
-            assert!((out.sigma[last][9] - want).abs() < 1e-9);
+            let want = 2.0 * (last + 1) as f64 / RATE;
+            assert!((out.sigma[last][9] - 0.01).abs() < 1e-9, "σ {}", out.sigma[last][9]);
+            assert!((out.reach[last][9] - want).abs() < 1e-9, "reach {} vs {want}", out.reach[last][9]);
         }
     }
     let out = p.forecast();
@@ -157,7 +158,8 @@ fn missing_joint_is_held_then_the_forecast_turns_conservative() {
             assert_eq!(out.positions[step][9], seen);
         }
         let age = (t + 1) as f64 / RATE;
-        assert!((out.current_sigma[9] - (0.01 + 2.0 * age)).abs() < 1e-6);
+        assert!((out.current_sigma[9] - 0.01).abs() < 1e-6);
+        assert!((out.current_reach[9] - 2.0 * age).abs() < 1e-6, "reach {} vs {}", out.current_reach[9], 2.0 * age);
     }
     // longer: the whole forecast is conservative
     for f in &fr[start + 2..start + 6] {
@@ -302,7 +304,7 @@ fn stamps_from_the_future_or_far_past_give_conservative_forecasts() {
     feed(&mut p, &fr[..start]);
     let out = p.step(&f, f.stamp_ns + 300_000_000).clone();
     assert!(has(&out, reason::TIMING_ANOMALY | reason::CONSERVATIVE_FORECAST));
-    assert!((out.current_sigma[0] - (0.01 + 2.0 * 0.3)).abs() < 1e-6, "{}", out.current_sigma[0]);
+    assert!((out.current_reach[0] - 2.0 * 0.3).abs() < 1e-6, "{}", out.current_reach[0]);
     assert_eq!(p.counters().stale_stamps, 1);
     // a stamp that goes back while seq advances is dropped
     let mut g = fr[start + 1];
@@ -382,7 +384,7 @@ fn motion_unlike_the_task_is_a_poor_phase_match_and_conservative() {
 }
 
 #[test]
-fn a_pause_widens_sigma_back_to_the_current_pose() {
+fn a_pause_widens_the_reach_back_to_the_current_pose() {
     let m = model();
     let mo = held_out(79, 4);
     for start in [m.window + 30, m.window + 45, m.window + 60, m.window + 75] {
@@ -398,18 +400,18 @@ fn a_pause_widens_sigma_back_to_the_current_pose() {
         for step in 0..out.steps {
             for j in 0..NUM_JOINTS {
                 let d = skeleton::dist3(&out.positions[step][j], &out.current[j]);
-                assert!(out.sigma[step][j] >= d, "step {step} joint {j}: σ {} < {d}", out.sigma[step][j]);
+                assert!(out.reach[step][j] >= d, "step {step} joint {j}: reach {} < {d}", out.reach[step][j]);
                 widest = widest.max(d);
             }
         }
         assert_eq!(out.reasons & reason::CONSERVATIVE_FORECAST, 0, "a pause in the task is not poor");
-        // the model alone predicts standing still; the widened σ reaches the resumed motion
+        // the model alone predicts standing still; the widened reach covers the resumed motion
         let last = out.steps - 1;
-        let reach = |f: &Forecast| (0..NUM_JOINTS).map(|j| f.sigma[last][j]).fold(0.0, f64::max);
+        let reach = |f: &Forecast| (0..NUM_JOINTS).map(|j| f.sigma[last][j] + f.reach[last][j]).fold(0.0, f64::max);
         assert!(widest < 0.05, "start {start}: the model predicts standing still ({widest:.3} m)");
         assert!(
             reach(&out) > reach(&moving) + 0.1,
-            "start {start}: σ at 0.5 s {:.3} m paused vs {:.3} m moving",
+            "start {start}: σ + reach at 0.5 s {:.3} m paused vs {:.3} m moving",
             reach(&out),
             reach(&moving)
         );
