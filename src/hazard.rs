@@ -1066,8 +1066,10 @@ mod tests {
         st
     }
 
-    /// A person standing still with the hip at (x, y, 1.0).
+    /// A person standing still with the hip at (x, y, 1.0), y measured from a point 0.85 m in
+    /// front of the robot's base (so the distances below hold wherever the robot file puts it).
     fn forecast(x: f64, y: f64, stamp: u64) -> Forecast {
+        let y = y + ur5e().base.t.y - 0.85;
         let mut f = Forecast::with_capacity(60);
         f.pose_seq = 1;
         f.pose_stamp_ns = stamp;

@@ -14,7 +14,7 @@
 //! source = "where the numbers come from"
 //! convention = "dh"            # standard Denavit–Hartenberg: Rz(θ+θ0)·Tz(d)·Tx(a)·Rx(α)
 //! [base]                        # robot base in the cell frame
-//! xyz = [0.0, 0.85, 0.90]
+//! xyz = [0.0, 1.75, 0.90]
 //! rpy = [0.0, 0.0, 0.0]         # roll, pitch, yaw (rad), applied as Rz(yaw)·Ry(pitch)·Rx(roll)
 //! [tool]
 //! tcp = [0.0, 0.0, 0.15]        # tool centre point in the flange frame (last joint frame)
@@ -550,7 +550,7 @@ pub(crate) mod tests {
             mm.tcp = [0.0; 3];
             mm.tcp_position(&[0.0; 6])
         };
-        let rel = [tcp0[0] - 0.0, tcp0[1] - 0.85, tcp0[2] - 0.90];
+        let rel = [tcp0[0] - m.base.t.x, tcp0[1] - m.base.t.y, tcp0[2] - m.base.t.z];
         let want = [-0.425 - 0.3922, -0.1333 - 0.0996, 0.1625 - 0.0997];
         for k in 0..3 {
             assert!((rel[k] - want[k]).abs() < 1e-9, "axis {k}: {} vs {}", rel[k], want[k]);

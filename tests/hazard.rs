@@ -49,6 +49,13 @@ fn ur5e() -> RobotModel {
 }
 
 const DT: f64 = 1.0 / 60.0;
+
+/// Where the scripted hand reaches: the robot's hand-over point (the plan's place point,
+/// (0.10, 1.00, 0.98)), 7 cm above it.
+const HANDOVER: Vec3 = [0.10, 1.00, 1.05];
+/// Hip y of a person standing at the robot's side of the bench, in arm's reach of the
+/// hand-over point.
+const HANDOVER_STAND_Y: f64 = 0.40;
 const STEPS: usize = 60;
 
 /// Joint offsets from the hip of a person facing +y, hands resting forward.
@@ -143,7 +150,7 @@ fn evaluate_allocates_nothing_in_steady_state() {
     let model = ur5e();
     let plan = pick_and_place(&model, &PickPlaceSettings::default()).unwrap();
     let mut engine = HazardEngine::new(model, HazardSettings::default()).unwrap();
-    let script = Script { far_y: -2.2, stand_y: -0.3, t_arrive: 0.0, t_reach: 1.0, t_back: 2.0, t_leave: 3.0, reach: [0.1, 0.42, 1.05] };
+    let script = Script { far_y: -2.2, stand_y: HANDOVER_STAND_Y, t_arrive: 0.0, t_reach: 1.0, t_back: 2.0, t_leave: 3.0, reach: HANDOVER };
     let mut f = Forecast::with_capacity(STEPS);
     let mut st = RobotState::default();
     let mut out = HazardFlags::default();
@@ -245,12 +252,12 @@ fn assert_slow_stop_clear(run: &Run, lead_s: f64) {
 fn pick_and_place_person_reaching_in_gets_slow_then_stop_then_clear() {
     let script = Script {
         far_y: -2.2,
-        stand_y: -0.30,
+        stand_y: HANDOVER_STAND_Y,
         t_arrive: 0.5,
         t_reach: 3.0,
         t_back: 5.5,
         t_leave: 6.5,
-        reach: [0.10, 0.42, 1.05],
+        reach: HANDOVER,
     };
     let run = run_scenario(script, HazardSettings::default(), 10.0);
     println!("{}", summary(&run));
@@ -268,12 +275,12 @@ fn predicted_contact_alone_gives_slow_before_stop() {
     };
     let script = Script {
         far_y: -2.2,
-        stand_y: -0.75,
+        stand_y: HANDOVER_STAND_Y - 0.45,
         t_arrive: 0.0,
         t_reach: 3.0,
         t_back: 5.5,
         t_leave: 6.5,
-        reach: [0.10, 0.42, 1.05],
+        reach: HANDOVER,
     };
     let run = run_scenario(script, settings, 10.0);
     println!("{}", summary(&run));
@@ -320,6 +327,9 @@ struct Scene {
 
 fn scene_strategy() -> impl Strategy<Value = Scene> {
     let a6 = |r: f64| prop::array::uniform6(-r..r);
+    // Hips from 1.05 m in front of the robot's base to 0.35 m behind it, wherever the robot
+    // file puts the base, so that about half the scenes overlap.
+    let base_y = ur5e().base.t.y;
     (
         a6(3.0),
         a6(1.2),
@@ -330,11 +340,11 @@ fn scene_strategy() -> impl Strategy<Value = Scene> {
         0.0..0.1f64,
         0u64..20,
     )
-        .prop_map(|(q0, qvel, qacc, hip, vel, sigma0, sigma_rate, robot_lead_ms)| Scene {
+        .prop_map(move |(q0, qvel, qacc, hip, vel, sigma0, sigma_rate, robot_lead_ms)| Scene {
             q0,
             qvel,
             qacc,
-            hip: [hip.0, hip.1, hip.2 - 0.5],
+            hip: [hip.0, hip.1 + base_y - 0.85, hip.2 - 0.5],
             vel: [vel.0, vel.1, vel.2],
             sigma0,
             sigma_rate,
@@ -478,8 +488,12 @@ proptest! {
         forewarn::collision::min_distance_per_link(&engine.human_shapes()[0], &caps, model.n_links(), engine.settings().taper_tol_m, &mut d, &mut limb);
         let dmin = d.iter().take(model.n_links()).cloned().fold(f64::INFINITY, f64::min);
         prop_assert!((out.min_separation_m as f64 - dmin).abs() <= 1e-5 * (1.0 + dmin.abs()), "{} vs {}", out.min_separation_m, dmin);
+        // A link the branch and bound skipped reports its box gap, which is ≤ the true distance;
+        // the refined cone distance is a lower bound within `taper_tol_m` of the true distance,
+        // so the gap may exceed it by up to that much, never more.
+        let tol = engine.settings().taper_tol_m;
         for (l, dl) in engine.separation_per_link().iter().enumerate() {
-            prop_assert!(*dl <= d[l] + 1e-9, "link {} reported {} above exact {}", l, dl, d[l]);
+            prop_assert!(*dl <= d[l] + tol + 1e-9, "link {} reported {} above exact {} + taper tolerance {}", l, dl, d[l], tol);
         }
         let lead = s.robot_lead_ms as f64 * 1e-3;
         if brute_force_overlap(&model, &st, &f, lead, &like) {

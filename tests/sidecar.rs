@@ -283,10 +283,11 @@ fn scripted_approach_gives_slow_then_stop_before_contact() {
             eprintln!("frame {s}: level {:?} reasons {:#x} d {} S_p {}", a.level(), a.reasons, a.min_separation_m, a.protective_distance_m);
         }
     }
-    // While the person stands far away (after the predictor's 4 s warm-up), the robot may run.
+    // While the person stands far away (after the predictor's 4 s warm-up), the robot runs
+    // at full speed: CLEAR, not merely "not STOP".
     assert!(
-        (250..=300).any(|s| level_at(s).is_some_and(|l| l < Level::Stop)),
-        "never below STOP while standing far away"
+        (250..=300).any(|s| level_at(s) == Some(Level::Clear)),
+        "never CLEAR while standing far away"
     );
     let first_slow = first_slow.expect("a SLOW during the approach");
     let first_stop = first_stop.expect("a STOP during the approach");

@@ -13,7 +13,7 @@
 //!    current and predicted joint spheres and limbs, and the robot's link capsules (cf. the
 //!    seed paper's Fig. 8); `separation.png` — separation and S_p over time with the levels.
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -155,7 +155,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut last_pred = Box::new(Prediction::default());
     let t0 = monotonic_ns();
     let mut last_status = Instant::now();
-    let mut last: Option<HazardFlags> = None;
+    // The newest answer and its pose stamp → received latency, measured when it arrived.
+    let mut last: Option<(HazardFlags, u64)> = None;
+    // On a terminal the status line is rewritten in place ten times a second; into a file or
+    // pipe it is a new line every second.
+    let tty = std::io::stderr().is_terminal();
+    let status_every = Duration::from_millis(if tty { 100 } else { 1000 });
     let deadline = Instant::now() + Duration::from_secs_f64(args.duration + 10.0);
     let mut stderr = std::io::stderr();
     while !replay.exited() && Instant::now() < deadline {
@@ -188,28 +193,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             {
                 closest = Some((f.min_separation_m, f, last_pred.clone(), robot));
             }
-            last = Some(f);
+            last = Some((f, now.saturating_sub(f.pose_stamp_ns)));
         }
-        if last_status.elapsed() >= Duration::from_millis(100)
-            && let Some(f) = &last
+        if last_status.elapsed() >= status_every
+            && let Some((f, e2e_ns)) = &last
         {
             last_status = Instant::now();
             let ttc = if f.time_to_contact_s.is_finite() { format!("{:5.2} s", f.time_to_contact_s) } else { "  none ".into() };
             let _ = write!(
                 stderr,
-                "\r  t {:5.1} s  {:5}  separation {:5.2} m  S_p {:5.2} m  contact in {ttc}  compute {:4} µs  end-to-end {:5} µs  frames {:6}",
+                "{}  t {:5.1} s  {:5}  separation {:5.2} m  S_p {:5.2} m  contact in {ttc}  compute {:4} µs  end-to-end {:5} µs  frames {:6}{}",
+                if tty { "\r" } else { "" },
                 (monotonic_ns() - t0) as f64 * 1e-9,
                 f.level().name(),
                 f.min_separation_m,
                 f.protective_distance_m,
                 f.compute_ns / 1000,
-                monotonic_ns().saturating_sub(f.pose_stamp_ns) / 1000,
+                e2e_ns / 1000,
                 samples.len(),
+                if tty { "" } else { "\n" },
             );
             let _ = stderr.flush();
         }
     }
-    let _ = writeln!(stderr);
+    if tty {
+        let _ = writeln!(stderr);
+    }
     replay.stop();
     robot_sim.stop();
     sidecar.stop();
@@ -352,7 +361,10 @@ fn moment_picture(robot: &RobotModel, f: &HazardFlags, pred: &Prediction, rs: &R
         );
     }
     // Cell frame: x across the bench, y towards the robot, z up (plotters' 3D y axis is up).
-    let mut chart = b.build_cartesian_3d(-0.8f64..0.8, 0.0f64..2.0, -0.6f64..1.3).map_err(pe)?;
+    // The cell from behind the person to behind the robot's base.
+    let base_y = robot.base.t.y;
+    let y_far = (base_y + 0.5).max(1.3);
+    let mut chart = b.build_cartesian_3d(-0.9f64..0.9, 0.0f64..2.0, -0.6f64..y_far).map_err(pe)?;
     chart.with_projection(|mut p| {
         p.yaw = 0.6;
         p.pitch = 0.35;
@@ -366,8 +378,9 @@ fn moment_picture(robot: &RobotModel, f: &HazardFlags, pred: &Prediction, rs: &R
         mesh.x_labels(0).y_labels(0).z_labels(0).draw().map_err(pe)?;
     }
     let to = |p: [f32; 3]| (p[0] as f64, p[2] as f64, p[1] as f64);
-    // Bench top outline.
-    let bench = [[-0.6, 0.0, 0.9], [0.6, 0.0, 0.9], [0.6, 0.8, 0.9], [-0.6, 0.8, 0.9], [-0.6, 0.0, 0.9]];
+    // Bench top outline (z = 0.90) from the person's edge to behind the robot's base.
+    let by = (base_y + 0.25) as f32;
+    let bench = [[-0.6, 0.0, 0.9], [0.6, 0.0, 0.9], [0.6, by, 0.9], [-0.6, by, 0.9], [-0.6, 0.0, 0.9]];
     chart.draw_series(LineSeries::new(bench.iter().map(|p| to(*p)), BLACK.mix(0.4))).map_err(pe)?;
     // Robot link capsules at the moment's configuration: the axis as a thick line.
     let n = (rs.n_joints as usize).min(forewarn::wire::MAX_ROBOT_JOINTS);

@@ -43,8 +43,8 @@ pub struct PickPlaceSettings {
 impl Default for PickPlaceSettings {
     fn default() -> Self {
         Self {
-            pick: [0.45, 0.60, 0.98],
-            place: [0.10, 0.42, 0.98],
+            pick: [0.55, 1.95, 0.98],
+            place: [0.10, 1.00, 0.98],
             approach_height_m: 0.15,
             speed_fraction: 0.3,
             dwell_s: 0.3,
