@@ -1,6 +1,6 @@
 //! Offline fitting: cycles, reference, Lock rrr, the dense collection, uncertainty.
 //!
-//! Data path (seed §4.2): recordings → joint angles → cycles → [`reference`] (mean and spread
+//! Data path (seed §4.2): recordings → joint angles → cycles → [`reference`](mod@reference) (mean and spread
 //! of the resampled cycles; bone lengths) → [`collection`] (one Lock [`rrr`] model every m frames
 //! along the extended reference) → [`uncertainty`] per model → [`crate::model::Model`] →
 //! [`crate::model_file`]. [`bayes`] is Lock's Gibbs sampler for the posterior predictive.

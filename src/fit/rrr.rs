@@ -27,7 +27,7 @@
 //!   Cost per U update O(N·Q·(P_l·R)²); memory O(N·Q·P_l·R) (7.5 MB for case A).
 //! * [`RrrPath::Fast`] uses that every normal equation depends on the data only through the
 //!   moments XᵀX (P × P), XᵀY (P × Q) and ‖Y‖² ([`Moments`], computed once per fit in
-//!   O(N·P·(P+Q))). With the selector K_l (P × P_l·R, K[(p,a),(p,r)] = G[a,r]) one has
+//!   O(N·P·(P+Q))). With the selector K_l (P × P_l·R, K\[(p,a),(p,r)\] = G\[a,r\]) one has
 //!   X_red = Xmat·K_l, so `X_redᵀX_red = K_lᵀ(XᵀX)K_l` and `Cᵀy[(p,r)] = (K_lᵀ XᵀY W_V)[(p,r),r]`;
 //!   `DᵀD = (W_UᵀXᵀXW_U) ⊙ ⊙_{k≠m}V_kᵀV_k`; `Y_(m)D` comes from `W_UᵀXᵀY`; and
 //!   `SSE = ‖Y‖² − 2·tr(W_UᵀXᵀYW_V) + Σ (W_UᵀXᵀXW_U) ⊙ (W_VᵀW_V)`. No update touches N.

@@ -2,7 +2,7 @@
 //! `fit`, `eval` and `inspect-recording` and written by `forewarn synth`.
 //!
 //! Input → output: a CSV file ↔ a [`Recording`]. Called through [`crate::recording::load`] and
-//! [`write`]. Cost: one pass over the file; memory ≈ 2 × the frames held.
+//! [`write`](fn@write). Cost: one pass over the file; memory ≈ 2 × the frames held.
 //!
 //! # Layout
 //! ```text
