@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The Python peer against a real sidecar: pip-installs the official iceoryx2 package, builds
-# forewarn, starts `forewarn run` (built-in synthetic model) and `forewarn robot-sim` on a
+# forewarn, starts `forewarn run` (the bundled default model) and `forewarn robot-sim` on a
 # private service prefix, runs examples/python/peer.py and asserts that every frame it sent was
 # answered by exactly one HazardFlags (the peer exits non-zero otherwise).
 set -euo pipefail
@@ -22,7 +22,7 @@ cleanup() {
 }
 trap cleanup EXIT
 
-"$BIN" run --model builtin:synthetic --service-prefix "$PREFIX" 2>"$LOGDIR/sidecar.log" &
+"$BIN" run --service-prefix "$PREFIX" 2>"$LOGDIR/sidecar.log" &
 SIDECAR_PID=$!
 "$BIN" robot-sim --service-prefix "$PREFIX" 2>"$LOGDIR/robot-sim.log" &
 ROBOT_PID=$!

@@ -345,16 +345,32 @@ pub fn transpose_pad(b: &[f64]) -> Vec<f32> {
 ///
 /// # Allocation
 /// None; 960 multiply-adds.
-#[inline]
+/// Compiled twice: for AVX2 + FMA (chosen at run time when the CPU has them: 8-lane fused
+/// multiply-adds) and for the baseline target.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 pub fn contract_t32(x: &[f64], bt: &[f32], y: &mut [f32; BT_STRIDE]) {
+    // Fused multiply-adds only where the CPU has them (elsewhere `mul_add` is a library call).
+    let fused = multiversion::target::target_cfg_f!(target_feature = "fma");
+    // Two accumulator sets (even and odd rows): eight independent multiply-add chains, so
+    // the loop is bound by throughput rather than by the multiply-add latency.
     let mut acc = [0.0f32; BT_STRIDE];
-    for (xp, row) in x.iter().zip(bt.chunks_exact(BT_STRIDE)) {
+    let mut acc2 = [0.0f32; BT_STRIDE];
+    let mut rows = x.iter().zip(bt.chunks_exact(BT_STRIDE));
+    while let Some((xp, row)) = rows.next() {
         let xp = *xp as f32;
         for (a, b) in acc.iter_mut().zip(row) {
-            *a += xp * b;
+            *a = if fused { xp.mul_add(*b, *a) } else { *a + xp * b };
+        }
+        if let Some((xq, row)) = rows.next() {
+            let xq = *xq as f32;
+            for (a, b) in acc2.iter_mut().zip(row) {
+                *a = if fused { xq.mul_add(*b, *a) } else { *a + xq * b };
+            }
         }
     }
-    *y = acc;
+    for ((o, a), b) in y.iter_mut().zip(&acc).zip(&acc2) {
+        *o = a + b;
+    }
 }
 
 /// Cosines of 32 f32 lanes at once: the same reduction and polynomial as [`fast_cos`] in f32,
@@ -418,7 +434,9 @@ pub fn fast_cos(x: f64) -> f64 {
 /// results within a few µm per joint (tested).
 ///
 /// # Allocation
-/// None; 32 lane cosines.
+/// None; 32 lane cosines. Compiled for AVX2 + FMA as well as the baseline, like
+/// [`contract_t32`].
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 pub fn back_transform_flat(
     y: &[f32; BT_STRIDE],
     lengths: &Lengths,
