@@ -446,19 +446,23 @@ pub fn back_transform_flat(
 ) {
     let mut cs = [0.0f32; BT_STRIDE];
     cos_lanes(y, &mut cs);
-    for (j, (parent, d)) in PARENT.iter().zip(lengths).enumerate() {
-        let ch = |v: usize| cs.get(j + NUM_JOINTS * v).map_or(0.0, |c| f64::from(*c));
-        let mut c = [ch(0), ch(1), ch(2)];
-        if normalize {
-            let n = skeleton::norm3(&c);
-            if n > 1e-12 && n.is_finite() {
-                for x in &mut c {
-                    *x /= n;
-                }
-            } else {
-                c = [0.0; 3];
-            }
-        }
+    // Direction cosines per joint and axis (lane p = joint + 10 · axis), scaled by the segment
+    // length — and by 1/|c| when normalising — in straight-line loops over the ten joints so
+    // that they vectorise; only the chain itself is sequential.
+    // (indices below are bounded by constants: j < 10, j + 20 < 32 — no run-time checks)
+    const _: () = assert!(3 * NUM_JOINTS <= BT_STRIDE);
+    let mut seg = [[0.0f64; 3]; NUM_JOINTS];
+    for (j, (sg, len)) in seg.iter_mut().zip(lengths).enumerate() {
+        let c = [f64::from(cs[j]), f64::from(cs[j + NUM_JOINTS]), f64::from(cs[j + 2 * NUM_JOINTS])];
+        let scale = if normalize {
+            let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+            if n > 1e-12 && n.is_finite() { len / n } else { 0.0 }
+        } else {
+            *len
+        };
+        *sg = [scale * c[0], scale * c[1], scale * c[2]];
+    }
+    for (j, (parent, sg)) in PARENT.iter().zip(&seg).enumerate() {
         let p = match (j, root, parent) {
             (0, Some(r), _) => {
                 if let Some(o) = out.get_mut(0) {
@@ -470,7 +474,7 @@ pub fn back_transform_flat(
             (_, _, None) => [0.0; 3],
         };
         if let Some(o) = out.get_mut(j) {
-            *o = [p[0] + d * c[0], p[1] + d * c[1], p[2] + d * c[2]];
+            *o = [p[0] + sg[0], p[1] + sg[1], p[2] + sg[2]];
         }
     }
 }
