@@ -122,6 +122,39 @@ fn phase_replay_follows_a_repeated_cycle() {
 }
 
 #[test]
+fn displacement_replay_does_not_jump_across_the_end_of_a_walking_cycle() {
+    // one clip = one cycle that is not closed in position: the person walks 1.2 m in +y while
+    // the right forearm swings. The reference (two copies) and the held-out clip are the same
+    // motion. Replaying the reference's displacement must never wrap from the clip's end
+    // position back to its start (a 1.2 m jump in one frame).
+    use forewarn::eval::forecasters::ReplayMode;
+    let base = standing_pose();
+    let n = 60;
+    let cyc: Vec<Pose> = (0..n)
+        .map(|i| {
+            let a = (i as f64 / n as f64 * std::f64::consts::TAU).sin() * 1.2;
+            let mut p = shifted(&base, [0.0, 1.2 * i as f64 / (n - 1) as f64, 0.0]);
+            let e = p[8];
+            p[9] = [e[0], e[1] + 0.25 * a.sin(), e[2] - 0.25 * a.cos()];
+            p
+        })
+        .collect();
+    let r = forecasters::build_reference(&[&cyc, &cyc]).expect("reference");
+    let k = 10;
+    for mode in [ReplayMode::Displacement, ReplayMode::DisplacementVelocity { tau: 12.0 }, ReplayMode::Tempo { tau: 12.0, lag: 9 }] {
+        let mut rp = PhaseReplay::with_mode(r.clone(), 15, mode);
+        let sc = metrics::score_cycle(&mut rp, &cyc, 15, k, &[k]);
+        // one frame ahead the person moves ≤ 3 cm: no residual anywhere may be larger than a step
+        let worst1 = sc.residuals.dist[0].iter().cloned().fold(0.0, f64::max);
+        assert!(worst1 < 0.1, "{mode:?}: 1-frame residual {worst1} m");
+        // k frames ahead the forecast is never further off than the person walks in k frames
+        // plus the forearm's swing
+        let worst = sc.residuals.dist[k - 1].iter().cloned().fold(0.0, f64::max);
+        assert!(worst < 0.7, "{mode:?}: {k}-frame residual {worst} m");
+    }
+}
+
+#[test]
 fn subsequence_dtw_finds_the_matching_segment() {
     let r: Vec<[f64; 30]> = (0..50).map(|i| [i as f64 * 0.1; 30]).collect();
     let w: Vec<[f64; 30]> = (20..30).map(|i| [i as f64 * 0.1; 30]).collect();
@@ -315,7 +348,7 @@ fn end_to_end_on_a_few_hdm05_clips() {
     let mut cycles = Vec::new();
     for c in clips {
         let rec = forewarn::recording::load(&root.join(c), &Default::default()).expect("load HDM05 clip");
-        cycles.extend(data::cycles_from_recording(&rec, s.rate_hz));
+        cycles.extend(data::cycles_from_recording(&rec, s.rate_hz).expect("cycles"));
     }
     assert_eq!(cycles.len(), 6);
     assert!(cycles.iter().all(|c| c.task == "depositFloorR"));

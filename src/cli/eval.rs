@@ -51,6 +51,10 @@ pub struct Args {
     /// λ values to sweep with R fixed (seed Fig. 11), e.g. 0.1,0.6,1,5,10,15,25,50,100.
     #[arg(long, value_delimiter = ',')]
     pub sweep_lambda: Vec<f64>,
+    /// `forewarn_blend`: weight of the replay at the first step and at the horizon (the rest
+    /// is damped constant velocity).
+    #[arg(long, value_delimiter = ',', default_value = "0.5,0.5")]
+    pub blend_weights: Vec<f64>,
     /// Method whose numbers lead the report (the sweeps always use the seed's method).
     #[arg(long, default_value = "phase_replay_tempo")]
     pub primary: String,
@@ -78,7 +82,7 @@ pub struct Args {
 }
 
 /// Every method the command knows, by name.
-pub const ALL_METHODS: [Method; 11] = [
+pub const ALL_METHODS: [Method; 13] = [
     Method::ZeroVelocity,
     Method::ConstantVelocity,
     Method::DampedVelocity,
@@ -86,10 +90,12 @@ pub const ALL_METHODS: [Method; 11] = [
     Method::PhaseReplayDisplacement,
     Method::PhaseReplayVelocity,
     Method::PhaseReplayTempo,
+    Method::PhaseReplayHeading,
     Method::Forewarn,
     Method::ForewarnExact,
     Method::ForewarnNormalized,
     Method::ForewarnSeed,
+    Method::ForewarnBlend,
 ];
 
 fn method_by_name(n: &str) -> anyhow::Result<Method> {
@@ -135,7 +141,7 @@ pub fn load_cycles(paths: &[PathBuf], asf: Option<&Path>, rate_hz: f64) -> anyho
     let mut cycles = Vec::new();
     for f in &files {
         let rec = recording::load(f, &opts).with_context(|| format!("loading {}", f.display()))?;
-        cycles.extend(data::cycles_from_recording(&rec, rate_hz));
+        cycles.extend(data::cycles_from_recording(&rec, rate_hz).map_err(anyhow::Error::msg)?);
     }
     Ok(cycles)
 }
@@ -151,6 +157,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.rank >= 1, "--rank must be ≥ 1");
     anyhow::ensure!(args.lambda >= 0.0 && args.lambda.is_finite(), "--lambda must be ≥ 0, got {}", args.lambda);
+    anyhow::ensure!(
+        args.blend_weights.len() == 2 && args.blend_weights.iter().all(|w| (0.0..=1.0).contains(w)),
+        "--blend-weights must be two weights in [0, 1], got {:?}",
+        args.blend_weights
+    );
     let primary = method_by_name(&args.primary)?;
     let cycles = load_cycles(&args.recordings, args.asf.as_deref(), args.rate)?;
     tracing::info!(cycles = cycles.len(), "loaded");
@@ -163,6 +174,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rank: args.rank,
         lambda: args.lambda,
         stride: args.stride.max(1),
+        blend_weights: [args.blend_weights[0], args.blend_weights[1]],
         ..EvalSettings::default()
     };
     anyhow::ensure!(s.k() <= s.window(), "the largest horizon ({} frames) must not exceed the window ({} frames)", s.k(), s.window());

@@ -207,9 +207,14 @@ pub fn place_in_cell(frames: &mut [Pose]) {
 }
 
 /// Turns loaded recordings into cycles: one cycle per track (the HDM05 case: one clip = one
-/// cycle), or one per segment when the recording carries `cycle_starts`. Names, person and task
-/// follow the module doc. Every cycle is resampled to `rate_hz` and placed in the cell.
-pub fn cycles_from_recording(rec: &crate::recording::Recording, rate_hz: f64) -> Vec<Cycle> {
+/// cycle), or one per segment when the recording carries `cycle_starts` — cycle i runs from
+/// start i to start i + 1 and the last one from the last start to the end of the track (the
+/// same rule as `forewarn fit`, [`crate::fit::reference::cycles_from_starts`]). Names, person
+/// and task follow the module doc. Every cycle is resampled to `rate_hz` and placed in the cell.
+///
+/// # Errors
+/// Cycle starts that do not increase or lie beyond a track's frames, naming the file and track.
+pub fn cycles_from_recording(rec: &crate::recording::Recording, rate_hz: f64) -> Result<Vec<Cycle>, String> {
     let file = rec.source.to_string_lossy().to_string();
     let stem = rec
         .source
@@ -230,23 +235,67 @@ pub fn cycles_from_recording(rec: &crate::recording::Recording, rate_hz: f64) ->
             .clone()
             .or_else(|| hdm.as_ref().map(|h| h.task.clone()))
             .unwrap_or_else(|| stem.clone());
-        let mut bounds: Vec<(usize, usize)> = Vec::new();
-        match &rec.cycle_starts {
-            Some(starts) if starts.len() >= 2 => {
-                for w in starts.windows(2) {
-                    if w[1] > w[0] && w[1] <= track.frames.len() {
-                        bounds.push((w[0], w[1]));
-                    }
-                }
-            }
-            _ => bounds.push((0, track.frames.len())),
-        }
-        for (ci, (a, b)) in bounds.iter().enumerate() {
-            let mut frames = resample(&track.frames[*a..*b], rec.rate_hz, rate_hz);
+        let bounds: Vec<std::ops::Range<usize>> = match &rec.cycle_starts {
+            Some(starts) if !starts.is_empty() => crate::fit::reference::cycles_from_starts(starts, track.frames.len())
+                .map_err(|e| format!("{file}, track {}: {e}", track.name))?,
+            _ => vec![0..track.frames.len()],
+        };
+        let several = bounds.len() > 1;
+        for (ci, r) in bounds.into_iter().enumerate() {
+            let mut frames = resample(&track.frames[r], rec.rate_hz, rate_hz);
             place_in_cell(&mut frames);
-            let name = if bounds.len() > 1 { format!("{stem}#{ci:03}") } else { stem.clone() };
+            let name = if several { format!("{stem}#{ci:03}") } else { stem.clone() };
             out.push(Cycle { person: person.clone(), task: task.clone(), name, rate_hz, frames });
         }
     }
-    out
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::{Recording, Track};
+
+    fn recording(frames: usize, starts: Option<Vec<usize>>) -> Recording {
+        let pose = |i: usize| -> Pose {
+            let mut p = [[0.0; 3]; NUM_JOINTS];
+            for (j, q) in p.iter_mut().enumerate() {
+                *q = [0.1 * j as f64, 0.01 * i as f64, 1.0 + 0.05 * j as f64];
+            }
+            p[Joint::LShoulder as usize] = [-0.2, 0.0, 1.45];
+            p[Joint::RShoulder as usize] = [0.2, 0.0, 1.45];
+            p
+        };
+        Recording {
+            source: "task.csv".into(),
+            rate_hz: 30.0,
+            subject: Some("p1".into()),
+            task: Some("screw".into()),
+            synthetic: true,
+            cycle_starts: starts,
+            people: vec![Track { name: "person0".into(), frames: (0..frames).map(pose).collect(), valid: vec![0x3ff; frames] }],
+        }
+    }
+
+    #[test]
+    fn every_recorded_cycle_is_kept_including_the_last() {
+        let c = cycles_from_recording(&recording(30, Some(vec![0, 10, 25])), 30.0).unwrap();
+        assert_eq!(c.iter().map(|c| c.frames.len()).collect::<Vec<_>>(), vec![10, 15, 5]);
+        assert_eq!(c[2].name, "task#002");
+        assert!(c.iter().all(|c| c.person == "p1" && c.task == "screw"));
+        // frames before the first start are not a cycle
+        let c = cycles_from_recording(&recording(30, Some(vec![4, 16])), 30.0).unwrap();
+        assert_eq!(c.iter().map(|c| c.frames.len()).collect::<Vec<_>>(), vec![12, 14]);
+        // no starts: the whole track is one cycle
+        let c = cycles_from_recording(&recording(30, None), 30.0).unwrap();
+        assert_eq!((c.len(), c[0].frames.len(), c[0].name.as_str()), (1, 30, "task"));
+    }
+
+    #[test]
+    fn bad_cycle_starts_are_named() {
+        let e = cycles_from_recording(&recording(30, Some(vec![0, 12, 12])), 30.0).unwrap_err();
+        assert!(e.contains("task.csv") && e.contains("person0") && e.contains("increase"), "{e}");
+        let e = cycles_from_recording(&recording(30, Some(vec![0, 40])), 30.0).unwrap_err();
+        assert!(e.contains("beyond"), "{e}");
+    }
 }

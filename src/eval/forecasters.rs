@@ -311,6 +311,23 @@ pub enum ReplayMode {
         /// Frames over which the tempo is measured.
         lag: usize,
     },
+    /// [`ReplayMode::Tempo`] with the reference's displacement turned into the person's
+    /// heading: the reference's horizontal displacement and velocity are rotated about z by
+    /// the difference between the person's current heading (left→right shoulder direction)
+    /// and the reference's heading at the matched step.
+    TempoHeading {
+        /// Time constant, frames.
+        tau: f64,
+        /// Frames over which the tempo is measured.
+        lag: usize,
+    },
+}
+
+/// Heading of a pose about z: the angle of the left→right shoulder direction in the x–y plane.
+pub fn heading(p: &Pose) -> f64 {
+    let rs = p[skeleton::Joint::RShoulder as usize];
+    let ls = p[skeleton::Joint::LShoulder as usize];
+    (rs[1] - ls[1]).atan2(rs[0] - ls[0])
 }
 
 /// Phase-matched replay of the reference, without regression (see module doc).
@@ -374,6 +391,7 @@ impl Forecaster for PhaseReplay {
             ReplayMode::Displacement => "phase_replay_displacement".into(),
             ReplayMode::DisplacementVelocity { .. } => "phase_replay_velocity".into(),
             ReplayMode::Tempo { .. } => "phase_replay_tempo".into(),
+            ReplayMode::TempoHeading { .. } => "phase_replay_heading".into(),
         }
     }
     fn reset(&mut self) {
@@ -404,7 +422,7 @@ impl Forecaster for PhaseReplay {
         self.matches.push(e);
         let n = self.reference.angles.len();
         let rate = match self.mode {
-            ReplayMode::Tempo { lag, .. } if self.matches.len() > lag && lag > 0 => {
+            ReplayMode::Tempo { lag, .. } | ReplayMode::TempoHeading { lag, .. } if self.matches.len() > lag && lag > 0 => {
                 let old = self.matches[self.matches.len() - 1 - lag];
                 ((e as f64 - old as f64) / lag as f64).clamp(0.5, 2.0)
             }
@@ -412,14 +430,19 @@ impl Forecaster for PhaseReplay {
         };
         let w = self.window % n;
         let at = |fe: usize| (fe % n + n - w) % n;
-        let base = self.reference.positions[at(e)];
-        let before = self.reference.positions[at(e + n - 1)];
-        let prev = self.prev_pose.unwrap_or(now);
+        // Positions are not periodic (a clip may walk 1.5 m between its first and last frame):
+        // the displacement modes index the reference cycle itself, clamped to [0, n − 1]. The
+        // prepended part of the extended reference (e < window) is the cycle's end seen from
+        // before its start, i.e. "the cycle is about to begin": step 0.
+        let last = (n - 1) as f64;
+        let step0 = (e as f64 - self.window as f64).clamp(0.0, last);
         let lerp_ref = |x: f64| -> Pose {
-            let lo = x.floor() as usize;
+            let x = x.clamp(0.0, last);
+            let lo = (x.floor() as usize).min(n - 1);
+            let hi = (lo + 1).min(n - 1);
             let w = x - lo as f64;
-            let a = &self.reference.positions[at(lo)];
-            let b = &self.reference.positions[at(lo + 1)];
+            let a = &self.reference.positions[lo];
+            let b = &self.reference.positions[hi];
             let mut p = [[0.0; 3]; NUM_JOINTS];
             for j in 0..NUM_JOINTS {
                 for v in 0..3 {
@@ -428,24 +451,42 @@ impl Forecaster for PhaseReplay {
             }
             p
         };
+        let base = lerp_ref(step0);
+        let before = lerp_ref(step0 - 1.0);
+        let prev = self.prev_pose.unwrap_or(now);
+        let (rc, rs) = match self.mode {
+            ReplayMode::TempoHeading { .. } => {
+                let d = heading(&now) - heading(&base);
+                (d.cos(), d.sin())
+            }
+            _ => (1.0, 0.0),
+        };
+        // the reference's displacement d (in its own frame) → the person's: rotate (x, y) by the
+        // heading difference
+        let turn = |d: [f64; 3]| -> [f64; 3] { [rc * d[0] - rs * d[1], rs * d[0] + rc * d[1], d[2]] };
         for (i, o) in out.iter_mut().enumerate() {
             let idx = at(e + i + 1);
             match self.mode {
                 ReplayMode::Angles => {
                     skeleton::from_angles(&self.reference.angles[idx], &self.reference.lengths, Some(now[0]), o)
                 }
-                ReplayMode::Displacement | ReplayMode::DisplacementVelocity { .. } | ReplayMode::Tempo { .. } => {
+                ReplayMode::Displacement
+                | ReplayMode::DisplacementVelocity { .. }
+                | ReplayMode::Tempo { .. }
+                | ReplayMode::TempoHeading { .. } => {
                     let g = match self.mode {
-                        ReplayMode::DisplacementVelocity { tau } | ReplayMode::Tempo { tau, .. } => {
-                            tau * (1.0 - (-((i + 1) as f64) / tau).exp())
-                        }
+                        ReplayMode::DisplacementVelocity { tau }
+                        | ReplayMode::Tempo { tau, .. }
+                        | ReplayMode::TempoHeading { tau, .. } => tau * (1.0 - (-((i + 1) as f64) / tau).exp()),
                         _ => 0.0,
                     };
-                    let r = &lerp_ref(e as f64 + rate * (i + 1) as f64);
+                    let r = &lerp_ref(step0 + rate * (i + 1) as f64);
                     for j in 0..NUM_JOINTS {
+                        let disp = turn([r[j][0] - base[j][0], r[j][1] - base[j][1], r[j][2] - base[j][2]]);
+                        let vref = turn([base[j][0] - before[j][0], base[j][1] - before[j][1], base[j][2] - before[j][2]]);
                         for v in 0..3 {
-                            let dv = (now[j][v] - prev[j][v]) - (base[j][v] - before[j][v]);
-                            o[j][v] = now[j][v] + r[j][v] - base[j][v] + g * dv;
+                            let dv = (now[j][v] - prev[j][v]) - vref[v];
+                            o[j][v] = now[j][v] + disp[v] + g * dv;
                         }
                     }
                 }
@@ -455,3 +496,79 @@ impl Forecaster for PhaseReplay {
     }
 }
 
+
+/// A per-step weighted mean of two forecasters' positions:
+/// `p(t+h) = w_h · a(t+h) + (1 − w_h) · b(t+h)`, with `w_h` interpolated linearly from
+/// `w_first` (step 1) to `w_last` (step K). Both see every frame. The blend has a spread only
+/// when both parts have one (then `w σ_a + (1 − w) σ_b`, the spread of a mean of two fully
+/// correlated errors, an upper bound).
+pub struct Blend {
+    name: String,
+    a: Box<dyn Forecaster + Send>,
+    b: Box<dyn Forecaster + Send>,
+    w_first: f64,
+    w_last: f64,
+    pa: Vec<Pose>,
+    pb: Vec<Pose>,
+    sa: Vec<[f64; NUM_JOINTS]>,
+    sb: Vec<[f64; NUM_JOINTS]>,
+}
+
+impl Blend {
+    /// Blend named `name` of `a` (weight `w_first` at step 1 → `w_last` at the last step) and `b`.
+    pub fn new(name: &str, a: Box<dyn Forecaster + Send>, b: Box<dyn Forecaster + Send>, w_first: f64, w_last: f64) -> Self {
+        Self {
+            name: name.to_string(),
+            a,
+            b,
+            w_first: w_first.clamp(0.0, 1.0),
+            w_last: w_last.clamp(0.0, 1.0),
+            pa: Vec::new(),
+            pb: Vec::new(),
+            sa: Vec::new(),
+            sb: Vec::new(),
+        }
+    }
+    /// Weight of `a` at 0-based step `s` of `k`.
+    pub fn weight(&self, s: usize, k: usize) -> f64 {
+        if k <= 1 {
+            return self.w_first;
+        }
+        self.w_first + (self.w_last - self.w_first) * s as f64 / (k - 1) as f64
+    }
+}
+
+impl Forecaster for Blend {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn reset(&mut self) {
+        self.a.reset();
+        self.b.reset();
+    }
+    fn push(&mut self, pose: &Pose) {
+        self.a.push(pose);
+        self.b.push(pose);
+    }
+    fn predict(&mut self, out: &mut [Pose], sigma: &mut [[f64; NUM_JOINTS]]) -> bool {
+        let k = out.len();
+        self.pa.resize(k, [[0.0; 3]; NUM_JOINTS]);
+        self.pb.resize(k, [[0.0; 3]; NUM_JOINTS]);
+        self.sa.resize(k, [0.0; NUM_JOINTS]);
+        self.sb.resize(k, [0.0; NUM_JOINTS]);
+        let ha = self.a.predict(&mut self.pa, &mut self.sa);
+        let hb = self.b.predict(&mut self.pb, &mut self.sb);
+        for s in 0..k {
+            let w = self.weight(s, k);
+            for j in 0..NUM_JOINTS {
+                for v in 0..3 {
+                    out[s][j][v] = w * self.pa[s][j][v] + (1.0 - w) * self.pb[s][j][v];
+                }
+                if let Some(sg) = sigma.get_mut(s) {
+                    sg[j] = w * self.sa[s][j] + (1.0 - w) * self.sb[s][j];
+                }
+            }
+        }
+        ha && hb
+    }
+}

@@ -7,25 +7,22 @@
 //! hands back the forecast. Called by [`crate::eval`] per fold.
 //!
 //! # The collection
-//! The seed's dense collection (§4.2.2) on the fold's reference: the reference is the per-step
-//! mean of the cycles' angles resampled to their mean length
-//! ([`super::forecasters::build_reference`]), extended by its last l frames; every m frames a
-//! Lock `rrr` fit ([`crate::fit::rrr::fit_rrr`], CP rank R, ridge λ, warm-started from the
-//! previous model's factors) maps each window frame to the frame k later (N = l pairs,
-//! 10 × 3 → 10 × 3). Spread per model (the seed's predictive variation in closed form: the
-//! linear model's response to N(0, spread²) perturbations of its input,
-//! `σ²_q = Σ_p B_pq² s_p²`, plus the fit's residual variance), carried to metres along each
-//! joint's chain as `Σ d̄ · (largest axis σ)`. Cost: one small `rrr` fit per model
-//! (N = l ≤ 60, P = Q = 30); allocates.
+//! Exactly what `forewarn fit` builds: [`crate::fit::build_reference`] (the cycles' angles
+//! resampled to their median length and averaged per step; spread; median bone lengths) and
+//! [`crate::fit::fit_collection`] (the seed's dense collection, §4.2.2: one Lock `rrr` fit every
+//! m frames along the extended reference, seeded starts, closed-form predictive variation), with
+//! the fold's l, k, m, R, λ and ALS sweep guard. Cost: one small `rrr` fit per model
+//! (N = l, P = Q = 30); allocates.
 
-use crate::fit::rrr::{self, Problem, RrrInit, RrrSettings};
+use crate::fit::rrr::RrrSettings;
+use crate::fit::{self, FitError, ReferenceSettings, StartMode, UncertaintySettings};
 use crate::forecast::Forecast;
-use crate::model::{Model, Provenance, RegressionModel, SKELETON_ID, UncertaintyMethod};
+use crate::model::{Model, Provenance};
 use crate::predict::{Predictor, PredictorSettings};
-use crate::skeleton::{self, NUM_CHANNELS, NUM_JOINTS, PARENT, Pose};
+use crate::skeleton::{NUM_JOINTS, Pose};
 use crate::wire::{ALL_JOINTS_VALID, PoseFrame};
 
-use super::forecasters::{Forecaster, Reference};
+use super::forecasters::Forecaster;
 
 /// Settings of a fold's model collection.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -46,121 +43,44 @@ pub struct CollectionSettings {
     pub max_sweeps: usize,
 }
 
-/// Fits the dense collection on a reference (see module doc). `None` when a fit fails.
-pub fn fit_fold_model(reference: &Reference, s: &CollectionSettings) -> Option<Model> {
-    let n = reference.angles.len();
-    if n < 2 || s.window == 0 || s.horizon == 0 || s.horizon > s.window {
-        return None;
+impl CollectionSettings {
+    /// The `fit` settings these stand for: `forewarn fit`'s defaults (fast moments path,
+    /// seeded starts, closed-form uncertainty) with this fold's l, k, m, R, λ and sweep guard.
+    pub fn fit_settings(&self) -> fit::CollectionSettings {
+        fit::CollectionSettings {
+            window: self.window,
+            horizon: self.horizon,
+            stride: self.stride.max(1),
+            rrr: RrrSettings { rank: self.rank, lambda: self.lambda, max_sweeps: self.max_sweeps, ..RrrSettings::default() },
+            start: StartMode::default(),
+            uncertainty: UncertaintySettings::ClosedForm,
+            progress: false,
+        }
     }
-    let mut model = Model {
-        skeleton: SKELETON_ID.to_string(),
-        rate_hz: s.rate_hz,
-        window: s.window,
-        horizon: s.horizon,
-        stride: s.stride.max(1),
-        rank: s.rank,
-        lambda: s.lambda,
-        bone_lengths: reference.lengths,
-        reference: reference.angles.clone(),
-        reference_spread: reference.spread.clone(),
-        cycles_used: 0,
-        models: Vec::new(),
-        uncertainty: UncertaintyMethod::EnsembleClosedForm,
-        provenance: Provenance {
-            settings: format!(
-                "eval fold: l={} k={} m={} R={} λ={} at {} Hz",
-                s.window, s.horizon, s.stride, s.rank, s.lambda, s.rate_hz
-            ),
-            forewarn_version: env!("CARGO_PKG_VERSION").to_string(),
-            ..Provenance::default()
-        },
+}
+
+/// Fits the fold's collection on its reference cycles through [`crate::fit::fit_collection`]
+/// (see module doc).
+///
+/// # Errors
+/// The fit's own errors: too few or degenerate cycles, bad settings, a failed regression.
+pub fn fit_fold_model(cycles: &[&[Pose]], s: &CollectionSettings) -> Result<Model, FitError> {
+    let reference = fit::build_reference(cycles, &ReferenceSettings::default())?;
+    let provenance = Provenance {
+        settings: format!(
+            "eval fold: {} cycles, l={} k={} m={} R={} λ={} at {} Hz",
+            cycles.len(),
+            s.window,
+            s.horizon,
+            s.stride,
+            s.rank,
+            s.lambda,
+            s.rate_hz
+        ),
+        forewarn_version: env!("CARGO_PKG_VERSION").to_string(),
+        ..Provenance::default()
     };
-    let flat = |e: usize| {
-        let mut x = [0.0; NUM_CHANNELS];
-        if let Some(a) = model.extended_frame(e) {
-            skeleton::flatten_angles(a, &mut x);
-        }
-        x
-    };
-    let spread_flat = |e: usize| {
-        let mut x = [0.0; NUM_CHANNELS];
-        let idx = (e % n + n - s.window % n) % n;
-        skeleton::flatten_angles(&reference.spread[idx], &mut x);
-        x
-    };
-    let l = s.window;
-    let k = s.horizon;
-    let settings = RrrSettings { rank: s.rank, lambda: s.lambda, max_sweeps: s.max_sweeps, ..RrrSettings::default() };
-    let dims = [NUM_JOINTS, 3];
-    let mut init = RrrInit::Seeded(1);
-    let mut models = Vec::new();
-    let mut newest = l - 1;
-    let mut xs = vec![0.0; l * NUM_CHANNELS];
-    let mut ys = vec![0.0; l * NUM_CHANNELS];
-    while newest < l - 1 + n {
-        let first = newest + 1 - l;
-        for r in 0..l {
-            let x = flat(first + r);
-            let y = flat(first + r + k);
-            for p in 0..NUM_CHANNELS {
-                xs[r + l * p] = x[p];
-                ys[r + l * p] = y[p];
-            }
-        }
-        let pr = Problem::new(l, &dims, &dims, &xs, &ys).ok()?;
-        let fit = rrr::fit_rrr(&pr, &settings, init.clone()).ok()?;
-        init = RrrInit::Factors(fit.factors.clone());
-        let b = fit.b.clone();
-        // residual variance per response channel
-        let mut rss = [0.0; NUM_CHANNELS];
-        for r in 0..l {
-            for q in 0..NUM_CHANNELS {
-                let mut yh = 0.0;
-                for p in 0..NUM_CHANNELS {
-                    yh += xs[r + l * p] * b[p + NUM_CHANNELS * q];
-                }
-                rss[q] += (ys[r + l * q] - yh).powi(2);
-            }
-        }
-        let mut sigma_angle = vec![0.0; k * NUM_CHANNELS];
-        let mut sigma_m = vec![0.0; k * NUM_JOINTS];
-        for step in 0..k {
-            // predicted step `step` comes from the window frame newest − k + 1 + step
-            let sp = spread_flat(newest + 1 + step + n - k);
-            for q in 0..NUM_CHANNELS {
-                let mut v = rss[q] / l as f64;
-                for p in 0..NUM_CHANNELS {
-                    v += (b[p + NUM_CHANNELS * q] * sp[p]).powi(2);
-                }
-                sigma_angle[step * NUM_CHANNELS + q] = v.sqrt();
-            }
-            for j in 0..NUM_JOINTS {
-                let mut acc = 0.0;
-                let mut c = Some(j);
-                while let Some(jj) = c {
-                    if jj == 0 {
-                        break;
-                    }
-                    let ax = (0..3).map(|v| sigma_angle[step * NUM_CHANNELS + jj + 10 * v]).fold(0.0, f64::max);
-                    acc += model.bone_lengths[jj] * ax;
-                    c = PARENT[jj];
-                }
-                sigma_m[step * NUM_JOINTS + j] = acc.max(1e-3);
-            }
-        }
-        models.push(RegressionModel {
-            newest,
-            b,
-            sigma_angle,
-            sigma_m,
-            objective: fit.final_objective(),
-            sweeps: fit.sweeps as u32,
-        });
-        newest += model.stride;
-    }
-    model.models = models;
-    model.validate().ok()?;
-    Some(model)
+    fit::fit_collection(&reference, s.rate_hz, &s.fit_settings(), provenance)
 }
 
 /// A [`Predictor`] driven as an offline [`Forecaster`].

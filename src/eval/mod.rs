@@ -30,7 +30,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use data::{Cycle, Fold, Split};
-use forecasters::{ConstantVelocity, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
+use forecasters::{Blend, ConstantVelocity, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
 use metrics::{Calibration, CoverageCount, Residuals};
 use stats::Summary;
 
@@ -52,6 +52,8 @@ pub enum Method {
     PhaseReplayVelocity,
     /// The velocity-corrected displacement replay at the person's tempo.
     PhaseReplayTempo,
+    /// The tempo replay with the reference's displacement turned into the person's heading.
+    PhaseReplayHeading,
     /// forewarn: dense rrr collection + online predictor (fast phase, offset anchoring,
     /// faithful back-transform: the predictor's defaults).
     Forewarn,
@@ -61,6 +63,10 @@ pub enum Method {
     ForewarnNormalized,
     /// The seed as published: exact DTW, faithful back-transform, hip anchoring.
     ForewarnSeed,
+    /// forewarn's improvement: the tempo-following displacement replay of the phase-matched
+    /// reference blended with damped constant velocity, the replay's weight rising from
+    /// `blend_weights[0]` at the first step to `blend_weights[1]` at the horizon.
+    ForewarnBlend,
 }
 
 impl Method {
@@ -74,10 +80,12 @@ impl Method {
             Method::PhaseReplayDisplacement => "phase_replay_displacement",
             Method::PhaseReplayVelocity => "phase_replay_velocity",
             Method::PhaseReplayTempo => "phase_replay_tempo",
+            Method::PhaseReplayHeading => "phase_replay_heading",
             Method::Forewarn => "forewarn",
             Method::ForewarnExact => "forewarn_exact_phase",
             Method::ForewarnNormalized => "forewarn_normalized",
             Method::ForewarnSeed => "forewarn_seed",
+            Method::ForewarnBlend => "forewarn_blend",
         }
     }
 }
@@ -113,6 +121,8 @@ pub struct EvalSettings {
     pub calibration_z: f64,
     /// Share of calibration residuals inside z·σ after calibration.
     pub calibration_target: f64,
+    /// [`Method::ForewarnBlend`]: weight of the replay at the first and at the last step.
+    pub blend_weights: [f64; 2],
 }
 
 impl Default for EvalSettings {
@@ -137,6 +147,7 @@ impl Default for EvalSettings {
                 Method::ForewarnExact,
                 Method::ForewarnNormalized,
                 Method::ForewarnSeed,
+                Method::ForewarnBlend,
             ],
             stride: 2,
             rank: 13,
@@ -144,6 +155,7 @@ impl Default for EvalSettings {
             max_sweeps: 500,
             calibration_z: 3.0,
             calibration_target: 0.995,
+            blend_weights: [0.5, 0.5],
         }
     }
 }
@@ -192,15 +204,23 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
     let needs_model = methods.iter().any(|m| {
         matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed)
     });
-    let model = match (&r, needs_model) {
-        (Some(r), true) => forewarn::fit_fold_model(r, &collection_settings(s)),
-        _ => None,
+    let model = if needs_model {
+        match forewarn::fit_fold_model(&frames, &collection_settings(s)) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                tracing::warn!("fold model not fitted ({} reference cycles): {e}", frames.len());
+                None
+            }
+        }
+    } else {
+        None
     };
     methods
         .iter()
         .map(|&m| -> Option<Box<dyn Forecaster + Send>> {
             use crate::predict::{Anchor, BackTransform, PhaseMode, PredictorSettings};
             let tau = s.damped_tau_s * s.rate_hz;
+            let tempo_lag = (0.3 * s.rate_hz).round() as usize;
             let replay = |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);
             let pred = |ps: PredictorSettings| {
                 model.as_ref().and_then(|md| forewarn::PredictorForecaster::new(m.name(), md, &ps)).map(|f| Box::new(f) as Box<dyn Forecaster + Send>)
@@ -212,7 +232,12 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
                 Method::PhaseReplay => replay(ReplayMode::Angles),
                 Method::PhaseReplayDisplacement => replay(ReplayMode::Displacement),
                 Method::PhaseReplayVelocity => replay(ReplayMode::DisplacementVelocity { tau }),
-                Method::PhaseReplayTempo => replay(ReplayMode::Tempo { tau, lag: (0.3 * s.rate_hz).round() as usize }),
+                Method::PhaseReplayTempo => replay(ReplayMode::Tempo { tau, lag: tempo_lag }),
+                Method::PhaseReplayHeading => replay(ReplayMode::TempoHeading { tau, lag: tempo_lag }),
+                Method::ForewarnBlend => replay(ReplayMode::Tempo { tau, lag: tempo_lag }).map(|a| {
+                    let b = Box::new(ConstantVelocity::damped(s.cv_lag, s.damped_tau_s, s.rate_hz));
+                    Box::new(Blend::new(m.name(), a, b, s.blend_weights[0], s.blend_weights[1])) as Box<dyn Forecaster + Send>
+                }),
                 Method::Forewarn => pred(PredictorSettings::default()),
                 Method::ForewarnExact => pred(PredictorSettings { phase_mode: PhaseMode::Exact, ..Default::default() }),
                 Method::ForewarnNormalized => {
