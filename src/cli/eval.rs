@@ -82,7 +82,7 @@ pub struct Args {
 }
 
 /// Every method the command knows, by name.
-pub const ALL_METHODS: [Method; 13] = [
+pub const ALL_METHODS: [Method; 14] = [
     Method::ZeroVelocity,
     Method::ConstantVelocity,
     Method::DampedVelocity,
@@ -91,6 +91,7 @@ pub const ALL_METHODS: [Method; 13] = [
     Method::PhaseReplayVelocity,
     Method::PhaseReplayTempo,
     Method::PhaseReplayHeading,
+    Method::PhaseReplayEnsemble,
     Method::Forewarn,
     Method::ForewarnExact,
     Method::ForewarnNormalized,

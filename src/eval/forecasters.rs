@@ -572,3 +572,88 @@ impl Forecaster for Blend {
         ha && hb
     }
 }
+
+/// Phase-matched replay of every reference cycle on its own: one [`PhaseReplay`] per cycle
+/// (each with its own subsequence DTW match and tempo), the forecast their mean, the spread per
+/// joint and step their standard deviation across cycles (floored at `floor_m`). Averaging
+/// cycles after matching each keeps every cycle's own timing, where the mean reference blurs
+/// cycles whose parts have different durations. Cost: one replay per cycle per frame.
+pub struct EnsembleReplay {
+    members: Vec<PhaseReplay>,
+    floor_m: f64,
+    buf: Vec<Vec<Pose>>,
+    scratch: Vec<[f64; NUM_JOINTS]>,
+    weights: Vec<f64>,
+}
+
+impl EnsembleReplay {
+    /// One member per cycle of at least two frames, each replayed in `mode`; `None` without one.
+    pub fn new(cycles: &[&[Pose]], window: usize, mode: ReplayMode, floor_m: f64) -> Option<Self> {
+        let members: Vec<PhaseReplay> = cycles
+            .iter()
+            .filter_map(|c| build_reference(&[c]))
+            .map(|r| PhaseReplay::with_mode(r, window, mode))
+            .collect();
+        if members.is_empty() {
+            return None;
+        }
+        Some(Self { buf: vec![Vec::new(); members.len()], members, floor_m, scratch: Vec::new(), weights: Vec::new() })
+    }
+}
+
+impl Forecaster for EnsembleReplay {
+    fn name(&self) -> String {
+        "phase_replay_ensemble".into()
+    }
+    fn reset(&mut self) {
+        self.members.iter_mut().for_each(|m| m.reset());
+    }
+    fn push(&mut self, pose: &Pose) {
+        self.members.iter_mut().for_each(|m| m.push(pose));
+    }
+    fn predict(&mut self, out: &mut [Pose], sigma: &mut [[f64; NUM_JOINTS]]) -> bool {
+        let k = out.len();
+        self.scratch.resize(k, [0.0; NUM_JOINTS]);
+        for (m, b) in self.members.iter_mut().zip(self.buf.iter_mut()) {
+            b.resize(k, [[0.0; 3]; NUM_JOINTS]);
+            m.predict(b, &mut self.scratch);
+        }
+        // weights: inverse squared match cost (a cycle that matches the window twice as well
+        // counts four times as much); equal when the costs are not finite
+        self.weights.clear();
+        self.weights.extend(self.members.iter().map(|m| {
+            let c = m.last_match.1;
+            if c.is_finite() { 1.0 / (c * c + 1e-6) } else { 1.0 }
+        }));
+        let tot: f64 = self.weights.iter().sum();
+        if !(tot > 0.0 && tot.is_finite()) {
+            self.weights.iter_mut().for_each(|w| *w = 1.0);
+        }
+        let tot: f64 = self.weights.iter().sum();
+        self.weights.iter_mut().for_each(|w| *w /= tot);
+        let c = self.members.len() as f64;
+        for s in 0..k {
+            for j in 0..NUM_JOINTS {
+                let mut mean = [0.0; 3];
+                for (b, w) in self.buf.iter().zip(&self.weights) {
+                    for v in 0..3 {
+                        mean[v] += w * b[s][j][v];
+                    }
+                }
+                let var: f64 = self
+                    .buf
+                    .iter()
+                    .zip(&self.weights)
+                    .map(|(b, w)| w * (0..3).map(|v| (b[s][j][v] - mean[v]).powi(2)).sum::<f64>())
+                    .sum::<f64>()
+                    * c
+                    / (3.0 * (c - 1.0).max(1.0));
+                out[s][j] = mean;
+                if let Some(sg) = sigma.get_mut(s) {
+                    sg[j] = var.sqrt().max(self.floor_m);
+                }
+            }
+        }
+        true
+    }
+}

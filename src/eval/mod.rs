@@ -30,7 +30,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use data::{Cycle, Fold, Split};
-use forecasters::{Blend, ConstantVelocity, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
+use forecasters::{Blend, ConstantVelocity, EnsembleReplay, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
 use metrics::{Calibration, CoverageCount, Residuals};
 use stats::Summary;
 
@@ -54,6 +54,9 @@ pub enum Method {
     PhaseReplayTempo,
     /// The tempo replay with the reference's displacement turned into the person's heading.
     PhaseReplayHeading,
+    /// The tempo replay of every reference cycle on its own, averaged; spread = their
+    /// standard deviation ([`forecasters::EnsembleReplay`]).
+    PhaseReplayEnsemble,
     /// forewarn: dense rrr collection + online predictor (fast phase, offset anchoring,
     /// faithful back-transform: the predictor's defaults).
     Forewarn,
@@ -81,6 +84,7 @@ impl Method {
             Method::PhaseReplayVelocity => "phase_replay_velocity",
             Method::PhaseReplayTempo => "phase_replay_tempo",
             Method::PhaseReplayHeading => "phase_replay_heading",
+            Method::PhaseReplayEnsemble => "phase_replay_ensemble",
             Method::Forewarn => "forewarn",
             Method::ForewarnExact => "forewarn_exact_phase",
             Method::ForewarnNormalized => "forewarn_normalized",
@@ -143,6 +147,7 @@ impl Default for EvalSettings {
                 Method::PhaseReplayDisplacement,
                 Method::PhaseReplayVelocity,
                 Method::PhaseReplayTempo,
+                Method::PhaseReplayEnsemble,
                 Method::Forewarn,
                 Method::ForewarnExact,
                 Method::ForewarnNormalized,
@@ -221,6 +226,10 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
             use crate::predict::{Anchor, BackTransform, PhaseMode, PredictorSettings};
             let tau = s.damped_tau_s * s.rate_hz;
             let tempo_lag = (0.3 * s.rate_hz).round() as usize;
+            let ensemble = || {
+                EnsembleReplay::new(&frames, s.window(), ReplayMode::Tempo { tau, lag: tempo_lag }, 0.01)
+                    .map(|e| Box::new(e) as Box<dyn Forecaster + Send>)
+            };
             let replay = |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);
             let pred = |ps: PredictorSettings| {
                 model.as_ref().and_then(|md| forewarn::PredictorForecaster::new(m.name(), md, &ps)).map(|f| Box::new(f) as Box<dyn Forecaster + Send>)
@@ -234,7 +243,8 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
                 Method::PhaseReplayVelocity => replay(ReplayMode::DisplacementVelocity { tau }),
                 Method::PhaseReplayTempo => replay(ReplayMode::Tempo { tau, lag: tempo_lag }),
                 Method::PhaseReplayHeading => replay(ReplayMode::TempoHeading { tau, lag: tempo_lag }),
-                Method::ForewarnBlend => replay(ReplayMode::Tempo { tau, lag: tempo_lag }).map(|a| {
+                Method::PhaseReplayEnsemble => ensemble(),
+                Method::ForewarnBlend => ensemble().map(|a| {
                     let b = Box::new(ConstantVelocity::damped(s.cv_lag, s.damped_tau_s, s.rate_hz));
                     Box::new(Blend::new(m.name(), a, b, s.blend_weights[0], s.blend_weights[1])) as Box<dyn Forecaster + Send>
                 }),
