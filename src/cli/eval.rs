@@ -56,7 +56,7 @@ pub struct Args {
     #[arg(long, value_delimiter = ',', default_value = "0.5,0.5")]
     pub blend_weights: Vec<f64>,
     /// Method whose numbers lead the report (the sweeps always use the seed's method).
-    #[arg(long, default_value = "phase_replay_tempo")]
+    #[arg(long, default_value = "phase_replay_ensemble")]
     pub primary: String,
     /// Only the baselines and the primary (skips the forewarn rrr variants unless primary).
     #[arg(long)]

@@ -575,12 +575,13 @@ impl Forecaster for Blend {
 
 /// Phase-matched replay of every reference cycle on its own: one [`PhaseReplay`] per cycle
 /// (each with its own subsequence DTW match and tempo), the forecast their mean, the spread per
-/// joint and step their standard deviation across cycles (floored at `floor_m`). Averaging
+/// joint and step their weighted standard deviation across cycles, floored at
+/// `floor_step_m · (step + 1)` (the person may leave every recorded cycle at that speed). Averaging
 /// cycles after matching each keeps every cycle's own timing, where the mean reference blurs
 /// cycles whose parts have different durations. Cost: one replay per cycle per frame.
 pub struct EnsembleReplay {
     members: Vec<PhaseReplay>,
-    floor_m: f64,
+    floor_step_m: f64,
     buf: Vec<Vec<Pose>>,
     scratch: Vec<[f64; NUM_JOINTS]>,
     weights: Vec<f64>,
@@ -588,7 +589,8 @@ pub struct EnsembleReplay {
 
 impl EnsembleReplay {
     /// One member per cycle of at least two frames, each replayed in `mode`; `None` without one.
-    pub fn new(cycles: &[&[Pose]], window: usize, mode: ReplayMode, floor_m: f64) -> Option<Self> {
+    /// `floor_step_m`: spread floor per step ahead, m.
+    pub fn new(cycles: &[&[Pose]], window: usize, mode: ReplayMode, floor_step_m: f64) -> Option<Self> {
         let members: Vec<PhaseReplay> = cycles
             .iter()
             .filter_map(|c| build_reference(&[c]))
@@ -597,7 +599,7 @@ impl EnsembleReplay {
         if members.is_empty() {
             return None;
         }
-        Some(Self { buf: vec![Vec::new(); members.len()], members, floor_m, scratch: Vec::new(), weights: Vec::new() })
+        Some(Self { buf: vec![Vec::new(); members.len()], members, floor_step_m, scratch: Vec::new(), weights: Vec::new() })
     }
 }
 
@@ -650,7 +652,7 @@ impl Forecaster for EnsembleReplay {
                     / (3.0 * (c - 1.0).max(1.0));
                 out[s][j] = mean;
                 if let Some(sg) = sigma.get_mut(s) {
-                    sg[j] = var.sqrt().max(self.floor_m);
+                    sg[j] = var.sqrt().max(self.floor_step_m * (s + 1) as f64);
                 }
             }
         }

@@ -5,13 +5,16 @@
 //! of [`super::hazard_score`]. Called by [`crate::eval`] after the SEE runs.
 //!
 //! # Scenario
-//! * The cell of the project (robot on the bench at (0, 0.85, 0.90), plan between the pick point
-//!   (0.45, 0.60, 0.98) and the place point (0.10, 0.42, 0.98), [`crate::robot::plan`]).
+//! * The cell of the project: the robot on the bench across from the person, its plan between
+//!   the pick point and the hand-over (place) point of [`PickPlaceSettings::default`]
+//!   ([`crate::robot::plan`]).
 //! * Each held-out cycle (already placed at the bench edge facing +y) is shifted in x/y so that
-//!   the right hand's farthest point from its start lands on the place point's (x, y) — the
-//!   person's reach meets the robot's path; heights stay as recorded.
-//! * The cycle is replayed [`PHASES`] times, with the robot's plan started at 0, ⅓ and ⅔ of its
-//!   period, so the same reach meets the robot at different moments (some contacts, some misses).
+//!   the right hand's farthest point from its start lands on the hand-over point's (x, y) moved
+//!   by one of [`REACH_OFFSETS_M`] (on it, 0.30 m and 0.60 m short of it towards the person):
+//!   the reach meets the robot's path, grazes it, or stays clear; heights stay as recorded.
+//! * Each placement is replayed [`PHASES`] times, with the robot's plan started at 0 and ½ of
+//!   its period, so the same reach meets the robot at different moments (some contacts, some
+//!   misses). The separation therefore varies within and between scenarios.
 //! * Pipelines, each a fresh [`HazardEngine`] (default settings, sphere z = the calibration z):
 //!   **forecast** (the forecaster under test, spreads calibrated leave-one-person-out),
 //!   **constant velocity** (the same engine fed constant-velocity forecasts, spreads calibrated
@@ -34,7 +37,16 @@ use super::hazard_score::{self, Capsule, HazardScore, RobotTrack};
 use super::metrics::{self, Calibration};
 
 /// Robot phase offsets (fractions of the plan period) per replayed cycle.
-pub const PHASES: [f64; 3] = [0.0, 1.0 / 3.0, 2.0 / 3.0];
+pub const PHASES: [f64; 2] = [0.0, 0.5];
+
+/// Where the reach's far point lands relative to the hand-over point (x, y), m.
+pub const REACH_OFFSETS_M: [[f64; 2]; 3] = [[0.0, 0.0], [0.0, -0.30], [0.0, -0.60]];
+
+/// The reach targets of the scenarios: the plan's hand-over point moved by each offset.
+pub fn reach_targets() -> Vec<[f64; 2]> {
+    let p = PickPlaceSettings::default().place;
+    REACH_OFFSETS_M.iter().map(|o| [p[0] + o[0], p[1] + o[1]]).collect()
+}
 
 /// The robot and its plan as a [`RobotTrack`].
 pub struct PlanTrack<'a> {

@@ -94,6 +94,10 @@ impl Method {
     }
 }
 
+/// Spread floor of [`Method::PhaseReplayEnsemble`]: the speed at which a person may leave every
+/// recorded cycle, m/s (its σ at step h ≥ this × h·dt).
+pub const ENSEMBLE_FLOOR_MPS: f64 = 0.2;
+
 /// Settings of an evaluation run.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalSettings {
@@ -227,7 +231,7 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
             let tau = s.damped_tau_s * s.rate_hz;
             let tempo_lag = (0.3 * s.rate_hz).round() as usize;
             let ensemble = || {
-                EnsembleReplay::new(&frames, s.window(), ReplayMode::Tempo { tau, lag: tempo_lag }, 0.01)
+                EnsembleReplay::new(&frames, s.window(), ReplayMode::Tempo { tau, lag: tempo_lag }, ENSEMBLE_FLOOR_MPS / s.rate_hz)
                     .map(|e| Box::new(e) as Box<dyn Forecaster + Send>)
             };
             let replay = |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);

@@ -396,8 +396,8 @@ fn hazard_section(
             let Ok(mut engine) = crate::hazard::HazardEngine::new(robot.clone(), hs.clone()) else {
                 return scores;
             };
-            for &c in &fold.held_out {
-                let placed = hazard_run::place_reach(&cycles[c].frames, [0.10, 0.42]);
+            for (&c, target) in fold.held_out.iter().flat_map(|c| hazard_run::reach_targets().into_iter().map(move |t| (c, t))) {
+                let placed = hazard_run::place_reach(&cycles[c].frames, target);
                 let cal_p = primary_cal.iter().find(|(i, _)| *i == c).map(|x| &x.1);
                 let cal_c = cv_cal.iter().find(|(i, _)| *i == c).map(|x| &x.1);
                 for ph in hazard_run::PHASES {
@@ -457,7 +457,9 @@ fn hazard_section(
         truth: HAZARD_TRUTH_DOC.to_string(),
         body_radius_m: BODY_RADIUS_M,
         head_radius_m: HEAD_RADIUS_M,
-        scenarios: folds.iter().map(|f| f.held_out.len()).sum::<usize>() * hazard_run::PHASES.len(),
+        scenarios: folds.iter().map(|f| f.held_out.len()).sum::<usize>()
+            * hazard_run::PHASES.len()
+            * hazard_run::REACH_OFFSETS_M.len(),
     })
 }
 
