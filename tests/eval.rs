@@ -377,7 +377,14 @@ fn end_to_end_on_a_few_hdm05_clips() {
         "train/1/HDM_bk_depositFloorR_009_120.amc",
     ];
     let s = EvalSettings {
-        methods: vec![Method::ZeroVelocity, Method::ConstantVelocity, Method::DampedVelocity, Method::PhaseReplayTempo, Method::ForewarnSeed],
+        methods: vec![
+            Method::ZeroVelocity,
+            Method::ConstantVelocity,
+            Method::DampedVelocity,
+            Method::PhaseReplayTempo,
+            Method::PhaseReplayEnsemble,
+            Method::ForewarnSeed,
+        ],
         max_sweeps: 100,
         ..EvalSettings::default()
     };
@@ -391,7 +398,7 @@ fn end_to_end_on_a_few_hdm05_clips() {
     let robot = forewarn::robot::RobotModel::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE))
         .expect("robot");
     let o = RunOptions {
-        primary: Method::PhaseReplayTempo,
+        primary: Method::PhaseReplayEnsemble,
         sweep_rank: vec![],
         sweep_lambda: vec![],
         sweep_method: Method::ForewarnSeed,
@@ -411,8 +418,13 @@ fn end_to_end_on_a_few_hdm05_clips() {
     // real reaching motion: the 1 s constant-velocity extrapolation overshoots, damping helps
     let b = &rep.baselines;
     assert!(b["damped_velocity"]["h1.0"].see_median_m < b["constant_velocity"]["h1.0"].see_median_m);
-    // the phase-matched forecast knows the reach comes back: better than holding at 1 s
+    // the phase-matched forecast knows the reach comes back: better than holding at 1 s, and
+    // better than constant velocity at both horizons
     assert!(h10.see_median_m < b["zero_velocity"]["h1.0"].see_median_m, "{} vs {}", h10.see_median_m, b["zero_velocity"]["h1.0"].see_median_m);
+    for key in ["h0.5", "h1.0"] {
+        let (p, cv) = (rep.horizons[key].see_median_m, b["constant_velocity"][key].see_median_m);
+        assert!(p < cv, "{key}: ensemble {p} vs constant velocity {cv}");
+    }
     // the seed's method ran through the online predictor on every held-out cycle
     assert!(rep.methods["forewarn_seed"]["h0.5"].see_median_m.is_finite());
     // coverage with leave-one-person-out calibration is near its 99.5 % target at z = 3

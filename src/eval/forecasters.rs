@@ -13,10 +13,18 @@
 //! * [`PhaseReplay`]: exact subsequence DTW of the last l frames (joint angles) against the
 //!   extended reference (see [`dtw_subsequence_end`]), then the reference's own continuation
 //!   after the matched index, back-transformed with the reference's median lengths and anchored
-//!   at the last observed hip — the seed's prediction step with the regression left out.
+//!   at the last observed hip — the seed's prediction step with the regression left out. Its
+//!   displacement modes ([`ReplayMode`]) add the reference's own motion after the match to the
+//!   observed pose instead; they index the cycle clamped to its ends, since positions are not
+//!   periodic (an HDM05 clip walks up to 1.75 m from its first to its last frame).
+//! * [`EnsembleReplay`]: one displacement replay per reference cycle, weighted by inverse
+//!   squared match cost; spread = their weighted standard deviation (forewarn's improved
+//!   forecast in the evaluation, `phase_replay_ensemble`).
+//! * [`Blend`]: a per-step weighted mean of two forecasters.
 //!
-//! Costs: the velocity baselines O(10) per call; the replay O(l · n_ext · 30) per call.
-//! These run offline; they allocate only in their constructors.
+//! Costs: the velocity baselines O(10) per call; the replay O(l · n_ext · 30) per call, the
+//! ensemble that once per reference cycle. These run offline and allocate freely (the matched
+//! index history grows with the stream).
 
 use crate::skeleton::{self, Angles, Lengths, NUM_CHANNELS, NUM_JOINTS, Pose};
 
@@ -293,7 +301,8 @@ pub enum ReplayMode {
     /// position (the seed's back-transform and anchoring).
     Angles,
     /// The reference's own displacement in the cell frame added to the last observed pose:
-    /// `p(t+h) = p(t) + P_ref(e+h) − P_ref(e)` (every joint, hip included).
+    /// `p(t+h) = p(t) + P_ref(e+h) − P_ref(e)` (every joint, hip included), reference steps
+    /// clamped to the cycle (`P_ref` past the end holds the last frame).
     Displacement,
     /// [`ReplayMode::Displacement`] plus a decaying velocity correction: the difference between
     /// the observed velocity and the reference's at the matched index, extrapolated with time

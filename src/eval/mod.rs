@@ -66,9 +66,9 @@ pub enum Method {
     ForewarnNormalized,
     /// The seed as published: exact DTW, faithful back-transform, hip anchoring.
     ForewarnSeed,
-    /// forewarn's improvement: the tempo-following displacement replay of the phase-matched
-    /// reference blended with damped constant velocity, the replay's weight rising from
-    /// `blend_weights[0]` at the first step to `blend_weights[1]` at the horizon.
+    /// The per-cycle replay ensemble ([`Method::PhaseReplayEnsemble`]) blended with damped
+    /// constant velocity, the ensemble's weight going from `blend_weights[0]` at the first step
+    /// to `blend_weights[1]` at the horizon.
     ForewarnBlend,
 }
 

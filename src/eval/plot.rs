@@ -68,8 +68,12 @@ pub fn boxplot(path: &Path, title: &str, y_label: &str, groups: &[(String, Vec<f
     let mut chart = b.build_cartesian_2d(labels[..].into_segmented(), (lo - pad) as f32..(hi + pad) as f32)?;
     let mut mesh = chart.configure_mesh();
     mesh.light_line_style(WHITE);
+    let seg = |v: &SegmentValue<&&str>| match v {
+        SegmentValue::CenterOf(s) | SegmentValue::Exact(s) => s.to_string(),
+        SegmentValue::Last => String::new(),
+    };
     if text {
-        mesh.y_desc(y_label).label_style(("sans-serif", 13));
+        mesh.y_desc(y_label).label_style(("sans-serif", 13)).x_label_formatter(&seg);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
