@@ -73,7 +73,9 @@ pub fn boxplot(path: &Path, title: &str, y_label: &str, groups: &[(String, Vec<f
         SegmentValue::Last => String::new(),
     };
     if text {
-        mesh.y_desc(y_label).label_style(("sans-serif", 13)).x_label_formatter(&seg);
+        // every box labelled (plotters thins segment labels by default); smaller type for many
+        let size = if groups.len() > 8 { 10 } else { 13 };
+        mesh.y_desc(y_label).label_style(("sans-serif", size)).x_labels(groups.len() + 1).x_label_formatter(&seg);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
