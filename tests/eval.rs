@@ -122,6 +122,75 @@ fn phase_replay_follows_a_repeated_cycle() {
 }
 
 #[test]
+fn displacement_replay_does_not_jump_across_the_end_of_a_walking_cycle() {
+    // one clip = one cycle that is not closed in position: the person walks 1.2 m in +y while
+    // the right forearm swings. The reference (two copies) and the held-out clip are the same
+    // motion. Replaying the reference's displacement must never wrap from the clip's end
+    // position back to its start (a 1.2 m jump in one frame).
+    use forewarn::eval::forecasters::ReplayMode;
+    let base = standing_pose();
+    let n = 60;
+    let cyc: Vec<Pose> = (0..n)
+        .map(|i| {
+            let a = (i as f64 / n as f64 * std::f64::consts::TAU).sin() * 1.2;
+            let mut p = shifted(&base, [0.0, 1.2 * i as f64 / (n - 1) as f64, 0.0]);
+            let e = p[8];
+            p[9] = [e[0], e[1] + 0.25 * a.sin(), e[2] - 0.25 * a.cos()];
+            p
+        })
+        .collect();
+    let r = forecasters::build_reference(&[&cyc, &cyc]).expect("reference");
+    let k = 10;
+    for mode in [ReplayMode::Displacement, ReplayMode::DisplacementVelocity { tau: 12.0 }, ReplayMode::Tempo { tau: 12.0, lag: 9 }] {
+        let mut rp = PhaseReplay::with_mode(r.clone(), 15, mode);
+        let sc = metrics::score_cycle(&mut rp, &cyc, 15, k, &[k]);
+        // one frame ahead the person moves ≤ 3 cm: no residual anywhere may be larger than a step
+        let worst1 = sc.residuals.dist[0].iter().cloned().fold(0.0, f64::max);
+        assert!(worst1 < 0.1, "{mode:?}: 1-frame residual {worst1} m");
+        // k frames ahead the forecast is never further off than the person walks in k frames
+        // plus the forearm's swing
+        let worst = sc.residuals.dist[k - 1].iter().cloned().fold(0.0, f64::max);
+        assert!(worst < 0.7, "{mode:?}: {k}-frame residual {worst} m");
+    }
+}
+
+#[test]
+fn ensemble_replay_follows_the_reference_cycle_that_matches() {
+    // two recorded cycles of a forward reach: one reaches 0.5 m in 40 frames, the other 0.2 m
+    // in 40 frames. The held-out cycle is the long reach: the cost-weighted ensemble must follow
+    // it far better than the replay of the two cycles' mean, and its spread is never below the
+    // floor.
+    use forewarn::eval::forecasters::{EnsembleReplay, ReplayMode};
+    let base = standing_pose();
+    let reach = |amp: f64| -> Vec<Pose> {
+        (0..40)
+            .map(|i| {
+                let a = amp * (i as f64 / 39.0 * std::f64::consts::PI).sin();
+                let mut p = base;
+                p[8][1] += 0.4 * a;
+                p[9][1] += a;
+                p[9][2] += 0.3 * a;
+                p
+            })
+            .collect()
+    };
+    let (long, short) = (reach(0.5), reach(0.2));
+    let mode = ReplayMode::Tempo { tau: 12.0, lag: 9 };
+    let floor = 0.002;
+    let mut ens = EnsembleReplay::new(&[&long, &short], 15, mode, floor).expect("ensemble");
+    let mean = forecasters::build_reference(&[&long, &short]).expect("reference");
+    let mut rp = PhaseReplay::with_mode(mean, 15, mode);
+    let k = 10;
+    let se = metrics::score_cycle(&mut ens, &long, 15, k, &[k]);
+    let sm = metrics::score_cycle(&mut rp, &long, 15, k, &[k]);
+    let (e, m) = (stats::summarize(&se.see[0]).median, stats::summarize(&sm.see[0]).median);
+    assert!(e < 0.5 * m, "ensemble {e} vs mean-reference replay {m}");
+    for s in 0..k {
+        assert!(se.residuals.sigma[s].iter().all(|sg| *sg >= floor * (s + 1) as f64 - 1e-12));
+    }
+}
+
+#[test]
 fn subsequence_dtw_finds_the_matching_segment() {
     let r: Vec<[f64; 30]> = (0..50).map(|i| [i as f64 * 0.1; 30]).collect();
     let w: Vec<[f64; 30]> = (20..30).map(|i| [i as f64 * 0.1; 30]).collect();
@@ -308,21 +377,28 @@ fn end_to_end_on_a_few_hdm05_clips() {
         "train/1/HDM_bk_depositFloorR_009_120.amc",
     ];
     let s = EvalSettings {
-        methods: vec![Method::ZeroVelocity, Method::ConstantVelocity, Method::DampedVelocity, Method::PhaseReplayTempo, Method::ForewarnSeed],
+        methods: vec![
+            Method::ZeroVelocity,
+            Method::ConstantVelocity,
+            Method::DampedVelocity,
+            Method::PhaseReplayTempo,
+            Method::PhaseReplayEnsemble,
+            Method::ForewarnSeed,
+        ],
         max_sweeps: 100,
         ..EvalSettings::default()
     };
     let mut cycles = Vec::new();
     for c in clips {
         let rec = forewarn::recording::load(&root.join(c), &Default::default()).expect("load HDM05 clip");
-        cycles.extend(data::cycles_from_recording(&rec, s.rate_hz));
+        cycles.extend(data::cycles_from_recording(&rec, s.rate_hz).expect("cycles"));
     }
     assert_eq!(cycles.len(), 6);
     assert!(cycles.iter().all(|c| c.task == "depositFloorR"));
     let robot = forewarn::robot::RobotModel::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE))
         .expect("robot");
     let o = RunOptions {
-        primary: Method::PhaseReplayTempo,
+        primary: Method::PhaseReplayEnsemble,
         sweep_rank: vec![],
         sweep_lambda: vec![],
         sweep_method: Method::ForewarnSeed,
@@ -342,8 +418,13 @@ fn end_to_end_on_a_few_hdm05_clips() {
     // real reaching motion: the 1 s constant-velocity extrapolation overshoots, damping helps
     let b = &rep.baselines;
     assert!(b["damped_velocity"]["h1.0"].see_median_m < b["constant_velocity"]["h1.0"].see_median_m);
-    // the phase-matched forecast knows the reach comes back: better than holding at 1 s
+    // the phase-matched forecast knows the reach comes back: better than holding at 1 s, and
+    // better than constant velocity at both horizons
     assert!(h10.see_median_m < b["zero_velocity"]["h1.0"].see_median_m, "{} vs {}", h10.see_median_m, b["zero_velocity"]["h1.0"].see_median_m);
+    for key in ["h0.5", "h1.0"] {
+        let (p, cv) = (rep.horizons[key].see_median_m, b["constant_velocity"][key].see_median_m);
+        assert!(p < cv, "{key}: ensemble {p} vs constant velocity {cv}");
+    }
     // the seed's method ran through the online predictor on every held-out cycle
     assert!(rep.methods["forewarn_seed"]["h0.5"].see_median_m.is_finite());
     // coverage with leave-one-person-out calibration is near its 99.5 % target at z = 3

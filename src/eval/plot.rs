@@ -68,8 +68,14 @@ pub fn boxplot(path: &Path, title: &str, y_label: &str, groups: &[(String, Vec<f
     let mut chart = b.build_cartesian_2d(labels[..].into_segmented(), (lo - pad) as f32..(hi + pad) as f32)?;
     let mut mesh = chart.configure_mesh();
     mesh.light_line_style(WHITE);
+    let seg = |v: &SegmentValue<&&str>| match v {
+        SegmentValue::CenterOf(s) | SegmentValue::Exact(s) => s.to_string(),
+        SegmentValue::Last => String::new(),
+    };
     if text {
-        mesh.y_desc(y_label).label_style(("sans-serif", 13));
+        // every box labelled (plotters thins segment labels by default); smaller type for many
+        let size = if groups.len() > 8 { 10 } else { 13 };
+        mesh.y_desc(y_label).label_style(("sans-serif", size)).x_labels(groups.len() + 1).x_label_formatter(&seg);
     } else {
         mesh.disable_x_axis().disable_y_axis();
     }
