@@ -3,7 +3,7 @@
 //!
 //! Input → output: recordings (or raw pose sequences) → [`Cycle`]s grouped into
 //! [`Group`]s (one person, one task) → [`Fold`]s (which cycles build the reference, which are
-//! predicted). Called by [`crate::eval::run`] and the `eval` command. Costs O(frames); allocates.
+//! predicted). Called by [`crate::eval::run_folds`] and the `eval` command. Costs O(frames); allocates.
 //!
 //! * **Names**: HDM05 file names carry subject and task, `HDM_<subject>_<task>_<nnn>_<rate>.amc`
 //!   ([`parse_hdm05_name`]); otherwise the recording's `subject`/`task` (a CSV header carries

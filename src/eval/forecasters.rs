@@ -3,7 +3,7 @@
 //!
 //! Input → output: a stream of observed poses (one [`Forecaster::push`] per frame) → on request
 //! the poses 1..=K frames ahead of the newest one ([`Forecaster::predict`]), optionally with a
-//! 1-σ spread per joint and step. Called by [`crate::eval::run`] for every held-out frame.
+//! 1-σ spread per joint and step. Called by [`crate::eval::run_folds`] for every held-out frame.
 //!
 //! * [`ZeroVelocity`]: hold the last pose. Exact on a static pose.
 //! * [`ConstantVelocity`]: `p(t+h) = p(t) + h·(p(t) − p(t−lag))/lag`, per joint. Exact on

@@ -141,15 +141,25 @@ impl Forecaster for PredictorForecaster {
         if f.reasons != 0 {
             self.flagged += 1;
         }
-        let steps = f.steps.min(f.positions.len());
+        let steps = f.steps.min(f.positions.len()).min(f.reach.len());
+        // The forecast's hard reach bound enters the sphere radius unscaled (z·σ + reach); as
+        // one spread it counts as reach / z at the hazard stage's default z.
+        let z = crate::hazard::HazardSettings::default().shapes.z;
+        let spread = |sg: &[f64; NUM_JOINTS], rc: &[f64; NUM_JOINTS]| {
+            let mut o = [0.0; NUM_JOINTS];
+            for ((o, s), r) in o.iter_mut().zip(sg).zip(rc) {
+                *o = s + r / z;
+            }
+            o
+        };
         for (i, o) in out.iter_mut().enumerate() {
             if steps == 0 {
                 *o = f.current;
-                sigma[i] = f.current_sigma;
+                sigma[i] = spread(&f.current_sigma, &f.current_reach);
             } else {
                 let s = i.min(steps - 1);
                 *o = f.positions[s];
-                sigma[i] = f.sigma[s];
+                sigma[i] = spread(&f.sigma[s], &f.reach[s]);
             }
         }
         true

@@ -2,7 +2,7 @@
 //! recall, precision, F1 and warning lead time of a sequence of flags against it.
 //!
 //! Input → output: per origin frame t, the flag a pipeline raised (level ≠ CLEAR, or STOP) and
-//! the true future skeleton → [`HazardScore`]. Called by [`crate::eval::run`].
+//! the true future skeleton → [`HazardScore`]. Called by [`crate::eval::run_folds`].
 //!
 //! # Truth
 //! The person's body is the 9 limb capsules of the **true** skeleton with radius

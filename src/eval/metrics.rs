@@ -3,7 +3,7 @@
 //!
 //! Input → output: a [`Forecaster`] and a held-out cycle → per horizon the SEE of every frame
 //! whose truth exists ([`score_cycle`]), and per future step the joint residuals with their
-//! spreads ([`Residuals`]). Called by [`crate::eval::run`]. O(frames · K · 10) per cycle.
+//! spreads ([`Residuals`]). Called by [`crate::eval::run_folds`]. O(frames · K · 10) per cycle.
 //!
 //! # Which frames are scored
 //! A held-out cycle of n frames is fed to the forecaster after `pad` copies of its first frame
