@@ -444,4 +444,13 @@ fn end_to_end_on_a_few_hdm05_clips() {
     assert!(json["baselines"]["zero_velocity"]["h0.5"]["see_median_m"].is_number());
     assert!(json["h0.5"]["baselines"]["constant_velocity"]["see_median_m"].is_number());
     assert!(json["coverage"]["z3"].is_number() && json["hazard"]["recall"].is_number() && json["hazard"]["lead_time_s"].is_number());
+
+    // fast vs exact phase matching on the same held-out cycles: consistent counts, and the
+    // fast matcher follows the exact one most of the time (on all 48 clips: 91 % within ±1)
+    let a = forewarn::eval::agreement::phase_agreement(&cycles, &s);
+    assert_eq!((a.cycles, a.folds_skipped), (6, 0), "{a:?}");
+    assert!(a.frames > 200, "{a:?}");
+    assert!(a.same_model <= a.within_one_model && a.within_one_model <= a.frames, "{a:?}");
+    assert!((a.fraction_within_one - a.within_one_model as f64 / a.frames as f64).abs() < 1e-12);
+    assert!(a.fraction_within_one > 0.6, "{a:?}");
 }

@@ -79,6 +79,11 @@ pub struct Args {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Also stream every held-out cycle through the fast and the exact phase matcher and report
+    /// how often they pick the same model within ±1 (one more fit per fold, one exact DTW per
+    /// frame).
+    #[arg(long)]
+    pub phase_agreement: bool,
 }
 
 /// Every method the command knows, by name.
@@ -195,8 +200,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         robot,
         progress: !args.quiet,
     };
-    let rep = report::evaluate(&cycles, &s, &o);
+    let mut rep = report::evaluate(&cycles, &s, &o);
+    if args.phase_agreement {
+        rep.phase_agreement = Some(forewarn::eval::agreement::phase_agreement(&cycles, &s));
+    }
     print!("{}", rep.table());
+    if let Some(a) = &rep.phase_agreement {
+        println!(
+            "phase fast vs exact: {} frames of {} cycles, same model {:.1} %, within ±1 model {:.1} % ({:.1} % off the reference end), mean phase gap {:.2} frames, max {}",
+            a.frames,
+            a.cycles,
+            100.0 * a.same_model as f64 / a.frames.max(1) as f64,
+            100.0 * a.fraction_within_one,
+            100.0 * a.fraction_within_one_excluding_end,
+            a.mean_phase_diff,
+            a.max_phase_diff
+        );
+    }
     if let Some(j) = &args.json {
         let text = serde_json::to_string_pretty(&rep).context("serialising the report")?;
         std::fs::write(j, text).with_context(|| format!("writing {}", j.display()))?;

@@ -16,6 +16,7 @@
 //! Cost: dominated by fitting a model collection per fold (fit) and the per-frame phase match;
 //! the rest is O(frames · K · 10). Folds run in parallel (rayon), with a progress bar.
 
+pub mod agreement;
 pub mod data;
 pub mod forecasters;
 pub mod forewarn;

@@ -170,6 +170,9 @@ pub struct EvalReport {
     pub seconds: f64,
     /// Frames per method where the forewarn predictor raised a reason bit (warm-up etc.).
     pub notes: Vec<String>,
+    /// Fast vs exact phase matching on the held-out cycles (`--phase-agreement`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phase_agreement: Option<super::agreement::PhaseAgreementReport>,
     /// Runs kept for figures (not serialised).
     #[serde(skip)]
     pub runs: Vec<MethodRun>,
@@ -356,6 +359,7 @@ pub fn evaluate(cycles: &[Cycle], s: &EvalSettings, o: &RunOptions) -> EvalRepor
         backtransform,
         seconds: t0.elapsed().as_secs_f64(),
         notes: Vec::new(),
+        phase_agreement: None,
         runs,
         primary_calibration: primary_cal,
     }

@@ -1,0 +1,117 @@
+//! Fast vs exact phase matching on held-out real cycles.
+//!
+//! Input → output: cycles grouped by person and task, [`EvalSettings`] → a
+//! [`PhaseAgreementReport`]: how often the predictor's fast (banded, streaming) phase matcher
+//! picks the same regression model as the exact subsequence DTW, within ±1 model, frame by
+//! frame. Called by `forewarn eval --phase-agreement`. Cost: one model collection fitted per fold
+//! (as for the forewarn methods) and one exact DTW per held-out frame; allocates.
+//!
+//! Each held-out cycle is preceded by the same padding the SEE runs use (its first pose held for
+//! `pad_s`), converted to joint angles (Eq. 4) and streamed through both matchers
+//! ([`crate::phase::agreement`]) with the settings the predictor derives for the fold's model.
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::data::{self, Cycle};
+use super::{EvalSettings, collection_settings};
+use crate::phase::{self, PhaseMode, PhaseSettings};
+use crate::skeleton::{self, NUM_CHANNELS, NUM_JOINTS, Pose};
+
+/// Agreement summed over every held-out cycle.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct PhaseAgreementReport {
+    /// Held-out cycles streamed.
+    pub cycles: usize,
+    /// Folds whose model could not be fitted (skipped).
+    pub folds_skipped: usize,
+    /// Frames compared (both windows full, both with a match).
+    pub frames: usize,
+    /// Frames where the two picked models differ by at most one.
+    pub within_one_model: usize,
+    /// Frames with the same model.
+    pub same_model: usize,
+    /// `within_one_model / frames`.
+    pub fraction_within_one: f64,
+    /// Frames where the exact match was pinned at the extended reference's last frame (see
+    /// [`crate::phase::Agreement::exact_at_reference_end`]).
+    pub exact_at_reference_end: usize,
+    /// Agreement over the frames not pinned at the reference end.
+    pub fraction_within_one_excluding_end: f64,
+    /// Mean cyclic distance between the matched phases, reference frames.
+    pub mean_phase_diff: f64,
+    /// Largest such distance.
+    pub max_phase_diff: usize,
+    /// Re-seeds of the fast band, summed.
+    pub relocalizations: u64,
+}
+
+fn flat_angles(p: &Pose) -> [f64; NUM_CHANNELS] {
+    let mut a = [[0.0; 3]; NUM_JOINTS];
+    let mut l = [0.0; NUM_JOINTS];
+    skeleton::to_angles(p, &mut a, &mut l);
+    let mut x = [0.0; NUM_CHANNELS];
+    skeleton::flatten_angles(&a, &mut x);
+    x
+}
+
+/// Streams every held-out cycle of every fold through the fast and the exact matcher.
+pub fn phase_agreement(cycles: &[Cycle], s: &EvalSettings) -> PhaseAgreementReport {
+    let groups = data::group_cycles(cycles);
+    let folds: Vec<data::Fold> = groups.iter().flat_map(|g| data::folds(g, s.split)).collect();
+    let pad = s.pad();
+    let per_fold: Vec<Option<Vec<phase::Agreement>>> = folds
+        .par_iter()
+        .map(|fold| {
+            let refs: Vec<&[Pose]> = fold.reference.iter().map(|&i| cycles[i].frames.as_slice()).collect();
+            let model = match super::forewarn::fit_fold_model(&refs, &collection_settings(s)) {
+                Ok(m) => m,
+                Err(e) => {
+                    tracing::warn!("phase agreement: fold model not fitted: {e}");
+                    return None;
+                }
+            };
+            let settings = PhaseSettings::for_model(&model, PhaseMode::Fast);
+            let mut out = Vec::new();
+            for &c in &fold.held_out {
+                let frames = &cycles[c].frames;
+                let Some(first) = frames.first() else { continue };
+                let stream: Vec<[f64; NUM_CHANNELS]> =
+                    std::iter::repeat_n(first, pad).chain(frames.iter()).map(flat_angles).collect();
+                match phase::agreement(&model, &settings, &stream) {
+                    Ok(a) => out.push(a),
+                    Err(e) => tracing::warn!("phase agreement: {}: {e}", cycles[c].name),
+                }
+            }
+            Some(out)
+        })
+        .collect();
+    let mut r = PhaseAgreementReport::default();
+    let mut phase_sum = 0.0;
+    let mut free_within = 0usize;
+    for f in &per_fold {
+        let Some(list) = f else {
+            r.folds_skipped += 1;
+            continue;
+        };
+        for a in list {
+            r.cycles += 1;
+            r.frames += a.frames;
+            r.within_one_model += a.within_one_model;
+            r.same_model += a.same_model;
+            r.exact_at_reference_end += a.exact_at_reference_end;
+            r.max_phase_diff = r.max_phase_diff.max(a.max_phase_diff);
+            r.relocalizations += a.relocalizations;
+            phase_sum += a.mean_phase_diff * a.frames as f64;
+            let free = a.frames - a.exact_at_reference_end;
+            free_within += (a.fraction_within_one_excluding_end * free as f64).round() as usize;
+        }
+    }
+    if r.frames > 0 {
+        r.fraction_within_one = r.within_one_model as f64 / r.frames as f64;
+        r.mean_phase_diff = phase_sum / r.frames as f64;
+        let free = r.frames - r.exact_at_reference_end;
+        r.fraction_within_one_excluding_end = if free > 0 { free_within as f64 / free as f64 } else { f64::NAN };
+    }
+    r
+}
