@@ -23,6 +23,8 @@
 //! | 2026-12-13 18:06 | first version, wall, load 12.7       | 26.6 µs | 40.7 µs       | 202.7 µs | 260.6 µs       | 32.7 µs |
 //! | 2026-12-13 18:08 | same code, CPU time                  | 6.71 µs | 10.65 µs      | 50.9 µs  | 63.2 µs        | 7.68 µs |
 //! | 2026-12-13 18:14 | + link-level branch and bound, CPU   | 3.44 µs | 7.49 µs       | 49.4 µs  | 62.7 µs        | 7.89 µs |
+//! | 2026-12-13 22:06 | + reach term in radii, wall, load 1.5–3 | 3.73 µs | 8.51 µs     | 51.5 µs  | 66.7 µs        | 9.00 µs |
+//! | 2026-12-13 22:06 | same run, CPU                        | 3.71 µs | 7.88 µs       | 50.5 µs  | 61.2 µs        | 8.26 µs |
 //!
 //! `near` makes 430 exact cone–capsule distance queries per evaluation (printed on stderr).
 //! Targets (issue 5): far ≤ 5 µs, near ≤ 60 µs median.

@@ -31,12 +31,30 @@
 //! | phase/exact        | 5.4 ms     | 1.49 ms    |
 //! | phase/exact_row    | 74.9 µs    | 19.1 µs    |
 //!
-//! (`predict/contract` of that run is not quoted: its loop let the compiler drop 29 of the 30
+//! 2026-12-13 22:07, after run-time dispatch to AVX2+FMA for the contraction and the lane
+//! back-transform (`multiversion`), load average 1.5–3 (the quietest run of the day):
+//!
+//! | id                 | wall clock | thread CPU |
+//! |--------------------|------------|------------|
+//! | predict/step       | 10.08 µs   | 9.89 µs (9.83–10.02 µs in two more runs) |
+//! | predict/step_exact | 1.04 ms    | 1.05 ms    |
+//! | predict/contract   | 2.26 µs    | 2.45 µs    |
+//! | predict/contract_f64 | 14.6 µs  | 14.7 µs    |
+//! | phase/fast         | 1.72 µs    | 1.90 µs    |
+//! | phase/exact        | 1.03 ms    | 1.05 ms    |
+//! | phase/exact_row    | 18.9 µs    | 19.1 µs    |
+//!
+//! The same build without the AVX2 clones measured 11.8 µs CPU for `predict/step` (load 5).
+//! `predict/step` is therefore at the 10 µs target with no margin. Where the rest goes
+//! (`perf record`): contraction 23 %, back-transform 20 %, the fast matcher's periodic coarse
+//! re-localisation 13 % and banded step 7 %, shifting the model forecast 10 %.
+//!
+//! (`predict/contract` of the first run is not quoted: its loop let the compiler drop 29 of the 30
 //! output lanes; fixed since. The f64 column-major product measured 54.8 µs wall / 15.0 µs CPU
 //! for the 61 products.) A `perf stat` of 200,000 `step` calls of the same build
 //! (`task-clock` / calls, setup included) gave 12.5 µs CPU per step once the cosines ran in
 //! vectorised f32 lanes (before the paired-row DTW and the band changes). The targets: `predict/step` ≤ 10 µs in
-//! fast mode is **not yet shown** on this loaded machine; `phase/exact` ≈ 1.5 ms CPU against
+//! fast mode was not yet shown then (see the 22:07 run above); `phase/exact` ≈ 1.5 ms CPU against
 //! ≈ 8 ms for the naive full DTW.
 
 use std::hint::black_box;
