@@ -42,8 +42,13 @@ use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::clock::monotonic_ns;
+use crate::model::Model;
+use crate::pipeline::{PipelineBuilder, SidecarPipeline};
+use crate::robot::RobotModel;
+use crate::robot::plan::{self, Plan};
 use crate::skeleton::{self, NUM_JOINTS, Pose};
-use crate::wire::{self, HazardFlags, PoseFrame, reason};
+use crate::synth;
+use crate::wire::{self, HazardFlags, MAX_PLAN_STEPS, PoseFrame, RobotState, reason};
 
 /// `seq` of the frame that tells the sidecar and the subscriber to finish.
 pub const STOP_SEQ: u64 = u64::MAX;
@@ -81,6 +86,20 @@ pub struct RunSpec {
     pub warmup: u64,
     /// Service-name prefix (iceoryx2) or socket directory (Unix socket); unique per run.
     pub channel: String,
+    /// What the sidecar role does per end-to-end frame.
+    #[serde(default)]
+    pub compute: ComputeKind,
+}
+
+/// The sidecar role's per-frame compute.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum ComputeKind {
+    /// The real pipeline of `forewarn run` ([`PipelineCompute`]): predictor + hazard engine per
+    /// frame, with the bundled default model and robot.
+    #[default]
+    Pipeline,
+    /// Frame validation and the joint-angle transform only ([`ValidateCompute`]).
+    Validate,
 }
 
 impl RunSpec {
@@ -130,6 +149,9 @@ pub enum LatencyError {
     /// A datagram of the wrong shape.
     #[error(transparent)]
     Codec(#[from] codec::CodecError),
+    /// The per-frame compute could not be built (model, robot, pipeline).
+    #[error("sidecar compute: {0}")]
+    Compute(String),
 }
 
 fn ipc_err(what: &'static str, name: &str, e: impl core::fmt::Debug) -> LatencyError {
@@ -236,37 +258,64 @@ fn recorded(h: &Histogram<u64>) -> Vec<(u64, u64)> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The synthetic motion the publisher sends.
+// The motion the publisher sends.
 
-/// The pose at time `t` seconds of a simple repetitive reach (right hand towards the task plate
-/// and back, 4 s cycle), standing at the near edge of the bench (BRIEF cell layout).
-pub fn reach_pose(t: f64) -> Pose {
-    let s = (std::f64::consts::TAU * t / 4.0).sin() * 0.5 + 0.5;
-    let hip = [0.0, -0.30, 1.0];
-    let spine = [0.0, -0.28, 1.25];
-    let neck = [0.0, -0.26, 1.50];
-    let head = [0.0, -0.25, 1.68];
-    let ls = [-0.20, -0.26, 1.47];
-    let le = [-0.25, -0.18, 1.22];
-    let lh = [-0.22, 0.00, 1.05];
-    let rs = [0.20, -0.26, 1.47];
-    // Right arm with fixed bone lengths: the upper arm swings from hanging down to pointing at
-    // the plate, the forearm follows further.
-    let (ua, fa) = (0.28, 0.26);
-    let a1 = 0.3 + 1.1 * s;
-    let a2 = 0.6 + 1.0 * s;
-    let re = [rs[0] - 0.02, rs[1] + ua * a1.sin(), rs[2] - ua * a1.cos()];
-    let rh = [re[0] - 0.05 * s, re[1] + fa * a2.sin(), re[2] - fa * a2.cos()];
-    [hip, spine, neck, head, ls, le, lh, rs, re, rh]
+/// The pose frames the publisher sends, looped: a recording of the bundled synthetic task
+/// ([`synth::generate`] with its defaults: 60 Hz, 9 cycles, one person), so the predictor in
+/// the sidecar sees real, cyclic motion with measurement noise.
+#[derive(Debug, Clone)]
+pub struct Motion {
+    frames: Vec<Pose>,
+    valid: Vec<u32>,
+    /// Frame rate of the recording, Hz.
+    pub rate_hz: f64,
 }
 
-fn frame_at(seq: u64, t: f64) -> PoseFrame {
-    let p = reach_pose(t);
-    let mut f = PoseFrame { seq, stamp_ns: 0, person: 0, valid: wire::ALL_JOINTS_VALID, ..Default::default() };
-    for (dst, src) in f.joints.iter_mut().zip(p.iter()) {
-        *dst = [src[0] as f32, src[1] as f32, src[2] as f32];
+impl Motion {
+    /// The synthetic default recording (≈ 0.1 s to generate; allocates).
+    ///
+    /// # Errors
+    /// [`LatencyError::Transfer`] if the generator refuses its defaults (it does not).
+    pub fn synthetic() -> Result<Motion, LatencyError> {
+        let rec = synth::generate(&synth::SynthSettings::default()).map_err(|e| LatencyError::Transfer(format!("synthetic recording: {e}")))?;
+        let track = rec.people.into_iter().next().ok_or_else(|| LatencyError::Transfer("synthetic recording has no track".into()))?;
+        if track.frames.is_empty() {
+            return Err(LatencyError::Transfer("synthetic recording has no frames".into()));
+        }
+        Ok(Motion { valid: track.valid, frames: track.frames, rate_hz: rec.rate_hz })
     }
-    f
+
+    /// Frames in one loop.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// True when there are no frames (never for [`Motion::synthetic`]).
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Frame `seq` (the recording looped), `stamp_ns` left 0 for the sender to set.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn frame(&self, seq: u64) -> PoseFrame {
+        let n = self.frames.len().max(1) as u64;
+        let i = (seq % n) as usize;
+        let mut f = PoseFrame {
+            seq,
+            stamp_ns: 0,
+            person: 0,
+            valid: self.valid.get(i).copied().unwrap_or(wire::ALL_JOINTS_VALID),
+            ..Default::default()
+        };
+        if let Some(p) = self.frames.get(i) {
+            for (dst, src) in f.joints.iter_mut().zip(p.iter()) {
+                *dst = [src[0] as f32, src[1] as f32, src[2] as f32];
+            }
+        }
+        f
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -281,6 +330,87 @@ pub trait FrameCompute {
     /// # Allocation
     /// Implementations must not allocate.
     fn compute(&mut self, frame: &PoseFrame, now_ns: u64, out: &mut HazardFlags);
+    /// Called before each frame, outside the timed compute (e.g. to take in robot state, as
+    /// the sidecar loop does from its robot queue).
+    ///
+    /// # Allocation
+    /// Implementations must not allocate.
+    fn prepare(&mut self, _now_ns: u64) {}
+}
+
+/// The real per-frame work of `forewarn run`: [`crate::pipeline::SidecarPipeline`] (predictor +
+/// hazard engine, built by [`PipelineBuilder`] with default settings) on every frame, against a
+/// robot state refreshed at 125 Hz from the bundled cobot's pick-and-place plan (what
+/// `forewarn robot-sim` publishes), taken in by [`FrameCompute::prepare`] outside the timed
+/// part as the sidecar loop takes it from its robot queue.
+///
+/// # Allocation
+/// [`PipelineCompute::new`] allocates everything; per frame, none.
+pub struct PipelineCompute {
+    pipeline: SidecarPipeline,
+    plan: Plan,
+    robot: RobotState,
+    robot_seq: u64,
+    t0_ns: Option<u64>,
+    last_robot_ns: u64,
+}
+
+impl core::fmt::Debug for PipelineCompute {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("PipelineCompute").field("pipeline", &self.pipeline).field("robot_seq", &self.robot_seq).finish()
+    }
+}
+
+/// Robot-state refresh period of [`PipelineCompute`] (125 Hz, `robot-sim`'s default).
+const ROBOT_PERIOD_NS: u64 = 8_000_000;
+
+impl PipelineCompute {
+    /// Builds the pipeline for `model` and `robot` with default settings, and the robot's
+    /// default pick-and-place plan.
+    ///
+    /// # Errors
+    /// [`LatencyError::Compute`] naming the stage that refused.
+    pub fn new(model: &Model, robot: RobotModel) -> Result<PipelineCompute, LatencyError> {
+        let plan = plan::pick_and_place(&robot, &plan::PickPlaceSettings::default())
+            .map_err(|e| LatencyError::Compute(format!("robot plan: {e}")))?;
+        let pipeline = PipelineBuilder::new(model).robot(robot).build().map_err(|e| LatencyError::Compute(e.to_string()))?;
+        Ok(PipelineCompute { pipeline, plan, robot: RobotState::default(), robot_seq: 0, t0_ns: None, last_robot_ns: 0 })
+    }
+
+    /// Loads the model file and the robot file and builds [`PipelineCompute::new`].
+    ///
+    /// # Errors
+    /// [`LatencyError::Compute`] naming the file and the cause.
+    pub fn from_files(model: &Path, robot: &Path) -> Result<PipelineCompute, LatencyError> {
+        let m = crate::run::load_model(model).map_err(|e| LatencyError::Compute(e.to_string()))?;
+        let r = RobotModel::load(robot).map_err(|e| LatencyError::Compute(format!("robot model {}: {e}", robot.display())))?;
+        Self::new(&m, r)
+    }
+
+    /// The pipeline's counters (frames, levels, overruns, …).
+    pub fn counters(&self) -> &crate::pipeline::PipelineCounters {
+        self.pipeline.counters()
+    }
+}
+
+impl FrameCompute for PipelineCompute {
+    fn name(&self) -> &'static str {
+        "pipeline (predict+hazard)"
+    }
+    fn prepare(&mut self, now_ns: u64) {
+        let t0 = *self.t0_ns.get_or_insert(now_ns);
+        if self.robot_seq == 0 || now_ns.saturating_sub(self.last_robot_ns) >= ROBOT_PERIOD_NS {
+            self.robot_seq += 1;
+            let t = now_ns.saturating_sub(t0) as f64 * 1e-9;
+            self.plan.fill_state(t, now_ns, self.robot_seq, MAX_PLAN_STEPS, &mut self.robot);
+            self.last_robot_ns = now_ns;
+        }
+    }
+    fn compute(&mut self, frame: &PoseFrame, now_ns: u64, out: &mut HazardFlags) {
+        let seq = out.seq;
+        *out = *self.pipeline.step(frame, Some(&self.robot), now_ns);
+        out.seq = seq;
+    }
 }
 
 /// Frame validation and the joint-angle transform (paper Eq. 4) with bone-length checks against
@@ -353,7 +483,10 @@ impl FrameCompute for ValidateCompute {
     }
 }
 
-fn answer(frame: &PoseFrame, compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
+fn answer(frame: &PoseFrame, mut compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
+    if let Some(c) = compute.as_deref_mut() {
+        c.prepare(monotonic_ns());
+    }
     let t0 = monotonic_ns();
     let mut out = HazardFlags { seq, pose_seq: frame.seq, pose_stamp_ns: frame.stamp_ns, person: frame.person, ..Default::default() };
     match compute {
@@ -537,6 +670,7 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
     let start = monotonic_ns();
     let period_ns = spec.rate_hz.map(|r| (1e9 / r.max(0.001)) as u64);
     let mut res = PubResult::default();
+    let motion = Motion::synthetic()?;
     match spec.transport {
         Transport::Iceoryx2 => {
             let n = IoxNames::new(&spec.channel);
@@ -563,7 +697,7 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
                         let due = next + if stream == 0 { 0 } else { period / 2 };
                         sleep_until(due);
                     }
-                    let mut f = frame_at(k, k as f64 / spec.rate_hz.unwrap_or(60.0));
+                    let mut f = motion.frame(k);
                     f.stamp_ns = monotonic_ns();
                     send(p, f)?;
                     notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
@@ -607,7 +741,7 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
                     if let Some(period) = period_ns {
                         sleep_until(next + if tag == TAG_E2E { 0 } else { period / 2 });
                     }
-                    let mut f = frame_at(k, k as f64 / spec.rate_hz.unwrap_or(60.0));
+                    let mut f = motion.frame(k);
                     f.stamp_ns = monotonic_ns();
                     encode_tagged_pose(tag, &f, &mut buf);
                     send_dgram(&me, &buf, &to)?;
@@ -900,37 +1034,88 @@ mod tests {
     use super::*;
 
     #[test]
-    fn reach_pose_keeps_bone_lengths_plausible_over_a_cycle() {
-        let l0 = skeleton::segment_lengths(&reach_pose(0.0));
-        for i in 0..80 {
-            let l = skeleton::segment_lengths(&reach_pose(i as f64 * 0.05));
+    fn synthetic_motion_moves_with_plausible_bones_and_loops() {
+        let m = Motion::synthetic().expect("motion");
+        assert!(m.len() > 600, "{} frames", m.len());
+        assert_eq!(m.rate_hz, 60.0);
+        let pose = |f: &PoseFrame| -> Pose { core::array::from_fn(|j| core::array::from_fn(|v| f64::from(f.joints[j][v]))) };
+        let l0 = skeleton::segment_lengths(&pose(&m.frame(0)));
+        let mut travel = 0.0;
+        for k in 1..m.len() as u64 {
+            let (a, b) = (m.frame(k - 1), m.frame(k));
+            assert_eq!(b.seq, k);
+            let l = skeleton::segment_lengths(&pose(&b));
             for j in 1..NUM_JOINTS {
-                assert!((l[j] - l0[j]).abs() < 0.2 * l0[j], "joint {j} at step {i}: {} vs {}", l[j], l0[j]);
+                assert!((l[j] - l0[j]).abs() < 0.2 * l0[j], "joint {j} at frame {k}: {} vs {}", l[j], l0[j]);
             }
+            travel += skeleton::dist3(&pose(&a)[9], &pose(&b)[9]);
         }
+        // The right hand really moves (the task reaches to four screws per cycle).
+        assert!(travel > 5.0, "right hand travelled only {travel} m");
+        // Looped: frame n is frame 0 again, with its own seq.
+        let n = m.len() as u64;
+        assert_eq!(m.frame(n).joints, m.frame(0).joints);
+        assert_eq!(m.frame(n).seq, n);
     }
 
     #[test]
     fn validate_compute_clears_good_frames_and_flags_bad_ones() {
+        let m = Motion::synthetic().expect("motion");
         let mut c = ValidateCompute::default();
         let mut out = HazardFlags::default();
         for k in 0..5 {
-            let mut f = frame_at(k, k as f64 / 60.0);
+            let mut f = m.frame(k);
             f.stamp_ns = 1000 + k;
             c.compute(&f, 2000, &mut out);
             assert_eq!(out.reasons, 0, "frame {k}");
             assert_eq!(out.level(), wire::Level::Clear);
         }
-        let mut f = frame_at(5, 0.1);
+        let mut f = m.frame(5);
         f.stamp_ns = 1005;
         f.joints[9][0] = f32::NAN;
         c.compute(&f, 2000, &mut out);
         assert_ne!(out.reasons & reason::POSE_INVALID, 0);
         assert_eq!(out.level(), wire::Level::Stop);
-        let mut f = frame_at(9, 0.1);
+        let mut f = m.frame(9);
         f.stamp_ns = 1006;
         c.compute(&f, 2000, &mut out);
         assert_ne!(out.reasons & reason::SEQUENCE_ANOMALY, 0);
+    }
+
+    #[test]
+    fn pipeline_compute_runs_the_real_predictor_and_hazard_engine_on_the_synthetic_task() {
+        let mut c = PipelineCompute::from_files(Path::new("models/synthetic-default.fwm"), Path::new(crate::robot::DEFAULT_ROBOT_FILE))
+            .expect("default model and robot");
+        let m = Motion::synthetic().expect("motion");
+        let dt = (1e9 / m.rate_hz) as u64;
+        let t0 = 1_000_000_000u64;
+        let mut warming = 0;
+        let mut separations = Vec::new();
+        for k in 0..600u64 {
+            let now = t0 + k * dt;
+            let mut f = m.frame(k);
+            f.stamp_ns = now;
+            let mut out = HazardFlags { seq: 77, ..Default::default() };
+            c.prepare(now);
+            c.compute(&f, now, &mut out);
+            assert_eq!((out.seq, out.pose_seq, out.pose_stamp_ns), (77, k, now), "identity of the answer");
+            assert!(out.robot_seq > 0, "robot state was given");
+            assert_eq!(out.reasons & (reason::ROBOT_STATE_STALE | reason::POSE_INVALID), 0, "frame {k}: {:#x}", out.reasons);
+            if out.reasons & reason::WARMING_UP != 0 {
+                warming += 1;
+            } else {
+                assert_eq!(out.reasons & reason::CONSERVATIVE_FORECAST, 0, "frame {k}: model forecast after warm-up");
+                separations.push(out.min_separation_m);
+            }
+        }
+        // Warm-up is the model's window (4 s at 60 Hz), then model forecasts.
+        assert!((200..=260).contains(&warming), "{warming} warming-up frames");
+        assert_eq!(c.counters().frames, 600);
+        // Separation to the moving robot varies over the cycle and is finite.
+        let bad: Vec<_> = separations.iter().filter(|s| !s.is_finite()).collect();
+        assert!(bad.is_empty(), "{} non-finite separations, e.g. {:?}", bad.len(), bad.first());
+        let (lo, hi) = separations.iter().fold((f32::MAX, f32::MIN), |(a, b), &s| (a.min(s), b.max(s)));
+        assert!(hi - lo > 0.05, "separation {lo}..{hi} m does not vary");
     }
 
     #[test]

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use forewarn::latency::report::{self, ModeReport, RssSample};
-use forewarn::latency::{self, RunSpec, Transport, Wake};
+use forewarn::latency::{self, ComputeKind, RunSpec, Transport, Wake};
 use stats_alloc::{INSTRUMENTED_SYSTEM, StatsAlloc};
 
 /// The binary's allocator: the system allocator with allocation counters.
@@ -87,6 +87,16 @@ pub struct Args {
     /// Soak: run each paced mode for this many seconds instead of --frames (RSS is sampled).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Per-frame compute of the sidecar: the real pipeline of `forewarn run` (predictor +
+    /// hazard engine) or frame validation only.
+    #[arg(long, value_enum, default_value = "pipeline")]
+    pub compute: ComputeKind,
+    /// Model file of the pipeline compute.
+    #[arg(long, default_value = "models/synthetic-default.fwm", value_name = "FILE")]
+    pub model: PathBuf,
+    /// Robot file of the pipeline compute.
+    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
+    pub robot: PathBuf,
     /// Background CPU load: this many busy threads in the parent process during the run.
     #[arg(long, default_value_t = 0)]
     pub load: usize,
@@ -115,6 +125,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.frames <= args.warmup || args.flat_frames <= args.warmup {
         bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
     }
+    if args.compute == ComputeKind::Pipeline {
+        // Fail here, with the file named, rather than in a helper process.
+        latency::PipelineCompute::from_files(&args.model, &args.robot).context("building the pipeline compute")?;
+    }
+    let paths = (args.model.clone(), args.robot.clone());
     let stop_load = Arc::new(AtomicBool::new(false));
     let load: Vec<_> = (0..args.load)
         .map(|_| {
@@ -148,9 +163,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         frames: frames.max(args.warmup + 1),
                         warmup: args.warmup,
                         channel: channel_for(transport, rows.len())?,
+                        compute: args.compute,
                     };
                     eprintln!("measuring {} ({} frames) …", spec.label(), spec.frames);
-                    let row = measure(&spec, args.load)?;
+                    let row = measure(&spec, args.load, &paths)?;
                     eprint!("{}", report::table(std::slice::from_ref(&row)));
                     rows.push(row);
                 }
@@ -229,7 +245,7 @@ struct Helper {
 }
 
 impl Helper {
-    fn spawn(role: Role, spec: &RunSpec) -> anyhow::Result<Helper> {
+    fn spawn(role: Role, spec: &RunSpec, paths: &(PathBuf, PathBuf)) -> anyhow::Result<Helper> {
         let exe = std::env::current_exe().context("locating the forewarn binary")?;
         let mut child = Command::new(exe)
             .arg("latency")
@@ -241,6 +257,10 @@ impl Helper {
             })
             .arg("--spec")
             .arg(serde_json::to_string(spec)?)
+            .arg("--model")
+            .arg(&paths.0)
+            .arg("--robot")
+            .arg(&paths.1)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -283,12 +303,12 @@ impl Helper {
     }
 }
 
-fn measure(spec: &RunSpec, load: usize) -> anyhow::Result<ModeReport> {
+fn measure(spec: &RunSpec, load: usize, paths: &(PathBuf, PathBuf)) -> anyhow::Result<ModeReport> {
     let t0 = Instant::now();
-    let sub = Helper::spawn(Role::Subscriber, spec)?;
-    let sidecar = Helper::spawn(Role::Sidecar, spec)?;
+    let sub = Helper::spawn(Role::Subscriber, spec, paths)?;
+    let sidecar = Helper::spawn(Role::Sidecar, spec, paths)?;
     let sidecar_pid = sidecar.child.id();
-    let mut publ = Helper::spawn(Role::Publisher, spec)?;
+    let mut publ = Helper::spawn(Role::Publisher, spec, paths)?;
     let mut rss = Vec::new();
     let mut next_sample = Instant::now();
     let expected = match spec.rate_hz {
@@ -330,8 +350,11 @@ fn run_role(role: Role, args: &Args) -> anyhow::Result<()> {
     let line = match role {
         Role::Publisher => serde_json::to_string(&latency::run_publisher(&spec)?)?,
         Role::Sidecar => {
-            let mut compute = latency::ValidateCompute::default();
-            serde_json::to_string(&latency::run_sidecar(&spec, &mut compute, &alloc_counts)?)?
+            let mut compute: Box<dyn latency::FrameCompute> = match spec.compute {
+                ComputeKind::Validate => Box::new(latency::ValidateCompute::default()),
+                ComputeKind::Pipeline => Box::new(latency::PipelineCompute::from_files(&args.model, &args.robot)?),
+            };
+            serde_json::to_string(&latency::run_sidecar(&spec, compute.as_mut(), &alloc_counts)?)?
         }
         Role::Subscriber => serde_json::to_string(&latency::run_subscriber(&spec, Duration::from_secs(5))?)?,
     };
