@@ -26,6 +26,7 @@
 //! counting allocator and reported as `allocations_per_frame` (see docs/latency.md).
 
 pub mod codec;
+pub mod product;
 pub mod report;
 
 use std::io::Write;

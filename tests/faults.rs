@@ -185,20 +185,55 @@ fn robot_state_publisher_killed_gives_robot_stale_stop() {
     assert!(a.is_some_and(|a| a.level() == Level::Stop));
 }
 
+/// The sidecar is SIGKILLed (its node, ports, queues and shared memory stay behind) and a new
+/// one is started at once on the same services. It must come up (the dead node's resources are
+/// removed by its start-up cleanup, and it is not refused as a "second sidecar"), answer new
+/// frames, and no frame may be answered twice across the two processes. The recovery time
+/// (SIGKILL → first answer of the new process) is printed, not asserted: it is a wall-clock
+/// figure (`forewarn latency --restart N` reports it).
 #[test]
 fn sidecar_sigkilled_and_restarted_recovers_its_services_and_answers() {
     let (dir, p, _ipc, rx, mut sc, _rb, _rp) = cell("sidecar_restart");
+    let mut answered = std::collections::HashSet::new();
+    let mut dup = Vec::new();
+    let mut note = |f: &HazardFlags, dup: &mut Vec<u64>| {
+        if is_answer(f) && !answered.insert((f.person, f.pose_seq)) {
+            dup.push(f.pose_seq);
+        }
+    };
+    // Answers of the first sidecar for a while.
+    let mut n_before = 0;
+    until(&rx, Duration::from_secs(10), |f| {
+        note(f, &mut dup);
+        n_before += usize::from(is_answer(f));
+        n_before >= 30
+    })
+    .expect("answers from the first sidecar");
+    let kill_ns = forewarn::clock::monotonic_ns();
     sc.sigkill(); // leaves its node, ports and shared memory behind
-    std::thread::sleep(Duration::from_millis(300));
-    // Drain what the dead one published.
-    while rx.receive().expect("receive").is_some() {}
     let sc2 = sidecar(&dir, "sidecar2", &p);
-    let a = until(&rx, Duration::from_secs(30), |f| is_answer(f) && f.seq <= 1_000_000)
-        .unwrap_or_else(|| panic!("restarted sidecar never answered:\n{}", sc2.log()));
-    assert!(a.pose_seq > 0);
-    // It is the new process answering: its own sequence restarts from the beginning.
-    let b = until(&rx, Duration::from_secs(5), is_answer).expect("answers keep flowing");
-    assert!(b.seq > a.seq);
+    // What the dead one published before it died is still queued: read through it.
+    let first_new = until(&rx, Duration::from_secs(30), |f| {
+        note(f, &mut dup);
+        f.publish_ns > kill_ns && is_answer(f)
+    })
+    .unwrap_or_else(|| panic!("restarted sidecar never answered:\n{}", sc2.log()));
+    let recovery_ms = forewarn::clock::monotonic_ns().saturating_sub(kill_ns) as f64 / 1e6;
+    eprintln!("sidecar restart: SIGKILL → first answer of the new process {recovery_ms:.0} ms (target ≤ 1000 ms; not asserted)");
+    // The new process numbers its flags from the start again.
+    assert!(first_new.seq < 1000, "first answer after the restart has seq {}", first_new.seq);
+    // It keeps answering, frames newer than any answered before.
+    let mut after = 0;
+    until(&rx, Duration::from_secs(10), |f| {
+        note(f, &mut dup);
+        after += usize::from(is_answer(f) && f.publish_ns > kill_ns);
+        after >= 30
+    })
+    .expect("answers keep flowing after the restart");
+    assert!(dup.is_empty(), "frames answered twice across the restart: {dup:?}");
+    // Who removed the dead node is not asserted: the new sidecar's start-up cleanup does it
+    // when the node is still there, but iceoryx2 ports of the live peers (replay, robot-sim,
+    // this test) may already have removed it when they noticed the dead connection.
 }
 
 #[test]

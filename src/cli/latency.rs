@@ -97,6 +97,11 @@ pub struct Args {
     /// Robot file of the pipeline compute.
     #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
     pub robot: PathBuf,
+    /// Product scenario instead of the modes: drive `forewarn run` itself over its services
+    /// (latency, allocations per frame of its whole process), then SIGKILL and restart it this
+    /// many times and report the recovery time (kill → first answer of the new process).
+    #[arg(long, value_name = "N")]
+    pub restart: Option<usize>,
     /// Background CPU load: this many busy threads in the parent process during the run.
     #[arg(long, default_value_t = 0)]
     pub load: usize,
@@ -124,6 +129,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.frames <= args.warmup || args.flat_frames <= args.warmup {
         bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
+    }
+    if let Some(n) = args.restart {
+        return run_product(&args, n);
     }
     if args.compute == ComputeKind::Pipeline {
         // Fail here, with the file named, rather than in a helper process.
@@ -359,5 +367,98 @@ fn run_role(role: Role, args: &Args) -> anyhow::Result<()> {
         Role::Subscriber => serde_json::to_string(&latency::run_subscriber(&spec, Duration::from_secs(5))?)?,
     };
     println!("RESULT {line}");
+    Ok(())
+}
+
+/// `--restart N`: the product sidecar (`forewarn run`) driven, measured, killed and restarted.
+fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
+    use forewarn::latency::product::{self, ProductSpec};
+    if args.frames <= args.warmup {
+        bail!("--frames ({}) must exceed --warmup ({})", args.frames, args.warmup);
+    }
+    let exe = std::env::current_exe().context("locating the forewarn binary")?;
+    let prefix = format!("forewarn-latency-run-{}", std::process::id());
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let log_path = |i: usize| dir.join(format!("sidecar-{i}.log"));
+    let spec = ProductSpec {
+        prefix: prefix.clone(),
+        rate_hz: args.rate,
+        frames: args.frames,
+        warmup: args.warmup,
+        restarts,
+        settle_frames: (args.rate as u64).max(10),
+        robot: args.robot.clone(),
+    };
+    let mut start = |i: usize| -> Result<Child, latency::LatencyError> {
+        let err = std::fs::File::create(log_path(i)).map_err(|e| latency::LatencyError::Transfer(format!("sidecar log: {e}")))?;
+        Command::new(&exe)
+            .arg("run")
+            .arg("--model")
+            .arg(&args.model)
+            .arg("--robot-model")
+            .arg(&args.robot)
+            .args(["--service-prefix", &prefix, "--stats-interval-s", "5"])
+            .env("FOREWARN_LOG", "info")
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(err)
+            .spawn()
+            .map_err(|e| latency::LatencyError::Transfer(format!("starting forewarn run: {e}")))
+    };
+    let log = |i: usize| std::fs::read_to_string(log_path(i)).unwrap_or_default();
+    eprintln!("driving `forewarn run` ({} frames at {} Hz, then {restarts} kill-and-restart cycles) …", args.frames, args.rate);
+    let r = product::run(&spec, &mut start, &log)?;
+    let us = |ns: u64| ns as f64 / 1000.0;
+    println!("forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state)", machine());
+    println!(
+        "forewarn-run/event/{:.0}Hz: e2e p50 {:.1} p90 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs; compute p50 {:.1} p99.9 {:.1} µs; \
+         {} frames measured, {} sent, {} lost, {} answered twice; allocations/frame (whole process) {}",
+        args.rate,
+        us(r.e2e.p50_ns),
+        us(r.e2e.p90_ns),
+        us(r.e2e.p99_ns),
+        us(r.e2e.p999_ns),
+        us(r.e2e.max_ns),
+        us(r.compute.p50_ns),
+        us(r.compute.p999_ns),
+        r.e2e.count,
+        r.sent,
+        r.lost,
+        r.duplicates,
+        r.allocations_per_frame.map_or("n/a (no counter line)".to_string(), |a| format!("{a:.2} over {} frames", r.allocation_frames)),
+    );
+    for (i, s) in r.restarts.iter().enumerate() {
+        println!(
+            "restart {}: SIGKILL → first flags {:.0} ms, → first answer {:.0} ms ({} frames unanswered meanwhile)",
+            i + 1,
+            s.kill_to_first_flags_ms,
+            s.kill_to_first_answer_ms,
+            s.unanswered_frames
+        );
+    }
+    if !r.restarts.is_empty() {
+        let a: Vec<f64> = r.restarts.iter().map(|s| s.kill_to_first_answer_ms).collect();
+        let worst = a.iter().copied().fold(f64::NAN, f64::max);
+        println!(
+            "recovery (SIGKILL → first answer of the new process): median {:.0} ms, max {:.0} ms over {} restarts (target ≤ 1000 ms)",
+            product::median(&a),
+            worst,
+            a.len()
+        );
+    }
+    if let Some(path) = &args.json {
+        let doc = serde_json::json!({ "machine": machine(), "scenario": "forewarn-run", "rate_hz": args.rate, "result": r });
+        if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d)?;
+        }
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("json: {}", path.display());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    if r.lost > 0 || r.duplicates > 0 {
+        bail!("{} frames lost and {} answered twice", r.lost, r.duplicates);
+    }
     Ok(())
 }
