@@ -661,8 +661,8 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         self.listener.try_wait(|_| {}).map_err(|_| IpcReceiveError::Listener)
     }
 
-    /// Blocks up to `timeout` for a wake-up (for simple clients; the sidecar uses a
-    /// [`WaitSet`]). Returns the number of notifications.
+    /// Blocks up to `timeout` for a wake-up (simple clients; the sidecar waits on
+    /// [`Receiver::listener`] directly). Returns the number of notifications.
     ///
     /// # Errors
     /// [`IpcReceiveError::Listener`] (also on SIGINT/SIGTERM).
@@ -672,7 +672,7 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         Ok(n)
     }
 
-    /// The listener, to attach to a [`WaitSet`].
+    /// The listener, to wait on (`Listener::timed_wait`) or attach to a [`WaitSet`].
     pub fn listener(&self) -> &Listener<IpcService> {
         &self.listener
     }

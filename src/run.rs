@@ -6,12 +6,20 @@
 //! Called by `forewarn run` ([`crate::cli`]), `demo` (as a child process) and the tests.
 //!
 //! # How it waits
-//! One iceoryx2 [`WaitSet`] with the pose and robot event listeners attached as notifications
-//! and one interval tick (half the heartbeat period). A pose wake-up drains the robot queue
-//! (newest state wins), then every queued pose frame: each runs through the [`Pipeline`] and its
-//! answer is published and notified before the next frame is read. The tick drives the
-//! fail-safe timers ([`Pipeline::heartbeats`]) and the slow counter log. There is no sleep
-//! loop; an idle sidecar sleeps in the kernel until a frame or the tick arrives.
+//! One timed wait on the pose event listener (`Listener::timed_wait`), with the timeout set to
+//! the time left until the next tick (half the heartbeat period). A pose wake-up drains the
+//! robot queue (newest state wins; it is polled, not waited on), then every queued pose frame:
+//! each runs through the [`Pipeline`] and its answer is published and notified before the next
+//! frame is read. The tick, due by the clock whether or not frames arrive, drains both queues
+//! again (which also attaches the subscribers to publishers that appeared since: iceoryx2
+//! drops samples without a word for a subscriber that has not attached yet once its queue is
+//! full), drives the fail-safe timers ([`Pipeline::heartbeats`]), checks for SIGINT/SIGTERM and
+//! writes the slow counter log. There is no sleep loop; an idle sidecar sleeps in the kernel
+//! until a frame or the tick is due.
+//!
+//! Robot state is read on pose wake-ups and ticks, so its receive time is taken as the time of
+//! the previous drain (it arrived after that): the robot watchdog can only err towards STOP,
+//! by at most one tick.
 //!
 //! # Fail safe
 //! * No pose frame of a person for longer than `watchdog.pose_ms` → `STOP` + `POSE_STALE`,
@@ -31,24 +39,27 @@
 //! losing its shared memory therefore stops the robot instead of leaving the last CLEAR in force.
 //!
 //! # Signals and errors
-//! SIGINT / SIGTERM (iceoryx2's handler, reported by the WaitSet) end the loop cleanly; the
-//! ports and services are released on return. Send or receive errors are counted; more than
+//! SIGINT / SIGTERM (iceoryx2's handler, checked through [`Ipc::termination_requested`] on
+//! every tick, so within half a heartbeat period) end the loop cleanly; the ports and services
+//! are released on return. Send or receive errors are counted; more than
 //! [`MAX_CONSECUTIVE_IPC_ERRORS`] in a row end the loop with an error (non-zero exit).
 //!
 //! # Cost and allocation
 //! Per frame: one pipeline step, one receive copy, one or two loan → write → send → notify.
-//! forewarn's code allocates nothing per frame; iceoryx2 0.10's WaitSet wake-up and
-//! `loan_uninit` allocate internally (measured and discussed in issue 7).
+//! forewarn's code allocates nothing per frame, nor does the wake-up (a `Listener` timed wait;
+//! the iceoryx2 `WaitSet` this loop used before builds two `Vec`s per wake-up). The residue is
+//! iceoryx2 0.10's `Publisher::loan_uninit`: one 48-byte shared-state object per sample
+//! (`ChunkMutSharedState`), so **2 allocations (96 B) per frame** — the `HazardFlags` answer and
+//! the `Prediction` (1 with `publish_prediction = false`), freed within the frame; plus one per
+//! heartbeat. Measured with `forewarn latency --restart 0` (whole process, 60 Hz): 4.00 per frame
+//! with the WaitSet, 2.00 with this loop (docs/latency.md).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
-
 use crate::clock::monotonic_ns;
 use crate::config::Settings;
-use crate::ipc::{IpcService, Ipc, IpcSetupError, Receiver, Sender};
+use crate::ipc::{Ipc, IpcSetupError, Receiver, Sender};
 use crate::pipeline::{ForecastStage, HazardStage, Pipeline};
 use crate::wire::{HazardFlags, PoseFrame, Prediction, RobotState};
 
@@ -62,7 +73,8 @@ pub enum RunError {
     /// Opening a service or port failed.
     #[error(transparent)]
     Ipc(#[from] IpcSetupError),
-    /// The WaitSet could not be created or an attachment failed.
+    /// The WaitSet could not be created or an attachment failed (not produced since the loop
+    /// waits on the pose listener; kept so that matches on this enum keep compiling).
     #[error("iceoryx2 WaitSet: {0}")]
     WaitSet(String),
     /// IPC kept failing.
@@ -124,6 +136,8 @@ struct Loop<'a, F, H> {
     prediction_tx: Option<&'a Sender<Prediction>>,
     robot: RobotState,
     robot_rx_ns: u64,
+    /// When the robot queue was last drained: a state found now arrived after it.
+    last_robot_drain_ns: u64,
     have_robot: bool,
     robot_watchdog_ns: u64,
     seq: u64,
@@ -143,11 +157,17 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
         if self.robot_rx.consume_wakeups().is_err() {
             self.counters.receive_errors += 1;
         }
+        // The robot queue is drained on pose wake-ups and ticks, not on its own wake-ups, so a
+        // state found now arrived at some time since the previous drain: take that earlier
+        // time as its receive time (the robot watchdog errs towards STOP by at most one tick).
+        let now = monotonic_ns();
+        let arrived_after = self.last_robot_drain_ns;
+        self.last_robot_drain_ns = now;
         loop {
             match self.robot_rx.receive() {
                 Ok(Some(r)) => {
                     self.robot = r;
-                    self.robot_rx_ns = monotonic_ns();
+                    self.robot_rx_ns = arrived_after;
                     self.have_robot = true;
                     self.counters.robot_states += 1;
                 }
@@ -192,10 +212,12 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
         }
     }
 
-    fn on_pose(&mut self) {
+    /// Drains the robot queue, then answers every queued pose frame. `consume`: also consume
+    /// the pose wake-ups (the tick does; after a pose wait they are already consumed).
+    fn on_pose(&mut self, consume: bool) {
         self.counters.wakeups += 1;
         self.drain_robot();
-        if self.pose_rx.consume_wakeups().is_err() {
+        if consume && self.pose_rx.consume_wakeups().is_err() {
             self.counters.receive_errors += 1;
         }
         loop {
@@ -224,7 +246,7 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
         // Also drains the pose queue: it attaches the subscriber to publishers that appeared
         // since the last receive (a publisher waits on a full queue only once the subscriber
         // has attached) and answers frames whose wake-up was missed.
-        self.on_pose();
+        self.on_pose(true);
         let now = monotonic_ns();
         let robot = self.fresh_robot(now).copied();
         // Heartbeats are collected first (the pipeline is borrowed while it emits them);
@@ -247,7 +269,7 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
 /// Runs the sidecar loop on `ipc` until SIGINT/SIGTERM or until `stop` is set.
 ///
 /// # Errors
-/// [`RunError`] when a service, port or the WaitSet cannot be set up, or IPC keeps failing.
+/// [`RunError`] when a service or port cannot be set up, or IPC keeps failing.
 pub fn serve<F: ForecastStage, H: HazardStage>(
     ipc: &Ipc,
     pipeline: &mut Pipeline<F, H>,
@@ -274,18 +296,8 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
     let hazard_tx = ipc.hazard_sender()?;
     let prediction_tx = if settings.publish_prediction { Some(ipc.prediction_sender()?) } else { None };
 
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-        .create::<IpcService>()
-        .map_err(|e| RunError::WaitSet(format!("create: {e:?}")))?;
-    let pose_guard =
-        waitset.attach_notification(pose_rx.listener()).map_err(|e| RunError::WaitSet(format!("attach pose: {e:?}")))?;
-    let robot_guard = waitset
-        .attach_notification(robot_rx.listener())
-        .map_err(|e| RunError::WaitSet(format!("attach robot: {e:?}")))?;
     let tick_period = (settings.heartbeat_period / 2).max(Duration::from_millis(1));
-    let tick_guard =
-        waitset.attach_interval(tick_period).map_err(|e| RunError::WaitSet(format!("attach tick: {e:?}")))?;
+    let tick_ns = u64::try_from(tick_period.as_nanos()).unwrap_or(u64::MAX);
 
     let mut lp = Loop {
         pipeline,
@@ -295,6 +307,7 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
         prediction_tx: prediction_tx.as_ref(),
         robot: RobotState::default(),
         robot_rx_ns: 0,
+        last_robot_drain_ns: 0,
         have_robot: false,
         robot_watchdog_ns: u64::try_from(settings.robot_watchdog.as_nanos()).unwrap_or(u64::MAX),
         seq: 0,
@@ -318,52 +331,59 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
     let mut last_stats = monotonic_ns();
     let mut last_allocs = alloc_count.map_or(0, |f| f());
     let mut last_frames = 0u64;
+    let mut next_tick = monotonic_ns().saturating_add(tick_ns);
     let end = loop {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             break RunEnd::StopFlag;
         }
-        let result = waitset.wait_and_process_once_with_timeout(
-            |id| {
-                if id.has_event_from(&pose_guard) {
-                    lp.on_pose();
-                } else if id.has_event_from(&robot_guard) {
-                    lp.drain_robot();
-                } else if id.has_event_from(&tick_guard) {
-                    lp.on_tick();
+        let now = monotonic_ns();
+        if now >= next_tick {
+            // The tick: fail-safe timers, heartbeats, the periodic drain, signals, stats.
+            lp.on_tick();
+            next_tick = next_tick.saturating_add(tick_ns);
+            if next_tick <= now {
+                // Late by more than a period (the machine stalled): do not burst to catch up.
+                next_tick = now.saturating_add(tick_ns);
+            }
+            if ipc.termination_requested(Duration::ZERO) {
+                break RunEnd::Signal;
+            }
+            if lp.consecutive_errors >= MAX_CONSECUTIVE_IPC_ERRORS {
+                return Err(RunError::IpcFailing { count: lp.consecutive_errors, last: lp.last_error.to_string() });
+            }
+            if now.saturating_sub(last_stats) >= stats_ns {
+                last_stats = now;
+                log_counters(&lp.counters, lp.pipeline);
+                if let Some(count) = alloc_count {
+                    let a = count();
+                    let frames = lp.counters.pose_frames - last_frames;
+                    if frames > 0 {
+                        tracing::info!(
+                            allocations = a - last_allocs,
+                            frames,
+                            allocations_per_frame = (a - last_allocs) as f64 / frames as f64,
+                            "sidecar heap allocations since the last tick (whole process, IPC and logging included)"
+                        );
+                    }
+                    last_allocs = a;
+                    last_frames = lp.counters.pose_frames;
                 }
-                CallbackProgression::Continue
-            },
-            tick_period,
-        );
-        match result {
-            Ok(WaitSetRunResult::TerminationRequest) | Ok(WaitSetRunResult::Interrupt) => break RunEnd::Signal,
-            Ok(_) => {}
-            Err(e) => {
-                lp.error("waitset wait failed");
-                tracing::warn!("waitset wait failed: {e:?}");
+            }
+            continue;
+        }
+        // Sleep on the pose event until a frame is notified or the tick is due. The
+        // notifications are consumed by the wait itself.
+        match pose_rx.listener().timed_wait(|_| {}, Duration::from_nanos(next_tick - now)) {
+            Ok(0) => {}
+            Ok(_) => lp.on_pose(false),
+            Err(_) => {
+                // Also a signal interrupting the wait: the tick checks for termination.
+                lp.counters.receive_errors += 1;
+                lp.error("pose wake-up wait failed");
             }
         }
         if lp.consecutive_errors >= MAX_CONSECUTIVE_IPC_ERRORS {
             return Err(RunError::IpcFailing { count: lp.consecutive_errors, last: lp.last_error.to_string() });
-        }
-        let now = monotonic_ns();
-        if now.saturating_sub(last_stats) >= stats_ns {
-            last_stats = now;
-            log_counters(&lp.counters, lp.pipeline);
-            if let Some(count) = alloc_count {
-                let a = count();
-                let frames = lp.counters.pose_frames - last_frames;
-                if frames > 0 {
-                    tracing::info!(
-                        allocations = a - last_allocs,
-                        frames,
-                        allocations_per_frame = (a - last_allocs) as f64 / frames as f64,
-                        "sidecar heap allocations since the last tick (whole process, IPC and logging included)"
-                    );
-                }
-                last_allocs = a;
-                last_frames = lp.counters.pose_frames;
-            }
         }
     };
     log_counters(&lp.counters, lp.pipeline);
