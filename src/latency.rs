@@ -68,9 +68,16 @@ pub enum Transport {
 pub enum Wake {
     /// Sleep in a blocking wait (iceoryx2 `Listener::blocking_wait`, blocking `recv`).
     Event,
-    /// Spin on a non-blocking receive.
+    /// Spin on a non-blocking receive (yielding the CPU between polls).
     Busy,
+    /// Spin for [`HYBRID_SPIN_NS`] after the last message, then sleep in the blocking event
+    /// wait (iceoryx2 only): busy-polling latency while messages come back to back, event
+    /// wake-up otherwise.
+    Hybrid,
 }
+
+/// How long a [`Wake::Hybrid`] waiter spins after its last message before it blocks.
+pub const HYBRID_SPIN_NS: u64 = 200_000;
 
 /// One measured configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -90,6 +97,44 @@ pub struct RunSpec {
     /// What the sidecar role does per end-to-end frame.
     #[serde(default)]
     pub compute: ComputeKind,
+    /// Pin the roles to CPUs (sidecar alone on one, publisher and subscriber on another) when
+    /// the process may run on at least two; see [`pin_role`].
+    #[serde(default)]
+    pub pin: bool,
+}
+
+/// Which role a process plays, for [`pin_role`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PinRole {
+    /// The sidecar: the last allowed CPU, alone.
+    Sidecar,
+    /// Publisher or subscriber: the first allowed CPU (the publisher sleeps between frames, so
+    /// the subscriber has that CPU to itself nearly all the time).
+    Peer,
+}
+
+/// Restricts the calling process (its current thread and every thread it starts later) to
+/// one CPU for `role`, chosen among the CPUs it may run on now. Returns the CPU, or `None`
+/// when fewer than two CPUs are allowed (nothing is changed then).
+///
+/// # Errors
+/// The OS refused (`sched_setaffinity`).
+pub fn pin_role(role: PinRole) -> Result<Option<usize>, LatencyError> {
+    use rustix::thread::{CpuSet, sched_getaffinity, sched_setaffinity};
+    let allowed = sched_getaffinity(None).map_err(|e| LatencyError::Transfer(format!("sched_getaffinity: {e}")))?;
+    let cpus: Vec<usize> = (0..CpuSet::MAX_CPU).filter(|&c| allowed.is_set(c)).collect();
+    if cpus.len() < 2 {
+        return Ok(None);
+    }
+    let cpu = match role {
+        PinRole::Sidecar => cpus.last().copied(),
+        PinRole::Peer => cpus.first().copied(),
+    };
+    let Some(cpu) = cpu else { return Ok(None) };
+    let mut set = CpuSet::new();
+    set.set(cpu);
+    sched_setaffinity(None, &set).map_err(|e| LatencyError::Transfer(format!("sched_setaffinity to CPU {cpu}: {e}")))?;
+    Ok(Some(cpu))
 }
 
 /// The sidecar role's per-frame compute.
@@ -113,12 +158,13 @@ impl RunSpec {
         let w = match self.wake {
             Wake::Event => "event",
             Wake::Busy => "busy",
+            Wake::Hybrid => "hybrid",
         };
         let p = match self.rate_hz {
             Some(r) => format!("{r:.0}Hz"),
             None => "flat-out".to_string(),
         };
-        format!("{t}/{w}/{p}")
+        if self.pin { format!("{t}/{w}/{p}/pinned") } else { format!("{t}/{w}/{p}") }
     }
 }
 
@@ -599,17 +645,45 @@ fn recv<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(s: &Subscriber<Svc,
     }
 }
 
-fn wait(l: Option<&Listener<Svc>>) -> Result<(), LatencyError> {
-    match l {
-        Some(l) => l
-            .timed_wait(|_| {}, Duration::from_millis(500))
-            .map(|_| ())
-            .map_err(|e| LatencyError::Transfer(format!("wait: {e:?}"))),
-        None => {
-            // Busy polling: give the core away only if another task is runnable (on a 2-core
-            // machine three processes share two cores), otherwise come straight back.
-            std::thread::yield_now();
-            Ok(())
+/// Waits for the next message the way [`Wake`] says.
+struct Waiter {
+    listener: Option<Listener<Svc>>,
+    wake: Wake,
+    idle_since: Option<u64>,
+}
+
+impl Waiter {
+    fn new(node: &Node<Svc>, event: &str, wake: Wake) -> Result<Waiter, LatencyError> {
+        let listener = if wake == Wake::Busy { None } else { Some(listener(node, event)?) };
+        Ok(Waiter { listener, wake, idle_since: None })
+    }
+
+    /// A message arrived (or one is due now): spin again before blocking.
+    fn active(&mut self) {
+        self.idle_since = None;
+    }
+
+    /// Nothing was there: wait a little.
+    fn idle(&mut self) -> Result<(), LatencyError> {
+        let block = match self.wake {
+            Wake::Event => true,
+            Wake::Busy => false,
+            Wake::Hybrid => {
+                let now = monotonic_ns();
+                now.saturating_sub(*self.idle_since.get_or_insert(now)) >= HYBRID_SPIN_NS
+            }
+        };
+        match (&self.listener, block) {
+            (Some(l), true) => l
+                .timed_wait(|_| {}, Duration::from_millis(500))
+                .map(|_| ())
+                .map_err(|e| LatencyError::Transfer(format!("wait: {e:?}"))),
+            _ => {
+                // Busy polling: give the core away only if another task is runnable (on a
+                // 2-core machine three processes share two cores), otherwise come straight back.
+                std::thread::yield_now();
+                Ok(())
+            }
         }
     }
 }
@@ -628,6 +702,9 @@ fn bind(dir: &str, name: &str, wake: Wake) -> Result<UnixDatagram, LatencyError>
     match wake {
         Wake::Busy => s.set_nonblocking(true),
         Wake::Event => s.set_read_timeout(Some(Duration::from_millis(500))),
+        Wake::Hybrid => {
+            return Err(LatencyError::Transfer("hybrid wake-up is implemented for iceoryx2 only".into()));
+        }
     }
     .map_err(|source| LatencyError::Socket { path, source })?;
     Ok(s)
@@ -672,6 +749,9 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
     let period_ns = spec.rate_hz.map(|r| (1e9 / r.max(0.001)) as u64);
     let mut res = PubResult::default();
     let motion = Motion::synthetic()?;
+    if spec.pin {
+        pin_role(PinRole::Peer)?;
+    }
     match spec.transport {
         Transport::Iceoryx2 => {
             let n = IoxNames::new(&spec.channel);
@@ -680,11 +760,11 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
             let floor = publisher::<PoseFrame>(&node, &n.floor_pose)?;
             let notify = notifier(&node, &n.pose_ev)?;
             // Closed loop (flat out): the publisher also reads the answers.
-            let back = if period_ns.is_none() {
+            let mut back = if period_ns.is_none() {
                 Some((
                     subscriber::<HazardFlags>(&node, &n.hazard)?,
                     subscriber::<HazardFlags>(&node, &n.floor_hazard)?,
-                    if spec.wake == Wake::Event { Some(listener(&node, &n.hazard_ev)?) } else { None },
+                    Waiter::new(&node, &n.hazard_ev, spec.wake)?,
                 ))
             } else {
                 None
@@ -702,9 +782,10 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
                     f.stamp_ns = monotonic_ns();
                     send(p, f)?;
                     notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
-                    if let Some((hz, fhz, l)) = &back {
-                        let s = if stream == 0 { hz } else { fhz };
+                    if let Some((hz, fhz, waiter)) = &mut back {
+                        let s = if stream == 0 { &*hz } else { &*fhz };
                         let deadline = monotonic_ns() + 2_000_000_000;
+                        waiter.active();
                         'wait: loop {
                             while let Some(a) = recv(s)? {
                                 if a.pose_seq == k {
@@ -714,7 +795,7 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
                             if monotonic_ns() > deadline {
                                 break; // a lost answer; the subscriber counts it
                             }
-                            wait(l.as_ref())?;
+                            waiter.idle()?;
                         }
                     }
                 }
@@ -813,6 +894,9 @@ pub fn run_sidecar(
     alloc_count: &dyn Fn() -> (u64, u64),
 ) -> Result<SidecarResult, LatencyError> {
     let mut res = SidecarResult { compute: compute.name().to_string(), ..Default::default() };
+    if spec.pin {
+        pin_role(PinRole::Sidecar)?;
+    }
     let mut window_start: Option<(u64, u64)> = None;
     let mut window_end = (0u64, 0u64);
     let mut seq = 0u64;
@@ -840,7 +924,7 @@ pub fn run_sidecar(
             let hazard = publisher::<HazardFlags>(&node, &n.hazard)?;
             let floor_hazard = publisher::<HazardFlags>(&node, &n.floor_hazard)?;
             let notify = notifier(&node, &n.hazard_ev)?;
-            let l = if spec.wake == Wake::Event { Some(listener(&node, &n.pose_ev)?) } else { None };
+            let mut waiter = Waiter::new(&node, &n.pose_ev, spec.wake)?;
             ready();
             'run: loop {
                 let mut any = false;
@@ -863,8 +947,10 @@ pub fn run_sidecar(
                         }
                     }
                 }
-                if !any {
-                    wait(l.as_ref())?;
+                if any {
+                    waiter.active();
+                } else {
+                    waiter.idle()?;
                 }
             }
         }
@@ -974,6 +1060,9 @@ impl Tally {
 /// Setup failures and mid-run transfer failures.
 pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResult, LatencyError> {
     let mut t = Tally::new(spec.warmup)?;
+    if spec.pin {
+        pin_role(PinRole::Peer)?;
+    }
     let idle_ns = idle_timeout.as_nanos() as u64;
     let mut last_rx = monotonic_ns();
     match spec.transport {
@@ -982,7 +1071,7 @@ pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResul
             let node = node()?;
             let hazard = subscriber::<HazardFlags>(&node, &n.hazard)?;
             let floor = subscriber::<HazardFlags>(&node, &n.floor_hazard)?;
-            let l = if spec.wake == Wake::Event { Some(listener(&node, &n.hazard_ev)?) } else { None };
+            let mut waiter = Waiter::new(&node, &n.hazard_ev, spec.wake)?;
             ready();
             'run: loop {
                 let mut any = false;
@@ -996,11 +1085,13 @@ pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResul
                         }
                     }
                 }
-                if !any {
+                if any {
+                    waiter.active();
+                } else {
                     if monotonic_ns() - last_rx > idle_ns {
                         break;
                     }
-                    wait(l.as_ref())?;
+                    waiter.idle()?;
                 }
             }
         }

@@ -287,6 +287,7 @@ fn latency_helper_without_shared_memory_fails_at_start_with_a_clear_error() {
         warmup: 10,
         channel: prefix("no_shm_latency"),
         compute: forewarn::latency::ComputeKind::Validate,
+        pin: false,
     };
     let spec = serde_json::to_string(&spec).expect("spec json");
     let cmd = format!("mount -t tmpfs -o ro,size=64k tmpfs /dev/shm && exec {BIN} latency --role sidecar --spec '{spec}'");

@@ -97,6 +97,10 @@ pub struct Args {
     /// Robot file of the pipeline compute.
     #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
     pub robot: PathBuf,
+    /// Pin the helper processes to CPUs (sidecar alone on the last allowed CPU, publisher and
+    /// subscriber on the first) when at least two are allowed.
+    #[arg(long)]
+    pub pin: bool,
     /// Product scenario instead of the modes: drive `forewarn run` itself over its services
     /// (latency, allocations per frame of its whole process), then SIGKILL and restart it this
     /// many times and report the recovery time (kill → first answer of the new process).
@@ -155,6 +159,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for &pacing in &args.pacing {
             for &transport in &args.transport {
                 for &wake in &args.wake {
+                    if transport == Transport::UnixSocket && wake == Wake::Hybrid {
+                        eprintln!("skipping uds/hybrid (hybrid wake-up is implemented for iceoryx2 only)");
+                        continue;
+                    }
                     let rate_hz = match pacing {
                         Pacing::Paced => Some(args.rate),
                         Pacing::FlatOut => None,
@@ -172,6 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         warmup: args.warmup,
                         channel: channel_for(transport, rows.len())?,
                         compute: args.compute,
+                        pin: args.pin,
                     };
                     eprintln!("measuring {} ({} frames) …", spec.label(), spec.frames);
                     let row = measure(&spec, args.load, &paths)?;

@@ -167,6 +167,7 @@ impl ModeReport {
             wake: match spec.wake {
                 super::Wake::Event => "event".into(),
                 super::Wake::Busy => "busy".into(),
+                super::Wake::Hybrid => "hybrid".into(),
             },
             rate_hz: spec.rate_hz,
             compute: s.compute.clone(),
