@@ -309,6 +309,48 @@ fn service_name(topic: Topic, name: &str) -> Result<ServiceName, IpcSetupError> 
     })
 }
 
+/// How a publish-subscribe service is built (fixed when it is created; every opener must agree).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceShape {
+    /// Queue length of each subscriber.
+    pub buffer: usize,
+    /// Overwrite the oldest sample when a subscriber's queue is full (else the publisher's
+    /// backpressure strategy applies).
+    pub safe_overflow: bool,
+    /// Publishers per service.
+    pub max_publishers: usize,
+    /// Subscribers per service.
+    pub max_subscribers: usize,
+    /// Nodes per service.
+    pub max_nodes: usize,
+}
+
+/// Opens or creates the publish-subscribe service `name` for `T` with `shape` (no history,
+/// at most two borrowed samples per subscriber) on `node`. [`Ipc`] builds its four services
+/// with it; the latency tool its own. `topic` only names the service in errors.
+///
+/// # Errors
+/// [`IpcSetupError::ServiceName`] or [`IpcSetupError::Service`].
+pub fn open_publish_subscribe<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<IpcService>,
+    topic: Topic,
+    name: &str,
+    shape: &ServiceShape,
+) -> Result<ps_factory::PortFactory<IpcService, T, ()>, IpcSetupError> {
+    let sn = service_name(topic, name)?;
+    node.service_builder(&sn)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(shape.safe_overflow)
+        .subscriber_max_buffer_size(shape.buffer)
+        .history_size(0)
+        .subscriber_max_borrowed_samples(2)
+        .max_publishers(shape.max_publishers)
+        .max_subscribers(shape.max_subscribers)
+        .max_nodes(shape.max_nodes)
+        .open_or_create()
+        .map_err(|e| IpcSetupError::Service { topic, kind: "publish-subscribe", name: name.to_string(), cause: format!("{e:?}") })
+}
+
 /// A forewarn iceoryx2 node with the service names and capacities every port is made with.
 pub struct Ipc {
     node: Node<IpcService>,
@@ -413,31 +455,20 @@ impl Ipc {
         &self,
         topic: Topic,
     ) -> Result<ps_factory::PortFactory<IpcService, T, ()>, IpcSetupError> {
-        let name_str = self.name_of(topic);
-        let name = service_name(topic, name_str)?;
         let (buffer, safe_overflow) = match topic {
             Topic::Pose => (self.caps.pose_buffer, false),
             Topic::Robot => (self.caps.robot_buffer, true),
             Topic::Hazard => (self.caps.hazard_buffer, true),
             Topic::Prediction => (self.caps.prediction_buffer, true),
         };
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(safe_overflow)
-            .subscriber_max_buffer_size(buffer)
-            .history_size(0)
-            .subscriber_max_borrowed_samples(2)
-            .max_publishers(self.caps.max_publishers)
-            .max_subscribers(self.caps.max_subscribers)
-            .max_nodes(self.caps.max_nodes)
-            .open_or_create()
-            .map_err(|e| IpcSetupError::Service {
-                topic,
-                kind: "publish-subscribe",
-                name: name_str.to_string(),
-                cause: format!("{e:?}"),
-            })
+        let shape = ServiceShape {
+            buffer,
+            safe_overflow,
+            max_publishers: self.caps.max_publishers,
+            max_subscribers: self.caps.max_subscribers,
+            max_nodes: self.caps.max_nodes,
+        };
+        open_publish_subscribe::<T>(&self.node, topic, self.name_of(topic), &shape)
     }
 
     fn event_service(&self, topic: Topic) -> Result<event_factory::PortFactory<IpcService>, IpcSetupError> {

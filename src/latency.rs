@@ -43,6 +43,7 @@ use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::clock::monotonic_ns;
+use crate::ipc as ipc_shape;
 use crate::model::Model;
 use crate::pipeline::{PipelineBuilder, SidecarPipeline};
 use crate::robot::RobotModel;
@@ -593,30 +594,25 @@ fn service_name(n: &str) -> Result<ServiceName, LatencyError> {
     ServiceName::new(n).map_err(|e| ipc_err("service name", n, e))
 }
 
-fn publisher<T: ZeroCopySend + core::fmt::Debug + 'static>(node: &Node<Svc>, n: &str) -> Result<Publisher<Svc, T, ()>, LatencyError> {
-    let svc = node
-        .service_builder(&service_name(n)?)
-        .publish_subscribe::<T>()
-        .subscriber_max_buffer_size(256)
-        .history_size(0)
-        .max_subscribers(4)
-        .max_publishers(2)
-        .open_or_create()
-        .map_err(|e| ipc_err("publish-subscribe service", n, e))?;
-    svc.publisher_builder().max_loaned_samples(4).create().map_err(|e| ipc_err("publisher", n, e))
+/// The latency services: 256-deep queues (a paced run never fills them), the oldest sample
+/// overwritten if a reader ever fell that far behind (the subscriber then counts a lost frame).
+const LATENCY_SHAPE: ipc_shape::ServiceShape =
+    ipc_shape::ServiceShape { buffer: 256, safe_overflow: true, max_publishers: 2, max_subscribers: 4, max_nodes: 8 };
+
+fn pubsub<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
+    node: &Node<Svc>,
+    n: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, LatencyError> {
+    let topic = if n.ends_with("/hazard") { ipc_shape::Topic::Hazard } else { ipc_shape::Topic::Pose };
+    ipc_shape::open_publish_subscribe::<T>(node, topic, n, &LATENCY_SHAPE).map_err(|e| ipc_err("publish-subscribe service", n, e))
 }
 
-fn subscriber<T: ZeroCopySend + core::fmt::Debug + 'static>(node: &Node<Svc>, n: &str) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
-    let svc = node
-        .service_builder(&service_name(n)?)
-        .publish_subscribe::<T>()
-        .subscriber_max_buffer_size(256)
-        .history_size(0)
-        .max_subscribers(4)
-        .max_publishers(2)
-        .open_or_create()
-        .map_err(|e| ipc_err("publish-subscribe service", n, e))?;
-    svc.subscriber_builder().buffer_size(256).create().map_err(|e| ipc_err("subscriber", n, e))
+fn publisher<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(node: &Node<Svc>, n: &str) -> Result<Publisher<Svc, T, ()>, LatencyError> {
+    pubsub::<T>(node, n)?.publisher_builder().max_loaned_samples(4).create().map_err(|e| ipc_err("publisher", n, e))
+}
+
+fn subscriber<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(node: &Node<Svc>, n: &str) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
+    pubsub::<T>(node, n)?.subscriber_builder().buffer_size(256).create().map_err(|e| ipc_err("subscriber", n, e))
 }
 
 fn event(node: &Node<Svc>, n: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, LatencyError> {
