@@ -594,10 +594,15 @@ fn service_name(n: &str) -> Result<ServiceName, LatencyError> {
     ServiceName::new(n).map_err(|e| ipc_err("service name", n, e))
 }
 
-/// The latency services: 256-deep queues (a paced run never fills them), the oldest sample
-/// overwritten if a reader ever fell that far behind (the subscriber then counts a lost frame).
+/// Queue length of every latency subscriber: flat out, answers come every ≈ 20 µs, and a
+/// reader descheduled for 5 ms on a loaded 2-core machine would overrun a 256-deep queue.
+const LATENCY_BUFFER: usize = 4096;
+
+/// The latency services: deep queues (no run fills them unless a reader stalls for
+/// `LATENCY_BUFFER` messages), the oldest sample overwritten if one ever did (the subscriber
+/// then counts a lost frame).
 const LATENCY_SHAPE: ipc_shape::ServiceShape =
-    ipc_shape::ServiceShape { buffer: 256, safe_overflow: true, max_publishers: 2, max_subscribers: 4, max_nodes: 8 };
+    ipc_shape::ServiceShape { buffer: LATENCY_BUFFER, safe_overflow: true, max_publishers: 2, max_subscribers: 4, max_nodes: 8 };
 
 fn pubsub<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
     node: &Node<Svc>,
@@ -612,7 +617,7 @@ fn publisher<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(node: &Node<Sv
 }
 
 fn subscriber<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(node: &Node<Svc>, n: &str) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
-    pubsub::<T>(node, n)?.subscriber_builder().buffer_size(256).create().map_err(|e| ipc_err("subscriber", n, e))
+    pubsub::<T>(node, n)?.subscriber_builder().buffer_size(LATENCY_BUFFER).create().map_err(|e| ipc_err("subscriber", n, e))
 }
 
 fn event(node: &Node<Svc>, n: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, LatencyError> {
