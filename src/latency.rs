@@ -1212,6 +1212,28 @@ mod tests {
     }
 
     #[test]
+    fn pin_role_restricts_the_calling_thread_to_one_allowed_cpu() {
+        use rustix::thread::{CpuSet, sched_getaffinity};
+        // On a thread of its own: affinity is per thread, the test harness keeps its own.
+        std::thread::spawn(|| {
+            let before = sched_getaffinity(None).expect("affinity");
+            let allowed: Vec<usize> = (0..CpuSet::MAX_CPU).filter(|&c| before.is_set(c)).collect();
+            let got = pin_role(PinRole::Sidecar).expect("pin");
+            let after = sched_getaffinity(None).expect("affinity");
+            let now: Vec<usize> = (0..CpuSet::MAX_CPU).filter(|&c| after.is_set(c)).collect();
+            if allowed.len() < 2 {
+                assert_eq!(got, None);
+                assert_eq!(now, allowed, "nothing changed with a single CPU");
+            } else {
+                assert_eq!(got, allowed.last().copied());
+                assert_eq!(now, vec![allowed[allowed.len() - 1]]);
+            }
+        })
+        .join()
+        .expect("thread");
+    }
+
+    #[test]
     fn tally_counts_distinct_answers_and_skips_warmup_in_the_histograms() {
         let mut t = Tally::new(2).unwrap();
         for s in 0..10u64 {
