@@ -71,8 +71,8 @@ pub enum Wake {
     Event,
     /// Spin on a non-blocking receive (yielding the CPU between polls).
     Busy,
-    /// Spin for [`HYBRID_SPIN_NS`] after the last message, then sleep in the blocking event
-    /// wait (iceoryx2 only): busy-polling latency while messages come back to back, event
+    /// Spin for 200 µs (`HYBRID_SPIN_NS`) after the last message, then sleep in the blocking
+    /// event wait (iceoryx2 only): busy-polling latency while messages come back to back, event
     /// wake-up otherwise.
     Hybrid,
 }
@@ -141,11 +141,11 @@ pub fn pin_role(role: PinRole) -> Result<Option<usize>, LatencyError> {
 /// The sidecar role's per-frame compute.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum ComputeKind {
-    /// The real pipeline of `forewarn run` ([`PipelineCompute`]): predictor + hazard engine per
+    /// The real pipeline of `forewarn run` (`PipelineCompute`): predictor + hazard engine per
     /// frame, with the bundled default model and robot.
     #[default]
     Pipeline,
-    /// Frame validation and the joint-angle transform only ([`ValidateCompute`]).
+    /// Frame validation and the joint-angle transform only (`ValidateCompute`).
     Validate,
 }
 
