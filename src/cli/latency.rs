@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use forewarn::latency::report::{self, ModeReport, RssSample};
-use forewarn::latency::{self, RunSpec, Transport, Wake};
+use forewarn::latency::{self, ComputeKind, RunSpec, Transport, Wake};
 use stats_alloc::{INSTRUMENTED_SYSTEM, StatsAlloc};
 
 /// The binary's allocator: the system allocator with allocation counters.
@@ -87,6 +87,25 @@ pub struct Args {
     /// Soak: run each paced mode for this many seconds instead of --frames (RSS is sampled).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Per-frame compute of the sidecar: the real pipeline of `forewarn run` (predictor +
+    /// hazard engine) or frame validation only.
+    #[arg(long, value_enum, default_value = "pipeline")]
+    pub compute: ComputeKind,
+    /// Model file of the pipeline compute.
+    #[arg(long, default_value = "models/synthetic-default.fwm", value_name = "FILE")]
+    pub model: PathBuf,
+    /// Robot file of the pipeline compute.
+    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
+    pub robot: PathBuf,
+    /// Pin the helper processes to CPUs (sidecar alone on the last allowed CPU, publisher and
+    /// subscriber on the first) when at least two are allowed.
+    #[arg(long)]
+    pub pin: bool,
+    /// Product scenario instead of the modes: drive `forewarn run` itself over its services
+    /// (latency, allocations per frame of its whole process), then SIGKILL and restart it this
+    /// many times and report the recovery time (kill → first answer of the new process).
+    #[arg(long, value_name = "N")]
+    pub restart: Option<usize>,
     /// Background CPU load: this many busy threads in the parent process during the run.
     #[arg(long, default_value_t = 0)]
     pub load: usize,
@@ -115,6 +134,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.frames <= args.warmup || args.flat_frames <= args.warmup {
         bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
     }
+    if let Some(n) = args.restart {
+        return run_product(&args, n);
+    }
+    if args.compute == ComputeKind::Pipeline {
+        // Fail here, with the file named, rather than in a helper process.
+        latency::PipelineCompute::from_files(&args.model, &args.robot).context("building the pipeline compute")?;
+    }
+    let paths = (args.model.clone(), args.robot.clone());
     let stop_load = Arc::new(AtomicBool::new(false));
     let load: Vec<_> = (0..args.load)
         .map(|_| {
@@ -132,6 +159,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for &pacing in &args.pacing {
             for &transport in &args.transport {
                 for &wake in &args.wake {
+                    if transport == Transport::UnixSocket && wake == Wake::Hybrid {
+                        eprintln!("skipping uds/hybrid (hybrid wake-up is implemented for iceoryx2 only)");
+                        continue;
+                    }
                     let rate_hz = match pacing {
                         Pacing::Paced => Some(args.rate),
                         Pacing::FlatOut => None,
@@ -148,9 +179,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         frames: frames.max(args.warmup + 1),
                         warmup: args.warmup,
                         channel: channel_for(transport, rows.len())?,
+                        compute: args.compute,
+                        pin: args.pin,
                     };
                     eprintln!("measuring {} ({} frames) …", spec.label(), spec.frames);
-                    let row = measure(&spec, args.load)?;
+                    let row = measure(&spec, args.load, &paths)?;
                     eprint!("{}", report::table(std::slice::from_ref(&row)));
                     rows.push(row);
                 }
@@ -229,7 +262,7 @@ struct Helper {
 }
 
 impl Helper {
-    fn spawn(role: Role, spec: &RunSpec) -> anyhow::Result<Helper> {
+    fn spawn(role: Role, spec: &RunSpec, paths: &(PathBuf, PathBuf)) -> anyhow::Result<Helper> {
         let exe = std::env::current_exe().context("locating the forewarn binary")?;
         let mut child = Command::new(exe)
             .arg("latency")
@@ -241,6 +274,10 @@ impl Helper {
             })
             .arg("--spec")
             .arg(serde_json::to_string(spec)?)
+            .arg("--model")
+            .arg(&paths.0)
+            .arg("--robot")
+            .arg(&paths.1)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -283,12 +320,12 @@ impl Helper {
     }
 }
 
-fn measure(spec: &RunSpec, load: usize) -> anyhow::Result<ModeReport> {
+fn measure(spec: &RunSpec, load: usize, paths: &(PathBuf, PathBuf)) -> anyhow::Result<ModeReport> {
     let t0 = Instant::now();
-    let sub = Helper::spawn(Role::Subscriber, spec)?;
-    let sidecar = Helper::spawn(Role::Sidecar, spec)?;
+    let sub = Helper::spawn(Role::Subscriber, spec, paths)?;
+    let sidecar = Helper::spawn(Role::Sidecar, spec, paths)?;
     let sidecar_pid = sidecar.child.id();
-    let mut publ = Helper::spawn(Role::Publisher, spec)?;
+    let mut publ = Helper::spawn(Role::Publisher, spec, paths)?;
     let mut rss = Vec::new();
     let mut next_sample = Instant::now();
     let expected = match spec.rate_hz {
@@ -330,11 +367,107 @@ fn run_role(role: Role, args: &Args) -> anyhow::Result<()> {
     let line = match role {
         Role::Publisher => serde_json::to_string(&latency::run_publisher(&spec)?)?,
         Role::Sidecar => {
-            let mut compute = latency::ValidateCompute::default();
-            serde_json::to_string(&latency::run_sidecar(&spec, &mut compute, &alloc_counts)?)?
+            let mut compute: Box<dyn latency::FrameCompute> = match spec.compute {
+                ComputeKind::Validate => Box::new(latency::ValidateCompute::default()),
+                ComputeKind::Pipeline => Box::new(latency::PipelineCompute::from_files(&args.model, &args.robot)?),
+            };
+            serde_json::to_string(&latency::run_sidecar(&spec, compute.as_mut(), &alloc_counts)?)?
         }
         Role::Subscriber => serde_json::to_string(&latency::run_subscriber(&spec, Duration::from_secs(5))?)?,
     };
     println!("RESULT {line}");
+    Ok(())
+}
+
+/// `--restart N`: the product sidecar (`forewarn run`) driven, measured, killed and restarted.
+fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
+    use forewarn::latency::product::{self, ProductSpec};
+    if args.frames <= args.warmup {
+        bail!("--frames ({}) must exceed --warmup ({})", args.frames, args.warmup);
+    }
+    let exe = std::env::current_exe().context("locating the forewarn binary")?;
+    let prefix = format!("forewarn-latency-run-{}", std::process::id());
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let log_path = |i: usize| dir.join(format!("sidecar-{i}.log"));
+    let spec = ProductSpec {
+        prefix: prefix.clone(),
+        rate_hz: args.rate,
+        frames: args.frames,
+        warmup: args.warmup,
+        restarts,
+        settle_frames: (args.rate as u64).max(10),
+        robot: args.robot.clone(),
+    };
+    let mut start = |i: usize| -> Result<Child, latency::LatencyError> {
+        let err = std::fs::File::create(log_path(i)).map_err(|e| latency::LatencyError::Transfer(format!("sidecar log: {e}")))?;
+        Command::new(&exe)
+            .arg("run")
+            .arg("--model")
+            .arg(&args.model)
+            .arg("--robot-model")
+            .arg(&args.robot)
+            .args(["--service-prefix", &prefix, "--stats-interval-s", "5"])
+            .env("FOREWARN_LOG", "info")
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(err)
+            .spawn()
+            .map_err(|e| latency::LatencyError::Transfer(format!("starting forewarn run: {e}")))
+    };
+    let log = |i: usize| std::fs::read_to_string(log_path(i)).unwrap_or_default();
+    eprintln!("driving `forewarn run` ({} frames at {} Hz, then {restarts} kill-and-restart cycles) …", args.frames, args.rate);
+    let r = product::run(&spec, &mut start, &log)?;
+    let us = |ns: u64| ns as f64 / 1000.0;
+    println!("forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state)", machine());
+    println!(
+        "forewarn-run/event/{:.0}Hz: e2e p50 {:.1} p90 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs; compute p50 {:.1} p99.9 {:.1} µs; \
+         {} frames measured, {} sent, {} lost, {} answered twice; allocations/frame (whole process) {}",
+        args.rate,
+        us(r.e2e.p50_ns),
+        us(r.e2e.p90_ns),
+        us(r.e2e.p99_ns),
+        us(r.e2e.p999_ns),
+        us(r.e2e.max_ns),
+        us(r.compute.p50_ns),
+        us(r.compute.p999_ns),
+        r.e2e.count,
+        r.sent,
+        r.lost,
+        r.duplicates,
+        r.allocations_per_frame.map_or("n/a (no counter line)".to_string(), |a| format!("{a:.2} over {} frames", r.allocation_frames)),
+    );
+    for (i, s) in r.restarts.iter().enumerate() {
+        println!(
+            "restart {}: SIGKILL → first flags {:.0} ms, → first answer {:.0} ms ({} frames unanswered meanwhile)",
+            i + 1,
+            s.kill_to_first_flags_ms,
+            s.kill_to_first_answer_ms,
+            s.unanswered_frames
+        );
+    }
+    if !r.restarts.is_empty() {
+        let a: Vec<f64> = r.restarts.iter().map(|s| s.kill_to_first_answer_ms).collect();
+        let worst = a.iter().copied().fold(f64::NAN, f64::max);
+        println!(
+            "recovery (SIGKILL → first answer of the new process): median {:.0} ms, max {:.0} ms over {} restarts (target ≤ 1000 ms)",
+            product::median(&a),
+            worst,
+            a.len()
+        );
+    }
+    if let Some(path) = &args.json {
+        let doc = serde_json::json!({ "machine": machine(), "scenario": "forewarn-run", "rate_hz": args.rate, "result": r });
+        if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d)?;
+        }
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("json: {}", path.display());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    if r.lost > 0 || r.duplicates > 0 {
+        bail!("{} frames lost and {} answered twice", r.lost, r.duplicates);
+    }
     Ok(())
 }
