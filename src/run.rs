@@ -3,7 +3,7 @@
 //!
 //! Input → output: the `pose` and `robot` services → the `hazard` service (one answer per pose
 //! frame, matched by `person` + `pose_seq`, plus heartbeats) and the `prediction` service.
-//! Called by `forewarn run` ([`crate::cli`]), `demo` (as a child process) and the tests.
+//! Called by `forewarn run` (the `run` subcommand), `demo` (as a child process) and the tests.
 //!
 //! # How it waits
 //! One timed wait on the pose event listener (`Listener::timed_wait`), with the timeout set to
@@ -316,6 +316,12 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
         consecutive_errors: 0,
         last_error: "",
     };
+    // iceoryx2 installs its SIGINT/SIGTERM handler on the first check; do it before announcing
+    // readiness so that a termination request right after start ends the loop cleanly instead
+    // of killing the process with the default action.
+    if ipc.termination_requested(Duration::ZERO) {
+        return Ok(RunReport { counters: lp.counters, end: RunEnd::Signal });
+    }
     tracing::info!(
         pose = %ipc.names().pose,
         robot = %ipc.names().robot,
