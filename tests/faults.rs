@@ -9,7 +9,7 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use forewarn::ipc::{Capacities, Ipc, ServiceNames};
@@ -18,56 +18,7 @@ use forewarn::wire::{HazardFlags, Level, reason};
 const BIN: &str = env!("CARGO_BIN_EXE_forewarn");
 const WATCHDOG_MS: u64 = 200;
 
-struct Proc {
-    child: Child,
-    name: String,
-    log: PathBuf,
-}
-
-impl Proc {
-    fn spawn(name: &str, dir: &Path, args: &[&str]) -> Proc {
-        let log = dir.join(format!("{name}.log"));
-        let err = std::fs::File::create(&log).expect("log file");
-        let child = Command::new(BIN)
-            .args(args)
-            .env("FOREWARN_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(err)
-            .spawn()
-            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
-        Proc { child, name: name.to_string(), log }
-    }
-    fn sigkill(&mut self) {
-        let _ = self.child.kill(); // SIGKILL: no cleanup of any kind
-        let _ = self.child.wait();
-    }
-    fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let t0 = Instant::now();
-        while t0.elapsed() < timeout {
-            if let Ok(Some(s)) = self.child.try_wait() {
-                return Some(s);
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        None
-    }
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let pid = rustix::process::Pid::from_raw(self.child.id() as i32).expect("pid");
-            let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
-            if self.wait_exit(Duration::from_secs(3)).is_none() {
-                eprintln!("{} ignored SIGTERM; killing", self.name);
-                self.sigkill();
-            }
-        }
-    }
-}
+use common::Proc;
 
 fn prefix(test: &str) -> String {
     format!("fwfault-{test}-{}", std::process::id())
@@ -153,7 +104,7 @@ fn cell(test: &str) -> (PathBuf, String, Ipc, forewarn::ipc::Receiver<HazardFlag
 fn pose_publisher_sigkilled_mid_stream_gives_pose_stale_stop_within_the_watchdog() {
     let (_d, _p, _ipc, rx, _sc, _rb, mut rp) = cell("pose_kill");
     let last = until(&rx, Duration::from_secs(5), is_answer).expect("answers flow");
-    rp.sigkill();
+    rp.kill();
     // The newest answer to a real frame, then the first pose-stale STOP after it.
     let mut newest = last;
     let stale = until(&rx, Duration::from_secs(10), |f| {
@@ -176,7 +127,7 @@ fn pose_publisher_sigkilled_mid_stream_gives_pose_stale_stop_within_the_watchdog
 #[test]
 fn robot_state_publisher_killed_gives_robot_stale_stop() {
     let (_d, _p, _ipc, rx, _sc, mut rb, _rp) = cell("robot_kill");
-    rb.sigkill();
+    rb.kill();
     let f = until(&rx, Duration::from_secs(10), |f| f.reasons & reason::ROBOT_STATE_STALE != 0)
         .expect("no ROBOT_STATE_STALE after robot-sim was killed");
     assert_eq!(f.level(), Level::Stop, "{f:?}");
@@ -210,7 +161,7 @@ fn sidecar_sigkilled_and_restarted_recovers_its_services_and_answers() {
     })
     .expect("answers from the first sidecar");
     let kill_ns = forewarn::clock::monotonic_ns();
-    sc.sigkill(); // leaves its node, ports and shared memory behind
+    sc.kill(); // leaves its node, ports and shared memory behind
     let sc2 = sidecar(&dir, "sidecar2", &p);
     // What the dead one published before it died is still queued: read through it.
     let first_new = until(&rx, Duration::from_secs(30), |f| {

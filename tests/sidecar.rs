@@ -6,7 +6,7 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use forewarn::clock::monotonic_ns;
@@ -20,62 +20,7 @@ use forewarn::wire::{HazardFlags, Level, reason};
 
 const BIN: &str = env!("CARGO_BIN_EXE_forewarn");
 
-/// A child process that is ended (SIGTERM, then SIGKILL) when dropped.
-struct Proc {
-    child: Child,
-    name: &'static str,
-}
-
-impl Proc {
-    fn spawn(name: &'static str, log: &Path, args: &[&str]) -> Proc {
-        let err = std::fs::File::create(log.join(format!("{name}.log"))).expect("log file");
-        let child = Command::new(BIN)
-            .args(args)
-            .env("FOREWARN_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(err)
-            .spawn()
-            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
-        Proc { child, name }
-    }
-
-    fn pid(&self) -> rustix::process::Pid {
-        rustix::process::Pid::from_raw(self.child.id() as i32).expect("pid")
-    }
-
-    fn terminate(&mut self) {
-        let _ = rustix::process::kill_process(self.pid(), rustix::process::Signal::TERM);
-    }
-
-    fn kill(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    /// Waits for the process to exit by itself; `None` on timeout.
-    fn wait_exit(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let t0 = Instant::now();
-        while t0.elapsed() < timeout {
-            if let Ok(Some(s)) = self.child.try_wait() {
-                return Some(s);
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        None
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            self.terminate();
-            if self.wait_exit(Duration::from_secs(3)).is_none() {
-                eprintln!("{} did not stop on SIGTERM; killing", self.name);
-                self.kill();
-            }
-        }
-    }
-}
+use common::Proc;
 
 fn prefix(test: &str) -> String {
     format!("fwtest-{test}-{}", std::process::id())

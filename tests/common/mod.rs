@@ -23,3 +23,73 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).expect("create scratch dir");
     d
 }
+
+/// A `forewarn` child process of a test, its stderr in `<dir>/<name>.log`; stopped with SIGTERM
+/// (then SIGKILL after 3 s) when dropped.
+pub struct Proc {
+    /// The process.
+    pub child: std::process::Child,
+    name: String,
+    log: PathBuf,
+}
+
+impl Proc {
+    /// Starts `forewarn <args>` with `FOREWARN_LOG=info`.
+    pub fn spawn(name: &str, dir: &std::path::Path, args: &[&str]) -> Proc {
+        let log = dir.join(format!("{name}.log"));
+        let err = std::fs::File::create(&log).expect("log file");
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_forewarn"))
+            .args(args)
+            .env("FOREWARN_LOG", "info")
+            .stdout(std::process::Stdio::null())
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {name}: {e}"));
+        Proc { child, name: name.to_string(), log }
+    }
+
+    /// Its process id.
+    pub fn pid(&self) -> rustix::process::Pid {
+        rustix::process::Pid::from_raw(self.child.id() as i32).expect("pid")
+    }
+
+    /// Sends SIGTERM.
+    pub fn terminate(&mut self) {
+        let _ = rustix::process::kill_process(self.pid(), rustix::process::Signal::TERM);
+    }
+
+    /// SIGKILL (no cleanup of any kind) and reap.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Waits for the process to exit by itself; `None` on timeout.
+    pub fn wait_exit(&mut self, timeout: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < timeout {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        None
+    }
+
+    /// Its stderr so far.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            self.terminate();
+            if self.wait_exit(std::time::Duration::from_secs(3)).is_none() {
+                eprintln!("{} did not stop on SIGTERM; killing", self.name);
+                self.kill();
+            }
+        }
+    }
+}
