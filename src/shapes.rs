@@ -169,7 +169,7 @@ impl ShapeBuffer {
 
     /// Number of slots the forecast provides (current + steps within capacity).
     pub fn slots_available(&self, f: &Forecast) -> usize {
-        f.steps.min(f.positions.len()).min(f.sigma.len()).min(self.slots.len().saturating_sub(1)) + 1
+        f.steps.min(f.positions.len()).min(f.sigma.len()).min(f.reach.len()).min(self.slots.len().saturating_sub(1)) + 1
     }
 
     fn build_first(&mut self, f: &Forecast, s: &ShapeSettings, limit: usize) -> u32 {
@@ -430,6 +430,36 @@ mod tests {
         buf.build(&f, &no_inf);
         assert!((buf.slots()[3].spheres[6].r - base).abs() < 1e-12);
         assert_eq!(buf.slots()[3].cones[5].rb, buf.slots()[3].spheres[6].r);
+    }
+
+    #[test]
+    fn reach_adds_to_the_radius_unscaled_and_enters_the_horizon_bound() {
+        let mut f = moving_forecast(10);
+        let s = ShapeSettings { temporal_inflation: false, ..ShapeSettings::default() };
+        let mut buf = ShapeBuffer::new(30);
+        buf.build(&f, &s);
+        let r0 = buf.slots()[3].spheres[6].r;
+        let b0 = buf.horizon_bound(&f, &s);
+        f.reach[2][6] = 0.25;
+        f.current_reach[1] = 0.1;
+        assert_eq!(buf.build(&f, &s), 0);
+        assert!((buf.slots()[3].spheres[6].r - (r0 + 0.25)).abs() < 1e-12, "reach is not multiplied by z = {}", s.z);
+        assert!((buf.slots()[0].spheres[1].r - (s.z * f.current_sigma[1] + 0.1 + s.body_margin_m[1])).abs() < 1e-12);
+        // the quick bound grows and still contains every built sphere
+        let b1 = buf.horizon_bound(&f, &s);
+        assert!(b1.max[2] > b0.max[2] + 0.1, "{b0:?} → {b1:?}");
+        for sl in buf.slots() {
+            for sp in &sl.spheres {
+                for d in 0..3 {
+                    assert!(sp.c[d] - sp.r >= b1.min[d] - 1e-12 && sp.c[d] + sp.r <= b1.max[d] + 1e-12, "{sp:?} outside {b1:?}");
+                }
+            }
+        }
+        // a negative or non-finite reach is a geometry failure, like σ
+        f.reach[4][0] = -0.1;
+        assert_ne!(buf.build(&f, &s), 0);
+        f.reach[4][0] = f64::INFINITY;
+        assert_ne!(buf.build(&f, &s), 0);
     }
 
     #[test]
