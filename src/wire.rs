@@ -323,7 +323,7 @@ pub struct Prediction {
     pub current_radius: [f32; NUM_JOINTS],
     /// Predicted joint positions per step, m.
     pub positions: [[[f32; 3]; NUM_JOINTS]; MAX_HORIZON],
-    /// Sphere radius per step and joint, m (z × spread + body margin).
+    /// Sphere radius per step and joint, m (z × spread + reach bound + body margin).
     pub radii: [[f32; NUM_JOINTS]; MAX_HORIZON],
 }
 
