@@ -154,3 +154,27 @@ fn fit_rejects_bad_parameters_by_name() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("horizon"), "{err}");
 }
+
+#[test]
+fn fit_can_detect_the_cycles_itself_and_names_the_file_when_it_finds_none() {
+    let dir = common::scratch("fit-detect");
+    let csv = dir.join("s.csv");
+    run(&["synth", "--cycles", "5", "--rate", "30", "--out", csv.to_str().unwrap()]);
+    let out = dir.join("d.fwm");
+    let common_args =
+        ["fit", csv.to_str().unwrap(), "--cycles", "detect", "--window-s", "2", "--horizon-s", "0.5", "--no-progress"];
+    let mut args: Vec<&str> = common_args.to_vec();
+    args.extend(["--out", out.to_str().unwrap()]);
+    run(&args);
+    let m = forewarn::model_file::load(&out).unwrap();
+    // Five generated cycles; detection keeps the complete ones it finds between troughs.
+    assert!((3..=5).contains(&m.cycles_used), "{} cycles detected", m.cycles_used);
+    // 1000 peaks per cycle: no complete cycle in a ~70 s recording, a named error.
+    let none = dir.join("none.fwm");
+    let mut args: Vec<&str> = common_args.to_vec();
+    args.extend(["--peaks-per-cycle", "1000", "--out", none.to_str().unwrap()]);
+    let o = Command::new(bin()).args(&args).output().unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("s.csv") && err.contains("no complete cycle"), "{err}");
+}

@@ -19,7 +19,7 @@ use super::collection::{CollectionSettings, CollectionStats, fit_collection_with
 use super::reference::{ReferenceSettings, build_reference, cycles_from_starts};
 
 /// Where the cycles of a recording are.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub enum CycleSource {
     /// The recording's own cycle starts if it has them, else the whole clip.
     #[default]
@@ -28,6 +28,9 @@ pub enum CycleSource {
     Whole,
     /// These start frames (for every recording given).
     Starts(Vec<usize>),
+    /// Detected in each recording: FFT low-pass and peak grouping on an angle channel (seed
+    /// §4.2.1, [`super::segment::detect`]); only complete cycles are kept.
+    Detect(super::segment::SegmentSettings),
 }
 
 /// Options of [`fit_recordings`].
@@ -82,6 +85,18 @@ pub fn fit_recordings(recs: &[Recording], o: &RecordingFitOptions) -> Result<(Mo
         let frames = &track.frames;
         let ranges = match (&o.cycles, &r.cycle_starts) {
             (CycleSource::Starts(s), _) => cycles_from_starts(s, frames.len())?,
+            (CycleSource::Detect(seg), _) => {
+                let how = super::segment::CycleSource::Detect(seg.clone());
+                let found = super::segment::cycles(r, o.person, &how)
+                    .map_err(|e| FitError::Cycles(format!("{name}: cycle detection: {e}")))?;
+                if found.is_empty() {
+                    return Err(FitError::Cycles(format!(
+                        "{name}: cycle detection found no complete cycle on channel {} (try another --channel, --peaks-per-cycle or --min-distance-s)",
+                        super::segment::channel_name(seg.channel)
+                    )));
+                }
+                found.into_iter().map(|c| c.start..c.end).collect()
+            }
             (CycleSource::Auto, Some(s)) if s.len() >= 2 => cycles_from_starts(s, frames.len())?,
             _ => vec![0..frames.len()],
         };
