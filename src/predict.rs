@@ -1359,12 +1359,7 @@ pub mod testkit {
 
     /// Angles of a pose, flattened in model channel order.
     pub fn flat_angles(p: &Pose) -> [f64; NUM_CHANNELS] {
-        let mut a = [[0.0; 3]; NUM_JOINTS];
-        let mut l = [0.0; NUM_JOINTS];
-        skeleton::to_angles(p, &mut a, &mut l);
-        let mut x = [0.0; NUM_CHANNELS];
-        skeleton::flatten_angles(&a, &mut x);
-        x
+        skeleton::flat_angles(p)
     }
 
     /// Solves `A X = B` for symmetric positive definite `A` (d × d, row-major) and `B` (d × m,

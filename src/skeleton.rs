@@ -274,6 +274,16 @@ pub fn see(a: &Pose, b: &Pose) -> f64 {
     s
 }
 
+/// A pose's joint angles (Eq. 4), flattened to the 30 channels (`joint + 10 · axis`).
+pub fn flat_angles(pose: &Pose) -> [f64; NUM_CHANNELS] {
+    let mut a = [[0.0; 3]; NUM_JOINTS];
+    let mut l = [0.0; NUM_JOINTS];
+    to_angles(pose, &mut a, &mut l);
+    let mut x = [0.0; NUM_CHANNELS];
+    flatten_angles(&a, &mut x);
+    x
+}
+
 /// Flatten angles to the model's channel order: channel `p = joint + 10 · axis` (the column-major
 /// unfolding of a 10 × 3 array, as Lock's R code and the golden files use).
 #[inline]

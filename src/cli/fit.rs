@@ -41,21 +41,9 @@ pub struct Args {
     /// cycle), `detect` (FFT low-pass + peak grouping on `--channel`, seed §4.2.1).
     #[arg(long, default_value = "auto", value_parser = ["auto", "whole", "detect"])]
     pub cycles: String,
-    /// `--cycles detect`: angle channel (`head:z`, `r_hand:y`, or 0–29).
-    #[arg(long, default_value = "head:z")]
-    pub channel: String,
-    /// `--cycles detect`: peaks per cycle (the seed's screwing task: 4).
-    #[arg(long, default_value_t = 1)]
-    pub peaks_per_cycle: usize,
-    /// `--cycles detect`: low-pass cutoff, Hz.
-    #[arg(long, default_value_t = 0.25)]
-    pub cutoff_hz: f64,
-    /// `--cycles detect`: minimum time between peaks, s.
-    #[arg(long, default_value_t = 4.0)]
-    pub min_distance_s: f64,
-    /// `--cycles detect`: look for troughs instead of peaks.
-    #[arg(long)]
-    pub troughs: bool,
+    /// `--cycles detect`: the detection flags.
+    #[command(flatten)]
+    pub segment: super::inspect_recording::SegmentArgs,
     /// Explicit cycle start frames (comma-separated), applied to every recording.
     #[arg(long, value_delimiter = ',')]
     pub cycle_starts: Vec<usize>,
@@ -184,16 +172,7 @@ impl Args {
             } else if self.cycles == "whole" {
                 CycleSource::Whole
             } else if self.cycles == "detect" {
-                let channel = forewarn::fit::segment::parse_channel(&self.channel)
-                    .with_context(|| format!("--channel {}: expected joint:axis such as head:z, or 0–29", self.channel))?;
-                CycleSource::Detect(forewarn::fit::segment::SegmentSettings {
-                    channel,
-                    cutoff_hz: self.cutoff_hz,
-                    peaks_per_cycle: self.peaks_per_cycle,
-                    min_distance_s: self.min_distance_s,
-                    troughs: self.troughs,
-                    ..Default::default()
-                })
+                CycleSource::Detect(self.segment.settings()?)
             } else {
                 CycleSource::Auto
             },

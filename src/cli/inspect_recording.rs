@@ -38,19 +38,10 @@ impl LoadArgs {
     }
 }
 
-/// Arguments of `forewarn inspect-recording`.
-#[derive(clap::Args, Debug)]
-#[command(after_help = "Formats: forewarn CSV (.csv), Acclaim AMC (.amc + its .asf), BVH (.bvh), \
-a KTH handover folder.\n\nExample: forewarn inspect-recording clip.amc --asf HDM_bd.asf --json")]
-pub struct Args {
-    /// The recording (file, or folder for KTH handovers).
-    pub file: PathBuf,
-    #[command(flatten)]
-    pub load: LoadArgs,
-    /// Print one JSON object instead of text.
-    #[arg(long)]
-    pub json: bool,
-    /// Cycle detection channel when the file has no cycle_starts (`head:z`, `r_hand:y`, or 0–29).
+/// Cycle-detection flags (seed §4.2.1), shared by `inspect-recording` and `fit --cycles detect`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SegmentArgs {
+    /// Cycle detection: angle channel (`head:z`, `r_hand:y`, or 0–29).
     #[arg(long, default_value = "head:z")]
     pub channel: String,
     /// Peaks per cycle for detection (the seed's screwing task: 4).
@@ -65,6 +56,41 @@ pub struct Args {
     /// Detect troughs instead of peaks.
     #[arg(long)]
     pub troughs: bool,
+}
+
+impl SegmentArgs {
+    /// The detection settings these flags give.
+    ///
+    /// # Errors
+    /// An unknown `--channel`.
+    pub fn settings(&self) -> anyhow::Result<SegmentSettings> {
+        let channel = parse_channel(&self.channel)
+            .with_context(|| format!("--channel {}: expected joint:axis such as head:z, or 0–29", self.channel))?;
+        Ok(SegmentSettings {
+            channel,
+            cutoff_hz: self.cutoff_hz,
+            peaks_per_cycle: self.peaks_per_cycle,
+            min_distance_s: self.min_distance_s,
+            troughs: self.troughs,
+            ..Default::default()
+        })
+    }
+}
+
+/// Arguments of `forewarn inspect-recording`.
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Formats: forewarn CSV (.csv), Acclaim AMC (.amc + its .asf), BVH (.bvh), \
+a KTH handover folder.\n\nExample: forewarn inspect-recording clip.amc --asf HDM_bd.asf --json")]
+pub struct Args {
+    /// The recording (file, or folder for KTH handovers).
+    pub file: PathBuf,
+    #[command(flatten)]
+    pub load: LoadArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub segment: SegmentArgs,
     /// Speed above which a frame-to-frame move is reported as a teleport, m/s.
     #[arg(long, default_value_t = 10.0)]
     pub max_speed: f64,
@@ -72,21 +98,9 @@ pub struct Args {
 
 /// Read, inspect, print.
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let channel = parse_channel(&a.channel)
-        .with_context(|| format!("--channel {}: expected joint:axis such as head:z, or 0–29", a.channel))?;
+    let segment = a.segment.settings()?;
     let rec = recording::load(&a.file, &a.load.options())?;
-    let s = InspectSettings {
-        max_speed_m_s: a.max_speed,
-        segment: SegmentSettings {
-            channel,
-            cutoff_hz: a.cutoff_hz,
-            peaks_per_cycle: a.peaks_per_cycle,
-            min_distance_s: a.min_distance_s,
-            troughs: a.troughs,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
+    let s = InspectSettings { max_speed_m_s: a.max_speed, segment, ..Default::default() };
     let report = inspect(&rec, &s);
     let text = if a.json { serde_json::to_string_pretty(&report)? + "\n" } else { report.to_text() };
     use std::io::Write;

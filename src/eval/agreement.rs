@@ -16,7 +16,7 @@ use serde::Serialize;
 use super::data::{self, Cycle};
 use super::{EvalSettings, collection_settings};
 use crate::phase::{self, PhaseMode, PhaseSettings};
-use crate::skeleton::{self, NUM_CHANNELS, NUM_JOINTS, Pose};
+use crate::skeleton::{self, NUM_CHANNELS, Pose};
 
 /// Agreement summed over every held-out cycle.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -46,15 +46,6 @@ pub struct PhaseAgreementReport {
     pub relocalizations: u64,
 }
 
-fn flat_angles(p: &Pose) -> [f64; NUM_CHANNELS] {
-    let mut a = [[0.0; 3]; NUM_JOINTS];
-    let mut l = [0.0; NUM_JOINTS];
-    skeleton::to_angles(p, &mut a, &mut l);
-    let mut x = [0.0; NUM_CHANNELS];
-    skeleton::flatten_angles(&a, &mut x);
-    x
-}
-
 /// Streams every held-out cycle of every fold through the fast and the exact matcher.
 pub fn phase_agreement(cycles: &[Cycle], s: &EvalSettings) -> PhaseAgreementReport {
     let groups = data::group_cycles(cycles);
@@ -77,7 +68,7 @@ pub fn phase_agreement(cycles: &[Cycle], s: &EvalSettings) -> PhaseAgreementRepo
                 let frames = &cycles[c].frames;
                 let Some(first) = frames.first() else { continue };
                 let stream: Vec<[f64; NUM_CHANNELS]> =
-                    std::iter::repeat_n(first, pad).chain(frames.iter()).map(flat_angles).collect();
+                    std::iter::repeat_n(first, pad).chain(frames.iter()).map(skeleton::flat_angles).collect();
                 match phase::agreement(&model, &settings, &stream) {
                     Ok(a) => out.push(a),
                     Err(e) => tracing::warn!("phase agreement: {}: {e}", cycles[c].name),
