@@ -39,7 +39,7 @@
 //! ```text
 //! D_t[j] = d(x_t, r_j) + min(γ·D_{t−1}[j−1], γ·D_{t−1}[j], D_t[j−1])     j in the band
 //! P_t[j] = 1 + P of the chosen predecessor (γ-discounted the same way)     (path length)
-//! γ      = 1 − 1/l                                                      (memory ≈ the window)
+//! γ      = 1 − 1/memory                         (memory = 1.5 l: the window, weighted to the recent)
 //! band_t = [m_{t−1} + 1 − b, m_{t−1} + 1 − b + 2B]     (follows the match; b = B/2 behind)
 //! m_t    = argmin_{j ∈ band_t} D_t[j],   cost_t = D_t[m_t] / P_t[m_t]
 //! ```
@@ -47,18 +47,34 @@
 //! Cells outside the band count as +∞. Per frame this costs `w` distances and `w` cells
 //! (≈ 2,500 flops at 60 Hz, B = 40), independent of `l` and of the reference length.
 //!
-//! **Re-localisation** (when the person starts over, skips or pauses): every `coarse_step`-th
-//! frame also adds one row to a *coarse* distance ring (the window and the extended reference
-//! both subsampled by `coarse_step`, 8 at 60 Hz). Every `relocalize_every` frames (0.5 s by
-//! default), and after every `coarse_step` frames while the match is poor or not yet seeded,
-//! the exact subsequence DTW runs on the coarse ring (`(l/s) × (L/s)` cells, ≈ 10,000 at the
-//! paper settings, ≈ 15 µs). If its best end lies outside the band and is clearly cheaper
-//! than the best coarse end inside the band (`relocalize_ratio`), or the band is unseeded, the
-//! band is re-seeded there (the larger of that and the band's own recency-weighted cost is the
-//! reference: the coarse costs average over the whole window and react late when the band has
-//! just lost the path, e.g. at the end of a static stretch longer than B), and the last
-//! `replay` frames of the window are replayed through the banded recurrence (B × w cells, ≈ 3,200 at 60 Hz). Re-seeding is counted and reported in
-//! [`PhaseMatch::relocalized`].
+//! **Re-localisation and warm start** (when the person starts over, skips, pauses, or the band
+//! has settled in the wrong one of two similar stretches of the cycle): every `coarse_step`-th
+//! frame (`s` ≈ rate/7.5, kept so that the window has 15–30 coarse rows: 8 at 60 Hz with
+//! l = 4 s, 2 at 30 Hz with l = 1 s) adds one row to a *coarse* distance ring — the window and
+//! the extended reference both subsampled by `s` — and the exact subsequence DTW of the seed
+//! runs on it (`(l/s) × (L/s)` cells, ≈ 10,000 at the paper settings, ≈ 15 µs, i.e. ≈ 2 µs per
+//! frame amortised; with at most 30 rows and `s` growing with l beyond that, the amortised
+//! cost `≤ 30·L/s²` does not grow with l). The coarse search is the exact criterion at a coarser grid, so
+//! it decides *where* in the cycle the window ends; the band only refines between searches.
+//! When the coarse optimum lies more than `reseed_distance` (= `s`) frames from the band's
+//! match and is cheaper than the best coarse end near the band (`relocalize_ratio`, default 1:
+//! any cheaper place), or the band is unseeded, the band is **warm-started** from the coarse
+//! search's last row: each band cell takes the coarse accumulated cost at its position (linear
+//! between coarse columns) per window row, times the band's memory, with the memory as its path
+//! length (the steady state of the band's own discounted recurrence). The coarse search
+//! accumulates the cost alone — the end it picks is the argmin of the accumulated cost, as in
+//! the exact mode — which halves the work per cell. The band therefore continues from the exact criterion's state instead of
+//! from scratch (an earlier version replayed the last B frames through a fresh band and agreed
+//! with the exact matcher on 91 % of HDM05 frames; the warm start on 98.9 %). Re-seeding is
+//! counted and reported in [`PhaseMatch::relocalized`].
+//!
+//! **What agreement means.** On real clips the exact matcher has near ties: a grab-and-deposit
+//! cycle starts and ends in the same standing pose, and a static hold matches every frame of a
+//! static stretch of the reference equally well, so the exact optimum can jump by a third of
+//! a cycle from one frame to the next. [`agreement`] therefore reports, next to "same model
+//! within ±1", how often the fast match is within [`NEAR_OPTIMAL_REGRET`] of the exact optimum
+//! *by the exact criterion* (the exact DTW's cost of the best window path ending at the fast
+//! matcher's phase).
 //!
 //! # Quality
 //! [`MatchQuality::Poor`] when the cost exceeds [`PhaseSettings::poor_cost`];
@@ -96,45 +112,51 @@ pub struct PhaseSettings {
     /// ahead. Default B/2: people move forward through the task, and a path that runs ahead
     /// through a static stretch must stay in the band.
     pub band_behind: usize,
-    /// Memory of the streaming recurrence, frames (γ = 1 − 1/memory). Default: the window.
+    /// Memory of the streaming recurrence, frames (γ = 1 − 1/memory). Default: 1.5 × the window.
     pub memory: usize,
     /// Subsampling factor of the coarse search.
     pub coarse_step: usize,
-    /// Frames between periodic coarse searches.
+    /// Frames between periodic coarse searches (default: every coarse row).
     pub relocalize_every: usize,
     /// Re-seed when the best coarse end elsewhere costs less than this times the best coarse
-    /// end inside the band.
+    /// end near the band's match (within `reseed_distance`). Default 1: trust the coarse search.
     pub relocalize_ratio: f64,
-    /// Frames replayed through the band after a re-seed.
-    pub replay: usize,
+    /// The coarse optimum must lie more than this many reference frames from the band's match
+    /// to re-seed the band there.
+    pub reseed_distance: usize,
     /// Match cost (mean per-cell distance, radians) above which the match is poor.
     pub poor_cost: f64,
 }
 
 impl PhaseSettings {
     /// Defaults scaled to the model's rate and window: B = 2/3 s (at most (n − 1)/2), coarse
-    /// step ≈ rate/7.5, periodic re-localisation every 0.5 s, replay B frames, poor cost from the
-    /// reference spread (see [`default_poor_cost`]).
+    /// step ≈ rate/7.5 with 15–30 coarse rows in the window, a coarse search at every coarse row,
+    /// re-seed when it finds a cheaper end more than one coarse step away (ratio 1), memory
+    /// 1.5 l, poor cost from the reference spread (see [`default_poor_cost`]).
     ///
-    /// The band width matters: on the synthetic task at 60 Hz, B = 0.33 s agreed with the exact
-    /// matcher (±1 model) on 93–98 % of frames, B = 0.67 s on 99.9–100 %: a narrow band loses
-    /// the true path in nearly static stretches of the motion and needs the coarse search to
-    /// find it again.
+    /// How these were chosen (fast vs exact, `forewarn eval --phase-agreement` on HDM05 at 30 Hz,
+    /// l = 1 s, and the synthetic task of `tests/predict.rs`): trusting the coarse search (ratio
+    /// 1 instead of 0.7) and searching at every coarse row lifted ±1-model agreement on HDM05 from
+    /// 91 % to 97 %, the warm start to 98.9 %; memory 1.5 l instead of l added ≈ 0.5 point; a
+    /// re-seed distance of one coarse step (instead of half) keeps static holds of the synthetic
+    /// task from re-seeding on every near tie. B = 0.33 s instead of 0.67 s lost the path in
+    /// nearly static stretches (93–98 % on the synthetic task).
     pub fn for_model(model: &Model, mode: PhaseMode) -> Self {
         let rate = model.rate_hz.max(1.0);
         let n = model.reference_len();
         let band = ((rate * 2.0 / 3.0).round() as usize).max(4).min(n.saturating_sub(1) / 2);
-        let coarse = ((rate / 7.5).round() as usize).max(1);
-        let every = ((rate / 2.0).round() as usize).max(coarse);
+        // coarse cells ≈ 0.13 s, with 15–30 coarse rows in the window whatever l is
+        let l = model.window as f64;
+        let coarse = ((rate / 7.5).round().min((l / 15.0).round()).max((l / 30.0).round()) as usize).max(1);
         Self {
             mode,
             band_half_width: band,
             band_behind: band / 2,
-            memory: model.window.max(2),
+            memory: (model.window as f64 * 1.5).round().max(2.0) as usize,
             coarse_step: coarse,
-            relocalize_every: every,
-            relocalize_ratio: 0.7,
-            replay: band,
+            relocalize_every: coarse,
+            relocalize_ratio: 1.0,
+            reseed_distance: coarse,
             poor_cost: default_poor_cost(model),
         }
     }
@@ -301,76 +323,111 @@ fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
     }
 }
 
-/// One cell of the symmetric1 recurrence: min of diagonal, vertical, horizontal (ties in
-/// that order), written as selects so that it compiles without data-dependent branches.
-#[inline(always)]
-fn cell(d: f32, diag: (f32, f32), up: (f32, f32), left: (f32, f32)) -> (f32, f32) {
-    let c1 = up.0 < diag.0;
-    let b = if c1 { up } else { diag };
-    let c2 = left.0 < b.0;
-    let b = if c2 { left } else { b };
-    (d + b.0, b.1 + 1.0)
+/// What a DTW cell accumulates: the cost alone (`f32`, the coarse search) or the cost and the
+/// path length (`(f32, f32)`, the exact matcher, which reports cost per aligned pair).
+trait Acc: Copy {
+    /// A cell no path reaches.
+    const INF: Self;
+    /// The first row: the distance alone (a path may start anywhere).
+    fn start(d: f32) -> Self;
+    /// One cell of the symmetric1 recurrence: `d` + the cheapest of diagonal, vertical,
+    /// horizontal (ties in that order), written as selects so that it compiles without
+    /// data-dependent branches.
+    fn cell(d: f32, diag: Self, up: Self, left: Self) -> Self;
+}
+
+impl Acc for (f32, f32) {
+    const INF: Self = (f32::INFINITY, 0.0);
+    #[inline(always)]
+    fn start(d: f32) -> Self {
+        (d, 1.0)
+    }
+    #[inline(always)]
+    fn cell(d: f32, diag: Self, up: Self, left: Self) -> Self {
+        let c1 = up.0 < diag.0;
+        let b = if c1 { up } else { diag };
+        let c2 = left.0 < b.0;
+        let b = if c2 { left } else { b };
+        (d + b.0, b.1 + 1.0)
+    }
+}
+
+impl Acc for f32 {
+    const INF: Self = f32::INFINITY;
+    #[inline(always)]
+    fn start(d: f32) -> Self {
+        d
+    }
+    #[inline(always)]
+    fn cell(d: f32, diag: Self, up: Self, left: Self) -> Self {
+        // compare-and-select (one `minss` each), not `f32::min`, whose NaN handling costs
+        // three more instructions per call; no cell holds NaN (distances of finite frames)
+        let b = if up < diag { up } else { diag };
+        d + if left < b { left } else { b }
+    }
 }
 
 /// Subsequence DTW (open begin, open end, symmetric1) over precomputed distance rows.
-/// Leaves the last row of accumulated costs in `row_d` and path lengths in `row_p`.
-/// Returns the number of rows processed.
+/// Leaves the last row of accumulated cells in `acc`. Returns the number of rows processed.
 ///
-/// Rows are processed two at a time, skewed by one column, so that the two horizontal
-/// dependency chains (each cell needs its left neighbour) run interleaved: about twice the
-/// throughput of the one-row loop, identical results (tested).
-fn subsequence_dtw<'a>(
-    rows: impl Iterator<Item = &'a [f32]>,
-    row_d: &mut [f32],
-    row_p: &mut [f32],
-) -> usize {
-    const INF: (f32, f32) = (f32::INFINITY, 0.0);
+/// Rows are processed four at a time (then two, then one for the rest): in each column the
+/// four cells are computed top to bottom, so the four horizontal dependency chains (each cell
+/// needs its left neighbour) run interleaved. Identical results to the row-by-row loop (tested).
+fn subsequence_dtw<'a, A: Acc>(rows: impl Iterator<Item = &'a [f32]>, acc: &mut [A]) -> usize {
     let mut rows = rows;
     let Some(first) = rows.next() else { return 0 };
-    for ((d, rd), rp) in first.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
-        *rd = *d;
-        *rp = 1.0;
+    for (d, a) in first.iter().zip(acc.iter_mut()) {
+        *a = A::start(*d);
     }
     let mut count = 1usize;
     loop {
         let Some(r1) = rows.next() else { break };
-        match rows.next() {
-            Some(r2) => {
-                let mut diag1 = INF; // D_{i−1}[j−1]
-                let mut left1 = INF; // D_i[j−1]
-                let mut left2 = INF; // D_{i+1}[j−1]
-                for (((d1, d2), rd), rp) in r1.iter().zip(r2).zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
-                    let up1 = (*rd, *rp);
-                    let a = cell(*d1, diag1, up1, left1);
-                    let b = cell(*d2, left1, a, left2);
-                    diag1 = up1;
-                    left1 = a;
-                    left2 = b;
-                    *rd = b.0;
-                    *rp = b.1;
-                }
-                count += 2;
-            }
-            None => {
-                let mut diag = INF;
-                let mut left = INF;
-                for ((d, rd), rp) in r1.iter().zip(row_d.iter_mut()).zip(row_p.iter_mut()) {
-                    let up = (*rd, *rp);
-                    let a = cell(*d, diag, up, left);
-                    diag = up;
-                    left = a;
-                    *rd = a.0;
-                    *rp = a.1;
-                }
-                count += 1;
-                break;
-            }
-        }
+        let Some(r2) = rows.next() else {
+            dtw_block([r1], acc);
+            count += 1;
+            break;
+        };
+        let Some(r3) = rows.next() else {
+            dtw_block([r1, r2], acc);
+            count += 2;
+            break;
+        };
+        let Some(r4) = rows.next() else {
+            dtw_block([r1, r2], acc);
+            dtw_block([r3], acc);
+            count += 3;
+            break;
+        };
+        dtw_block([r1, r2, r3, r4], acc);
+        count += 4;
     }
     count
 }
 
-/// The plain one-row-at-a-time recurrence (reference for the paired version).
+/// `K` rows of the recurrence on top of the accumulated row `acc`, column by column. Columns
+/// past the shortest input are left as they are.
+#[inline(always)]
+fn dtw_block<const K: usize, A: Acc>(rows: [&[f32]; K], acc: &mut [A]) {
+    let len = rows.iter().map(|r| r.len()).fold(acc.len(), usize::min);
+    let rows = rows.map(|r| &r[..len]);
+    let acc = &mut acc[..len];
+    let mut left = [A::INF; K];
+    let mut diag_top = A::INF;
+    for j in 0..len {
+        let mut up = acc[j];
+        let mut diag = diag_top;
+        diag_top = up;
+        for k in 0..K {
+            let c = A::cell(rows[k][j], diag, up, left[k]);
+            diag = left[k];
+            left[k] = c;
+            up = c;
+        }
+        acc[j] = up;
+    }
+}
+
+/// The plain one-row-at-a-time recurrence (reference for the blocked version).
 #[cfg(test)]
 fn subsequence_dtw_rowwise<'a>(
     rows: impl Iterator<Item = &'a [f32]>,
@@ -416,16 +473,26 @@ fn subsequence_dtw_rowwise<'a>(
 }
 
 /// Index and normalised cost of the best end of a DTW row (`None` when all are infinite).
-fn best_end(row_d: &[f32], row_p: &[f32]) -> Option<(usize, f64)> {
+fn best_end(row: &[(f32, f32)]) -> Option<(usize, f64)> {
+    let mut best: Option<(usize, f32, f32)> = None;
+    for (j, (d, p)) in row.iter().enumerate() {
+        if d.is_finite() && best.is_none_or(|(_, b, _)| *d < b) {
+            best = Some((j, *d, *p));
+        }
+    }
+    let (j, d, p) = best?;
+    Some((j, f64::from(d) / f64::from(p.max(1.0))))
+}
+
+/// Index and accumulated cost of the cheapest end of a cost-only DTW row.
+fn best_end_cost(row: &[f32]) -> Option<(usize, f32)> {
     let mut best: Option<(usize, f32)> = None;
-    for (j, d) in row_d.iter().enumerate() {
+    for (j, d) in row.iter().enumerate() {
         if d.is_finite() && best.is_none_or(|(_, b)| *d < b) {
             best = Some((j, *d));
         }
     }
-    let (j, d) = best?;
-    let p = row_p.get(j).copied().unwrap_or(1.0).max(1.0);
-    Some((j, f64::from(d) / f64::from(p)))
+    best
 }
 
 /// Signed cyclic difference `a − b` in `(−n/2, n/2]`.
@@ -474,8 +541,8 @@ pub struct PhaseMatcher {
     dist_ring: Vec<f32>,
     dist_head: usize,
     dist_len: usize,
-    row_d: Vec<f32>,
-    row_p: Vec<f32>,
+    /// Last row of the exact DTW: accumulated cost and path length per extended index.
+    row: Vec<(f32, f32)>,
 
     // fast: band
     w: usize,
@@ -487,6 +554,9 @@ pub struct PhaseMatcher {
     prev_p: Vec<f32>,
     cur_d: Vec<f32>,
     cur_p: Vec<f32>,
+    /// The previous band row shifted into the current band's frame, `w + 1` cells.
+    shift_d: Vec<f32>,
+    shift_p: Vec<f32>,
     band_match: PhaseMatch,
     relocalized: bool,
     since_reloc: usize,
@@ -497,8 +567,8 @@ pub struct PhaseMatcher {
     coarse_ring: Vec<f32>,
     coarse_head: usize,
     coarse_rows: usize,
+    /// Last row of the coarse search (accumulated cost only).
     coarse_d: Vec<f32>,
-    coarse_p: Vec<f32>,
     relocalizations: u64,
 }
 
@@ -571,8 +641,7 @@ impl PhaseMatcher {
             dist_ring: vec![0.0; ring_rows * row_len],
             dist_head: 0,
             dist_len: 0,
-            row_d: vec![0.0; row_len],
-            row_p: vec![0.0; row_len],
+            row: vec![(0.0, 0.0); row_len],
             w,
             behind: s.band_behind.min(2 * s.band_half_width),
             gamma: (1.0 - 1.0 / s.memory as f64) as f32,
@@ -582,6 +651,8 @@ impl PhaseMatcher {
             prev_p: vec![0.0; w],
             cur_d: vec![f32::INFINITY; w],
             cur_p: vec![0.0; w],
+            shift_d: vec![f32::INFINITY; w + 1],
+            shift_p: vec![0.0; w + 1],
             band_match: PhaseMatch::NONE,
             relocalized: false,
             since_reloc: 0,
@@ -592,7 +663,6 @@ impl PhaseMatcher {
             coarse_head: 0,
             coarse_rows: 0,
             coarse_d: vec![0.0; coarse_len],
-            coarse_p: vec![0.0; coarse_len],
             relocalizations: 0,
         })
     }
@@ -664,7 +734,7 @@ impl PhaseMatcher {
         self.observed += 1;
         match self.settings.mode {
             PhaseMode::Exact => self.observe_exact(),
-            PhaseMode::Fast => self.observe_fast(window),
+            PhaseMode::Fast => self.observe_fast(),
         }
     }
 
@@ -693,8 +763,8 @@ impl PhaseMatcher {
             .skip(start)
             .chain(self.dist_ring.chunks_exact(l).take(start))
             .take(self.dist_len);
-        subsequence_dtw(rows, &mut self.row_d, &mut self.row_p);
-        match best_end(&self.row_d, &self.row_p) {
+        subsequence_dtw(rows, &mut self.row);
+        match best_end(&self.row) {
             Some((e, cost)) => {
                 let phase = self.ext_to_phase(e);
                 PhaseMatch {
@@ -709,11 +779,11 @@ impl PhaseMatcher {
         }
     }
 
-    fn observe_fast(&mut self, window: &AngleWindow) {
+    fn observe_fast(&mut self) {
         if self.band_seeded {
             let next = (self.band_match.phase + 1 + self.n - self.behind) % self.n;
             let x = self.x32;
-            self.band_step(&x, next, false);
+            self.band_step(&x, next);
         }
         // coarse row every coarse_step frames
         let step = self.settings.coarse_step as u64;
@@ -738,60 +808,45 @@ impl PhaseMatcher {
         let due = self.since_reloc >= self.settings.relocalize_every
             || (poor && self.since_reloc >= self.settings.coarse_step);
         if due && self.coarse_rows >= min_rows {
-            self.relocalize(window);
+            self.relocalize();
         }
     }
 
-    /// One banded step with the band starting at `start` (cyclic). `fresh`: no history.
-    fn band_step(&mut self, x: &[f32; PAD], start: usize, fresh: bool) {
+    /// One banded step with the band starting at `start` (cyclic).
+    fn band_step(&mut self, x: &[f32; PAD], start: usize) {
         let n = self.n;
         let delta = cyc_diff(start, self.band_start, n);
         let gamma = self.gamma;
-        let mut left_d = f32::INFINITY;
-        let mut left_p = 0.0f32;
+        // the previous row in this band's frame, discounted: shifted[i] = γ · prev[i + delta − 1]
+        // (cell q's diagonal predecessor is shifted[q], its vertical one shifted[q + 1])
+        for (i, (sd, sp)) in self.shift_d.iter_mut().zip(self.shift_p.iter_mut()).enumerate() {
+            let src = usize::try_from(i as isize + delta - 1).ok();
+            match src.and_then(|k| Some((*self.prev_d.get(k)?, *self.prev_p.get(k)?))) {
+                Some((d, p)) => (*sd, *sp) = (gamma * d, gamma * p),
+                None => (*sd, *sp) = (f32::INFINITY, 0.0),
+            }
+        }
+        let mut left: (f32, f32) = <(f32, f32) as Acc>::INF;
         let mut best: Option<(usize, f32, f32)> = None;
-        for q in 0..self.w {
-            let phase = (start + q) % n;
+        let mut phase = start % n;
+        let cells = self.cur_d.iter_mut().zip(self.cur_p.iter_mut());
+        let preds = self.shift_d.windows(2).zip(self.shift_p.windows(2));
+        for (q, ((cd, cp), (sd, sp))) in cells.zip(preds).enumerate() {
             let e = self.window + phase;
             let d = match self.ext.get(e * PAD..(e + 1) * PAD) {
                 Some(r) => dist(x, r),
                 None => f32::INFINITY,
             };
-            let (nd, np) = if fresh {
-                (d, 1.0)
-            } else {
-                let qv = q as isize + delta;
-                let get = |i: isize| -> (f32, f32) {
-                    match usize::try_from(i) {
-                        Ok(i) => (
-                            self.prev_d.get(i).copied().unwrap_or(f32::INFINITY),
-                            self.prev_p.get(i).copied().unwrap_or(0.0),
-                        ),
-                        Err(_) => (f32::INFINITY, 0.0),
-                    }
-                };
-                // earlier rows are discounted; the horizontal predecessor is in this row
-                let (dd, dp) = get(qv - 1);
-                let (ud, up) = get(qv);
-                let (mut bd, mut bp) = (gamma * dd, gamma * dp);
-                if gamma * ud < bd {
-                    bd = gamma * ud;
-                    bp = gamma * up;
-                }
-                if left_d < bd {
-                    bd = left_d;
-                    bp = left_p;
-                }
-                (d + bd, 1.0 + bp)
-            };
-            if let (Some(cd), Some(cp)) = (self.cur_d.get_mut(q), self.cur_p.get_mut(q)) {
-                *cd = nd;
-                *cp = np;
+            // earlier rows are discounted; the horizontal predecessor is in this row
+            let c = <(f32, f32) as Acc>::cell(d, (sd[0], sp[0]), (sd[1], sp[1]), left);
+            (*cd, *cp) = c;
+            left = c;
+            if c.0.is_finite() && best.is_none_or(|(_, b, _)| c.0 < b) {
+                best = Some((q, c.0, c.1));
             }
-            left_d = nd;
-            left_p = np;
-            if nd.is_finite() && best.is_none_or(|(_, b, _)| nd < b) {
-                best = Some((q, nd, np));
+            phase += 1;
+            if phase == n {
+                phase = 0;
             }
         }
         std::mem::swap(&mut self.prev_d, &mut self.cur_d);
@@ -817,7 +872,7 @@ impl PhaseMatcher {
     }
 
     /// Coarse exact search; re-seeds the band when it finds a clearly better place.
-    fn relocalize(&mut self, window: &AngleWindow) {
+    fn relocalize(&mut self) {
         self.since_reloc = 0;
         let cl = self.coarse_len;
         let cap = self.coarse_cap.max(1);
@@ -828,24 +883,27 @@ impl PhaseMatcher {
             .skip(start)
             .chain(self.coarse_ring.chunks_exact(cl).take(start))
             .take(self.coarse_rows.min(cap));
-        subsequence_dtw(rows, &mut self.coarse_d, &mut self.coarse_p);
-        let Some((jc, cost_best)) = best_end(&self.coarse_d, &self.coarse_p) else { return };
+        let rows_done = subsequence_dtw(rows, &mut self.coarse_d);
+        let Some((jc, d_best)) = best_end_cost(&self.coarse_d) else { return };
+        // the cost-only search has no path lengths: costs are per window row (a path has at
+        // least one cell per row, so this is ≥ the per-cell cost the exact mode reports)
+        let per_row = 1.0 / rows_done.max(1) as f64;
+        let cost_best = f64::from(d_best) * per_row;
         let step = self.settings.coarse_step;
         let cand = self.ext_to_phase(jc * step);
-        let b = self.settings.band_half_width;
         let reseed = if !self.band_seeded {
             true
         } else {
             let here = self.band_match.phase;
-            if cyclic_distance(cand, here, self.n) <= b / 2 {
+            if cyclic_distance(cand, here, self.n) <= self.settings.reseed_distance {
                 false
             } else {
-                // best coarse end within ±B of the band's match
+                // best coarse end near the band's match
                 let mut cost_here = f64::INFINITY;
-                for (j, (d, p)) in self.coarse_d.iter().zip(&self.coarse_p).enumerate() {
+                for (j, d) in self.coarse_d.iter().enumerate() {
                     let ph = self.ext_to_phase(j * step);
-                    if cyclic_distance(ph, here, self.n) <= b && d.is_finite() {
-                        cost_here = cost_here.min(f64::from(*d) / f64::from(p.max(1.0)));
+                    if cyclic_distance(ph, here, self.n) <= self.settings.reseed_distance && d.is_finite() {
+                        cost_here = cost_here.min(f64::from(*d) * per_row);
                     }
                 }
                 // the coarse costs average over the whole window and react slowly to a band
@@ -855,33 +913,60 @@ impl PhaseMatcher {
                     || (self.band_match.quality == MatchQuality::Poor && cost_best < cost_here)
             }
         };
-        if !reseed {
-            return;
+        if reseed {
+            self.warm_start(jc, cand, rows_done);
         }
-        // replay the last frames through the band, starting where a unit-speed path from the
-        // candidate would have been
-        let r = self.settings.replay.max(1).min(window.len());
+    }
+
+    /// Re-seeds the band from the coarse search's last row: each band cell gets the coarse
+    /// accumulated cost at its position (linear between coarse columns) per window row, times
+    /// the band's memory, and the memory as its path length — the steady state of the band's
+    /// own discounted recurrence. The band's match is then the coarse optimum refined to the
+    /// cell with the lowest interpolated cost.
+    fn warm_start(&mut self, jc: usize, cand: usize, rows: usize) {
         let n = self.n;
-        let b_half = self.behind;
-        let first_centre = (cand + n - (r - 1) % n) % n;
-        let mut start = (first_centre + n - b_half % n) % n;
-        let mut fresh = true;
-        for age in (0..r).rev() {
-            let Some(f) = window.get(age) else { continue };
-            let mut x = [0.0f32; PAD];
-            to_padded(f, &mut x);
-            self.band_step(&x, start, fresh);
-            fresh = false;
-            if self.band_match.quality == MatchQuality::None {
-                break;
+        let s = self.settings.coarse_step as f32;
+        let start = (cand + n - self.behind % n) % n;
+        let memory = self.settings.memory as f32;
+        let scale = memory / rows.max(1) as f32;
+        let last = self.coarse_len.saturating_sub(1) as f32;
+        let mut best: Option<(usize, f32)> = None;
+        for q in 0..self.w {
+            let phase = (start + q) % n;
+            let u = (jc as f32 * s + cyc_diff(phase, cand, n) as f32) / s;
+            let d = if u < 0.0 || u > last {
+                f32::INFINITY
+            } else {
+                let lo = u.floor() as usize;
+                let hi = (lo + 1).min(self.coarse_len - 1);
+                let f = u - lo as f32;
+                let d0 = self.coarse_d.get(lo).copied().unwrap_or(f32::INFINITY);
+                let d1 = self.coarse_d.get(hi).copied().unwrap_or(f32::INFINITY);
+                if f == 0.0 { d0 } else { d0 + f * (d1 - d0) }
+            };
+            let d = d * scale;
+            if let (Some(pd), Some(pp)) = (self.prev_d.get_mut(q), self.prev_p.get_mut(q)) {
+                *pd = d;
+                *pp = if d.is_finite() { memory } else { 0.0 };
             }
-            start = (self.band_match.phase + 1 + n - b_half % n) % n;
+            if d.is_finite() && best.is_none_or(|(_, b)| d < b) {
+                best = Some((q, d));
+            }
         }
-        self.band_seeded = self.band_match.quality != MatchQuality::None;
-        if self.band_seeded {
-            self.relocalized = true;
-            self.relocalizations += 1;
-        }
+        self.band_start = start;
+        let Some((q, d)) = best else { return };
+        let phase = (start + q) % n;
+        let cost = f64::from(d) / f64::from(memory.max(1.0));
+        self.band_match = PhaseMatch {
+            index: self.phase_to_index(phase),
+            phase,
+            cost,
+            quality: self.quality(cost),
+            relocalized: false,
+        };
+        self.band_seeded = true;
+        self.relocalized = true;
+        self.relocalizations += 1;
     }
 
     /// The match for the newest observed frame. Exact mode runs the full DTW here
@@ -899,6 +984,22 @@ impl PhaseMatcher {
                 m
             }
         }
+    }
+
+    /// Exact mode, after [`Self::current`]: the accumulated cost of the best window path that
+    /// ends at reference `phase` (the lowest over the extended indices of that phase), or `None`
+    /// (fast mode, no match yet). Used to score another matcher's answer by the exact criterion.
+    pub fn exact_end_cost(&self, phase: usize) -> Option<f64> {
+        if self.settings.mode != PhaseMode::Exact || self.dist_len == 0 {
+            return None;
+        }
+        let mut best = f32::INFINITY;
+        for (e, (d, _)) in self.row.iter().enumerate() {
+            if self.ext_to_phase(e) == phase % self.n && *d < best {
+                best = *d;
+            }
+        }
+        best.is_finite().then_some(f64::from(best))
     }
 
     /// Reference length n.
@@ -956,7 +1057,18 @@ pub struct Agreement {
     pub exact_at_reference_end: usize,
     /// `within_one_model / frames` over the frames not pinned at the reference end.
     pub fraction_within_one_excluding_end: f64,
+    /// Frames where the fast match is as good as the exact one *by the exact criterion*: the
+    /// exact DTW's best window path ending at the fast matcher's phase costs at most
+    /// [`NEAR_OPTIMAL_REGRET`] more than its optimum. A disagreement on such a frame is a near
+    /// tie of the exact matcher between two places in the cycle, not a miss of the fast one.
+    pub near_optimal: usize,
+    /// `near_optimal / frames`.
+    pub fraction_near_optimal: f64,
 }
+
+/// Relative excess cost under which the fast match counts as near-optimal (see
+/// [`Agreement::near_optimal`]).
+pub const NEAR_OPTIMAL_REGRET: f64 = 0.02;
 
 /// Runs the fast and the exact matcher side by side over `frames` (flattened angles at the
 /// model's rate, one stream; call once per stream) and counts how often they pick the same
@@ -1010,6 +1122,11 @@ pub fn agreement(
         if dm == 0 {
             out.same_model += 1;
         }
+        if let (Some(ca), Some(cb)) = (me.exact_end_cost(a.phase), me.exact_end_cost(b.phase))
+            && ca <= cb * (1.0 + NEAR_OPTIMAL_REGRET)
+        {
+            out.near_optimal += 1;
+        }
         let dp = cyclic_distance(a.phase, b.phase, model.reference_len());
         phase_sum += dp;
         out.max_phase_diff = out.max_phase_diff.max(dp);
@@ -1017,6 +1134,7 @@ pub fn agreement(
     if out.frames > 0 {
         out.fraction_within_one = out.within_one_model as f64 / out.frames as f64;
         out.mean_phase_diff = phase_sum as f64 / out.frames as f64;
+        out.fraction_near_optimal = out.near_optimal as f64 / out.frames as f64;
         let free = out.frames - out.exact_at_reference_end;
         out.fraction_within_one_excluding_end = if free > 0 { within_free as f64 / free as f64 } else { 0.0 };
     }
@@ -1155,7 +1273,7 @@ mod tests {
     }
 
     #[test]
-    fn paired_dtw_equals_the_row_by_row_recurrence() {
+    fn blocked_dtw_equals_the_row_by_row_recurrence() {
         let mut seed = 12345u64;
         let mut rnd = || {
             seed ^= seed << 13;
@@ -1163,15 +1281,20 @@ mod tests {
             seed ^= seed << 17;
             (seed % 1000) as f32 / 100.0
         };
-        for rows in [1usize, 2, 3, 7, 10] {
+        for rows in 1usize..=11 {
             let cols = 57;
             let data: Vec<f32> = (0..rows * cols).map(|_| rnd()).collect();
-            let (mut a_d, mut a_p) = (vec![0.0; cols], vec![0.0; cols]);
+            let mut a = vec![(0.0f32, 0.0f32); cols];
+            let mut c = vec![0.0f32; cols];
             let (mut b_d, mut b_p) = (vec![0.0; cols], vec![0.0; cols]);
-            assert_eq!(subsequence_dtw(data.chunks_exact(cols), &mut a_d, &mut a_p), rows);
+            assert_eq!(subsequence_dtw(data.chunks_exact(cols), &mut a), rows);
+            assert_eq!(subsequence_dtw(data.chunks_exact(cols), &mut c), rows);
             subsequence_dtw_rowwise(data.chunks_exact(cols), &mut b_d, &mut b_p);
+            let (a_d, a_p): (Vec<f32>, Vec<f32>) = a.into_iter().unzip();
             assert_eq!(a_d, b_d, "{rows} rows");
             assert_eq!(a_p, b_p, "{rows} rows");
+            // the cost-only recurrence takes the same minima (ties pick equal costs)
+            assert_eq!(c, b_d, "{rows} rows, cost only");
         }
     }
 

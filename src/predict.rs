@@ -350,7 +350,12 @@ pub fn transpose_pad(b: &[f64]) -> Vec<f32> {
 #[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 pub fn contract_t32(x: &[f64], bt: &[f32], y: &mut [f32; BT_STRIDE]) {
     // Fused multiply-adds only where the CPU has them (elsewhere `mul_add` is a library call).
-    let fused = multiversion::target::target_cfg_f!(target_feature = "fma");
+    contract_t32_body(x, bt, y, multiversion::target::target_cfg_f!(target_feature = "fma"));
+}
+
+/// The body of [`contract_t32`], inlined into each compiled version of its callers.
+#[inline(always)]
+fn contract_t32_body(x: &[f64], bt: &[f32], y: &mut [f32; BT_STRIDE], fused: bool) {
     // Two accumulator sets (even and odd rows): eight independent multiply-add chains, so
     // the loop is bound by throughput rather than by the multiply-add latency.
     let mut acc = [0.0f32; BT_STRIDE];
@@ -444,38 +449,100 @@ pub fn back_transform_flat(
     normalize: bool,
     out: &mut Pose,
 ) {
+    back_transform_body(y, lengths, root, normalize, out);
+}
+
+/// The model's rollout, `k` steps: for step `i`, the contracted product of the window frame
+/// `k − 1 − i` steps back with `Bmat` ([`contract_t32`]), back-transformed
+/// ([`back_transform_flat`]) and shifted by `off`, into `poses[i + 1]`. One function so that
+/// the run-time dispatch to AVX2 + FMA happens once per update, not twice per step, and the
+/// two kernels inline into one loop. Returns false when the window is shorter than `k`.
+///
+/// # Allocation
+/// None.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+#[allow(clippy::too_many_arguments)]
+fn rollout(
+    win: &AngleWindow,
+    k: usize,
+    bt: &[f32],
+    lengths: &Lengths,
+    root: Option<[f64; 3]>,
+    normalize: bool,
+    off: &[[f64; 3]; NUM_JOINTS],
+    poses: &mut [Pose],
+) -> bool {
+    let fused = multiversion::target::target_cfg_f!(target_feature = "fma");
+    let mut y = [0.0f32; BT_STRIDE];
+    let mut pose = NO_POSE;
+    for i in 0..k {
+        let Some(x) = win.get(k - 1 - i) else { return false };
+        contract_t32_body(x, bt, &mut y, fused);
+        back_transform_body(&y, lengths, root, normalize, &mut pose);
+        if let Some(p) = poses.get_mut(i + 1) {
+            for ((pj, bj), oj) in p.iter_mut().zip(&pose).zip(off) {
+                for v in 0..3 {
+                    pj[v] = bj[v] + oj[v];
+                }
+            }
+        }
+    }
+    true
+}
+
+/// The body of [`back_transform_flat`], inlined into each compiled version of its callers.
+#[inline(always)]
+fn back_transform_body(
+    y: &[f32; BT_STRIDE],
+    lengths: &Lengths,
+    root: Option<[f64; 3]>,
+    normalize: bool,
+    out: &mut Pose,
+) {
     let mut cs = [0.0f32; BT_STRIDE];
     cos_lanes(y, &mut cs);
     // Direction cosines per joint and axis (lane p = joint + 10 · axis), scaled by the segment
-    // length — and by 1/|c| when normalising — in straight-line loops over the ten joints so
-    // that they vectorise; only the chain itself is sequential.
-    // (indices below are bounded by constants: j < 10, j + 20 < 32 — no run-time checks)
-    const _: () = assert!(3 * NUM_JOINTS <= BT_STRIDE);
-    let mut seg = [[0.0f64; 3]; NUM_JOINTS];
-    for (j, (sg, len)) in seg.iter_mut().zip(lengths).enumerate() {
-        let c = [f64::from(cs[j]), f64::from(cs[j + NUM_JOINTS]), f64::from(cs[j + 2 * NUM_JOINTS])];
+    // length — and by 1/|c| when normalising — in per-axis arrays (fixed sizes, constant
+    // parents: the compiler unrolls both loops and drops every index check); only the chain
+    // itself is sequential.
+    const J: usize = NUM_JOINTS;
+    const _: () = assert!(3 * J <= BT_STRIDE);
+    let (mut px, mut py, mut pz) = ([0.0f64; J], [0.0f64; J], [0.0f64; J]);
+    for j in 0..J {
+        let c = [f64::from(cs[j]), f64::from(cs[j + J]), f64::from(cs[j + 2 * J])];
+        let len = lengths[j];
         let scale = if normalize {
             let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
             if n > 1e-12 && n.is_finite() { len / n } else { 0.0 }
         } else {
-            *len
+            len
         };
-        *sg = [scale * c[0], scale * c[1], scale * c[2]];
+        px[j] = scale * c[0];
+        py[j] = scale * c[1];
+        pz[j] = scale * c[2];
     }
-    for (j, (parent, sg)) in PARENT.iter().zip(&seg).enumerate() {
-        let p = match (j, root, parent) {
-            (0, Some(r), _) => {
-                if let Some(o) = out.get_mut(0) {
-                    *o = r;
-                }
-                continue;
+    if let Some(r) = root {
+        [px[0], py[0], pz[0]] = r;
+    }
+    // parents come before their children (checked at compile time)
+    const _: () = {
+        let mut j = 0;
+        while j < J {
+            if let Some(p) = PARENT[j] {
+                assert!(p < j);
             }
-            (_, _, Some(pi)) => out.get(*pi).copied().unwrap_or([0.0; 3]),
-            (_, _, None) => [0.0; 3],
-        };
-        if let Some(o) = out.get_mut(j) {
-            *o = [p[0] + sg[0], p[1] + sg[1], p[2] + sg[2]];
+            j += 1;
         }
+    };
+    for j in 1..J {
+        if let Some(p) = PARENT[j] {
+            px[j] += px[p];
+            py[j] += py[p];
+            pz[j] += pz[p];
+        }
+    }
+    for (j, o) in out.iter_mut().enumerate().take(J) {
+        *o = [px[j], py[j], pz[j]];
     }
 }
 
@@ -1020,21 +1087,12 @@ impl Predictor {
         if let Some(s0) = self.mf_sigma.get_mut(0) {
             *s0 = [0.0; NUM_JOINTS];
         }
+        let normalize = self.settings.back_transform == BackTransform::Normalized;
+        if !rollout(&self.win, k, b, &self.lengths, root, normalize, &off, &mut self.mf_poses) {
+            self.mf_valid = false;
+            return;
+        }
         for i in 0..k {
-            let age = k - 1 - i;
-            let Some(x) = self.win.get(age) else {
-                self.mf_valid = false;
-                return;
-            };
-            contract_t32(x, b, &mut y);
-            self.back_transform(&y, root, &mut bt);
-            if let Some(p) = self.mf_poses.get_mut(i + 1) {
-                for ((pj, bj), oj) in p.iter_mut().zip(&bt).zip(&off) {
-                    for v in 0..3 {
-                        pj[v] = bj[v] + oj[v];
-                    }
-                }
-            }
             if let (Some(s), Some(src)) =
                 (self.mf_sigma.get_mut(i + 1), sig.get(i * NUM_JOINTS..(i + 1) * NUM_JOINTS))
             {

@@ -207,12 +207,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     print!("{}", rep.table());
     if let Some(a) = &rep.phase_agreement {
         println!(
-            "phase fast vs exact: {} frames of {} cycles, same model {:.1} %, within ±1 model {:.1} % ({:.1} % off the reference end), mean phase gap {:.2} frames, max {}",
+            "phase fast vs exact: {} frames of {} cycles, same model {:.1} %, within ±1 model {:.2} % ({:.2} % off the reference end), within {:.0} % of the exact optimum by its own criterion {:.2} %, mean phase gap {:.2} frames, max {}",
             a.frames,
             a.cycles,
             100.0 * a.same_model as f64 / a.frames.max(1) as f64,
             100.0 * a.fraction_within_one,
             100.0 * a.fraction_within_one_excluding_end,
+            100.0 * forewarn::phase::NEAR_OPTIMAL_REGRET,
+            100.0 * a.fraction_near_optimal,
             a.mean_phase_diff,
             a.max_phase_diff
         );

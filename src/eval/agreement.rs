@@ -42,6 +42,11 @@ pub struct PhaseAgreementReport {
     pub mean_phase_diff: f64,
     /// Largest such distance.
     pub max_phase_diff: usize,
+    /// Frames where the fast match is within [`phase::NEAR_OPTIMAL_REGRET`] of the exact optimum
+    /// by the exact criterion (see [`phase::Agreement::near_optimal`]).
+    pub near_optimal: usize,
+    /// `near_optimal / frames`.
+    pub fraction_near_optimal: f64,
     /// Re-seeds of the fast band, summed.
     pub relocalizations: u64,
 }
@@ -90,6 +95,7 @@ pub fn phase_agreement(cycles: &[Cycle], s: &EvalSettings) -> PhaseAgreementRepo
             r.frames += a.frames;
             r.within_one_model += a.within_one_model;
             r.same_model += a.same_model;
+            r.near_optimal += a.near_optimal;
             r.exact_at_reference_end += a.exact_at_reference_end;
             r.max_phase_diff = r.max_phase_diff.max(a.max_phase_diff);
             r.relocalizations += a.relocalizations;
@@ -101,6 +107,7 @@ pub fn phase_agreement(cycles: &[Cycle], s: &EvalSettings) -> PhaseAgreementRepo
     if r.frames > 0 {
         r.fraction_within_one = r.within_one_model as f64 / r.frames as f64;
         r.mean_phase_diff = phase_sum / r.frames as f64;
+        r.fraction_near_optimal = r.near_optimal as f64 / r.frames as f64;
         let free = r.frames - r.exact_at_reference_end;
         r.fraction_within_one_excluding_end = if free > 0 { free_within as f64 / free as f64 } else { f64::NAN };
     }
