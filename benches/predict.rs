@@ -49,6 +49,20 @@
 //! (`perf record`): contraction 23 %, back-transform 20 %, the fast matcher's periodic coarse
 //! re-localisation 13 % and banded step 7 %, shifting the model forecast 10 %.
 //!
+//! 2026-12-14 01:02 (load average 0.0–0.8), after the phase matcher's warm start (coarse exact
+//! search at every coarse row, cost-only with compare-select minima), the band step without a
+//! division per cell, the per-axis back-transform and one AVX2 dispatch per rollout
+//! (`benches/README.md` has the steps):
+//!
+//! | id                 | wall clock | thread CPU |
+//! |--------------------|------------|------------|
+//! | predict/step       | 9.20 µs    | 9.18 µs    |
+//! | predict/step_exact | 1.02 ms    | 1.02 ms    |
+//! | predict/contract   | 2.24 µs    | 2.25 µs    |
+//! | phase/fast         | 1.92 µs    | 1.90 µs    |
+//! | phase/exact        | 1.06 ms    | 1.01 ms    |
+//! | phase/exact_row    | 18.8 µs    | 18.6 µs    |
+//!
 //! (`predict/contract` of the first run is not quoted: its loop let the compiler drop 29 of the 30
 //! output lanes; fixed since. The f64 column-major product measured 54.8 µs wall / 15.0 µs CPU
 //! for the 61 products.) A `perf stat` of 200,000 `step` calls of the same build
