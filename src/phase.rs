@@ -52,10 +52,11 @@
 //! frame (`s` ≈ rate/7.5, kept so that the window has 15–30 coarse rows: 8 at 60 Hz with
 //! l = 4 s, 2 at 30 Hz with l = 1 s) adds one row to a *coarse* distance ring — the window and
 //! the extended reference both subsampled by `s` — and the exact subsequence DTW of the seed
-//! runs on it (`(l/s) × (L/s)` cells, ≈ 10,000 at the paper settings, ≈ 15 µs, i.e. ≈ 2 µs per
-//! frame amortised; with at most 30 rows and `s` growing with l beyond that, the amortised
-//! cost `≤ 30·L/s²` does not grow with l). The coarse search is the exact criterion at a coarser grid, so
-//! it decides *where* in the cycle the window ends; the band only refines between searches.
+//! runs on it (`(l/s) × (L/s)` cells, ≈ 10,000 at the paper settings, once every `s` frames;
+//! `phase/fast`, band step and coarse search together, is 1.9 µs per frame there). With at most
+//! 30 rows and `s` growing with l beyond that, the amortised cost `≤ 30·L/s²` does not grow
+//! with l. The coarse search is the exact criterion at a coarser grid, so it decides *where* in
+//! the cycle the window ends; the band only refines between searches.
 //! When the coarse optimum lies more than `reseed_distance` (= `s`) frames from the band's
 //! match and is cheaper than the best coarse end near the band (`relocalize_ratio`, default 1:
 //! any cheaper place), or the band is unseeded, the band is **warm-started** from the coarse
@@ -63,8 +64,8 @@
 //! between coarse columns) per window row, times the band's memory, with the memory as its path
 //! length (the steady state of the band's own discounted recurrence). The coarse search
 //! accumulates the cost alone — the end it picks is the argmin of the accumulated cost, as in
-//! the exact mode — which halves the work per cell. The band therefore continues from the exact criterion's state instead of
-//! from scratch (an earlier version replayed the last B frames through a fresh band and agreed
+//! the exact mode — with one compare-and-select per predecessor. The band therefore continues
+//! from the exact criterion's state instead of from scratch (an earlier version replayed the last B frames through a fresh band and agreed
 //! with the exact matcher on 91 % of HDM05 frames; the warm start on 98.9 %). Re-seeding is
 //! counted and reported in [`PhaseMatch::relocalized`].
 //!
