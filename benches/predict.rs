@@ -139,7 +139,7 @@ fn bench_step<M: Measurement>(c: &mut Criterion<M>, group: &str) {
         for (d, s) in p.iter_mut().zip(&f.joints) {
             *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
         }
-        testkit::flat_angles(&p)
+        forewarn::skeleton::flat_angles(&p)
     }).collect();
     let bt = transpose_pad(b);
     g.bench_function("contract", |bch| {
@@ -172,7 +172,7 @@ fn bench_phase<M: Measurement>(c: &mut Criterion<M>, group: &str) {
             for (d, s) in p.iter_mut().zip(&f.joints) {
                 *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
             }
-            testkit::flat_angles(&p)
+            forewarn::skeleton::flat_angles(&p)
         })
         .collect();
     let mut g = c.benchmark_group(group);

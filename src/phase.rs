@@ -475,22 +475,22 @@ fn subsequence_dtw_rowwise<'a>(
 
 /// Index and normalised cost of the best end of a DTW row (`None` when all are infinite).
 fn best_end(row: &[(f32, f32)]) -> Option<(usize, f64)> {
-    let mut best: Option<(usize, f32, f32)> = None;
-    for (j, (d, p)) in row.iter().enumerate() {
-        if d.is_finite() && best.is_none_or(|(_, b, _)| *d < b) {
-            best = Some((j, *d, *p));
-        }
-    }
-    let (j, d, p) = best?;
-    Some((j, f64::from(d) / f64::from(p.max(1.0))))
+    let (j, d) = argmin_finite(row.iter().map(|c| c.0))?;
+    let p = row.get(j).map_or(1.0, |c| c.1.max(1.0));
+    Some((j, f64::from(d) / f64::from(p)))
 }
 
 /// Index and accumulated cost of the cheapest end of a cost-only DTW row.
 fn best_end_cost(row: &[f32]) -> Option<(usize, f32)> {
+    argmin_finite(row.iter().copied())
+}
+
+/// Index and value of the smallest finite value (the first of equal ones).
+fn argmin_finite(values: impl Iterator<Item = f32>) -> Option<(usize, f32)> {
     let mut best: Option<(usize, f32)> = None;
-    for (j, d) in row.iter().enumerate() {
-        if d.is_finite() && best.is_none_or(|(_, b)| *d < b) {
-            best = Some((j, *d));
+    for (j, d) in values.enumerate() {
+        if d.is_finite() && best.is_none_or(|(_, b)| d < b) {
+            best = Some((j, d));
         }
     }
     best

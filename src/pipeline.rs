@@ -59,8 +59,7 @@ impl HazardStage for crate::hazard::HazardEngine {
         crate::hazard::HazardEngine::evaluate(self, forecast, robot, now_ns, out)
     }
     fn sphere_radius(&self, joint: usize, sigma_m: f64, reach_m: f64) -> f64 {
-        let s = &self.settings().shapes;
-        s.z * sigma_m + reach_m + s.body_margin_m.get(joint).copied().unwrap_or(0.0)
+        self.settings().shapes.sphere_radius(joint, sigma_m, reach_m)
     }
     fn reset(&mut self) {
         crate::hazard::HazardEngine::reset(self)

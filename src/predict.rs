@@ -1020,12 +1020,7 @@ impl Predictor {
             self.speed_ema += alpha * (speed - self.speed_ema);
         }
         self.slot_pose = *pose;
-        let mut angles: Angles = [[0.0; 3]; NUM_JOINTS];
-        let mut lens: Lengths = [0.0; NUM_JOINTS];
-        skeleton::to_angles(pose, &mut angles, &mut lens);
-        let mut x = [0.0; NUM_CHANNELS];
-        skeleton::flatten_angles(&angles, &mut x);
-        self.win.push(&x);
+        self.win.push(&skeleton::flat_angles(pose));
         self.matcher.observe(&self.win);
         self.slots_since_pred = self.slots_since_pred.saturating_add(1);
     }
@@ -1413,11 +1408,6 @@ pub mod testkit {
                 }
             })
             .collect()
-    }
-
-    /// Angles of a pose, flattened in model channel order.
-    pub fn flat_angles(p: &Pose) -> [f64; NUM_CHANNELS] {
-        skeleton::flat_angles(p)
     }
 
     /// Solves `A X = B` for symmetric positive definite `A` (d × d, row-major) and `B` (d × m,

@@ -113,6 +113,15 @@ pub struct ShapeSettings {
     pub temporal_inflation: bool,
 }
 
+impl ShapeSettings {
+    /// Radius of joint `joint`'s sphere: `z · σ + reach + body margin` (the reach bound is a
+    /// distance and is not scaled).
+    #[inline]
+    pub fn sphere_radius(&self, joint: usize, sigma_m: f64, reach_m: f64) -> f64 {
+        self.z * sigma_m + reach_m + self.body_margin_m.get(joint).copied().unwrap_or(0.0)
+    }
+}
+
 impl Default for ShapeSettings {
     fn default() -> Self {
         Self {
@@ -197,10 +206,10 @@ impl ShapeBuffer {
                 {
                     slot_bad = true;
                 }
-                let r = s.z * sgj + rcj + s.body_margin_m[j];
+                let r = s.sphere_radius(j, sgj, rcj);
                 let mut g = if s.temporal_inflation { back[j] } else { 0.0 };
                 if let (true, Some((pn, sn, rn_c))) = (s.temporal_inflation, next) {
-                    let rn = s.z * sn[j] + rn_c[j] + s.body_margin_m[j];
+                    let rn = s.sphere_radius(j, sn[j], rn_c[j]);
                     let d = dist3(&p[j], &pn[j]);
                     let fwd = 0.5 * (d + (rn - r).max(0.0));
                     back[j] = 0.5 * (d + (r - rn).max(0.0));

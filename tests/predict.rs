@@ -115,7 +115,7 @@ fn forecast_beats_holding_the_pose_on_held_out_cycles_in_every_variant() {
 fn fast_and_exact_phase_pick_the_same_model_on_a_generated_recording() {
     let m = model();
     let mo = held_out(31, 8);
-    let frames: Vec<_> = mo.poses.iter().map(testkit::flat_angles).collect();
+    let frames: Vec<_> = mo.poses.iter().map(forewarn::skeleton::flat_angles).collect();
     let s = forewarn::phase::PhaseSettings::for_model(&m, PhaseMode::Fast);
     let a = forewarn::phase::agreement(&m, &s, &frames).unwrap();
     assert!(a.frames > 500, "{a:?}");
@@ -132,7 +132,7 @@ fn fast_and_exact_phase_agree_at_the_paper_rate_and_window() {
     let s = forewarn::phase::PhaseSettings::for_model(&m, PhaseMode::Fast);
     for seed in [3u64, 4, 5] {
         let mo = testkit::motion(60.0, 6.0, 6, 0.15, 0.05, 0.002, seed);
-        let frames: Vec<_> = mo.poses.iter().map(testkit::flat_angles).collect();
+        let frames: Vec<_> = mo.poses.iter().map(forewarn::skeleton::flat_angles).collect();
         let a = forewarn::phase::agreement(&m, &s, &frames).unwrap();
         assert!(a.frames > 1500, "{a:?}");
         // the 0.9 s static hold matches a whole stretch of the reference equally well, so the

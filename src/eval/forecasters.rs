@@ -505,7 +505,6 @@ impl Forecaster for PhaseReplay {
     }
 }
 
-
 /// A per-step weighted mean of two forecasters' positions:
 /// `p(t+h) = w_h · a(t+h) + (1 − w_h) · b(t+h)`, with `w_h` interpolated linearly from
 /// `w_first` (step 1) to `w_last` (step K). Both see every frame. The blend has a spread only

@@ -89,6 +89,8 @@ pub struct PredictorForecaster {
     predictor: Predictor,
     dt_ns: u64,
     seq: u64,
+    /// The hazard stage's default sphere z (the reach bound counts as reach / z of spread).
+    z: f64,
     /// Number of forecasts that carried any reason bit (warming up, conservative, poor match).
     pub flagged: u64,
     /// Forecasts made.
@@ -104,6 +106,7 @@ impl PredictorForecaster {
             predictor,
             dt_ns: (1e9 / model.rate_hz).round() as u64,
             seq: 0,
+            z: crate::hazard::HazardSettings::default().shapes.z,
             flagged: 0,
             made: 0,
         })
@@ -144,7 +147,7 @@ impl Forecaster for PredictorForecaster {
         let steps = f.steps.min(f.positions.len()).min(f.reach.len());
         // The forecast's hard reach bound enters the sphere radius unscaled (z·σ + reach); as
         // one spread it counts as reach / z at the hazard stage's default z.
-        let z = crate::hazard::HazardSettings::default().shapes.z;
+        let z = self.z;
         let spread = |sg: &[f64; NUM_JOINTS], rc: &[f64; NUM_JOINTS]| {
             let mut o = [0.0; NUM_JOINTS];
             for ((o, s), r) in o.iter_mut().zip(sg).zip(rc) {
