@@ -9,6 +9,9 @@
 //!   every slot reaches the exact distances; warm robot cache.
 //! * `hazard/far_new_state`, `hazard/near_new_state` — the same with a new robot state every
 //!   iteration (validation, waypoint path bounds and forward kinematics redone).
+//! * `hazard/contact` — the near scene's person walking into the holding arm: the first
+//!   predicted contact half-way through the horizon, where the search stops (the slots'
+//!   shapes are built only as far as it goes).
 //! * `hazard/shapes` — building the 61 slots of spheres and cones alone.
 //!
 //! Inputs are fixed and deterministic (scripted scenes, no randomness). Each id is measured
@@ -25,6 +28,11 @@
 //! | 2026-12-13 18:14 | + link-level branch and bound, CPU   | 3.44 µs | 7.49 µs       | 49.4 µs  | 62.7 µs        | 7.89 µs |
 //! | 2026-12-13 22:06 | + reach term in radii, wall, load 1.5–3 | 3.73 µs | 8.51 µs     | 51.5 µs  | 66.7 µs        | 9.00 µs |
 //! | 2026-12-13 22:06 | same run, CPU                        | 3.71 µs | 7.88 µs       | 50.5 µs  | 61.2 µs        | 8.26 µs |
+//!
+//! `hazard/contact` (added 2026-12-14 02:30, CPU, load < 1; first contact at 0.54 s): 21.0 µs
+//! building all 61 slots' shapes before the search, **16.97 µs** building them as the search
+//! reaches them (34 of 61 slots); far 3.62 → 3.61 µs and near 49.7 → 50.6 µs in the same runs
+//! (no contact: every slot is searched either way).
 //!
 //! `near` makes 430 exact cone–capsule distance queries per evaluation (printed on stderr).
 //! Targets (issue 5): far ≤ 5 µs, near ≤ 60 µs median.
@@ -116,8 +124,9 @@ fn near_pose(caps: &[Capsule; MAX_LINKS], radii: &[f64; NUM_JOINTS], gap: f64) -
     p
 }
 
-fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, RobotState) {
-    // Arm stretched up (shoulder pan 90°, so the links' lateral offsets run along x), holding.
+/// The arm stretched up and holding still (shoulder pan 90°, so the links' lateral offsets run
+/// along x): its robot state, link capsules and the radius of each joint's sphere at σ = 1 cm.
+fn holding_arm(model: &RobotModel, settings: &HazardSettings) -> (RobotState, [Capsule; MAX_LINKS], [f64; NUM_JOINTS]) {
     let mut st = RobotState::default();
     let q = [std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0];
     st.seq = 1;
@@ -138,6 +147,11 @@ fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, Robot
     for j in 0..NUM_JOINTS {
         radii[j] = settings.shapes.z * 0.01 + settings.shapes.body_margin_m[j];
     }
+    (st, caps, radii)
+}
+
+fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, RobotState) {
+    let (st, caps, radii) = holding_arm(model, settings);
     let mut gap = 0.005 + settings.ssm.robot_uncertainty_m;
     loop {
         let pose = near_pose(&caps, &radii, gap);
@@ -154,6 +168,13 @@ fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, Robot
         gap += 0.005;
         assert!(gap < 0.05, "no contact-free near scene: limbs {:#x} links {:#x} sep {:?}", out.limbs, out.links, e.separation_per_link());
     }
+}
+
+/// The person of the near scene walking into the holding arm at 0.6 m/s from 0.35 m away: the
+/// first predicted contact lies about half-way through the horizon.
+fn contact_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, RobotState) {
+    let (st, caps, radii) = holding_arm(model, settings);
+    (forecast_from(|t| near_pose(&caps, &radii, 0.35 - 0.6 * t), 0.0), st)
 }
 
 /// Thread CPU time (`CLOCK_THREAD_CPUTIME_ID`): on a shared machine whose other users keep the
@@ -229,6 +250,18 @@ fn all<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
             engine.evaluate(black_box(&f_near), Some(black_box(&st)), STAMP, &mut out)
         })
     });
+
+    let (f_contact, st_contact) = contact_scene(&model, &settings);
+    let mut engine = HazardEngine::new(model.clone(), settings.clone()).expect("engine");
+    engine.evaluate(&f_contact, Some(&st_contact), STAMP, &mut out);
+    assert!(out.reasons & reason::PREDICTED_CONTACT != 0 && out.time_to_contact_s > 0.3, "contact scene: {out:?}");
+    eprintln!(
+        "contact: first contact in {:.3} s, {} of {} slots built",
+        out.time_to_contact_s,
+        engine.human_shapes().len(),
+        STEPS + 1
+    );
+    g.bench_function("contact", |b| b.iter(|| engine.evaluate(black_box(&f_contact), Some(black_box(&st_contact)), STAMP, &mut out)));
 
     let mut buf = ShapeBuffer::new(STEPS);
     let s = ShapeSettings::default();

@@ -351,9 +351,9 @@ impl HazardEngine {
     pub fn counters(&self) -> HazardCounters {
         self.counters
     }
-    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps
-    /// (only slot 0 when the whole-horizon broad phase ruled out any contact; call
-    /// [`HazardEngine::build_all_shapes`] for pictures of every step).
+    /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps up
+    /// to the first predicted contact (only slot 0 when the whole-horizon broad phase ruled
+    /// out any contact; call [`HazardEngine::build_all_shapes`] for pictures of every step).
     pub fn human_shapes(&self) -> &[HumanShapes] {
         self.shapes.slots()
     }
@@ -849,8 +849,14 @@ impl HazardEngine {
                     break;
                 }
             }
+            // The slots' shapes are built as the search reaches them (it stops at the first
+            // contact). A non-finite or negative forecast anywhere in the horizon makes the
+            // bound infinite: then every slot is built now, so the failure is reported
+            // whether or not an earlier slot touches.
             let n_slots = if can_touch {
-                reasons |= self.shapes.build(f, &self.settings.shapes);
+                if human_box == Aabb::EVERYTHING {
+                    reasons |= self.shapes.build(f, &self.settings.shapes);
+                }
                 n_slots
             } else {
                 0
@@ -873,6 +879,7 @@ impl HazardEngine {
                 if first.is_some() {
                     break;
                 }
+                reasons |= self.shapes.extend(f, &self.settings.shapes, k + 1);
                 let Some(h) = self.shapes.slots().get(k) else { break };
                 let mut hit = collision::check_slot(h, &slot_caps, &slot_boxes, nl, s_clear, taper);
                 if use_stop && ra <= stop_until {

@@ -139,12 +139,22 @@ pub struct ShapeBuffer {
     n: usize,
     /// Union box of every slot used.
     horizon_aabb: Aabb,
+    /// Temporal inflation carried from slot `n - 1` to slot `n` (see [`ShapeBuffer::extend`]).
+    back: [f64; NUM_JOINTS],
+    /// A slot built so far was bad (non-finite or negative input).
+    bad: bool,
 }
 
 impl ShapeBuffer {
     /// Storage for the current slot plus `max_steps` predicted slots. Allocates; call once.
     pub fn new(max_steps: usize) -> Self {
-        Self { slots: vec![HumanShapes::default(); max_steps + 1], n: 0, horizon_aabb: Aabb::EMPTY }
+        Self {
+            slots: vec![HumanShapes::default(); max_steps + 1],
+            n: 0,
+            horizon_aabb: Aabb::EMPTY,
+            back: [0.0; NUM_JOINTS],
+            bad: false,
+        }
     }
 
     /// Slots built by the last [`ShapeBuffer::build`] (current + predicted).
@@ -176,22 +186,23 @@ impl ShapeBuffer {
         self.build_first(f, s, 1)
     }
 
-    /// Number of slots the forecast provides (current + steps within capacity).
-    pub fn slots_available(&self, f: &Forecast) -> usize {
-        f.steps.min(f.positions.len()).min(f.sigma.len()).min(f.reach.len()).min(self.slots.len().saturating_sub(1)) + 1
-    }
-
-    fn build_first(&mut self, f: &Forecast, s: &ShapeSettings, limit: usize) -> u32 {
+    /// Builds the slots after those already built from the same forecast, up to (not
+    /// including) slot `upto` (clamped to [`ShapeBuffer::slots_available`]): after
+    /// [`ShapeBuffer::build_current`], `extend(f, s, k + 1)` makes slot `k` available, so a
+    /// search that stops at the first contact builds no slot beyond it. The slots are the
+    /// same as [`ShapeBuffer::build`]'s. Returns the reason bits of every slot built so far.
+    /// `f` and `s` must be those of the last `build_current`.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn extend(&mut self, f: &Forecast, s: &ShapeSettings, upto: usize) -> u32 {
         let n = self.slots_available(f);
-        let n_build = n.min(limit);
-        self.n = n_build;
-        let mut bad = false;
-        let mut back = [0.0f64; NUM_JOINTS];
-        let mut horizon = Aabb::EMPTY;
-        for k in 0..n_build {
+        let end = upto.min(n);
+        let mut back = self.back;
+        for k in self.n..end {
             let (p, sg, rc) = pose_at(f, k);
             let next = if k + 1 < n { Some(pose_at(f, k + 1)) } else { None };
-            let slot = &mut self.slots[k];
+            let Some(slot) = self.slots.get_mut(k) else { break };
             let mut all = Aabb::EMPTY;
             let mut slot_bad = false;
             for j in 0..NUM_JOINTS {
@@ -231,15 +242,29 @@ impl ShapeBuffer {
             if slot_bad || !r_finite(&all) {
                 // f64::min/max skip NaN, so a bad shape could shrink a box: make every box of
                 // this slot infinite (never pruned); its NaN distances then count as contact.
-                bad = true;
+                self.bad = true;
                 all = Aabb::EVERYTHING;
                 slot.cone_aabb = [Aabb::EVERYTHING; NUM_BONES];
             }
             slot.aabb = all;
-            horizon.grow(&all);
+            self.horizon_aabb.grow(&all);
+            self.n = k + 1;
         }
-        self.horizon_aabb = horizon;
-        if bad { reason::GEOMETRY_FAILURE } else { 0 }
+        self.back = back;
+        if self.bad { reason::GEOMETRY_FAILURE } else { 0 }
+    }
+
+    /// Number of slots the forecast provides (current + steps within capacity).
+    pub fn slots_available(&self, f: &Forecast) -> usize {
+        f.steps.min(f.positions.len()).min(f.sigma.len()).min(f.reach.len()).min(self.slots.len().saturating_sub(1)) + 1
+    }
+
+    fn build_first(&mut self, f: &Forecast, s: &ShapeSettings, limit: usize) -> u32 {
+        self.n = 0;
+        self.back = [0.0; NUM_JOINTS];
+        self.bad = false;
+        self.horizon_aabb = Aabb::EMPTY;
+        self.extend(f, s, limit)
     }
 
     /// A box containing every slot's shapes that [`ShapeBuffer::build`] would make, computed
@@ -439,6 +464,31 @@ mod tests {
         buf.build(&f, &no_inf);
         assert!((buf.slots()[3].spheres[6].r - base).abs() < 1e-12);
         assert_eq!(buf.slots()[3].cones[5].rb, buf.slots()[3].spheres[6].r);
+    }
+
+    #[test]
+    fn extending_slot_by_slot_builds_what_build_builds() {
+        let mut f = moving_forecast(12);
+        f.sigma[5][3] = 0.2; // a radius step: both inflation directions matter
+        let s = ShapeSettings::default();
+        let mut all = ShapeBuffer::new(30);
+        assert_eq!(all.build(&f, &s), 0);
+        let mut lazy = ShapeBuffer::new(30);
+        assert_eq!(lazy.build_current(&f, &s), 0);
+        assert_eq!(lazy.slots().len(), 1);
+        for upto in [2usize, 3, 3, 7, 13, 40] {
+            assert_eq!(lazy.extend(&f, &s, upto), 0);
+            assert_eq!(lazy.slots().len(), upto.min(13));
+        }
+        assert_eq!(lazy.slots(), all.slots());
+        assert_eq!(lazy.horizon_aabb(), all.horizon_aabb());
+        // A bad step is reported once reached, and stays reported.
+        f.positions[8][2][1] = f64::NAN;
+        assert_eq!(lazy.build_current(&f, &s), 0);
+        assert_eq!(lazy.extend(&f, &s, 8), 0, "slots 0–7 do not reach step index 8");
+        assert_eq!(lazy.extend(&f, &s, 10), reason::GEOMETRY_FAILURE);
+        assert_eq!(lazy.extend(&f, &s, 13), reason::GEOMETRY_FAILURE);
+        assert_eq!(lazy.slots()[9].aabb, Aabb::EVERYTHING);
     }
 
     #[test]

@@ -619,3 +619,42 @@ proptest! {
         }
     }
 }
+
+/// The slots' shapes are built only as far as the search for the first contact goes, yet a
+/// non-finite step anywhere in the horizon is still reported, whether or not an earlier slot
+/// touches.
+#[test]
+fn a_bad_late_step_is_reported_even_when_an_early_slot_touches() {
+    let model = ur5e();
+    let base = model.base.t;
+    let still = |hip_y: f64| Scene {
+        q0: [0.0, -1.2, 1.0, 0.0, 0.0, 0.0],
+        qvel: [0.0; 6],
+        qacc: [0.0; 6],
+        hip: [base.x, hip_y, 0.4],
+        vel: [0.0; 3],
+        sigma0: 0.01,
+        sigma_rate: 0.0,
+        robot_lead_ms: 0,
+    };
+    let stamp = 10_000_000_000u64;
+    for (name, hip_y, touching) in [("at the base", base.y, true), ("far away", base.y - 4.0, false)] {
+        let (st, mut f) = scene_inputs(&still(hip_y), stamp);
+        let mut engine = HazardEngine::new(model.clone(), HazardSettings::default()).unwrap();
+        let mut out = HazardFlags::default();
+        engine.evaluate(&f, Some(&st), stamp, &mut out);
+        assert_eq!(out.reasons & reason::GEOMETRY_FAILURE, 0, "{name}: {out:?}");
+        assert_eq!(out.reasons & reason::PREDICTED_CONTACT != 0, touching, "{name}: {out:?}");
+        if touching {
+            assert_eq!(out.level(), Level::Stop, "{name}");
+            assert!(engine.human_shapes().len() < STEPS + 1, "{name}: the search stopped at the first contact");
+        } else {
+            assert_eq!(out.level(), Level::Clear, "{name}: {out:?}");
+        }
+        f.positions[STEPS - 1][4][2] = f64::NAN;
+        let mut engine = HazardEngine::new(model.clone(), HazardSettings::default()).unwrap();
+        engine.evaluate(&f, Some(&st), stamp, &mut out);
+        assert_ne!(out.reasons & reason::GEOMETRY_FAILURE, 0, "{name}: {out:?}");
+        assert_eq!(out.level(), Level::Stop, "{name}: {out:?}");
+    }
+}
