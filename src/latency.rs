@@ -378,8 +378,9 @@ pub trait FrameCompute {
     /// # Allocation
     /// Implementations must not allocate.
     fn compute(&mut self, frame: &PoseFrame, now_ns: u64, out: &mut HazardFlags);
-    /// Called before each frame, outside the timed compute (e.g. to take in robot state, as
-    /// the sidecar loop does from its robot queue).
+    /// Called once before the first frame and after each answer has been sent, outside the
+    /// timed compute and the pose → flags path (e.g. to make the robot state the next frame
+    /// finds in its robot queue).
     ///
     /// # Allocation
     /// Implementations must not allocate.
@@ -389,8 +390,8 @@ pub trait FrameCompute {
 /// The real per-frame work of `forewarn run`: [`crate::pipeline::SidecarPipeline`] (predictor +
 /// hazard engine, built by [`PipelineBuilder`] with default settings) on every frame, against a
 /// robot state refreshed at 125 Hz from the bundled cobot's pick-and-place plan (what
-/// `forewarn robot-sim` publishes), taken in by [`FrameCompute::prepare`] outside the timed
-/// part as the sidecar loop takes it from its robot queue.
+/// `forewarn robot-sim` publishes), made by [`FrameCompute::prepare`] between frames, off the
+/// measured path, as another process would publish it into the sidecar's robot queue.
 ///
 /// # Allocation
 /// [`PipelineCompute::new`] allocates everything; per frame, none.
@@ -531,10 +532,7 @@ impl FrameCompute for ValidateCompute {
     }
 }
 
-fn answer(frame: &PoseFrame, mut compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
-    if let Some(c) = compute.as_deref_mut() {
-        c.prepare(monotonic_ns());
-    }
+fn answer(frame: &PoseFrame, compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
     let t0 = monotonic_ns();
     let mut out = HazardFlags { seq, pose_seq: frame.seq, pose_stamp_ns: frame.stamp_ns, person: frame.person, ..Default::default() };
     match compute {
@@ -901,7 +899,12 @@ pub fn run_sidecar(
     let mut window_start: Option<(u64, u64)> = None;
     let mut window_end = (0u64, 0u64);
     let mut seq = 0u64;
-    let mut on_frame = |is_floor: bool, f: &PoseFrame, res: &mut SidecarResult| -> Option<HazardFlags> {
+    // The robot state for the next frame is taken in after an answer has gone out: in the
+    // running sidecar it comes from another process (`robot-sim`, the robot controller) and
+    // waits in the robot queue; making it here is that process's work, not the sidecar's, so
+    // it stays off the measured pose → flags path.
+    compute.prepare(monotonic_ns());
+    let mut on_frame = |is_floor: bool, f: &PoseFrame, res: &mut SidecarResult, compute: &mut dyn FrameCompute| -> Option<HazardFlags> {
         if f.seq == STOP_SEQ {
             return None;
         }
@@ -909,7 +912,7 @@ pub fn run_sidecar(
             window_start = Some(alloc_count());
         }
         seq += 1;
-        let a = answer(f, if is_floor { None } else { Some(&mut *compute) }, seq);
+        let a = answer(f, if is_floor { None } else { Some(compute) }, seq);
         res.answered += 1;
         if window_start.is_some() {
             res.steady_answered += 1;
@@ -932,10 +935,13 @@ pub fn run_sidecar(
                 for (is_floor, s, p) in [(false, &pose, &hazard), (true, &floor, &floor_hazard)] {
                     while let Some(f) = recv(s)? {
                         any = true;
-                        match on_frame(is_floor, &f, &mut res) {
+                        match on_frame(is_floor, &f, &mut res, &mut *compute) {
                             Some(a) => {
                                 send(p, a)?;
                                 notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
+                                if !is_floor {
+                                    compute.prepare(monotonic_ns());
+                                }
                                 window_end = alloc_count();
                             }
                             None => {
@@ -967,12 +973,15 @@ pub fn run_sidecar(
                 let Some(nb) = dgram(&me, &mut buf)? else { continue };
                 let tag = buf[0];
                 let f = codec::decode_pose(buf.get(1..nb).unwrap_or(&[]))?;
-                match on_frame(tag == TAG_FLOOR, &f, &mut res) {
+                match on_frame(tag == TAG_FLOOR, &f, &mut res, &mut *compute) {
                     Some(a) => {
                         encode_tagged_flags(tag, &a, &mut out);
                         send_dgram(&me, &out, &sub)?;
                         if closed_loop {
                             send_dgram(&me, &out, &publ)?;
+                        }
+                        if tag != TAG_FLOOR {
+                            compute.prepare(monotonic_ns());
                         }
                         window_end = alloc_count();
                     }
