@@ -106,8 +106,9 @@ fn rrr_case_a(c: &mut Criterion) {
 
 /// A 2,700-frame reference at 60 Hz: the synthetic task's cycles (seeded) resampled to 2,700.
 fn reference_2700() -> forewarn::fit::Reference {
-    let rec = forewarn::synth::generate(&forewarn::synth::SynthSettings { rate_hz: 60.0, cycles: 4, seed: 3, ..Default::default() })
-        .expect("synthetic recording");
+    let rec =
+        forewarn::synth::generate(&forewarn::synth::SynthSettings { rate_hz: 60.0, cycles: 4, seed: 3, ..Default::default() })
+            .expect("synthetic recording");
     let starts = rec.cycle_starts.clone().expect("cycle starts");
     let frames = &rec.people[0].frames;
     let cycles: Vec<&[forewarn::skeleton::Pose]> = starts.windows(2).map(|w| &frames[w[0]..w[1]]).collect();

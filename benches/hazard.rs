@@ -166,7 +166,13 @@ fn near_scene(model: &RobotModel, settings: &HazardSettings) -> (Forecast, Robot
             return (f, st);
         }
         gap += 0.005;
-        assert!(gap < 0.05, "no contact-free near scene: limbs {:#x} links {:#x} sep {:?}", out.limbs, out.links, e.separation_per_link());
+        assert!(
+            gap < 0.05,
+            "no contact-free near scene: limbs {:#x} links {:#x} sep {:?}",
+            out.limbs,
+            out.links,
+            e.separation_per_link()
+        );
     }
 }
 
@@ -261,7 +267,9 @@ fn all<M: Measurement>(g: &mut BenchmarkGroup<'_, M>) {
         engine.human_shapes().len(),
         STEPS + 1
     );
-    g.bench_function("contact", |b| b.iter(|| engine.evaluate(black_box(&f_contact), Some(black_box(&st_contact)), STAMP, &mut out)));
+    g.bench_function("contact", |b| {
+        b.iter(|| engine.evaluate(black_box(&f_contact), Some(black_box(&st_contact)), STAMP, &mut out))
+    });
 
     let mut buf = ShapeBuffer::new(STEPS);
     let s = ShapeSettings::default();

@@ -134,13 +134,16 @@ fn bench_step<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     }
     g.sample_size(100);
     let b = &model.models[100].b;
-    let xs: Vec<[f64; 30]> = frames[..61].iter().map(|f| {
-        let mut p = [[0.0; 3]; 10];
-        for (d, s) in p.iter_mut().zip(&f.joints) {
-            *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
-        }
-        forewarn::skeleton::flat_angles(&p)
-    }).collect();
+    let xs: Vec<[f64; 30]> = frames[..61]
+        .iter()
+        .map(|f| {
+            let mut p = [[0.0; 3]; 10];
+            for (d, s) in p.iter_mut().zip(&f.joints) {
+                *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
+            }
+            forewarn::skeleton::flat_angles(&p)
+        })
+        .collect();
     let bt = transpose_pad(b);
     g.bench_function("contract", |bch| {
         bch.iter(|| {

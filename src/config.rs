@@ -323,8 +323,7 @@ impl RawConfig {
     /// # Errors
     /// [`ConfigError::Read`] or [`ConfigError::Parse`].
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
@@ -518,8 +517,8 @@ mod tests {
 
     #[test]
     fn wrong_type_is_an_error_naming_the_key_and_line() {
-        let err = RawConfig::from_toml_str("max_people = 2\n[ipc]\npose_buffer = \"big\"\n", "f.toml")
-            .expect_err("string for int");
+        let err =
+            RawConfig::from_toml_str("max_people = 2\n[ipc]\npose_buffer = \"big\"\n", "f.toml").expect_err("string for int");
         let msg = err.to_string();
         assert!(msg.contains("pose_buffer") && msg.contains("line 3") && msg.contains("f.toml"), "{msg}");
     }

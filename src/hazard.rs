@@ -203,10 +203,8 @@ pub const DEGRADED_REASONS: u32 = reason::PHASE_MATCH_POOR
     | reason::IMPLAUSIBLE_MOTION
     | reason::INTERNAL_OVERRUN;
 /// Output-only bits: ignored in the forecast's reasons.
-pub const OUTPUT_REASONS: u32 = reason::PREDICTED_CONTACT
-    | reason::SEPARATION_BELOW_PROTECTIVE
-    | reason::MARGIN_SMALL
-    | reason::HYSTERESIS_HOLD;
+pub const OUTPUT_REASONS: u32 =
+    reason::PREDICTED_CONTACT | reason::SEPARATION_BELOW_PROTECTIVE | reason::MARGIN_SMALL | reason::HYSTERESIS_HOLD;
 /// Every bit this version knows.
 pub const KNOWN_REASONS: u32 = (1 << reason::NAMES.len()) - 1;
 
@@ -743,11 +741,12 @@ impl HazardEngine {
             let mut min_exact = f64::INFINITY;
             for l in 0..nl {
                 let g = cur.aabb.gap(&Aabb::of_capsule(&caps_now[l]));
-                let t = self.settings.ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
+                let t =
+                    self.settings.ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
                 // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
                 // boxes says nothing about penetration depth).
-                let needed = !(g > 0.0 && g - t.s_p >= self.settings.slow_margin_m)
-                    || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0));
+                let needed =
+                    !(g > 0.0 && g - t.s_p >= self.settings.slow_margin_m) || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0));
                 d[l] = g;
                 if needed {
                     let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
@@ -832,7 +831,8 @@ impl HazardEngine {
             }
             // Whole-horizon broad phase: every slot volume lies in the current capsule grown by
             // the path bound to the horizon's end (and the stopping volume in its own growth).
-            let human_box = if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
+            let human_box =
+                if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
             let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
             let j_end = self.wp_floor(end);
             let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
@@ -841,8 +841,11 @@ impl HazardEngine {
             let mut can_touch = false;
             for l in 0..nl {
                 let c = self.robot.caps_now[l];
-                let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l])
-                    .max(if use_stop { self.robot.stop_inflate[l] } else { 0.0 });
+                let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l]).max(if use_stop {
+                    self.robot.stop_inflate[l]
+                } else {
+                    0.0
+                });
                 let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
                 if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
                     can_touch = true;
@@ -1001,11 +1004,8 @@ impl HazardEngine {
             && (within(self.last_slow_ns, s.slow_release_s) || within(self.last_stop_ns, s.stop_release_s + s.slow_release_s))
         {
             level = Level::Slow;
-            scale = if within(self.last_stop_ns, s.stop_release_s + s.slow_release_s) {
-                s.slow_scale_min
-            } else {
-                self.held_scale
-            };
+            scale =
+                if within(self.last_stop_ns, s.stop_release_s + s.slow_release_s) { s.slow_scale_min } else { self.held_scale };
             reasons |= reason::HYSTERESIS_HOLD;
         } else if level == Level::Slow {
             scale = scale.min(self.held_scale);

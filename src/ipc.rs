@@ -302,11 +302,7 @@ fn quiet_iceoryx2_log() {
 }
 
 fn service_name(topic: Topic, name: &str) -> Result<ServiceName, IpcSetupError> {
-    ServiceName::new(name).map_err(|e| IpcSetupError::ServiceName {
-        topic,
-        name: name.to_string(),
-        cause: format!("{e:?}"),
-    })
+    ServiceName::new(name).map_err(|e| IpcSetupError::ServiceName { topic, name: name.to_string(), cause: format!("{e:?}") })
 }
 
 /// How a publish-subscribe service is built (fixed when it is created; every opener must agree).
@@ -361,11 +357,7 @@ pub struct Ipc {
 
 impl fmt::Debug for Ipc {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Ipc")
-            .field("node", &self.node.name())
-            .field("names", &self.names)
-            .field("caps", &self.caps)
-            .finish()
+        f.debug_struct("Ipc").field("node", &self.node.name()).field("names", &self.names).field("caps", &self.caps).finish()
     }
 }
 
@@ -377,17 +369,11 @@ impl Ipc {
     ///
     /// # Errors
     /// [`IpcSetupError`] naming the node or service that failed.
-    pub fn open(
-        node_name: &str,
-        names: &ServiceNames,
-        caps: &Capacities,
-    ) -> Result<Self, IpcSetupError> {
+    pub fn open(node_name: &str, names: &ServiceNames, caps: &Capacities) -> Result<Self, IpcSetupError> {
         names.check()?;
         quiet_iceoryx2_log();
-        let nn = NodeName::new(node_name).map_err(|e| IpcSetupError::NodeName {
-            name: node_name.to_string(),
-            cause: format!("{e:?}"),
-        })?;
+        let nn = NodeName::new(node_name)
+            .map_err(|e| IpcSetupError::NodeName { name: node_name.to_string(), cause: format!("{e:?}") })?;
         let node = NodeBuilder::new()
             .name(&nn)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
@@ -481,12 +467,7 @@ impl Ipc {
             .max_listeners(self.caps.max_event_ports)
             .max_nodes(self.caps.max_nodes)
             .open_or_create()
-            .map_err(|e| IpcSetupError::Service {
-                topic,
-                kind: "event",
-                name: name_str.to_string(),
-                cause: format!("{e:?}"),
-            })
+            .map_err(|e| IpcSetupError::Service { topic, kind: "event", name: name_str.to_string(), cause: format!("{e:?}") })
     }
 
     fn name_of(&self, topic: Topic) -> &str {
@@ -537,10 +518,7 @@ impl Ipc {
         Ok(Sender { publisher, notifier, topic, discarded, _service: service, _event: event })
     }
 
-    fn receiver<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
-        &self,
-        topic: Topic,
-    ) -> Result<Receiver<T>, IpcSetupError> {
+    fn receiver<T: fmt::Debug + ZeroCopySend + Copy + 'static>(&self, topic: Topic) -> Result<Receiver<T>, IpcSetupError> {
         let service = self.ps_service::<T>(topic)?;
         let event = self.event_service(topic)?;
         let subscriber = service.subscriber_builder().create().map_err(|e| self.port_err(topic, "subscriber", e))?;
@@ -731,7 +709,8 @@ mod tests {
         let rx = ipc.pose_receiver().expect("pose receiver");
         let tx = ipc.pose_sender().expect("pose sender");
         for seq in 1..=100u64 {
-            let mut f = PoseFrame { seq, stamp_ns: seq * 1000, person: (seq % 3) as u32, valid: ALL_JOINTS_VALID, ..Default::default() };
+            let mut f =
+                PoseFrame { seq, stamp_ns: seq * 1000, person: (seq % 3) as u32, valid: ALL_JOINTS_VALID, ..Default::default() };
             f.joints[9] = [seq as f32, -1.0, 0.5];
             assert_eq!(tx.send(&f), Ok(1));
         }

@@ -325,8 +325,10 @@ impl Motion {
     /// # Errors
     /// [`LatencyError::Transfer`] if the generator refuses its defaults (it does not).
     pub fn synthetic() -> Result<Motion, LatencyError> {
-        let rec = synth::generate(&synth::SynthSettings::default()).map_err(|e| LatencyError::Transfer(format!("synthetic recording: {e}")))?;
-        let track = rec.people.into_iter().next().ok_or_else(|| LatencyError::Transfer("synthetic recording has no track".into()))?;
+        let rec = synth::generate(&synth::SynthSettings::default())
+            .map_err(|e| LatencyError::Transfer(format!("synthetic recording: {e}")))?;
+        let track =
+            rec.people.into_iter().next().ok_or_else(|| LatencyError::Transfer("synthetic recording has no track".into()))?;
         if track.frames.is_empty() {
             return Err(LatencyError::Transfer("synthetic recording has no frames".into()));
         }
@@ -534,7 +536,8 @@ impl FrameCompute for ValidateCompute {
 
 fn answer(frame: &PoseFrame, compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
     let t0 = monotonic_ns();
-    let mut out = HazardFlags { seq, pose_seq: frame.seq, pose_stamp_ns: frame.stamp_ns, person: frame.person, ..Default::default() };
+    let mut out =
+        HazardFlags { seq, pose_seq: frame.seq, pose_stamp_ns: frame.stamp_ns, person: frame.person, ..Default::default() };
     match compute {
         Some(c) => c.compute(frame, t0, &mut out),
         None => {
@@ -610,11 +613,17 @@ fn pubsub<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
     ipc_shape::open_publish_subscribe::<T>(node, topic, n, &LATENCY_SHAPE).map_err(|e| ipc_err("publish-subscribe service", n, e))
 }
 
-fn publisher<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(node: &Node<Svc>, n: &str) -> Result<Publisher<Svc, T, ()>, LatencyError> {
+fn publisher<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
+    node: &Node<Svc>,
+    n: &str,
+) -> Result<Publisher<Svc, T, ()>, LatencyError> {
     pubsub::<T>(node, n)?.publisher_builder().max_loaned_samples(4).create().map_err(|e| ipc_err("publisher", n, e))
 }
 
-fn subscriber<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(node: &Node<Svc>, n: &str) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
+fn subscriber<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
+    node: &Node<Svc>,
+    n: &str,
+) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
     pubsub::<T>(node, n)?.subscriber_builder().buffer_size(LATENCY_BUFFER).create().map_err(|e| ipc_err("subscriber", n, e))
 }
 
@@ -904,21 +913,22 @@ pub fn run_sidecar(
     // waits in the robot queue; making it here is that process's work, not the sidecar's, so
     // it stays off the measured pose → flags path.
     compute.prepare(monotonic_ns());
-    let mut on_frame = |is_floor: bool, f: &PoseFrame, res: &mut SidecarResult, compute: &mut dyn FrameCompute| -> Option<HazardFlags> {
-        if f.seq == STOP_SEQ {
-            return None;
-        }
-        if window_start.is_none() && f.seq >= spec.warmup {
-            window_start = Some(alloc_count());
-        }
-        seq += 1;
-        let a = answer(f, if is_floor { None } else { Some(compute) }, seq);
-        res.answered += 1;
-        if window_start.is_some() {
-            res.steady_answered += 1;
-        }
-        Some(a)
-    };
+    let mut on_frame =
+        |is_floor: bool, f: &PoseFrame, res: &mut SidecarResult, compute: &mut dyn FrameCompute| -> Option<HazardFlags> {
+            if f.seq == STOP_SEQ {
+                return None;
+            }
+            if window_start.is_none() && f.seq >= spec.warmup {
+                window_start = Some(alloc_count());
+            }
+            seq += 1;
+            let a = answer(f, if is_floor { None } else { Some(compute) }, seq);
+            res.answered += 1;
+            if window_start.is_some() {
+                res.steady_answered += 1;
+            }
+            Some(a)
+        };
     match spec.transport {
         Transport::Iceoryx2 => {
             let n = IoxNames::new(&spec.channel);
@@ -1015,7 +1025,16 @@ struct Tally {
 
 impl Tally {
     fn new(warmup: u64) -> Result<Self, LatencyError> {
-        Ok(Self { e2e: new_hist()?, floor: new_hist()?, compute: new_hist()?, last: [None; 2], received: [0; 2], dup: 0, reasons: 0, warmup })
+        Ok(Self {
+            e2e: new_hist()?,
+            floor: new_hist()?,
+            compute: new_hist()?,
+            last: [None; 2],
+            received: [0; 2],
+            dup: 0,
+            reasons: 0,
+            warmup,
+        })
     }
     /// Returns false on the stop answer.
     fn add(&mut self, is_floor: bool, a: &HazardFlags, now: u64) -> bool {
@@ -1186,8 +1205,9 @@ mod tests {
 
     #[test]
     fn pipeline_compute_runs_the_real_predictor_and_hazard_engine_on_the_synthetic_task() {
-        let mut c = PipelineCompute::from_files(Path::new("models/synthetic-default.fwm"), Path::new(crate::robot::DEFAULT_ROBOT_FILE))
-            .expect("default model and robot");
+        let mut c =
+            PipelineCompute::from_files(Path::new("models/synthetic-default.fwm"), Path::new(crate::robot::DEFAULT_ROBOT_FILE))
+                .expect("default model and robot");
         let m = Motion::synthetic().expect("motion");
         let dt = (1e9 / m.rate_hz) as u64;
         let t0 = 1_000_000_000u64;

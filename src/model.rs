@@ -128,19 +128,13 @@ impl Model {
     pub fn validate(&self) -> Result<(), ModelInvalid> {
         let bad = |what: &str| Err(ModelInvalid(what.to_string()));
         if self.skeleton != SKELETON_ID {
-            return Err(ModelInvalid(format!(
-                "skeleton is {:?}, this build expects {:?}",
-                self.skeleton, SKELETON_ID
-            )));
+            return Err(ModelInvalid(format!("skeleton is {:?}, this build expects {:?}", self.skeleton, SKELETON_ID)));
         }
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
             return bad("rate_hz must be finite and > 0");
         }
         if self.window == 0 || self.horizon == 0 || self.horizon > self.window {
-            return Err(ModelInvalid(format!(
-                "need 0 < horizon ≤ window, got horizon {} window {}",
-                self.horizon, self.window
-            )));
+            return Err(ModelInvalid(format!("need 0 < horizon ≤ window, got horizon {} window {}", self.horizon, self.window)));
         }
         if self.stride == 0 || self.rank == 0 {
             return bad("stride and rank must be ≥ 1");

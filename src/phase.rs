@@ -168,12 +168,8 @@ impl PhaseSettings {
 /// larger. A person doing the task stays well below it; one doing something else does not.
 pub fn default_poor_cost(model: &Model) -> f64 {
     let n = model.reference_spread.len().max(1) as f64;
-    let mean_spread: f64 = model
-        .reference_spread
-        .iter()
-        .map(|s| s.iter().flatten().map(|v| v * v).sum::<f64>().sqrt())
-        .sum::<f64>()
-        / n;
+    let mean_spread: f64 =
+        model.reference_spread.iter().map(|s| s.iter().flatten().map(|v| v * v).sum::<f64>().sqrt()).sum::<f64>() / n;
     (4.0 * mean_spread).max(0.25)
 }
 
@@ -206,13 +202,8 @@ pub struct PhaseMatch {
 
 impl PhaseMatch {
     /// "No match".
-    pub const NONE: PhaseMatch = PhaseMatch {
-        index: 0,
-        phase: 0,
-        cost: f64::INFINITY,
-        quality: MatchQuality::None,
-        relocalized: false,
-    };
+    pub const NONE: PhaseMatch =
+        PhaseMatch { index: 0, phase: 0, cost: f64::INFINITY, quality: MatchQuality::None, relocalized: false };
 }
 
 /// Setup errors of the phase matcher.
@@ -430,11 +421,7 @@ fn dtw_block<const K: usize, A: Acc>(rows: [&[f32]; K], acc: &mut [A]) {
 
 /// The plain one-row-at-a-time recurrence (reference for the blocked version).
 #[cfg(test)]
-fn subsequence_dtw_rowwise<'a>(
-    rows: impl Iterator<Item = &'a [f32]>,
-    row_d: &mut [f32],
-    row_p: &mut [f32],
-) -> usize {
+fn subsequence_dtw_rowwise<'a>(rows: impl Iterator<Item = &'a [f32]>, row_d: &mut [f32], row_p: &mut [f32]) -> usize {
     let mut count = 0usize;
     for dist_row in rows {
         if count == 0 {
@@ -602,11 +589,7 @@ impl PhaseMatcher {
             return Err(PhaseError::Setting { name: "poor_cost", value: s.poor_cost, why: "finite and > 0" });
         }
         if !(s.relocalize_ratio.is_finite() && s.relocalize_ratio > 0.0 && s.relocalize_ratio <= 1.0) {
-            return Err(PhaseError::Setting {
-                name: "relocalize_ratio",
-                value: s.relocalize_ratio,
-                why: "in (0, 1]",
-            });
+            return Err(PhaseError::Setting { name: "relocalize_ratio", value: s.relocalize_ratio, why: "in (0, 1]" });
         }
         let ext_len = window + n;
         let mut ext = Vec::with_capacity(ext_len * PAD);
@@ -758,23 +741,13 @@ impl PhaseMatcher {
         }
         let l = self.ext_len;
         let start = if self.dist_len == self.window { self.dist_head } else { 0 };
-        let rows = self
-            .dist_ring
-            .chunks_exact(l)
-            .skip(start)
-            .chain(self.dist_ring.chunks_exact(l).take(start))
-            .take(self.dist_len);
+        let rows =
+            self.dist_ring.chunks_exact(l).skip(start).chain(self.dist_ring.chunks_exact(l).take(start)).take(self.dist_len);
         subsequence_dtw(rows, &mut self.row);
         match best_end(&self.row) {
             Some((e, cost)) => {
                 let phase = self.ext_to_phase(e);
-                PhaseMatch {
-                    index: self.phase_to_index(phase),
-                    phase,
-                    cost,
-                    quality: self.quality(cost),
-                    relocalized: false,
-                }
+                PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false }
             }
             None => PhaseMatch::NONE,
         }
@@ -806,8 +779,7 @@ impl PhaseMatcher {
         }
         let poor = self.band_match.quality != MatchQuality::Good;
         let min_rows = (self.coarse_cap / 4).max(2).min(self.coarse_cap);
-        let due = self.since_reloc >= self.settings.relocalize_every
-            || (poor && self.since_reloc >= self.settings.coarse_step);
+        let due = self.since_reloc >= self.settings.relocalize_every || (poor && self.since_reloc >= self.settings.coarse_step);
         if due && self.coarse_rows >= min_rows {
             self.relocalize();
         }
@@ -857,13 +829,7 @@ impl PhaseMatcher {
             Some((q, d, p)) => {
                 let phase = (start + q) % n;
                 let cost = f64::from(d) / f64::from(p.max(1.0));
-                PhaseMatch {
-                    index: self.phase_to_index(phase),
-                    phase,
-                    cost,
-                    quality: self.quality(cost),
-                    relocalized: false,
-                }
+                PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false }
             }
             None => {
                 self.band_seeded = false;
@@ -958,13 +924,8 @@ impl PhaseMatcher {
         let Some((q, d)) = best else { return };
         let phase = (start + q) % n;
         let cost = f64::from(d) / f64::from(memory.max(1.0));
-        self.band_match = PhaseMatch {
-            index: self.phase_to_index(phase),
-            phase,
-            cost,
-            quality: self.quality(cost),
-            relocalized: false,
-        };
+        self.band_match =
+            PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false };
         self.band_seeded = true;
         self.relocalized = true;
         self.relocalizations += 1;
@@ -1077,11 +1038,7 @@ pub const NEAR_OPTIMAL_REGRET: f64 = 0.02;
 ///
 /// # Errors
 /// [`PhaseError`] from building the matchers.
-pub fn agreement(
-    model: &Model,
-    fast: &PhaseSettings,
-    frames: &[[f64; NUM_CHANNELS]],
-) -> Result<Agreement, PhaseError> {
+pub fn agreement(model: &Model, fast: &PhaseSettings, frames: &[[f64; NUM_CHANNELS]]) -> Result<Agreement, PhaseError> {
     let mut exact_s = fast.clone();
     exact_s.mode = PhaseMode::Exact;
     let mut fast_s = fast.clone();

@@ -598,7 +598,13 @@ mod tests {
             let d = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
             out.min_separation_m = d as f32;
             out.protective_distance_m = 0.5;
-            out.level = if d < 0.5 { 2 } else if d < 1.0 { 1 } else { 0 };
+            out.level = if d < 0.5 {
+                2
+            } else if d < 1.0 {
+                1
+            } else {
+                0
+            };
             out.speed_scale = if d < 1.0 { 0.5 } else { 1.0 };
         }
         fn sphere_radius(&self, _joint: usize, sigma_m: f64, reach_m: f64) -> f64 {

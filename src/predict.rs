@@ -442,13 +442,7 @@ pub fn fast_cos(x: f64) -> f64 {
 /// None; 32 lane cosines. Compiled for AVX2 + FMA as well as the baseline, like
 /// [`contract_t32`].
 #[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-pub fn back_transform_flat(
-    y: &[f32; BT_STRIDE],
-    lengths: &Lengths,
-    root: Option<[f64; 3]>,
-    normalize: bool,
-    out: &mut Pose,
-) {
+pub fn back_transform_flat(y: &[f32; BT_STRIDE], lengths: &Lengths, root: Option<[f64; 3]>, normalize: bool, out: &mut Pose) {
     back_transform_body(y, lengths, root, normalize, out);
 }
 
@@ -492,13 +486,7 @@ fn rollout(
 
 /// The body of [`back_transform_flat`], inlined into each compiled version of its callers.
 #[inline(always)]
-fn back_transform_body(
-    y: &[f32; BT_STRIDE],
-    lengths: &Lengths,
-    root: Option<[f64; 3]>,
-    normalize: bool,
-    out: &mut Pose,
-) {
+fn back_transform_body(y: &[f32; BT_STRIDE], lengths: &Lengths, root: Option<[f64; 3]>, normalize: bool, out: &mut Pose) {
     let mut cs = [0.0f32; BT_STRIDE];
     cos_lanes(y, &mut cs);
     // Direction cosines per joint and axis (lane p = joint + 10 · axis), scaled by the segment
@@ -1043,10 +1031,9 @@ impl Predictor {
         let mi = self.table.get(pm.phase).copied().unwrap_or(0);
         let nn = NUM_CHANNELS * BT_STRIDE;
         let k = self.horizon;
-        let (Some(b), Some(sig)) = (
-            self.bt32.get(mi * nn..(mi + 1) * nn),
-            self.sigma_m.get(mi * k * NUM_JOINTS..(mi + 1) * k * NUM_JOINTS),
-        ) else {
+        let (Some(b), Some(sig)) =
+            (self.bt32.get(mi * nn..(mi + 1) * nn), self.sigma_m.get(mi * k * NUM_JOINTS..(mi + 1) * k * NUM_JOINTS))
+        else {
             self.mf_valid = false;
             return;
         };
@@ -1088,9 +1075,7 @@ impl Predictor {
             return;
         }
         for i in 0..k {
-            if let (Some(s), Some(src)) =
-                (self.mf_sigma.get_mut(i + 1), sig.get(i * NUM_JOINTS..(i + 1) * NUM_JOINTS))
-            {
+            if let (Some(s), Some(src)) = (self.mf_sigma.get_mut(i + 1), sig.get(i * NUM_JOINTS..(i + 1) * NUM_JOINTS)) {
                 s.copy_from_slice(src);
             }
         }
@@ -1221,16 +1206,9 @@ impl Predictor {
                 break;
             };
             for j in 0..NUM_JOINTS {
-                let (Some(pj), Some(sj), Some(rj), Some(pm), Some(smj), Some(o), Some(c), Some(csj)) = (
-                    po.get_mut(j),
-                    so.get_mut(j),
-                    ro.get_mut(j),
-                    pose.get(j),
-                    sig.get(j),
-                    off.get(j),
-                    cur.get(j),
-                    cs.get(j),
-                ) else {
+                let (Some(pj), Some(sj), Some(rj), Some(pm), Some(smj), Some(o), Some(c), Some(csj)) =
+                    (po.get_mut(j), so.get_mut(j), ro.get_mut(j), pose.get(j), sig.get(j), off.get(j), cur.get(j), cs.get(j))
+                else {
                     continue;
                 };
                 if held_mask & (1 << j) != 0 {
@@ -1495,9 +1473,8 @@ pub mod testkit {
             x
         };
         let ext: Vec<[f64; NUM_CHANNELS]> = (0..window + n + horizon).map(|e| flat(&model, e)).collect();
-        let mean_spread: Vec<f64> = (0..d)
-            .map(|p| model.reference_spread.iter().map(|s| s[p % 10][p / 10]).sum::<f64>() / n as f64)
-            .collect();
+        let mean_spread: Vec<f64> =
+            (0..d).map(|p| model.reference_spread.iter().map(|s| s[p % 10][p / 10]).sum::<f64>() / n as f64).collect();
         let mut g = vec![0.0; d * d];
         let mut h = vec![0.0; d * d];
         let add = |g: &mut [f64], h: &mut [f64], e: usize, sign: f64| {
@@ -1569,14 +1546,7 @@ pub mod testkit {
                     sigma_m[step * NUM_JOINTS + j] = s.max(0.01);
                 }
             }
-            model.models.push(RegressionModel {
-                newest,
-                b,
-                sigma_angle,
-                sigma_m,
-                objective: ss.iter().sum(),
-                sweeps: 1,
-            });
+            model.models.push(RegressionModel { newest, b, sigma_angle, sigma_m, objective: ss.iter().sum(), sweeps: 1 });
             newest += stride;
         }
         model

@@ -123,10 +123,7 @@ impl Frame {
     #[inline]
     pub fn dh_sc(theta: f64, d: f64, a: f64, sa: f64, ca: f64) -> Frame {
         let (st, ct) = theta.sin_cos();
-        Frame {
-            r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca),
-            t: Vector3::new(a * ct, a * st, d),
-        }
+        Frame { r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca), t: Vector3::new(a * ct, a * st, d) }
     }
 }
 
@@ -375,7 +372,12 @@ impl RobotModel {
         let mut last = 0.0;
         for (i, r) in s.rows.iter().enumerate() {
             if !(r.speed_fraction.is_finite() && r.speed_fraction > last) {
-                return Err(invalid(p, format!("stopping.rows[{i}].speed_fraction"), r.speed_fraction, "must increase and be > 0"));
+                return Err(invalid(
+                    p,
+                    format!("stopping.rows[{i}].speed_fraction"),
+                    r.speed_fraction,
+                    "must increase and be > 0",
+                ));
             }
             last = r.speed_fraction;
             if !(r.time_s.is_finite() && r.time_s >= 0.0) {
@@ -485,10 +487,7 @@ impl RobotModel {
 
     /// True when every joint of `q` is finite and within its limits widened by `tol` rad.
     pub fn within_limits(&self, q: &[f64], tol: f64) -> bool {
-        self.joints
-            .iter()
-            .zip(q.iter())
-            .all(|(j, &v)| v.is_finite() && v >= j.min - tol && v <= j.max + tol)
+        self.joints.iter().zip(q.iter()).all(|(j, &v)| v.is_finite() && v >= j.min - tol && v <= j.max + tol)
             && q.len() >= self.dof()
     }
 

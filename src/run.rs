@@ -460,8 +460,7 @@ fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelL
             cause: format!("no such file (fit one with `forewarn fit`, or use `--model {BUILTIN_SYNTHETIC_MODEL}`)"),
         });
     }
-    crate::model_file::load(path)
-        .map_err(|e| ModelLoadError::File { path: path.display().to_string(), cause: e.to_string() })
+    crate::model_file::load(path).map_err(|e| ModelLoadError::File { path: path.display().to_string(), cause: e.to_string() })
 }
 
 /// A model of the bundled synthetic task built at start-up (≈ 1 s): the default synthetic
@@ -615,9 +614,8 @@ mod tests {
             let stop = Arc::clone(&stop);
             std::thread::spawn(move || {
                 let ipc = Ipc::open("forewarn-run-test-sidecar", &names, &settings.capacities).expect("ipc");
-                let mut p = Pipeline::from_stages(PipelineSettings::from(&settings), || {
-                    (Echo(Forecast::with_capacity(2)), Clear)
-                });
+                let mut p =
+                    Pipeline::from_stages(PipelineSettings::from(&settings), || (Echo(Forecast::with_capacity(2)), Clear));
                 serve(&ipc, &mut p, &settings, Some(&stop)).expect("serve")
             })
         };

@@ -124,11 +124,7 @@ impl ShapeSettings {
 
 impl Default for ShapeSettings {
     fn default() -> Self {
-        Self {
-            z: 2.0,
-            body_margin_m: [0.15, 0.15, 0.10, 0.12, 0.08, 0.06, 0.10, 0.08, 0.06, 0.10],
-            temporal_inflation: true,
-        }
+        Self { z: 2.0, body_margin_m: [0.15, 0.15, 0.10, 0.12, 0.08, 0.06, 0.10, 0.08, 0.06, 0.10], temporal_inflation: true }
     }
 }
 
@@ -381,12 +377,8 @@ mod tests {
     fn support_matches_sampling_of_the_hull() {
         let mut r = Rng(5);
         for _ in 0..300 {
-            let cone = LimbCone {
-                a: [r.f(), r.f(), r.f()],
-                b: [r.f(), r.f(), r.f()],
-                ra: 0.01 + 0.2 * r.f(),
-                rb: 0.01 + 0.2 * r.f(),
-            };
+            let cone =
+                LimbCone { a: [r.f(), r.f(), r.f()], b: [r.f(), r.f(), r.f()], ra: 0.01 + 0.2 * r.f(), rb: 0.01 + 0.2 * r.f() };
             let d = [r.f() - 0.5, r.f() - 0.5, r.f() - 0.5];
             let s = cone.support(&d);
             let hs = s[0] * d[0] + s[1] * d[1] + s[2] * d[2];

@@ -70,45 +70,15 @@ pub enum Joint {
 }
 
 /// Stable joint names (CSV headers, reports).
-pub const JOINT_NAMES: [&str; NUM_JOINTS] = [
-    "hip",
-    "spine",
-    "neck",
-    "head",
-    "l_shoulder",
-    "l_elbow",
-    "l_hand",
-    "r_shoulder",
-    "r_elbow",
-    "r_hand",
-];
+pub const JOINT_NAMES: [&str; NUM_JOINTS] =
+    ["hip", "spine", "neck", "head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow", "r_hand"];
 
 /// Parent of each joint; `None` = the cell origin.
-pub const PARENT: [Option<usize>; NUM_JOINTS] = [
-    None,
-    Some(0),
-    Some(1),
-    Some(2),
-    Some(2),
-    Some(4),
-    Some(5),
-    Some(2),
-    Some(7),
-    Some(8),
-];
+pub const PARENT: [Option<usize>; NUM_JOINTS] =
+    [None, Some(0), Some(1), Some(2), Some(2), Some(4), Some(5), Some(2), Some(7), Some(8)];
 
 /// Bones as (parent, child). Bone `b` ends in joint `b + 1`.
-pub const BONES: [(usize, usize); NUM_BONES] = [
-    (0, 1),
-    (1, 2),
-    (2, 3),
-    (2, 4),
-    (4, 5),
-    (5, 6),
-    (2, 7),
-    (7, 8),
-    (8, 9),
-];
+pub const BONES: [(usize, usize); NUM_BONES] = [(0, 1), (1, 2), (2, 3), (2, 4), (4, 5), (5, 6), (2, 7), (7, 8), (8, 9)];
 
 /// Stable bone names (reports), "parent-child".
 pub const BONE_NAMES: [&str; NUM_BONES] = [
@@ -192,22 +162,11 @@ pub fn from_angles(angles: &Angles, lengths: &Lengths, root: Option<Vec3>, out: 
 
 /// Like [`from_angles`] but each direction-cosine vector is scaled to unit length first, so every
 /// segment has exactly its fixed length. A zero direction leaves the joint on its parent.
-pub fn from_angles_normalized(
-    angles: &Angles,
-    lengths: &Lengths,
-    root: Option<Vec3>,
-    out: &mut Pose,
-) {
+pub fn from_angles_normalized(angles: &Angles, lengths: &Lengths, root: Option<Vec3>, out: &mut Pose) {
     back_transform(angles, lengths, root, true, out)
 }
 
-fn back_transform(
-    angles: &Angles,
-    lengths: &Lengths,
-    root: Option<Vec3>,
-    normalize: bool,
-    out: &mut Pose,
-) {
+fn back_transform(angles: &Angles, lengths: &Lengths, root: Option<Vec3>, normalize: bool, out: &mut Pose) {
     for j in 0..NUM_JOINTS {
         let mut c = [angles[j][0].cos(), angles[j][1].cos(), angles[j][2].cos()];
         if normalize {
@@ -257,11 +216,7 @@ pub fn median(v: &mut [f64]) -> Option<f64> {
     }
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
 }
 
 /// Summed Euclidean Error (seed §5): the sum over the 10 joints of the distance between two poses.

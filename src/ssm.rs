@@ -132,7 +132,9 @@ impl SsmSettings {
     /// # Errors
     /// A message `key = value: reason`.
     pub fn validate(&self) -> Result<(), String> {
-        let pos = |k: &str, v: f64| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(format!("ssm.{k} = {v}: must be finite and >= 0")) };
+        let pos = |k: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(format!("ssm.{k} = {v}: must be finite and >= 0")) }
+        };
         pos("reaction_time_s", self.reaction_time_s)?;
         if let Some(t) = self.stopping_time_s {
             pos("stopping_time_s", t)?;

@@ -104,8 +104,7 @@ pub mod layout {
     /// Plate centre.
     pub const PLATE_CENTRE: Vec3 = [0.0, 0.30, 0.92];
     /// The four screw corners in the order they are worked.
-    pub const CORNERS: [Vec3; 4] =
-        [[0.12, 0.20, 0.92], [0.12, 0.40, 0.92], [-0.12, 0.40, 0.92], [-0.12, 0.20, 0.92]];
+    pub const CORNERS: [Vec3; 4] = [[0.12, 0.20, 0.92], [0.12, 0.40, 0.92], [-0.12, 0.40, 0.92], [-0.12, 0.20, 0.92]];
     /// The tool rest.
     pub const TOOL_REST: Vec3 = [0.35, 0.10, 0.92];
     /// Nominal hip position of a 1.75 m person.
@@ -129,11 +128,8 @@ pub fn generate(s: &SynthSettings) -> Result<Recording, SynthError> {
     if s.people == 0 || s.people > 64 {
         return Err(bad("people", s.people, "1 to 64 people"));
     }
-    for (name, v) in [
-        ("noise_m", s.noise_m),
-        ("timing_variation", s.timing_variation),
-        ("path_variation_m", s.path_variation_m),
-    ] {
+    for (name, v) in [("noise_m", s.noise_m), ("timing_variation", s.timing_variation), ("path_variation_m", s.path_variation_m)]
+    {
         if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
             return Err(bad(name, v, "a finite value in [0, 1]"));
         }
@@ -168,8 +164,7 @@ pub fn generate(s: &SynthSettings) -> Result<Recording, SynthError> {
         }
     }
     Ok(Recording {
-        source: format!("synthetic:seed={},rate={},cycles={},people={}", s.seed, s.rate_hz, s.cycles, s.people)
-            .into(),
+        source: format!("synthetic:seed={},rate={},cycles={},people={}", s.seed, s.rate_hz, s.cycles, s.people).into(),
         rate_hz: s.rate_hz,
         subject: Some(format!("synthetic-seed{}", s.seed)),
         task: Some("screwing".into()),
@@ -303,18 +298,7 @@ impl Body {
                 *c = (rng.uniform(0.001, 0.003), rng.uniform(0.08, 0.3), rng.uniform(0.0, std::f64::consts::TAU));
             }
         }
-        Body {
-            hip,
-            lower_spine,
-            upper_spine,
-            neck_head,
-            shoulder_half,
-            shoulder_drop,
-            upper_arm,
-            forearm,
-            speed,
-            sway,
-        }
+        Body { hip, lower_spine, upper_spine, neck_head, shoulder_half, shoulder_drop, upper_arm, forearm, speed, sway }
     }
 
     /// Torso and shoulders for lean θ (forward pitch), yaw ψ and hip offset.
@@ -433,9 +417,7 @@ fn timeline(s: &SynthSettings, body: &Body, rng: &mut Rng) -> (Timeline, Vec<f64
     let work_lean = 0.12;
     for _ in 0..s.cycles {
         starts.push(tl.t);
-        let d = |nominal: f64, rng: &mut Rng| {
-            nominal / body.speed * (s.timing_variation * rng.normal().clamp(-3.0, 3.0)).exp()
-        };
+        let d = |nominal: f64, rng: &mut Rng| nominal / body.speed * (s.timing_variation * rng.normal().clamp(-3.0, 3.0)).exp();
         let here = tl.cur;
         tl.go(d(0.8, rng), here, false); // wait
         // fetch the tool
@@ -455,10 +437,7 @@ fn timeline(s: &SynthSettings, body: &Body, rng: &mut Rng) -> (Timeline, Vec<f64
             let above = add(add(*c, [0.0, -0.04, 0.30]), rng.jitter(pv));
             let on = add(add(*c, [0.0, -0.03, 0.20]), rng.jitter(cv));
             let rel = sub(*c, layout::PLATE_CENTRE);
-            let lw = add(
-                add(layout::PLATE_CENTRE, [-0.19 + 0.3 * rel[0], -0.05 + 0.3 * rel[1], 0.04]),
-                rng.jitter(cv * 2.0),
-            );
+            let lw = add(add(layout::PLATE_CENTRE, [-0.19 + 0.3 * rel[0], -0.05 + 0.3 * rel[1], 0.04]), rng.jitter(cv * 2.0));
             let k = key(body, above, lw, *c, work_lean);
             tl.go(d(if i == 0 { 0.6 } else { 0.5 }, rng), k, false);
             let k = key(body, on, lw, *c, work_lean);

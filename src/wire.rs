@@ -407,10 +407,7 @@ mod tests {
             offset_of!(HazardFlags, phase),
             offset_of!(HazardFlags, _reserved),
         ];
-        assert_eq!(
-            offs,
-            [0, 8, 16, 24, 32, 40, 48, 52, 56, 60, 64, 68, 72, 76, 80, 84, 88, 92, 96, 100, 104]
-        );
+        assert_eq!(offs, [0, 8, 16, 24, 32, 40, 48, 52, 56, 60, 64, 68, 72, 76, 80, 84, 88, 92, 96, 100, 104]);
     }
 
     #[test]

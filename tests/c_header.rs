@@ -152,8 +152,7 @@ fn c_header_layout_matches_the_rust_wire_types() {
         ("ROBOT_STOPPED", wire::robot_status::STOPPED as usize),
         ("ROBOT_REDUCED_SPEED", wire::robot_status::REDUCED_SPEED as usize),
     ];
-    let reason_names: Vec<String> =
-        reason::NAMES.iter().map(|n| format!("REASON_{}", n.to_ascii_uppercase())).collect();
+    let reason_names: Vec<String> = reason::NAMES.iter().map(|n| format!("REASON_{}", n.to_ascii_uppercase())).collect();
     for (bit, name) in reason_names.iter().enumerate() {
         rust.push((name.as_str(), 1usize << bit));
     }

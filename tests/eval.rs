@@ -141,7 +141,9 @@ fn displacement_replay_does_not_jump_across_the_end_of_a_walking_cycle() {
         .collect();
     let r = forecasters::build_reference(&[&cyc, &cyc]).expect("reference");
     let k = 10;
-    for mode in [ReplayMode::Displacement, ReplayMode::DisplacementVelocity { tau: 12.0 }, ReplayMode::Tempo { tau: 12.0, lag: 9 }] {
+    for mode in
+        [ReplayMode::Displacement, ReplayMode::DisplacementVelocity { tau: 12.0 }, ReplayMode::Tempo { tau: 12.0, lag: 9 }]
+    {
         let mut rp = PhaseReplay::with_mode(r.clone(), 15, mode);
         let sc = metrics::score_cycle(&mut rp, &cyc, 15, k, &[k]);
         // one frame ahead the person moves ≤ 3 cm: no residual anywhere may be larger than a step
@@ -334,14 +336,17 @@ fn resampling_and_placement_keep_the_motion() {
     assert_eq!(r.len(), 31);
     assert!((r[10][0][2] - frames[40][0][2]).abs() < 1e-12);
     // a person facing −x (right shoulder towards +y) is turned to face +y, hip over (0, −0.3)
-    let mut turned: Vec<Pose> = frames.iter().map(|f| {
-        let mut q = *f;
-        for j in q.iter_mut() {
-            let (x, y) = (j[0], j[1]);
-            *j = [-y + 2.0, x + 1.0, j[2]];
-        }
-        q
-    }).collect();
+    let mut turned: Vec<Pose> = frames
+        .iter()
+        .map(|f| {
+            let mut q = *f;
+            for j in q.iter_mut() {
+                let (x, y) = (j[0], j[1]);
+                *j = [-y + 2.0, x + 1.0, j[2]];
+            }
+            q
+        })
+        .collect();
     data::place_in_cell(&mut turned);
     for (a, b) in turned.iter().zip(&frames) {
         for j in 0..NUM_JOINTS {
@@ -395,8 +400,10 @@ fn end_to_end_on_a_few_hdm05_clips() {
     }
     assert_eq!(cycles.len(), 6);
     assert!(cycles.iter().all(|c| c.task == "depositFloorR"));
-    let robot = forewarn::robot::RobotModel::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE))
-        .expect("robot");
+    let robot = forewarn::robot::RobotModel::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE),
+    )
+    .expect("robot");
     let o = RunOptions {
         primary: Method::PhaseReplayEnsemble,
         sweep_rank: vec![],
@@ -420,7 +427,12 @@ fn end_to_end_on_a_few_hdm05_clips() {
     assert!(b["damped_velocity"]["h1.0"].see_median_m < b["constant_velocity"]["h1.0"].see_median_m);
     // the phase-matched forecast knows the reach comes back: better than holding at 1 s, and
     // better than constant velocity at both horizons
-    assert!(h10.see_median_m < b["zero_velocity"]["h1.0"].see_median_m, "{} vs {}", h10.see_median_m, b["zero_velocity"]["h1.0"].see_median_m);
+    assert!(
+        h10.see_median_m < b["zero_velocity"]["h1.0"].see_median_m,
+        "{} vs {}",
+        h10.see_median_m,
+        b["zero_velocity"]["h1.0"].see_median_m
+    );
     for key in ["h0.5", "h1.0"] {
         let (p, cv) = (rep.horizons[key].see_median_m, b["constant_velocity"][key].see_median_m);
         assert!(p < cv, "{key}: ensemble {p} vs constant velocity {cv}");
@@ -443,7 +455,9 @@ fn end_to_end_on_a_few_hdm05_clips() {
     }
     assert!(json["baselines"]["zero_velocity"]["h0.5"]["see_median_m"].is_number());
     assert!(json["h0.5"]["baselines"]["constant_velocity"]["see_median_m"].is_number());
-    assert!(json["coverage"]["z3"].is_number() && json["hazard"]["recall"].is_number() && json["hazard"]["lead_time_s"].is_number());
+    assert!(
+        json["coverage"]["z3"].is_number() && json["hazard"]["recall"].is_number() && json["hazard"]["lead_time_s"].is_number()
+    );
 
     // fast vs exact phase matching on the same held-out cycles: consistent counts, and the
     // fast matcher follows the exact one most of the time (on all 48 clips: 91 % within ±1)

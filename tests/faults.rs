@@ -67,7 +67,11 @@ fn robot(dir: &Path, p: &str) -> Proc {
 }
 
 /// Reads flags until `pred` holds (returns the matching message) or `timeout`.
-fn until(rx: &forewarn::ipc::Receiver<HazardFlags>, timeout: Duration, mut pred: impl FnMut(&HazardFlags) -> bool) -> Option<HazardFlags> {
+fn until(
+    rx: &forewarn::ipc::Receiver<HazardFlags>,
+    timeout: Duration,
+    mut pred: impl FnMut(&HazardFlags) -> bool,
+) -> Option<HazardFlags> {
     let t0 = Instant::now();
     while t0.elapsed() < timeout {
         while let Some(f) = rx.receive().expect("receive flags") {
@@ -215,9 +219,8 @@ fn shared_memory_unavailable_is_a_clear_error_at_start() {
     // /dev/shm read-only in a private mount namespace (needs root, as CI runs).
     let dir = common::scratch("no_shm");
     let p = prefix("no_shm");
-    let cmd = format!(
-        "mount -t tmpfs -o ro,size=64k tmpfs /dev/shm && exec {BIN} run --model builtin:synthetic --service-prefix {p}"
-    );
+    let cmd =
+        format!("mount -t tmpfs -o ro,size=64k tmpfs /dev/shm && exec {BIN} run --model builtin:synthetic --service-prefix {p}");
     let out = Command::new("unshare").args(["-m", "sh", "-c", &cmd]).stdin(Stdio::null()).output().expect("unshare");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "sidecar started without shared memory:\n{err}");

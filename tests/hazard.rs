@@ -150,7 +150,15 @@ fn evaluate_allocates_nothing_in_steady_state() {
     let model = ur5e();
     let plan = pick_and_place(&model, &PickPlaceSettings::default()).unwrap();
     let mut engine = HazardEngine::new(model, HazardSettings::default()).unwrap();
-    let script = Script { far_y: -2.2, stand_y: HANDOVER_STAND_Y, t_arrive: 0.0, t_reach: 1.0, t_back: 2.0, t_leave: 3.0, reach: HANDOVER };
+    let script = Script {
+        far_y: -2.2,
+        stand_y: HANDOVER_STAND_Y,
+        t_arrive: 0.0,
+        t_reach: 1.0,
+        t_back: 2.0,
+        t_leave: 3.0,
+        reach: HANDOVER,
+    };
     let mut f = Forecast::with_capacity(STEPS);
     let mut st = RobotState::default();
     let mut out = HazardFlags::default();
@@ -217,7 +225,14 @@ fn summary(run: &Run) -> String {
     let mut last = None;
     for i in 0..run.t.len() {
         if last != Some(run.level[i]) {
-            s += &format!("t={:.2} {} reasons={:#x} truth_d={:.3} ttc={:.2}\n", run.t[i], run.level[i].name(), run.reasons[i], run.truth_d[i], run.ttc[i]);
+            s += &format!(
+                "t={:.2} {} reasons={:#x} truth_d={:.3} ttc={:.2}\n",
+                run.t[i],
+                run.level[i].name(),
+                run.reasons[i],
+                run.truth_d[i],
+                run.ttc[i]
+            );
             last = Some(run.level[i]);
         }
     }

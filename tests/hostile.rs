@@ -244,7 +244,6 @@ fn config_with_wrong_type_is_a_parse_error() {
     assert!(e.to_string().contains("pose_ms"), "{e}");
 }
 
-
 #[test]
 fn bone_twice_the_models_length_is_implausible_motion() {
     let (mut p, fr) = warm(150);

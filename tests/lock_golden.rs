@@ -52,9 +52,8 @@ impl Csv {
 fn read_array(path: &Path, value_col: &str) -> (Vec<f64>, Vec<usize>) {
     let csv = Csv::read(path);
     let vcol = csv.col(value_col);
-    let idx_cols: Vec<usize> = (0..csv.header.len())
-        .filter(|&c| !["value", "mean", "sd", "q025", "q975"].contains(&csv.header[c].as_str()))
-        .collect();
+    let idx_cols: Vec<usize> =
+        (0..csv.header.len()).filter(|&c| !["value", "mean", "sd", "q025", "q975"].contains(&csv.header[c].as_str())).collect();
     let idx: Vec<Vec<usize>> =
         csv.rows.iter().map(|r| idx_cols.iter().map(|&c| r[c].parse::<usize>().unwrap() - 1).collect()).collect();
     let dims: Vec<usize> = (0..idx_cols.len()).map(|k| idx.iter().map(|i| i[k]).max().unwrap() + 1).collect();
@@ -93,10 +92,7 @@ fn read_factors(path: &Path, l: usize, m: usize) -> Factors {
         }
         mat
     };
-    Factors {
-        u: (1..=l).map(|k| build(format!("U{k}"))).collect(),
-        v: (1..=m).map(|k| build(format!("V{k}"))).collect(),
-    }
+    Factors { u: (1..=l).map(|k| build(format!("U{k}"))).collect(), v: (1..=m).map(|k| build(format!("V{k}"))).collect() }
 }
 
 struct Data {
@@ -178,7 +174,11 @@ fn exact_trajectory_from_r_start_for_every_case_and_both_paths() {
                 let want_sse = trace.f(i, "sse");
                 assert!((fit.sse[i] - want_sse).abs() <= 1e-9 * want_sse.abs(), "{what}: step {} sse", i + 1);
             }
-            eprintln!("{what}: {} steps, worst objective rel. diff {worst_rel:.2e}, max |ΔB| {:.2e}", fit.objective.len(), max_abs_diff(&fit.b, &b_ref));
+            eprintln!(
+                "{what}: {} steps, worst objective rel. diff {worst_rel:.2e}, max |ΔB| {:.2e}",
+                fit.objective.len(),
+                max_abs_diff(&fit.b, &b_ref)
+            );
             // B in its full tensor order (P_1..P_L, Q_1..Q_M) is exactly Bmat column-major
             assert!(max_abs_diff(&fit.b, &b_ref) <= 1e-8, "{what}: B differs by {}", max_abs_diff(&fit.b, &b_ref));
             let mut xd = vec![d.n];
@@ -227,10 +227,8 @@ fn posterior_predictive_matches_r_chains_statistically() {
     let d = load_data(&dir);
     let pr = Problem::new(d.n, &d.p_dims, &d.q_dims, &d.x, &d.y).unwrap();
     for c in cases(&dir) {
-        let chains: Vec<PathBuf> = (1..=9)
-            .map(|s| dir.join(format!("bayes_{}_seed{s}.csv", c.name)))
-            .filter(|p| p.exists())
-            .collect();
+        let chains: Vec<PathBuf> =
+            (1..=9).map(|s| dir.join(format!("bayes_{}_seed{s}.csv", c.name))).filter(|p| p.exists()).collect();
         if chains.is_empty() {
             continue; // this case has no posterior reference
         }

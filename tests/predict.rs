@@ -97,12 +97,7 @@ fn forecast_beats_holding_the_pose_on_held_out_cycles_in_every_variant() {
     for mode in [PhaseMode::Fast, PhaseMode::Exact] {
         for bt in [BackTransform::Faithful, BackTransform::Normalized] {
             for anchor in [Anchor::Offset, Anchor::Hip] {
-                let s = PredictorSettings {
-                    phase_mode: mode,
-                    back_transform: bt,
-                    anchor,
-                    ..PredictorSettings::default()
-                };
+                let s = PredictorSettings { phase_mode: mode, back_transform: bt, anchor, ..PredictorSettings::default() };
                 let (em, eh, n) = accuracy(&m, &s, &mo);
                 assert!(n > 300, "{mode:?} {bt:?} {anchor:?}: only {n} model forecasts");
                 assert!(em < 0.6 * eh, "{mode:?} {bt:?} {anchor:?}: SEE at k {em:.3} m vs hold {eh:.3} m");
@@ -361,7 +356,11 @@ fn a_stream_at_twice_the_models_rate_is_flagged_resampled_and_still_predicted() 
     assert!(n > 400, "{n}");
     assert!(em < 0.6 * eh, "model {:.3} vs hold {:.3}", em / n as f64, eh / n as f64);
     assert!(p.counters().rate_anomalies > 400);
-    assert!(p.counters().reused + 2 >= p.counters().predictions && p.counters().reused > 300, "frames between grid slots reuse the shifted forecast: {:?}", p.counters());
+    assert!(
+        p.counters().reused + 2 >= p.counters().predictions && p.counters().reused > 300,
+        "frames between grid slots reuse the shifted forecast: {:?}",
+        p.counters()
+    );
 }
 
 #[test]
@@ -479,4 +478,3 @@ fn a_frame_with_no_valid_joint_before_any_pose_gives_no_forecast() {
     assert_eq!(out.steps, 0);
     assert!(has(out, reason::POSE_INVALID | reason::WARMING_UP));
 }
-

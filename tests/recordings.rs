@@ -6,7 +6,6 @@ mod common;
 
 use std::path::PathBuf;
 
-
 use forewarn::recording::{self, LoadOptions, Recording};
 use forewarn::skeleton::{BONE_NAMES, BONES, dist3};
 
@@ -232,8 +231,12 @@ fn inspect_recording_on_an_hdm05_clip_prints_the_json_keys() {
 fn csv_round_trip_of_real_and_synthetic_recordings() {
     let dir = common::scratch("csv_rt");
     let kth = recording::load(&common::data("kth-handover-sample"), &LoadOptions::default()).unwrap();
-    let clip = recording::load(&common::data("hdm05-grab-deposit/test/1/HDM_mm_depositFloorR_019_120.amc"), &LoadOptions::default()).unwrap();
-    let mut syn = forewarn::synth::generate(&forewarn::synth::SynthSettings { cycles: 2, people: 2, rate_hz: 30.0, ..Default::default() }).unwrap();
+    let clip =
+        recording::load(&common::data("hdm05-grab-deposit/test/1/HDM_mm_depositFloorR_019_120.amc"), &LoadOptions::default())
+            .unwrap();
+    let mut syn =
+        forewarn::synth::generate(&forewarn::synth::SynthSettings { cycles: 2, people: 2, rate_hz: 30.0, ..Default::default() })
+            .unwrap();
     syn.people[1].valid[5] &= !(1 << 4);
     for (i, rec) in [kth, clip, syn].iter().enumerate() {
         let p = dir.join(format!("r{i}.csv"));
@@ -328,7 +331,13 @@ mod robustness {
         F.get_or_init(|| {
             let asf_path = common::data("hdm05-grab-deposit/asf/HDM_bk.asf");
             let amc = std::fs::read(common::data("hdm05-grab-deposit/train/3/HDM_bk_grabHighR_008_120.amc")).unwrap();
-            let rec = forewarn::synth::generate(&forewarn::synth::SynthSettings { cycles: 1, people: 2, rate_hz: 30.0, ..Default::default() }).unwrap();
+            let rec = forewarn::synth::generate(&forewarn::synth::SynthSettings {
+                cycles: 1,
+                people: 2,
+                rate_hz: 30.0,
+                ..Default::default()
+            })
+            .unwrap();
             let mut csv = Vec::new();
             csv::write_to(&mut csv, &rec, Path::new("synth.csv")).unwrap();
             let keep = csv[..40_000].iter().rposition(|&c| c == b'\n').unwrap() + 1;

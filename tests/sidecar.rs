@@ -199,9 +199,7 @@ fn scripted_approach_gives_slow_then_stop_before_contact() {
     let contact = frames
         .iter()
         .position(|pose| {
-            (0..NUM_JOINTS).any(|j| {
-                caps.iter().take(robot.n_links()).any(|c| seg_dist(pose[j], c.a, c.b) <= c.r + margins[j])
-            })
+            (0..NUM_JOINTS).any(|j| caps.iter().take(robot.n_links()).any(|c| seg_dist(pose[j], c.a, c.b) <= c.r + margins[j]))
         })
         .expect("the scripted walk reaches the robot") as u64
         + 1; // pose_seq is 1-based
@@ -225,15 +223,18 @@ fn scripted_approach_gives_slow_then_stop_before_contact() {
     eprintln!("first SLOW-or-worse after warm-up {first_slow:?}, first STOP {first_stop:?}, contact at {contact}");
     for s in [250u64, 290, 299] {
         if let Some(a) = flags.answers.iter().find(|a| a.pose_seq == s) {
-            eprintln!("frame {s}: level {:?} reasons {:#x} d {} S_p {}", a.level(), a.reasons, a.min_separation_m, a.protective_distance_m);
+            eprintln!(
+                "frame {s}: level {:?} reasons {:#x} d {} S_p {}",
+                a.level(),
+                a.reasons,
+                a.min_separation_m,
+                a.protective_distance_m
+            );
         }
     }
     // While the person stands far away (after the predictor's 4 s warm-up), the robot runs
     // at full speed: CLEAR, not merely "not STOP".
-    assert!(
-        (250..=300).any(|s| level_at(s) == Some(Level::Clear)),
-        "never CLEAR while standing far away"
-    );
+    assert!((250..=300).any(|s| level_at(s) == Some(Level::Clear)), "never CLEAR while standing far away");
     let first_slow = first_slow.expect("a SLOW during the approach");
     let first_stop = first_stop.expect("a STOP during the approach");
     assert!(first_slow < first_stop, "SLOW ({first_slow}) comes before STOP ({first_stop})");
@@ -255,15 +256,10 @@ fn killing_the_pose_publisher_yields_pose_stale_stop_within_the_watchdog() {
     let mut flags = Flags::new(&ipc);
     let watchdog_ms = 200u64;
     let heartbeat_hz = 20.0;
-    let _sidecar = Proc::spawn(
-        "sidecar",
-        &dir,
-        &sidecar_args(&p, &["--pose-watchdog-ms", "200", "--heartbeat-hz", "20"]),
-    );
+    let _sidecar = Proc::spawn("sidecar", &dir, &sidecar_args(&p, &["--pose-watchdog-ms", "200", "--heartbeat-hz", "20"]));
     flags.wait_for_sidecar();
     let _robot = Proc::spawn("robot-sim", &dir, &["robot-sim", "--service-prefix", &p]);
-    let mut replay =
-        Proc::spawn("replay", &dir, &["replay", rec.to_str().expect("utf-8"), "--loop", "--service-prefix", &p]);
+    let mut replay = Proc::spawn("replay", &dir, &["replay", rec.to_str().expect("utf-8"), "--loop", "--service-prefix", &p]);
     assert!(flags.poll_until(Duration::from_secs(60), |f| f.answers.len() >= 120), "frames are answered");
     replay.kill();
     let killed_ns = monotonic_ns();
@@ -273,11 +269,7 @@ fn killing_the_pose_publisher_yields_pose_stale_stop_within_the_watchdog() {
     assert!(found, "no pose-stale STOP after the replay was killed");
     let last = flags.answers.iter().filter(|a| a.person == 1).map(|a| a.pose_seq).max().expect("answers");
     let last_answer = *flags.answers.iter().find(|a| a.person == 1 && a.pose_seq == last).expect("last answer");
-    let stale = *flags
-        .heartbeats
-        .iter()
-        .find(|h| h.person == 1 && h.reasons & reason::POSE_STALE != 0)
-        .expect("stale heartbeat");
+    let stale = *flags.heartbeats.iter().find(|h| h.person == 1 && h.reasons & reason::POSE_STALE != 0).expect("stale heartbeat");
     assert_eq!(stale.level(), Level::Stop);
     assert_eq!(stale.pose_seq, last, "the stale STOP names the last frame seen");
     // Between the last answered frame and the stale STOP, only heartbeats of the watchdog's

@@ -92,7 +92,10 @@ struct Sample {
 
 /// Entry point.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0, "--duration must be in (0, 3600] s");
+    anyhow::ensure!(
+        args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0,
+        "--duration must be in (0, 3600] s"
+    );
     let exe = std::env::current_exe().context("locating the forewarn binary")?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let out = &args.out;
@@ -118,7 +121,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let pred_rx = ipc.prediction_receiver()?;
     let robot_rx = ipc.robot_receiver()?;
     println!("forewarn demo: synthetic screwing task (generated, not real capture), model {model}, UR5e pick-and-place");
-    println!("  processes: forewarn run | forewarn robot-sim | forewarn replay, services {prefix}/*; logs and pictures in {}", out.display());
+    println!(
+        "  processes: forewarn run | forewarn robot-sim | forewarn replay, services {prefix}/*; logs and pictures in {}",
+        out.display()
+    );
 
     let mut sidecar = ChildProc::spawn(
         &exe,
@@ -141,7 +147,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let dur = format!("{}", args.duration);
     let mut replay = ChildProc::spawn(
         &exe,
-        &["replay", recording.to_str().context("recording path is not UTF-8")?, "--loop", "--duration", &dur, "--service-prefix", &prefix],
+        &[
+            "replay",
+            recording.to_str().context("recording path is not UTF-8")?,
+            "--loop",
+            "--duration",
+            &dur,
+            "--service-prefix",
+            &prefix,
+        ],
         &out.join("replay.log"),
     )?;
 
@@ -302,19 +316,17 @@ fn separation_picture(samples: &[Sample], path: &Path) -> anyhow::Result<()> {
     let root = BitMapBackend::new(path, (1100, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(pe)?;
     let t_max = samples.last().map_or(1.0, |s| s.t_s).max(1.0);
-    let y_max = samples
-        .iter()
-        .flat_map(|s| [s.separation, s.s_p])
-        .filter(|v| v.is_finite())
-        .fold(0.5f32, f32::max)
-        .min(4.0) as f64
-        * 1.1;
+    let y_max =
+        samples.iter().flat_map(|s| [s.separation, s.s_p]).filter(|v| v.is_finite()).fold(0.5f32, f32::max).min(4.0) as f64 * 1.1;
     let mut b = ChartBuilder::on(&root);
     b.margin(15);
     if text {
-        b.caption("separation (blue) vs protective distance S_p (red); level band: green CLEAR, orange SLOW, red STOP", ("sans-serif", 16))
-            .x_label_area_size(35)
-            .y_label_area_size(45);
+        b.caption(
+            "separation (blue) vs protective distance S_p (red); level band: green CLEAR, orange SLOW, red STOP",
+            ("sans-serif", 16),
+        )
+        .x_label_area_size(35)
+        .y_label_area_size(45);
     }
     let mut chart = b.build_cartesian_2d(0f64..t_max, -0.12 * y_max..y_max).map_err(pe)?;
     if text {
@@ -332,12 +344,8 @@ fn separation_picture(samples: &[Sample], path: &Path) -> anyhow::Result<()> {
         }))
         .map_err(pe)?;
     let clamp = |v: f32| if v.is_finite() { (v as f64).min(y_max) } else { y_max };
-    chart
-        .draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s, clamp(s.separation))), BLUE.stroke_width(2)))
-        .map_err(pe)?;
-    chart
-        .draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s, clamp(s.s_p))), RED.stroke_width(2)))
-        .map_err(pe)?;
+    chart.draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s, clamp(s.separation))), BLUE.stroke_width(2))).map_err(pe)?;
+    chart.draw_series(LineSeries::new(samples.iter().map(|s| (s.t_s, clamp(s.s_p))), RED.stroke_width(2))).map_err(pe)?;
     root.present().map_err(pe)?;
     Ok(())
 }

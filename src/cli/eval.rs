@@ -106,10 +106,7 @@ pub const ALL_METHODS: [Method; 14] = [
 
 fn method_by_name(n: &str) -> anyhow::Result<Method> {
     ALL_METHODS.iter().copied().find(|m| m.name() == n).with_context(|| {
-        format!(
-            "--primary {n:?}: unknown method; known: {}",
-            ALL_METHODS.iter().map(|m| m.name()).collect::<Vec<_>>().join(", ")
-        )
+        format!("--primary {n:?}: unknown method; known: {}", ALL_METHODS.iter().map(|m| m.name()).collect::<Vec<_>>().join(", "))
     })
 }
 
@@ -183,7 +180,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         blend_weights: [args.blend_weights[0], args.blend_weights[1]],
         ..EvalSettings::default()
     };
-    anyhow::ensure!(s.k() <= s.window(), "the largest horizon ({} frames) must not exceed the window ({} frames)", s.k(), s.window());
+    anyhow::ensure!(
+        s.k() <= s.window(),
+        "the largest horizon ({} frames) must not exceed the window ({} frames)",
+        s.k(),
+        s.window()
+    );
     if args.quick {
         s.methods.retain(|m| !m.name().starts_with("forewarn") || *m == primary);
     }
@@ -241,7 +243,15 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
     md.push_str(&format!(
         "{} cycles in {} person × task groups, {} held out ({} split), resampled to {} Hz, window l = {} s, \
          horizons {:?} s. Primary forecast: `{}`. Wall time {:.1} s.\n\n",
-        rep.cycles, rep.groups, rep.held_out, s.split.name(), s.rate_hz, s.window_s, s.horizons_s, rep.primary, rep.seconds
+        rep.cycles,
+        rep.groups,
+        rep.held_out,
+        s.split.name(),
+        s.rate_hz,
+        s.window_s,
+        s.horizons_s,
+        rep.primary,
+        rep.seconds
     ));
     md.push_str("```text\n");
     md.push_str(&rep.table());
@@ -249,11 +259,8 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
     let keys: Vec<String> = rep.horizons.keys().cloned().collect();
     // boxplots of per-cycle median SEE per method (seed Figs. 10–11 style)
     for key in &keys {
-        let groups: Vec<(String, Vec<f64>)> = rep
-            .methods
-            .iter()
-            .filter_map(|(n, per_h)| per_h.get(key).map(|x| (short(n), cm(&x.cycle_medians_m))))
-            .collect();
+        let groups: Vec<(String, Vec<f64>)> =
+            rep.methods.iter().filter_map(|(n, per_h)| per_h.get(key).map(|x| (short(n), cm(&x.cycle_medians_m)))).collect();
         let f = format!("methods_{key}.png");
         plot::boxplot(&dir.join(&f), &format!("per-cycle median SEE, {key}"), "SEE (cm)", &groups)
             .map_err(|e| anyhow::anyhow!("figure {f}: {e}"))?;
@@ -297,8 +304,12 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
         }
     }
     md.push_str("## Back-transformation error alone (seed Tables 2–3)\n\n");
-    md.push_str("Observed coordinates → angles with the observed lengths → back with each person's median lengths; SEE per frame, m.\n\n");
-    md.push_str("| person | min | q1 | median | mean | q3 | max | median, hip from origin |\n|---|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "Observed coordinates → angles with the observed lengths → back with each person's median lengths; SEE per frame, m.\n\n",
+    );
+    md.push_str(
+        "| person | min | q1 | median | mean | q3 | max | median, hip from origin |\n|---|---|---|---|---|---|---|---|\n",
+    );
     for b in &rep.backtransform {
         let a = &b.anchored;
         md.push_str(&format!(
@@ -309,7 +320,10 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
     md.push('\n');
     // coverage table
     md.push_str("## Coverage: share of true joint positions inside z·σ\n\n");
-    md.push_str(&format!("Nominal: chi(3) CDF {:.3} / {:.3} / {:.3} at z = 1 / 2 / 3. {}\n\n", rep.coverage.nominal_chi3[0], rep.coverage.nominal_chi3[1], rep.coverage.nominal_chi3[2], rep.coverage.calibration));
+    md.push_str(&format!(
+        "Nominal: chi(3) CDF {:.3} / {:.3} / {:.3} at z = 1 / 2 / 3. {}\n\n",
+        rep.coverage.nominal_chi3[0], rep.coverage.nominal_chi3[1], rep.coverage.nominal_chi3[2], rep.coverage.calibration
+    ));
     md.push_str("| method | z1 | z2 | z3 | raw z1 | raw z2 | raw z3 |\n|---|---|---|---|---|---|---|\n");
     for (n, c) in &rep.coverage_by_method {
         md.push_str(&format!(
@@ -320,7 +334,9 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
     md.push('\n');
     if let Some(h) = &rep.hazard {
         md.push_str(&format!("## Hazard detection\n\nTruth: {}. {} scenarios.\n\n", h.truth, h.scenarios));
-        md.push_str("| pipeline | recall | precision | F1 | median lead (s) | events | warned |\n|---|---|---|---|---|---|---|\n");
+        md.push_str(
+            "| pipeline | recall | precision | F1 | median lead (s) | events | warned |\n|---|---|---|---|---|---|---|\n",
+        );
         for (n, p) in &h.pipelines {
             md.push_str(&format!(
                 "| {} | {:.3} | {:.3} | {:.3} | {:.2} | {} | {} |\n",
@@ -334,10 +350,7 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
         if let Some(first) = run.cycles.first() {
             let c = &cycles[first.cycle];
             let groups = data::group_cycles(cycles);
-            let fold = groups
-                .iter()
-                .flat_map(|g| data::folds(g, s.split))
-                .find(|f| f.held_out.contains(&first.cycle));
+            let fold = groups.iter().flat_map(|g| data::folds(g, s.split)).find(|f| f.held_out.contains(&first.cycle));
             let cal = rep.primary_calibration.iter().find(|(i, _)| *i == first.cycle).map(|x| x.1.clone());
             if let (Some(fold), Some(cal)) = (fold, cal) {
                 let refs: Vec<&Cycle> = fold.reference.iter().map(|&i| &cycles[i]).collect();

@@ -198,7 +198,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     result?;
     println!("forewarn latency — {} (load threads: {})", machine(), args.load);
     print!("{}", report::table(&rows));
-    println!("(µs; flr = transport floor in the same run; ×p50 = end-to-end p50 ÷ floor p50; cmp = sidecar compute; alloc/f = heap allocations per message in the whole sidecar process)");
+    println!(
+        "(µs; flr = transport floor in the same run; ×p50 = end-to-end p50 ÷ floor p50; cmp = sidecar compute; alloc/f = heap allocations per message in the whole sidecar process)"
+    );
     for r in &rows {
         if let Some(m) = &r.memory {
             println!(
@@ -333,7 +335,10 @@ fn measure(spec: &RunSpec, load: usize, paths: &(PathBuf, PathBuf)) -> anyhow::R
         None => Duration::from_secs(600),
     };
     let pb = indicatif::ProgressBar::new(expected.as_secs());
-    pb.set_style(indicatif::ProgressStyle::with_template("  {elapsed_precise} {wide_bar} {msg}").unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()));
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("  {elapsed_precise} {wide_bar} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     loop {
         if publ.child.try_wait()?.is_some() {
             break;
@@ -420,7 +425,10 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
     eprintln!("driving `forewarn run` ({} frames at {} Hz, then {restarts} kill-and-restart cycles) …", args.frames, args.rate);
     let r = product::run(&spec, &mut start, &log)?;
     let us = |ns: u64| ns as f64 / 1000.0;
-    println!("forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state)", machine());
+    println!(
+        "forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state)",
+        machine()
+    );
     println!(
         "forewarn-run/event/{:.0}Hz: e2e p50 {:.1} p90 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs; compute p50 {:.1} p99.9 {:.1} µs; \
          {} frames measured, {} sent, {} lost, {} answered twice; allocations/frame (whole process) {}",
@@ -436,7 +444,8 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
         r.sent,
         r.lost,
         r.duplicates,
-        r.allocations_per_frame.map_or("n/a (no counter line)".to_string(), |a| format!("{a:.2} over {} frames", r.allocation_frames)),
+        r.allocations_per_frame
+            .map_or("n/a (no counter line)".to_string(), |a| format!("{a:.2} over {} frames", r.allocation_frames)),
     );
     for (i, s) in r.restarts.iter().enumerate() {
         println!(

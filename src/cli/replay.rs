@@ -65,8 +65,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.speed > 0.0 && !args.speed.is_nan(), "--speed {} must be > 0 (or inf)", args.speed);
     anyhow::ensure!((1..=64).contains(&args.clones), "--clones {} must be in 1..=64", args.clones);
     let opts = LoadOptions { rate_hz: args.rate, ..LoadOptions::default() };
-    let rec = recording::load(&args.recording, &opts)
-        .with_context(|| format!("loading recording {}", args.recording.display()))?;
+    let rec =
+        recording::load(&args.recording, &opts).with_context(|| format!("loading recording {}", args.recording.display()))?;
     let tracks: Vec<&recording::Track> = rec.people.iter().filter(|t| !t.frames.is_empty()).collect();
     anyhow::ensure!(!tracks.is_empty(), "recording {} has no frames", args.recording.display());
     anyhow::ensure!(rec.rate_hz.is_finite() && rec.rate_hz > 0.0, "recording rate {} Hz is not usable", rec.rate_hz);

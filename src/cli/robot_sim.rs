@@ -49,8 +49,16 @@ pub struct Args {
 
 /// Entry point.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    anyhow::ensure!(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 10_000.0, "--rate {} must be in (0, 10000] Hz", args.rate);
-    anyhow::ensure!((1..=MAX_PLAN_STEPS).contains(&args.plan_steps), "--plan-steps {} must be in 1..={MAX_PLAN_STEPS}", args.plan_steps);
+    anyhow::ensure!(
+        args.rate.is_finite() && args.rate > 0.0 && args.rate <= 10_000.0,
+        "--rate {} must be in (0, 10000] Hz",
+        args.rate
+    );
+    anyhow::ensure!(
+        (1..=MAX_PLAN_STEPS).contains(&args.plan_steps),
+        "--plan-steps {} must be in 1..={MAX_PLAN_STEPS}",
+        args.plan_steps
+    );
     anyhow::ensure!(args.start_s.is_finite(), "--start-s must be finite");
     let model = RobotModel::load(&args.robot).with_context(|| format!("loading robot model {}", args.robot.display()))?;
     let settings = PickPlaceSettings { speed_fraction: args.speed_fraction, ..PickPlaceSettings::default() };

@@ -58,8 +58,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let mut rec = generate(&s)?;
     rec.source = a.out.clone();
-    forewarn::recording::csv::write(&a.out, &rec)
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    forewarn::recording::csv::write(&a.out, &rec).with_context(|| format!("writing {}", a.out.display()))?;
     tracing::info!(
         out = %a.out.display(),
         frames = rec.frames(),

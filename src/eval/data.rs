@@ -216,25 +216,14 @@ pub fn place_in_cell(frames: &mut [Pose]) {
 /// Cycle starts that do not increase or lie beyond a track's frames, naming the file and track.
 pub fn cycles_from_recording(rec: &crate::recording::Recording, rate_hz: f64) -> Result<Vec<Cycle>, String> {
     let file = rec.source.to_string_lossy().to_string();
-    let stem = rec
-        .source
-        .file_stem()
-        .map(|s| s.to_string_lossy().to_string())
-        .unwrap_or_else(|| file.clone());
+    let stem = rec.source.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| file.clone());
     let hdm = parse_hdm05_name(&file);
     let mut out = Vec::new();
     for track in &rec.people {
-        let person = rec
-            .subject
-            .clone()
-            .or_else(|| hdm.as_ref().map(|h| h.subject.clone()))
-            .unwrap_or_else(|| track.name.clone());
+        let person =
+            rec.subject.clone().or_else(|| hdm.as_ref().map(|h| h.subject.clone())).unwrap_or_else(|| track.name.clone());
         let person = if rec.people.len() > 1 { format!("{person}/{}", track.name) } else { person };
-        let task = rec
-            .task
-            .clone()
-            .or_else(|| hdm.as_ref().map(|h| h.task.clone()))
-            .unwrap_or_else(|| stem.clone());
+        let task = rec.task.clone().or_else(|| hdm.as_ref().map(|h| h.task.clone())).unwrap_or_else(|| stem.clone());
         let bounds: Vec<std::ops::Range<usize>> = match &rec.cycle_starts {
             Some(starts) if !starts.is_empty() => crate::fit::reference::cycles_from_starts(starts, track.frames.len())
                 .map_err(|e| format!("{file}, track {}: {e}", track.name))?,

@@ -234,8 +234,7 @@ pub fn build_reference(cycles: &[&[Pose]]) -> Option<Reference> {
         for j in 0..NUM_JOINTS {
             for v in 0..3 {
                 let m = resampled.iter().map(|r| r[i][j][v]).sum::<f64>() / k;
-                let var = resampled.iter().map(|r| (r[i][j][v] - m).powi(2)).sum::<f64>()
-                    / (k - 1.0).max(1.0);
+                let var = resampled.iter().map(|r| (r[i][j][v] - m).powi(2)).sum::<f64>() / (k - 1.0).max(1.0);
                 angles[i][j][v] = m;
                 spread[i][j][v] = var.sqrt();
             }
@@ -599,11 +598,8 @@ impl EnsembleReplay {
     /// One member per cycle of at least two frames, each replayed in `mode`; `None` without one.
     /// `floor_step_m`: spread floor per step ahead, m.
     pub fn new(cycles: &[&[Pose]], window: usize, mode: ReplayMode, floor_step_m: f64) -> Option<Self> {
-        let members: Vec<PhaseReplay> = cycles
-            .iter()
-            .filter_map(|c| build_reference(&[c]))
-            .map(|r| PhaseReplay::with_mode(r, window, mode))
-            .collect();
+        let members: Vec<PhaseReplay> =
+            cycles.iter().filter_map(|c| build_reference(&[c])).map(|r| PhaseReplay::with_mode(r, window, mode)).collect();
         if members.is_empty() {
             return None;
         }

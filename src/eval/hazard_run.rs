@@ -73,11 +73,7 @@ impl RobotTrack for PlanTrack<'_> {
 pub fn place_reach(frames: &[Pose], target_xy: [f64; 2]) -> Vec<Pose> {
     let h = Joint::RHand as usize;
     let Some(start) = frames.first().map(|f| f[h]) else { return Vec::new() };
-    let far = frames
-        .iter()
-        .map(|f| f[h])
-        .max_by(|a, b| dist3(a, &start).total_cmp(&dist3(b, &start)))
-        .unwrap_or(start);
+    let far = frames.iter().map(|f| f[h]).max_by(|a, b| dist3(a, &start).total_cmp(&dist3(b, &start))).unwrap_or(start);
     let (dx, dy) = (target_xy[0] - far[0], target_xy[1] - far[1]);
     frames
         .iter()

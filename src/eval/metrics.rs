@@ -146,14 +146,16 @@ impl Calibration {
                 }
             }
             for j in 0..NUM_JOINTS {
-                let d: Vec<f64> = res.dist[s]
-                    .iter()
-                    .zip(&res.joint[s])
-                    .filter(|(_, jj)| **jj as usize == j)
-                    .map(|(d, _)| *d)
-                    .collect();
+                let d: Vec<f64> =
+                    res.dist[s].iter().zip(&res.joint[s]).filter(|(_, jj)| **jj as usize == j).map(|(d, _)| *d).collect();
                 let q = super::stats::quantile(&d, target);
-                floor[s][j] = if q.is_finite() { q / z } else if s > 0 { floor[s - 1][j] } else { 0.0 };
+                floor[s][j] = if q.is_finite() {
+                    q / z
+                } else if s > 0 {
+                    floor[s - 1][j]
+                } else {
+                    0.0
+                };
             }
         }
         Calibration { scale, floor }
@@ -177,13 +179,7 @@ impl Calibration {
 
 /// Scores `f` on one cycle: SEE at each horizon in `horizons` (steps ≥ 1, ≤ k) and the
 /// residuals of all K steps.
-pub fn score_cycle(
-    f: &mut dyn Forecaster,
-    frames: &[Pose],
-    pad: usize,
-    k: usize,
-    horizons: &[usize],
-) -> CycleScore {
+pub fn score_cycle(f: &mut dyn Forecaster, frames: &[Pose], pad: usize, k: usize, horizons: &[usize]) -> CycleScore {
     let n = frames.len();
     let mut see = vec![Vec::new(); horizons.len()];
     let mut residuals = Residuals::new(k);

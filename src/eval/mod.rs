@@ -211,9 +211,9 @@ pub fn collection_settings(s: &EvalSettings) -> forewarn::CollectionSettings {
 pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) -> Vec<Option<Box<dyn Forecaster + Send>>> {
     let frames: Vec<&[crate::skeleton::Pose]> = reference.iter().map(|c| c.frames.as_slice()).collect();
     let r = forecasters::build_reference(&frames);
-    let needs_model = methods.iter().any(|m| {
-        matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed)
-    });
+    let needs_model = methods
+        .iter()
+        .any(|m| matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed));
     let model = if needs_model {
         match forewarn::fit_fold_model(&frames, &collection_settings(s)) {
             Ok(m) => Some(m),
@@ -232,12 +232,21 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
             let tau = s.damped_tau_s * s.rate_hz;
             let tempo_lag = (0.3 * s.rate_hz).round() as usize;
             let ensemble = || {
-                EnsembleReplay::new(&frames, s.window(), ReplayMode::Tempo { tau, lag: tempo_lag }, ENSEMBLE_FLOOR_MPS / s.rate_hz)
-                    .map(|e| Box::new(e) as Box<dyn Forecaster + Send>)
+                EnsembleReplay::new(
+                    &frames,
+                    s.window(),
+                    ReplayMode::Tempo { tau, lag: tempo_lag },
+                    ENSEMBLE_FLOOR_MPS / s.rate_hz,
+                )
+                .map(|e| Box::new(e) as Box<dyn Forecaster + Send>)
             };
-            let replay = |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);
+            let replay =
+                |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);
             let pred = |ps: PredictorSettings| {
-                model.as_ref().and_then(|md| forewarn::PredictorForecaster::new(m.name(), md, &ps)).map(|f| Box::new(f) as Box<dyn Forecaster + Send>)
+                model
+                    .as_ref()
+                    .and_then(|md| forewarn::PredictorForecaster::new(m.name(), md, &ps))
+                    .map(|f| Box::new(f) as Box<dyn Forecaster + Send>)
             };
             match m {
                 Method::ZeroVelocity => Some(Box::new(ZeroVelocity::new())),

@@ -80,11 +80,13 @@ pub fn boxplot(path: &Path, title: &str, y_label: &str, groups: &[(String, Vec<f
         mesh.disable_x_axis().disable_y_axis();
     }
     mesh.draw()?;
-    let quartiles: Vec<Option<Quartiles>> =
-        groups.iter().map(|g| {
+    let quartiles: Vec<Option<Quartiles>> = groups
+        .iter()
+        .map(|g| {
             let v: Vec<f64> = g.1.iter().copied().filter(|x| x.is_finite()).collect();
             if v.is_empty() { None } else { Some(Quartiles::new(&v)) }
-        }).collect();
+        })
+        .collect();
     chart.draw_series(
         labels
             .iter()

@@ -307,7 +307,12 @@ pub fn evaluate(cycles: &[Cycle], s: &EvalSettings, o: &RunOptions) -> EvalRepor
                     },
                     pb.as_ref(),
                 );
-                let mut p = SweepPoint { value: v, cycle_medians_m: BTreeMap::new(), cycle_q3_m: BTreeMap::new(), see_median_m: BTreeMap::new() };
+                let mut p = SweepPoint {
+                    value: v,
+                    cycle_medians_m: BTreeMap::new(),
+                    cycle_q3_m: BTreeMap::new(),
+                    see_median_m: BTreeMap::new(),
+                };
                 for (hi, key) in hkeys.iter().enumerate() {
                     let sm = super::summarize_see(&run[0], cycles, hi);
                     p.cycle_medians_m.insert(key.clone(), sm.cycle_medians_m);
@@ -424,7 +429,8 @@ fn hazard_section(
                             hazard_run::score(&mut a[pi], &mut b[pi], &flags, &within, &contact, s.rate_hz);
                         }
                     }
-                    let flags = hazard_run::flags_for_cycle(&mut engine, &plan, &placed, pad, k, s.rate_hz, t0, None, Pipeline::SsmOnly);
+                    let flags =
+                        hazard_run::flags_for_cycle(&mut engine, &plan, &placed, pad, k, s.rate_hz, t0, None, Pipeline::SsmOnly);
                     let (a, b) = scores.split_at_mut(3);
                     hazard_run::score(&mut a[2], &mut b[2], &flags, &within, &contact, s.rate_hz);
                 }

@@ -27,7 +27,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Gamma, StandardNormal};
 
 use super::rrr::{
-    Engine, FastEngine, Factors, Moments, Problem, RrrError, cholesky_seq, cholesky_solve, mm, set_u, set_v, to_vec,
+    Engine, Factors, FastEngine, Moments, Problem, RrrError, cholesky_seq, cholesky_solve, mm, set_u, set_v, to_vec,
 };
 
 /// Settings of the Gibbs sampler.
@@ -83,12 +83,7 @@ pub fn summarize_draws(d: &Draws) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// A draw from N(A⁻¹·rhs, σ²A⁻¹) for each column of `rhs` (columns independent).
-fn draw_gaussian(
-    a: &Mat<f64>,
-    rhs: &Mat<f64>,
-    sigma: f64,
-    rng: &mut impl rand::Rng,
-) -> Option<Mat<f64>> {
+fn draw_gaussian(a: &Mat<f64>, rhs: &Mat<f64>, sigma: f64, rng: &mut impl rand::Rng) -> Option<Mat<f64>> {
     let l = cholesky_seq(a)?;
     let mut x = cholesky_solve(&l, rhs);
     // noise: L⁻ᵀ z has covariance (L Lᵀ)⁻¹ = A⁻¹
@@ -113,13 +108,7 @@ fn draw_gaussian(
 /// # Errors
 /// Shape mismatches (factors, `x_new`), bad settings, or a system that is not positive
 /// definite (λ = 0 with a rank-deficient design).
-pub fn rrr_bayes(
-    pr: &Problem<'_>,
-    init: Factors,
-    x_new: &[f64],
-    n_new: usize,
-    s: &BayesSettings,
-) -> Result<Draws, RrrError> {
+pub fn rrr_bayes(pr: &Problem<'_>, init: Factors, x_new: &[f64], n_new: usize, s: &BayesSettings) -> Result<Draws, RrrError> {
     let mo = Moments::from_problem(pr);
     rrr_bayes_moments(&mo, init, x_new, n_new, s)
 }
@@ -128,19 +117,11 @@ pub fn rrr_bayes(
 ///
 /// # Errors
 /// As [`rrr_bayes`].
-pub fn rrr_bayes_moments(
-    mo: &Moments,
-    init: Factors,
-    x_new: &[f64],
-    n_new: usize,
-    s: &BayesSettings,
-) -> Result<Draws, RrrError> {
+pub fn rrr_bayes_moments(mo: &Moments, init: Factors, x_new: &[f64], n_new: usize, s: &BayesSettings) -> Result<Draws, RrrError> {
     let p: usize = mo.p_dims.iter().product();
     let q: usize = mo.q_dims.iter().product();
     if s.samples == 0 || s.thin == 0 || s.rank == 0 || !(s.lambda.is_finite() && s.lambda >= 0.0) {
-        return Err(RrrError::Settings(format!(
-            "rrrBayes needs samples, thin, rank ≥ 1 and finite λ ≥ 0, got {s:?}"
-        )));
+        return Err(RrrError::Settings(format!("rrrBayes needs samples, thin, rank ≥ 1 and finite λ ≥ 0, got {s:?}")));
     }
     if init.rank() != s.rank
         || init.u.len() != mo.p_dims.len()
@@ -154,11 +135,7 @@ pub fn rrr_bayes_moments(
         )));
     }
     if x_new.len() != n_new * p {
-        return Err(RrrError::Shape(format!(
-            "rrrBayes: X_new has {} entries, want N_new·P = {}",
-            x_new.len(),
-            n_new * p
-        )));
+        return Err(RrrError::Shape(format!("rrrBayes: X_new has {} entries, want N_new·P = {}", x_new.len(), n_new * p)));
     }
     let e = FastEngine::new(mo);
     let xn = MatRef::from_column_major_slice(x_new, n_new, p);
@@ -173,11 +150,7 @@ pub fn rrr_bayes_moments(
             .map_err(|err| RrrError::Settings(format!("σ² draw at iteration {j}: {err}")))?;
         let sigma2 = 1.0 / gamma.sample(&mut rng);
         let sigma = sigma2.sqrt();
-        let singular = |k: usize| RrrError::Singular {
-            sweep: j,
-            substep: super::rrr::substep_name(lm, k),
-            lambda: s.lambda,
-        };
+        let singular = |k: usize| RrrError::Singular { sweep: j, substep: super::rrr::substep_name(lm, k), lambda: s.lambda };
         for l in 0..lm {
             let ne = e.normal_u(&f, l, s.lambda);
             let x = draw_gaussian(&ne.a, &ne.rhs, sigma, &mut rng).ok_or_else(|| singular(l))?;
@@ -208,12 +181,8 @@ pub fn rrr_bayes_moments(
 fn rescale(f: &mut Factors) {
     let k = (f.u.len() + f.v.len()) as f64;
     for r in 0..f.rank() {
-        let norms: Vec<f64> = f
-            .u
-            .iter()
-            .chain(&f.v)
-            .map(|m| (0..m.nrows()).map(|i| m[(i, r)] * m[(i, r)]).sum::<f64>().sqrt())
-            .collect();
+        let norms: Vec<f64> =
+            f.u.iter().chain(&f.v).map(|m| (0..m.nrows()).map(|i| m[(i, r)] * m[(i, r)]).sum::<f64>().sqrt()).collect();
         if norms.iter().any(|&a| !(a > 0.0 && a.is_finite())) {
             continue;
         }

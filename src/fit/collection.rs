@@ -37,9 +37,7 @@ use super::FitError;
 use super::bayes::{BayesSettings, rrr_bayes_moments};
 use super::reference::Reference;
 use super::rrr::{Factors, Moments, Problem, RrrInit, RrrPath, RrrSettings, fit_rrr, fit_rrr_moments};
-use super::uncertainty::{
-    Cov, UncertaintySettings, channel_sigma, closed_form_cov, joint_sigma_m, monte_carlo_cov, sample_cov,
-};
+use super::uncertainty::{Cov, UncertaintySettings, channel_sigma, closed_form_cov, joint_sigma_m, monte_carlo_cov, sample_cov};
 
 /// How each model's ALS starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,9 +92,7 @@ impl CollectionSettings {
             return Err(FitError::Settings(format!("rate must be > 0 Hz, got {rate_hz}")));
         }
         if !(window_s.is_finite() && window_s > 0.0 && horizon_s.is_finite() && horizon_s > 0.0) {
-            return Err(FitError::Settings(format!(
-                "window and horizon must be > 0 s, got l = {window_s} s, k = {horizon_s} s"
-            )));
+            return Err(FitError::Settings(format!("window and horizon must be > 0 s, got l = {window_s} s, k = {horizon_s} s")));
         }
         let window = (window_s * rate_hz).round() as usize;
         let horizon = (horizon_s * rate_hz).round() as usize;
@@ -216,8 +212,7 @@ pub fn fit_collection_with_stats(
         x
     };
     let ext: Vec<[f64; NUM_CHANNELS]> = (0..w + n).map(|e| flat(&reference.mean[(e % n + n - w % n) % n])).collect();
-    let ext_spread: Vec<[f64; NUM_CHANNELS]> =
-        (0..w + n).map(|e| flat(&reference.spread[(e % n + n - w % n) % n])).collect();
+    let ext_spread: Vec<[f64; NUM_CHANNELS]> = (0..w + n).map(|e| flat(&reference.spread[(e % n + n - w % n) % n])).collect();
     let sh = Shared { ext, ext_spread, reference, s: settings };
     let newest: Vec<usize> = (0..).map(|j| w - 1 + j * settings.stride).take_while(|&e| e < w - 1 + n).collect();
 
@@ -303,12 +298,7 @@ pub fn fit_collection_with_stats(
 }
 
 /// Fits model `idx` (newest extended frame `e_new`) and its uncertainty.
-fn fit_model(
-    sh: &Shared<'_>,
-    idx: usize,
-    e_new: usize,
-    init: RrrInit,
-) -> Result<(RegressionModel, Factors, bool), FitError> {
+fn fit_model(sh: &Shared<'_>, idx: usize, e_new: usize, init: RrrInit) -> Result<(RegressionModel, Factors, bool), FitError> {
     let s = sh.s;
     let (w, k) = (s.window, s.horizon);
     let first = e_new + 1 - w;
@@ -352,13 +342,8 @@ fn fit_model(
                     xn[st + k * p] = f[p];
                 }
             }
-            let bs = BayesSettings {
-                rank: s.rrr.rank,
-                lambda: s.rrr.lambda,
-                samples,
-                thin: 1,
-                seed: seed.wrapping_add(idx as u64),
-            };
+            let bs =
+                BayesSettings { rank: s.rrr.rank, lambda: s.rrr.lambda, samples, thin: 1, seed: seed.wrapping_add(idx as u64) };
             let draws = rrr_bayes_moments(&mo, fit.factors.clone(), &xn, k, &bs).map_err(err)?;
             // per step: the draws' 30 channels, row after row
             (0..k)
@@ -383,14 +368,8 @@ fn fit_model(
         }
         sigma_m.extend_from_slice(&joint_sigma_m(&alpha, cov, &sh.reference.bone_lengths));
     }
-    let rm = RegressionModel {
-        newest: e_new,
-        b,
-        sigma_angle,
-        sigma_m,
-        objective: fit.final_objective(),
-        sweeps: fit.sweeps as u32,
-    };
+    let rm =
+        RegressionModel { newest: e_new, b, sigma_angle, sigma_m, objective: fit.final_objective(), sweeps: fit.sweeps as u32 };
     Ok((rm, fit.factors, fit.converged))
 }
 

@@ -79,9 +79,10 @@ pub fn fit_recordings(recs: &[Recording], o: &RecordingFitOptions) -> Result<(Mo
                 r.rate_hz, rate
             )));
         }
-        let track = r.people.get(o.person).ok_or_else(|| {
-            FitError::Settings(format!("{name}: no person {} (it has {} tracks)", o.person, r.people.len()))
-        })?;
+        let track = r
+            .people
+            .get(o.person)
+            .ok_or_else(|| FitError::Settings(format!("{name}: no person {} (it has {} tracks)", o.person, r.people.len())))?;
         let frames = &track.frames;
         let ranges = match (&o.cycles, &r.cycle_starts) {
             (CycleSource::Starts(s), _) => cycles_from_starts(s, frames.len())?,
@@ -113,12 +114,7 @@ pub fn fit_recordings(recs: &[Recording], o: &RecordingFitOptions) -> Result<(Mo
     let refs: Vec<&[Pose]> = cycles.iter().map(|c| c.as_slice()).collect();
     let reference = build_reference(&refs, &o.reference)?;
     let rate = rate / o.downsample as f64;
-    tracing::info!(
-        cycles = cycles.len(),
-        reference_frames = reference.mean.len(),
-        rate_hz = rate,
-        "reference built"
-    );
+    tracing::info!(cycles = cycles.len(), reference_frames = reference.mean.len(), rate_hz = rate, "reference built");
     let provenance = Provenance {
         recordings: o.names.clone(),
         cycles: labels,

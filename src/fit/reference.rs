@@ -52,12 +52,7 @@ pub struct ReferenceSettings {
 pub fn cycles_from_starts(starts: &[usize], frames: usize) -> Result<Vec<Range<usize>>, FitError> {
     for (i, w) in starts.windows(2).enumerate() {
         if w[1] <= w[0] {
-            return Err(FitError::Cycles(format!(
-                "cycle starts must increase: start {} = {} follows {}",
-                i + 1,
-                w[1],
-                w[0]
-            )));
+            return Err(FitError::Cycles(format!("cycle starts must increase: start {} = {} follows {}", i + 1, w[1], w[0])));
         }
     }
     if let Some(&last) = starts.last() {
@@ -138,11 +133,8 @@ pub fn build_reference(cycles: &[&[Pose]], settings: &ReferenceSettings) -> Resu
     if n < 2 {
         return Err(FitError::Settings(format!("reference length must be ≥ 2 frames, got {n}")));
     }
-    let resampled: Vec<Vec<Angles>> = cycles
-        .iter()
-        .enumerate()
-        .map(|(i, c)| angles_of(c, i).map(|a| resample(&a, n)))
-        .collect::<Result<_, _>>()?;
+    let resampled: Vec<Vec<Angles>> =
+        cycles.iter().enumerate().map(|(i, c)| angles_of(c, i).map(|a| resample(&a, n))).collect::<Result<_, _>>()?;
     let k = resampled.len() as f64;
     let mut mean = vec![[[0.0; 3]; NUM_JOINTS]; n];
     let mut spread = vec![[[0.0; 3]; NUM_JOINTS]; n];
@@ -211,7 +203,8 @@ mod tests {
         assert_eq!(r.mean.len(), 100, "median length");
         assert_eq!(r.cycles_used, 3);
         // per step: the mean and the sample sd of the three resampled angle series
-        let rs: Vec<Vec<Angles>> = [&a, &b, &c].iter().enumerate().map(|(i, x)| resample(&angles_of(x, i).unwrap(), 100)).collect();
+        let rs: Vec<Vec<Angles>> =
+            [&a, &b, &c].iter().enumerate().map(|(i, x)| resample(&angles_of(x, i).unwrap(), 100)).collect();
         for t in [0, 17, 50, 99] {
             for (j, v) in [(9, 0), (9, 1), (8, 2), (5, 1)] {
                 let xs: Vec<f64> = rs.iter().map(|x| x[t][j][v]).collect();

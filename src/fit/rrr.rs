@@ -174,19 +174,11 @@ pub struct Problem<'a> {
 
 impl<'a> Problem<'a> {
     /// Checks sizes and finiteness.
-    pub fn new(
-        n: usize,
-        p_dims: &'a [usize],
-        q_dims: &'a [usize],
-        x: &'a [f64],
-        y: &'a [f64],
-    ) -> Result<Self, RrrError> {
+    pub fn new(n: usize, p_dims: &'a [usize], q_dims: &'a [usize], x: &'a [f64], y: &'a [f64]) -> Result<Self, RrrError> {
         let p: usize = p_dims.iter().product();
         let q: usize = q_dims.iter().product();
         if n == 0 || p_dims.is_empty() || q_dims.is_empty() || p == 0 || q == 0 {
-            return Err(RrrError::Shape(format!(
-                "need N ≥ 1 and non-empty modes, got N = {n}, P = {p_dims:?}, Q = {q_dims:?}"
-            )));
+            return Err(RrrError::Shape(format!("need N ≥ 1 and non-empty modes, got N = {n}, P = {p_dims:?}, Q = {q_dims:?}")));
         }
         if x.len() != n * p || y.len() != n * q {
             return Err(RrrError::Shape(format!(
@@ -879,17 +871,9 @@ pub fn fit_rrr_moments(mo: &Moments, settings: &RrrSettings, init: RrrInit) -> R
 /// # Errors
 /// When `k` exceeds either order, the data lengths disagree with the dimensions, or the
 /// contracted sizes differ.
-pub fn ctprod(
-    a: &[f64],
-    a_dims: &[usize],
-    b: &[f64],
-    b_dims: &[usize],
-    k: usize,
-) -> Result<(Vec<f64>, Vec<usize>), RrrError> {
+pub fn ctprod(a: &[f64], a_dims: &[usize], b: &[f64], b_dims: &[usize], k: usize) -> Result<(Vec<f64>, Vec<usize>), RrrError> {
     if k > a_dims.len() || k > b_dims.len() {
-        return Err(RrrError::Shape(format!(
-            "ctprod: K = {k} exceeds the orders of A ({a_dims:?}) or B ({b_dims:?})"
-        )));
+        return Err(RrrError::Shape(format!("ctprod: K = {k} exceeds the orders of A ({a_dims:?}) or B ({b_dims:?})")));
     }
     let rows: usize = a_dims[..a_dims.len() - k].iter().product();
     let inner_a: usize = a_dims[a_dims.len() - k..].iter().product();

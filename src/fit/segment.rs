@@ -205,7 +205,11 @@ pub fn lowpass(x: &[f64], rate_hz: f64, cutoff_hz: f64) -> Result<Vec<f64>, Segm
         return Err(SegmentError::BadSetting { name: "rate_hz", value: rate_hz.to_string(), expected: "a positive rate" });
     }
     if !(cutoff_hz.is_finite() && cutoff_hz > 0.0) {
-        return Err(SegmentError::BadSetting { name: "cutoff_hz", value: cutoff_hz.to_string(), expected: "a positive frequency" });
+        return Err(SegmentError::BadSetting {
+            name: "cutoff_hz",
+            value: cutoff_hz.to_string(),
+            expected: "a positive frequency",
+        });
     }
     let n = x.len();
     if n < 3 {
@@ -327,13 +331,25 @@ fn argmin(x: &[f64], a: usize, b: usize) -> usize {
 /// The seed's detection on one signal (see the module doc).
 pub fn detect(signal: &[f64], rate_hz: f64, s: &SegmentSettings) -> Result<Detection, SegmentError> {
     if s.peaks_per_cycle == 0 || s.peaks_per_cycle > 1000 {
-        return Err(SegmentError::BadSetting { name: "peaks_per_cycle", value: s.peaks_per_cycle.to_string(), expected: "1 to 1000" });
+        return Err(SegmentError::BadSetting {
+            name: "peaks_per_cycle",
+            value: s.peaks_per_cycle.to_string(),
+            expected: "1 to 1000",
+        });
     }
     if !(s.min_prominence.is_finite() && (0.0..=1.0).contains(&s.min_prominence)) {
-        return Err(SegmentError::BadSetting { name: "min_prominence", value: s.min_prominence.to_string(), expected: "a fraction in [0, 1]" });
+        return Err(SegmentError::BadSetting {
+            name: "min_prominence",
+            value: s.min_prominence.to_string(),
+            expected: "a fraction in [0, 1]",
+        });
     }
     if !(s.min_distance_s.is_finite() && s.min_distance_s >= 0.0) {
-        return Err(SegmentError::BadSetting { name: "min_distance_s", value: s.min_distance_s.to_string(), expected: "a non-negative time" });
+        return Err(SegmentError::BadSetting {
+            name: "min_distance_s",
+            value: s.min_distance_s.to_string(),
+            expected: "a non-negative time",
+        });
     }
     let mut filtered = lowpass(signal, rate_hz, s.cutoff_hz)?;
     if s.troughs {
@@ -365,10 +381,7 @@ pub fn from_boundaries(b: &[usize], frames: usize) -> Result<Vec<Cycle>, Segment
     if b.windows(2).any(|w| w[1] <= w[0]) || b.iter().any(|&x| x >= frames) {
         return Err(SegmentError::BadBoundaries { frames, boundaries: b.to_vec() });
     }
-    Ok(b.iter()
-        .enumerate()
-        .map(|(i, &s)| Cycle { start: s, end: b.get(i + 1).copied().unwrap_or(frames) })
-        .collect())
+    Ok(b.iter().enumerate().map(|(i, &s)| Cycle { start: s, end: b.get(i + 1).copied().unwrap_or(frames) }).collect())
 }
 
 /// The whole clip as one cycle.
@@ -422,7 +435,13 @@ mod tests {
     fn four_peaks_per_cycle_give_the_cycles_back() {
         let lens = [600, 720, 540, 660, 700];
         let (x, starts) = bumpy(&lens, 4, 0.2);
-        let s = SegmentSettings { cutoff_hz: 1.0, peaks_per_cycle: 4, min_prominence: 0.1, min_distance_s: 0.8, ..Default::default() };
+        let s = SegmentSettings {
+            cutoff_hz: 1.0,
+            peaks_per_cycle: 4,
+            min_prominence: 0.1,
+            min_distance_s: 0.8,
+            ..Default::default()
+        };
         let d = detect(&x, 60.0, &s).unwrap();
         assert_eq!(d.peaks.len(), 20, "{:?}", d.peaks);
         assert_eq!(d.cycles.len(), 5);
@@ -445,9 +464,8 @@ mod tests {
             })
             .collect();
         let y = lowpass(&x, rate, 0.5).unwrap();
-        let err = (200..1000)
-            .map(|i| (y[i] - (2.0 * std::f64::consts::PI * 0.1 * i as f64 / rate).sin()).abs())
-            .fold(0.0, f64::max);
+        let err =
+            (200..1000).map(|i| (y[i] - (2.0 * std::f64::consts::PI * 0.1 * i as f64 / rate).sin()).abs()).fold(0.0, f64::max);
         assert!(err < 0.02, "residual {err}");
         // at the cutoff the gain is 1/√2
         let z: Vec<f64> = (0..6000).map(|i| (2.0 * std::f64::consts::PI * 0.5 * i as f64 / rate).cos()).collect();
@@ -466,7 +484,10 @@ mod tests {
 
     #[test]
     fn boundaries_and_channels() {
-        assert_eq!(from_boundaries(&[0, 10, 25], 40).unwrap(), vec![Cycle { start: 0, end: 10 }, Cycle { start: 10, end: 25 }, Cycle { start: 25, end: 40 }]);
+        assert_eq!(
+            from_boundaries(&[0, 10, 25], 40).unwrap(),
+            vec![Cycle { start: 0, end: 10 }, Cycle { start: 10, end: 25 }, Cycle { start: 25, end: 40 }]
+        );
         assert!(from_boundaries(&[0, 10, 10], 40).is_err());
         assert!(from_boundaries(&[0, 50], 40).is_err());
         assert_eq!(parse_channel("head:z"), Some(23));

@@ -117,14 +117,7 @@ pub fn encode_flags(f: &HazardFlags, out: &mut [u8; FLAGS_BYTES]) {
     for v in [f.person, f.level, f.reasons, f.joints, f.limbs, f.links, f.phase_index, f.model_index] {
         w.u32(v);
     }
-    for v in [
-        f.min_separation_m,
-        f.protective_distance_m,
-        f.time_to_contact_s,
-        f.speed_scale,
-        f.match_cost,
-        f.phase,
-    ] {
+    for v in [f.min_separation_m, f.protective_distance_m, f.time_to_contact_s, f.speed_scale, f.match_cost, f.phase] {
         w.f32(v);
     }
     w.u32(f._reserved[0]);

@@ -185,11 +185,13 @@ pub fn run(
     start: &mut dyn FnMut(usize) -> Result<Child, LatencyError>,
     log: &dyn Fn(usize) -> String,
 ) -> Result<ProductResult, LatencyError> {
-    let robot_model = RobotModel::load(&spec.robot)
-        .map_err(|e| LatencyError::Compute(format!("robot model {}: {e}", spec.robot.display())))?;
-    let plan = pick_and_place(&robot_model, &PickPlaceSettings::default()).map_err(|e| LatencyError::Compute(format!("robot plan: {e}")))?;
+    let robot_model =
+        RobotModel::load(&spec.robot).map_err(|e| LatencyError::Compute(format!("robot model {}: {e}", spec.robot.display())))?;
+    let plan = pick_and_place(&robot_model, &PickPlaceSettings::default())
+        .map_err(|e| LatencyError::Compute(format!("robot plan: {e}")))?;
     let names = ServiceNames::with_prefix(&spec.prefix);
-    let ipc = Ipc::open("forewarn-latency-driver", &names, &Capacities::default()).map_err(|e| LatencyError::Transfer(e.to_string()))?;
+    let ipc = Ipc::open("forewarn-latency-driver", &names, &Capacities::default())
+        .map_err(|e| LatencyError::Transfer(e.to_string()))?;
     let rx = ipc.hazard_receiver().map_err(|e| LatencyError::Transfer(e.to_string()))?;
     let tx = (
         ipc.pose_sender().map_err(|e| LatencyError::Transfer(e.to_string()))?,

@@ -188,7 +188,11 @@ impl ModeReport {
             compute_p50_us: us(r.compute.p50_ns),
             compute_p999_us: us(r.compute.p999_ns),
             allocations_per_frame: s.allocations_per_frame(),
-            alloc_bytes_per_frame: if s.steady_answered == 0 { 0.0 } else { s.steady_alloc_bytes as f64 / s.steady_answered as f64 },
+            alloc_bytes_per_frame: if s.steady_answered == 0 {
+                0.0
+            } else {
+                s.steady_alloc_bytes as f64 / s.steady_answered as f64
+            },
             load_threads,
             seconds,
             memory: super::report::memory_check(&rss),
@@ -204,7 +208,20 @@ pub fn table(rows: &[ModeReport]) -> String {
     let mut s = String::new();
     s.push_str(&format!(
         "{:<28} {:>7} {:>7} {:>7} {:>8} {:>8} | {:>7} {:>7} {:>6} | {:>7} {:>8} | {:>6} {:>5} {:>7}\n",
-        "mode", "p50µs", "p90µs", "p99µs", "p99.9µs", "maxµs", "flr50", "flr99", "×p50", "cmp50", "cmp99.9", "frames", "lost", "alloc/f"
+        "mode",
+        "p50µs",
+        "p90µs",
+        "p99µs",
+        "p99.9µs",
+        "maxµs",
+        "flr50",
+        "flr99",
+        "×p50",
+        "cmp50",
+        "cmp99.9",
+        "frames",
+        "lost",
+        "alloc/f"
     ));
     for r in rows {
         s.push_str(&format!(
@@ -271,13 +288,14 @@ pub fn picture(rows: &[ModeReport], path: &Path) -> anyhow::Result<()> {
         let mut b = ChartBuilder::on(area);
         b.margin(12);
         if text {
-            b.caption(format!("{}: end to end (red) p99 {:.0} µs, floor (blue) p99 {:.0} µs", r.mode, r.p99_us, r.floor_p99_us), ("sans-serif", 16))
-                .x_label_area_size(30)
-                .y_label_area_size(50);
+            b.caption(
+                format!("{}: end to end (red) p99 {:.0} µs, floor (blue) p99 {:.0} µs", r.mode, r.p99_us, r.floor_p99_us),
+                ("sans-serif", 16),
+            )
+            .x_label_area_size(30)
+            .y_label_area_size(50);
         }
-        let mut chart = b
-            .build_cartesian_2d(0f64..xmax, (ymin..ymax).log_scale())
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let mut chart = b.build_cartesian_2d(0f64..xmax, (ymin..ymax).log_scale()).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         if text {
             chart
                 .configure_mesh()
@@ -287,7 +305,14 @@ pub fn picture(rows: &[ModeReport], path: &Path) -> anyhow::Result<()> {
                 .draw()
                 .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         } else {
-            chart.configure_mesh().disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(0).draw().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .disable_y_mesh()
+                .x_labels(0)
+                .y_labels(0)
+                .draw()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
         }
         chart.draw_series(LineSeries::new(floor, BLUE.mix(0.8).stroke_width(2))).map_err(|e| anyhow::anyhow!("{e:?}"))?;
         chart.draw_series(LineSeries::new(e2e, RED.stroke_width(2))).map_err(|e| anyhow::anyhow!("{e:?}"))?;
@@ -295,7 +320,6 @@ pub fn picture(rows: &[ModeReport], path: &Path) -> anyhow::Result<()> {
     root.present().map_err(|e| anyhow::anyhow!("{e:?}"))?;
     Ok(())
 }
-
 
 #[cfg(test)]
 mod tests {

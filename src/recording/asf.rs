@@ -185,11 +185,7 @@ fn three(path: &Path, ln: usize, what: &str, toks: &[&str]) -> Result<Vec3, Reco
     if toks.len() < 3 {
         return Err(RecordingError::parse(path, ln, format!("three numbers for {what}"), toks.join(" ")));
     }
-    Ok([
-        parse_f64(path, ln, what, toks[0])?,
-        parse_f64(path, ln, what, toks[1])?,
-        parse_f64(path, ln, what, toks[2])?,
-    ])
+    Ok([parse_f64(path, ln, what, toks[0])?, parse_f64(path, ln, what, toks[1])?, parse_f64(path, ln, what, toks[2])?])
 }
 
 /// Parse ASF text (bytes, any line endings); `path` names errors.
@@ -314,9 +310,8 @@ pub fn parse_asf(bytes: &[u8], path: &Path) -> Result<Skeleton, RecordingError> 
                             "axis" => {
                                 let a = three(path, ln, "bone axis", &toks[1..])?;
                                 let o = match toks.get(4) {
-                                    Some(o) => axis_order(o).ok_or_else(|| {
-                                        RecordingError::parse(path, ln, "an axis order such as XYZ", *o)
-                                    })?,
+                                    Some(o) => axis_order(o)
+                                        .ok_or_else(|| RecordingError::parse(path, ln, "an axis order such as XYZ", *o))?,
                                     None => [0, 1, 2],
                                 };
                                 b.axis = Some((a, o));
@@ -472,7 +467,10 @@ impl Skeleton {
                 m = matmul(&rot(axis, f.bones.get(b).map_or(0.0, |v| v[k]) * r), &m);
             }
             let rb = matmul(&matmul(&matmul(&pr, &bone.c), &m), &bone.ct);
-            let off = matvec(&rb, &[bone.direction[0] * bone.length * s, bone.direction[1] * bone.length * s, bone.direction[2] * bone.length * s]);
+            let off = matvec(
+                &rb,
+                &[bone.direction[0] * bone.length * s, bone.direction[1] * bone.length * s, bone.direction[2] * bone.length * s],
+            );
             ends[b] = [pp[0] + off[0], pp[1] + off[1], pp[2] + off[2]];
             rots[b] = rb;
         }

@@ -118,10 +118,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
     let lines: Vec<(usize, &str)> = numbered_lines(&text).collect();
     let motion_at = lines.iter().position(|(_, l)| l.trim() == "MOTION");
     let hier_lines = &lines[..motion_at.unwrap_or(lines.len())];
-    let mut tk = Tokens {
-        toks: hier_lines.iter().flat_map(|&(n, l)| l.split_whitespace().map(move |t| (n, t))).collect(),
-        i: 0,
-    };
+    let mut tk = Tokens { toks: hier_lines.iter().flat_map(|&(n, l)| l.split_whitespace().map(move |t| (n, t))).collect(), i: 0 };
     let expect = |tk: &mut Tokens, what: &str| -> Result<(), RecordingError> {
         match tk.next() {
             Some((_, t)) if t == what => Ok(()),
@@ -150,7 +147,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
         match t {
             "ROOT" | "JOINT" => {
                 if (t == "ROOT") != stack.is_empty() || (t == "ROOT" && root_seen) {
-                    return Err(RecordingError::parse(path, n, if t == "ROOT" { "one ROOT at the top" } else { "JOINT inside a joint" }, t));
+                    return Err(RecordingError::parse(
+                        path,
+                        n,
+                        if t == "ROOT" { "one ROOT at the top" } else { "JOINT inside a joint" },
+                        t,
+                    ));
                 }
                 if stack.last().is_some_and(|s| s.is_none()) {
                     return Err(RecordingError::parse(path, n, "`}` closing the End Site", t));
@@ -168,7 +170,11 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
                 if tk.toks.get(tk.i).is_some_and(|x| x.1 == "CHANNELS") {
                     tk.next();
                     let (cn, ct) = tk.next().unwrap_or((tk.line(), ""));
-                    let k: usize = ct.parse().ok().filter(|&k| k <= 6).ok_or_else(|| RecordingError::parse(path, cn, "a channel count 0–6", ct))?;
+                    let k: usize = ct
+                        .parse()
+                        .ok()
+                        .filter(|&k| k <= 6)
+                        .ok_or_else(|| RecordingError::parse(path, cn, "a channel count 0–6", ct))?;
                     for _ in 0..k {
                         let (cn, c) = tk.next().unwrap_or((tk.line(), ""));
                         channels.push(match c.to_ascii_lowercase().as_str() {
@@ -183,7 +189,14 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
                     }
                     nch += k;
                 }
-                joints.push(BvhJoint { name, parent: stack.last().copied().flatten(), offset, channels, first_channel, end_site: None });
+                joints.push(BvhJoint {
+                    name,
+                    parent: stack.last().copied().flatten(),
+                    offset,
+                    channels,
+                    first_channel,
+                    end_site: None,
+                });
                 stack.push(Some(joints.len() - 1));
             }
             "End" => {
@@ -233,7 +246,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
     for &(n, l) in it {
         let vals: Vec<&str> = l.split_whitespace().collect();
         if vals.len() != nch {
-            return Err(RecordingError::parse(path, n, format!("{nch} channel values (frame {})", got + 1), format!("{} values", vals.len())));
+            return Err(RecordingError::parse(
+                path,
+                n,
+                format!("{nch} channel values (frame {})", got + 1),
+                format!("{} values", vals.len()),
+            ));
         }
         for v in vals {
             motion.push(parse_f64(path, n, "a channel value", v)?);
@@ -241,7 +259,12 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Bvh, RecordingError> {
         got += 1;
     }
     if got != frames {
-        return Err(RecordingError::parse(path, lines.len(), format!("{frames} frames as `Frames:` says"), format!("{got} frames")));
+        return Err(RecordingError::parse(
+            path,
+            lines.len(),
+            format!("{frames} frames as `Frames:` says"),
+            format!("{got} frames"),
+        ));
     }
     if got == 0 {
         return Err(RecordingError::invalid(path, "no frames"));
@@ -305,12 +328,12 @@ impl Bvh {
         let names: Vec<String> = self.joints.iter().map(|j| norm_name(&j.name)).collect();
         let mut out = [0usize; NUM_JOINTS];
         for j in 0..NUM_JOINTS {
-            out[j] = CANDIDATES[j]
-                .iter()
-                .find_map(|c| names.iter().position(|n| n == c))
-                .ok_or_else(|| {
-                    RecordingError::invalid(path, format!("no BVH joint for {} (looked for {})", JOINT_NAMES[j], CANDIDATES[j].join(", ")))
-                })?;
+            out[j] = CANDIDATES[j].iter().find_map(|c| names.iter().position(|n| n == c)).ok_or_else(|| {
+                RecordingError::invalid(
+                    path,
+                    format!("no BVH joint for {} (looked for {})", JOINT_NAMES[j], CANDIDATES[j].join(", ")),
+                )
+            })?;
         }
         Ok(out)
     }
@@ -332,11 +355,8 @@ impl Bvh {
         let want: f64 = if legs { 1.7 } else { 0.75 };
         let h = hi - lo;
         let units = [1.0, 0.01, 0.001, 0.0254, 0.0254 / 0.45];
-        let best = units
-            .iter()
-            .copied()
-            .min_by(|a, b| (h * a / want).ln().abs().total_cmp(&(h * b / want).ln().abs()))
-            .unwrap_or(1.0);
+        let best =
+            units.iter().copied().min_by(|a, b| (h * a / want).ln().abs().total_cmp(&(h * b / want).ln().abs())).unwrap_or(1.0);
         if !(h.is_finite() && h > 0.0) || (h * best / want).ln().abs() > 1.6f64.ln() {
             return Err(RecordingError::invalid(
                 path,

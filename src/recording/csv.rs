@@ -91,9 +91,10 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
                     match k {
                         "rate_hz" => {
                             let r = parse_f64(path, ln, "rate_hz", v)?;
-                            rate = Some(check_rate(path, r).map_err(|_| {
-                                RecordingError::parse(path, ln, "a frame rate in (0, 100000] Hz", v)
-                            })?);
+                            rate = Some(
+                                check_rate(path, r)
+                                    .map_err(|_| RecordingError::parse(path, ln, "a frame rate in (0, 100000] Hz", v))?,
+                            );
                         }
                         "subject" => subject = Some(v.to_string()).filter(|s| !s.is_empty()),
                         "task" => task = Some(v.to_string()).filter(|s| !s.is_empty()),
@@ -102,12 +103,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
                                 "true" | "1" | "yes" => true,
                                 "false" | "0" | "no" => false,
                                 _ => {
-                                    return Err(RecordingError::parse(
-                                        path,
-                                        ln,
-                                        "`true` or `false` for synthetic",
-                                        v,
-                                    ));
+                                    return Err(RecordingError::parse(path, ln, "`true` or `false` for synthetic", v));
                                 }
                             }
                         }
@@ -115,12 +111,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
                             let mut cs = Vec::new();
                             for tok in v.split([' ', ',', '\t']).filter(|s| !s.is_empty()) {
                                 let f = tok.parse::<usize>().map_err(|_| {
-                                    RecordingError::parse(
-                                        path,
-                                        ln,
-                                        "frame indices (non-negative integers) for cycle_starts",
-                                        tok,
-                                    )
+                                    RecordingError::parse(path, ln, "frame indices (non-negative integers) for cycle_starts", tok)
                                 })?;
                                 if cs.last().is_some_and(|&l| f <= l) {
                                     return Err(RecordingError::parse(
@@ -195,12 +186,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
     }
 
     if header.is_none() {
-        return Err(RecordingError::parse(
-            path,
-            0,
-            "a header row `t,person,hip_x,hip_y,hip_z,…`",
-            "end of file",
-        ));
+        return Err(RecordingError::parse(path, 0, "a header row `t,person,hip_x,hip_y,hip_z,…`", "end of file"));
     }
     if rows.is_empty() {
         return Err(RecordingError::invalid(path, "no data rows after the header row"));
@@ -211,11 +197,8 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
     };
     let t0 = rows.iter().map(|r| r.t).fold(f64::INFINITY, f64::min);
     let max_frames = (rows.len().saturating_mul(100)).saturating_add(10_000).min(50_000_000);
-    let mut tracks: Vec<Track> = names
-        .iter()
-        .enumerate()
-        .map(|(i, n)| Track::new(if n.is_empty() { format!("person{i}") } else { n.clone() }))
-        .collect();
+    let mut tracks: Vec<Track> =
+        names.iter().enumerate().map(|(i, n)| Track::new(if n.is_empty() { format!("person{i}") } else { n.clone() })).collect();
     let mut seen_line: Vec<Vec<usize>> = vec![Vec::new(); tracks.len()];
     let mut n_frames = 0usize;
     for r in &rows {
@@ -279,25 +262,13 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
         }
         None => None,
     };
-    Ok(Recording {
-        source: path.to_path_buf(),
-        rate_hz: rate,
-        subject,
-        task,
-        synthetic,
-        cycle_starts,
-        people: tracks,
-    })
+    Ok(Recording { source: path.to_path_buf(), rate_hz: rate, subject, task, synthetic, cycle_starts, people: tracks })
 }
 
 /// Column count, `t` column, `person` column, joint-axis columns.
 type Header = (usize, usize, Option<usize>, [[usize; 3]; NUM_JOINTS]);
 
-fn parse_header(
-    path: &Path,
-    ln: usize,
-    line: &str,
-) -> Result<Header, RecordingError> {
+fn parse_header(path: &Path, ln: usize, line: &str) -> Result<Header, RecordingError> {
     let cols: Vec<&str> = line.split(',').map(|s| s.trim()).collect();
     let find = |name: &str| cols.iter().position(|c| c.eq_ignore_ascii_case(name));
     let expected = "a header row `t,person,hip_x,hip_y,hip_z,…` naming t and the 30 joint columns";
@@ -312,12 +283,7 @@ fn parse_header(
             match find(&col) {
                 Some(c) => j[ji][v] = c,
                 None => {
-                    return Err(RecordingError::parse(
-                        path,
-                        ln,
-                        format!("{expected} (no `{col}` column)"),
-                        line,
-                    ));
+                    return Err(RecordingError::parse(path, ln, format!("{expected} (no `{col}` column)"), line));
                 }
             }
         }

@@ -151,8 +151,7 @@ pub fn inspect(rec: &Recording, s: &InspectSettings) -> Report {
         let mut found = 0u32;
         t.valid.iter().for_each(|v| found |= v);
         any_joint |= found;
-        let joints: Vec<String> =
-            (0..NUM_JOINTS).filter(|j| found & (1 << j) != 0).map(|j| JOINT_NAMES[j].to_string()).collect();
+        let joints: Vec<String> = (0..NUM_JOINTS).filter(|j| found & (1 << j) != 0).map(|j| JOINT_NAMES[j].to_string()).collect();
         for j in (0..NUM_JOINTS).filter(|j| found & (1 << j) == 0) {
             warnings.push(format!("{}: joint {} is never tracked", t.name, JOINT_NAMES[j]));
         }
@@ -329,7 +328,15 @@ impl Report {
             self.people.len()
         );
         for p in &self.people {
-            let _ = writeln!(o, "\nperson {}: {} frames, joints {}/{}: {}", p.name, p.frames, p.joints.len(), NUM_JOINTS, p.joints.join(" "));
+            let _ = writeln!(
+                o,
+                "\nperson {}: {} frames, joints {}/{}: {}",
+                p.name,
+                p.frames,
+                p.joints.len(),
+                NUM_JOINTS,
+                p.joints.join(" ")
+            );
             let _ = writeln!(o, "  bone                  median m  spread m (p5-p95)    min m    max m   drift m");
             for b in BONE_NAMES {
                 if let Some(st) = p.bones.get(b) {

@@ -29,8 +29,7 @@ use super::{Recording, RecordingError, Track, check_rate};
 use crate::skeleton::{NUM_JOINTS, Vec3};
 
 /// Segment file name part per joint, in skeleton order.
-pub const SEGMENTS: [&str; NUM_JOINTS] =
-    ["hip", "ab", "neck", "head", "LUArm", "LFArm", "LHand", "RUArm", "RFArm", "RHand"];
+pub const SEGMENTS: [&str; NUM_JOINTS] = ["hip", "ab", "neck", "head", "LUArm", "LFArm", "LHand", "RUArm", "RFArm", "RHand"];
 
 /// The two people of a handover.
 pub const PEOPLE: [&str; 2] = ["giver", "taker"];
@@ -82,10 +81,7 @@ pub fn read_folder(dir: &Path, rate: Option<f64>) -> Result<Recording, Recording
     let rate_hz = check_rate(dir, rate.unwrap_or(RATE_HZ))?;
     let mut people = Vec::new();
     for person in PEOPLE {
-        let files: Vec<_> = SEGMENTS
-            .iter()
-            .map(|s| dir.join(format!("{person}_{s}_pose_saved.csv")))
-            .collect();
+        let files: Vec<_> = SEGMENTS.iter().map(|s| dir.join(format!("{person}_{s}_pose_saved.csv"))).collect();
         let present = files.iter().filter(|f| f.is_file()).count();
         if present == 0 {
             continue;
@@ -146,7 +142,8 @@ mod tests {
 
     #[test]
     fn segment_rows_parse_with_gaps_and_errors_name_the_line() {
-        let p = parse_segment(b"x,y,z,q0,q1,q2,q3\r\n1,2,3,0,0,0,1\r\nnan,nan,nan,0,0,0,1\r\n,,,,,,\r\n", Path::new("s.csv")).unwrap();
+        let p = parse_segment(b"x,y,z,q0,q1,q2,q3\r\n1,2,3,0,0,0,1\r\nnan,nan,nan,0,0,0,1\r\n,,,,,,\r\n", Path::new("s.csv"))
+            .unwrap();
         assert_eq!(p, vec![Some([1.0, 2.0, 3.0]), None, None]);
         let e = parse_segment(b"x,y,z\n1,2,zz\n", Path::new("s.csv")).unwrap_err().to_string();
         assert!(e.contains("s.csv:2") && e.contains("z (metres)"), "{e}");

@@ -98,12 +98,7 @@ pub enum RecordingError {
 }
 
 impl RecordingError {
-    pub(crate) fn parse(
-        path: &Path,
-        line: usize,
-        expected: impl Into<String>,
-        found: impl AsRef<str>,
-    ) -> Self {
+    pub(crate) fn parse(path: &Path, line: usize, expected: impl Into<String>, found: impl AsRef<str>) -> Self {
         let f = found.as_ref();
         let found = if f.is_empty() {
             "nothing".to_string()
@@ -196,11 +191,7 @@ pub fn detect_format(path: &Path) -> Result<Format, RecordingError> {
     } else if first.eq_ignore_ascii_case("x,y,z,q0,q1,q2,q3") {
         Ok(Format::KthFolder)
     } else if first.starts_with('#') || first.starts_with("t,") {
-        if text.contains(":FULLY-SPECIFIED") {
-            Ok(Format::Amc)
-        } else {
-            Ok(Format::Csv)
-        }
+        if text.contains(":FULLY-SPECIFIED") { Ok(Format::Amc) } else { Ok(Format::Csv) }
     } else if first.starts_with(':') {
         Ok(Format::Amc)
     } else if ext.as_deref() == Some("csv") {

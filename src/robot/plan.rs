@@ -98,7 +98,12 @@ pub struct Plan {
 ///
 /// # Errors
 /// [`PlanError::Unreachable`] if the residual stays above 1e-7.
-pub fn solve_ik(model: &RobotModel, target: Vec3, seed: &[f64; MAX_JOINTS], what: &'static str) -> Result<[f64; MAX_JOINTS], PlanError> {
+pub fn solve_ik(
+    model: &RobotModel,
+    target: Vec3,
+    seed: &[f64; MAX_JOINTS],
+    what: &'static str,
+) -> Result<[f64; MAX_JOINTS], PlanError> {
     let n = model.dof().min(6);
     let mut q = *seed;
     let mut frames = [Frame::identity(); MAX_JOINTS + 1];
