@@ -1042,11 +1042,11 @@ impl Tally {
             return false;
         }
         let i = usize::from(is_floor);
-        if let Some(l) = self.last.get(i).copied().flatten() {
-            if a.pose_seq <= l {
-                self.dup += 1;
-                return true;
-            }
+        if let Some(l) = self.last.get(i).copied().flatten()
+            && a.pose_seq <= l
+        {
+            self.dup += 1;
+            return true;
         }
         if let Some(l) = self.last.get_mut(i) {
             *l = Some(a.pose_seq);

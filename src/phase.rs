@@ -372,8 +372,7 @@ fn subsequence_dtw<'a, A: Acc>(rows: impl Iterator<Item = &'a [f32]>, acc: &mut 
         *a = A::start(*d);
     }
     let mut count = 1usize;
-    loop {
-        let Some(r1) = rows.next() else { break };
+    while let Some(r1) = rows.next() {
         let Some(r2) = rows.next() else {
             dtw_block([r1], acc);
             count += 1;
@@ -761,7 +760,7 @@ impl PhaseMatcher {
         }
         // coarse row every coarse_step frames
         let step = self.settings.coarse_step as u64;
-        let coarse_now = (self.observed - 1) % step == 0;
+        let coarse_now = (self.observed - 1).is_multiple_of(step);
         if coarse_now {
             let cl = self.coarse_len;
             let x = self.x32;

@@ -920,11 +920,11 @@ impl Predictor {
             }
         }
         for j in 0..NUM_JOINTS {
-            if accepted & (1 << j) != 0 {
-                if let (Some(h), Some(o), Some(s)) = (self.held.get_mut(j), obs.get(j), self.seen_ns.get_mut(j)) {
-                    *h = *o;
-                    *s = stamp;
-                }
+            if accepted & (1 << j) != 0
+                && let (Some(h), Some(o), Some(s)) = (self.held.get_mut(j), obs.get(j), self.seen_ns.get_mut(j))
+            {
+                *h = *o;
+                *s = stamp;
             }
         }
         self.ever_seen |= accepted;

@@ -671,10 +671,11 @@ mod tests {
         // Frames stop: within the watchdog (+ a tick) the heartbeat turns to pose-stale STOP.
         let t2 = std::time::Instant::now();
         let stale = loop {
-            if let Some(a) = flags_rx.receive().expect("rx") {
-                if a.person == 1 && a.reasons & reason::POSE_STALE != 0 {
-                    break a;
-                }
+            if let Some(a) = flags_rx.receive().expect("rx")
+                && a.person == 1
+                && a.reasons & reason::POSE_STALE != 0
+            {
+                break a;
             }
             assert!(t2.elapsed() < Duration::from_secs(5), "no pose-stale STOP");
             std::thread::sleep(Duration::from_millis(1));

@@ -179,11 +179,11 @@ fn back_transform(angles: &Angles, lengths: &Lengths, root: Option<Vec3>, normal
                 c = [0.0; 3];
             }
         }
-        if j == 0 {
-            if let Some(r) = root {
-                out[0] = r;
-                continue;
-            }
+        if j == 0
+            && let Some(r) = root
+        {
+            out[0] = r;
+            continue;
         }
         let p = parent_point(out, j);
         let d = lengths[j];

@@ -294,7 +294,7 @@ fn hazard_scoring_on_a_scripted_contact() {
     assert!(s.precision() < 1.0 && s.precision() > 0.5);
     // a flagger that never warns: recall 0, lead 0
     let mut n = HazardScore::default();
-    n.add_cycle(&vec![false; 40], &truth, &contact, dt);
+    n.add_cycle(&[false; 40], &truth, &contact, dt);
     assert_eq!(n.recall(), 0.0);
     assert_eq!(n.events_warned, 0);
     assert_eq!(n.lead_time_median_s(), 0.0);

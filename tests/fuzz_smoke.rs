@@ -39,10 +39,10 @@ fn kth_entry(data: &[u8]) {
 }
 
 fn config_entry(data: &[u8]) {
-    if let Ok(text) = std::str::from_utf8(data) {
-        if let Ok(raw) = RawConfig::from_toml_str(text, "fuzz.toml") {
-            let _ = raw.validate();
-        }
+    if let Ok(text) = std::str::from_utf8(data)
+        && let Ok(raw) = RawConfig::from_toml_str(text, "fuzz.toml")
+    {
+        let _ = raw.validate();
     }
 }
 
@@ -91,7 +91,8 @@ fn corpus(target: &str) -> Vec<PathBuf> {
 
 #[test]
 fn every_seed_in_the_corpus_runs_through_its_entry_point() {
-    let targets: [(&str, fn(&[u8])); 6] = [
+    type Entry = (&'static str, fn(&[u8]));
+    let targets: [Entry; 6] = [
         ("model_file", model_file_entry),
         ("recording_csv", csv_entry),
         ("recording_acclaim", acclaim_entry),

@@ -266,7 +266,7 @@ mod model_files {
     }
 
     /// Recomputes the trailing CRC so that a deliberate edit is judged on its content.
-    fn reseal(b: &mut Vec<u8>) {
+    fn reseal(b: &mut [u8]) {
         let n = b.len() - 4;
         let crc = crc32fast::hash(&b[..n]);
         b[n..].copy_from_slice(&crc.to_le_bytes());

@@ -237,7 +237,7 @@ fn posterior_predictive_matches_r_chains_statistically() {
         let fit = fit_rrr(&pr, &s, RrrInit::Factors(init)).unwrap();
         let (pred_ref, _) = read_array(&dir.join(format!("pred_{}.csv", c.name)), "value");
         let samples = 500;
-        let bs = BayesSettings { rank: c.rank, lambda: c.lambda, samples, thin: 1, seed: 17, ..Default::default() };
+        let bs = BayesSettings { rank: c.rank, lambda: c.lambda, samples, thin: 1, seed: 17 };
         let draws = rrr_bayes(&pr, fit.factors.clone(), &d.xnew, d.n_new, &bs).unwrap();
         let (mean, sd) = summarize_draws(&draws);
         let avg_sd = sd.iter().sum::<f64>() / sd.len() as f64;

@@ -433,20 +433,19 @@ fn update_every_u_reuses_the_shifted_forecast_in_between() {
     let mut checked = 0;
     for f in &fr[..m.window + 60] {
         let out = p.step(f, f.stamp_ns).clone();
-        if let Some(pr) = &prev {
-            if out.reasons & reason::CONSERVATIVE_FORECAST == 0
-                && pr.reasons & reason::CONSERVATIVE_FORECAST == 0
-                && out.model_index == pr.model_index
-            {
-                // a reused forecast is the previous one moved on by one step, re-anchored:
-                // step i now ≈ step i+1 before, up to the re-anchoring offset
-                let off: Vec<f64> = (0..NUM_JOINTS).map(|j| skeleton::dist3(&out.current[j], &pr.positions[0][j])).collect();
-                for j in 0..NUM_JOINTS {
-                    let d = skeleton::dist3(&out.positions[3][j], &pr.positions[4][j]);
-                    assert!(d <= off[j] + 1e-6, "joint {j}: {d} > {}", off[j]);
-                }
-                checked += 1;
+        if let Some(pr) = &prev
+            && out.reasons & reason::CONSERVATIVE_FORECAST == 0
+            && pr.reasons & reason::CONSERVATIVE_FORECAST == 0
+            && out.model_index == pr.model_index
+        {
+            // a reused forecast is the previous one moved on by one step, re-anchored:
+            // step i now ≈ step i+1 before, up to the re-anchoring offset
+            let off: Vec<f64> = (0..NUM_JOINTS).map(|j| skeleton::dist3(&out.current[j], &pr.positions[0][j])).collect();
+            for j in 0..NUM_JOINTS {
+                let d = skeleton::dist3(&out.positions[3][j], &pr.positions[4][j]);
+                assert!(d <= off[j] + 1e-6, "joint {j}: {d} > {}", off[j]);
             }
+            checked += 1;
         }
         prev = Some(out);
     }

@@ -1,5 +1,5 @@
-//! The sidecar as separate processes over real shared memory: `forewarn run` + `forewarn replay`
-//! + `forewarn robot-sim` (the built binary), with this test process as the flags subscriber.
+//! The sidecar as separate processes over real shared memory: `forewarn run`, `forewarn replay`
+//! and `forewarn robot-sim` (the built binary), with this test process as the flags subscriber.
 //! Every test uses its own service prefix (test name + pid), so they run in parallel.
 
 mod common;

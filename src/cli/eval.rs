@@ -346,48 +346,48 @@ fn write_report(dir: &Path, rep: &EvalReport, cycles: &[Cycle], s: &EvalSettings
         md.push('\n');
     }
     // trajectory figure: the primary on the first held-out cycle, right-hand z at the first horizon
-    if let Some(run) = rep.runs.iter().find(|r| r.name == rep.primary) {
-        if let Some(first) = run.cycles.first() {
-            let c = &cycles[first.cycle];
-            let groups = data::group_cycles(cycles);
-            let fold = groups.iter().flat_map(|g| data::folds(g, s.split)).find(|f| f.held_out.contains(&first.cycle));
-            let cal = rep.primary_calibration.iter().find(|(i, _)| *i == first.cycle).map(|x| x.1.clone());
-            if let (Some(fold), Some(cal)) = (fold, cal) {
-                let refs: Vec<&Cycle> = fold.reference.iter().map(|&i| &cycles[i]).collect();
-                let mut fs = forewarn::eval::build_fold(&[o.primary], s, &refs);
-                if let Some(Some(f)) = fs.get_mut(0) {
-                    let h = s.horizon_steps()[0];
-                    let j = forewarn::skeleton::Joint::RHand as usize;
-                    let mut t = Vec::new();
-                    let mut truth = Vec::new();
-                    let mut pred = Vec::new();
-                    let mut sig = Vec::new();
-                    let n = c.frames.len();
-                    metrics::drive(f.as_mut(), &c.frames, s.pad(), s.k(), |ti, out, sg| {
-                        if ti + h < n {
-                            t.push((ti + h) as f64 / s.rate_hz);
-                            truth.push(c.frames[ti + h][j][2]);
-                            pred.push(out[h - 1][j][2]);
-                            sig.push(cal.apply(h - 1, sg.map(|x| &x[h - 1]))[j]);
-                        }
-                    });
-                    let f = "trajectory.png";
-                    plot::trajectory(
-                        &dir.join(f),
-                        &format!("{} {}: right hand z, {} s ahead", c.person, c.name, s.horizons_s[0]),
-                        "z (m)",
-                        &t,
-                        &truth,
-                        &pred,
-                        &sig,
-                    )
-                    .map_err(|e| anyhow::anyhow!("figure {f}: {e}"))?;
-                    md.push_str(&format!(
-                        "## Predicted vs true trajectory (seed Figs. 6–7)\n\n`{}` on {} / {}: right-hand height {} s ahead \
+    if let Some(run) = rep.runs.iter().find(|r| r.name == rep.primary)
+        && let Some(first) = run.cycles.first()
+    {
+        let c = &cycles[first.cycle];
+        let groups = data::group_cycles(cycles);
+        let fold = groups.iter().flat_map(|g| data::folds(g, s.split)).find(|f| f.held_out.contains(&first.cycle));
+        let cal = rep.primary_calibration.iter().find(|(i, _)| *i == first.cycle).map(|x| x.1.clone());
+        if let (Some(fold), Some(cal)) = (fold, cal) {
+            let refs: Vec<&Cycle> = fold.reference.iter().map(|&i| &cycles[i]).collect();
+            let mut fs = forewarn::eval::build_fold(&[o.primary], s, &refs);
+            if let Some(Some(f)) = fs.get_mut(0) {
+                let h = s.horizon_steps()[0];
+                let j = forewarn::skeleton::Joint::RHand as usize;
+                let mut t = Vec::new();
+                let mut truth = Vec::new();
+                let mut pred = Vec::new();
+                let mut sig = Vec::new();
+                let n = c.frames.len();
+                metrics::drive(f.as_mut(), &c.frames, s.pad(), s.k(), |ti, out, sg| {
+                    if ti + h < n {
+                        t.push((ti + h) as f64 / s.rate_hz);
+                        truth.push(c.frames[ti + h][j][2]);
+                        pred.push(out[h - 1][j][2]);
+                        sig.push(cal.apply(h - 1, sg.map(|x| &x[h - 1]))[j]);
+                    }
+                });
+                let f = "trajectory.png";
+                plot::trajectory(
+                    &dir.join(f),
+                    &format!("{} {}: right hand z, {} s ahead", c.person, c.name, s.horizons_s[0]),
+                    "z (m)",
+                    &t,
+                    &truth,
+                    &pred,
+                    &sig,
+                )
+                .map_err(|e| anyhow::anyhow!("figure {f}: {e}"))?;
+                md.push_str(&format!(
+                    "## Predicted vs true trajectory (seed Figs. 6–7)\n\n`{}` on {} / {}: right-hand height {} s ahead \
                          (black: truth, orange: forecast, greys: ±1, 2, 3 σ calibrated).\n\n![]({f})\n\n",
-                        rep.primary, c.person, c.name, s.horizons_s[0]
-                    ));
-                }
+                    rep.primary, c.person, c.name, s.horizons_s[0]
+                ));
             }
         }
     }

@@ -235,10 +235,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut names = Vec::new();
     for f in &files {
         let r = load(f, &opts).with_context(|| format!("loading {}", f.display()))?;
-        if let Some(s) = &a.subject {
-            if r.subject.as_deref() != Some(s.as_str()) {
-                continue;
-            }
+        if let Some(s) = &a.subject
+            && r.subject.as_deref() != Some(s.as_str())
+        {
+            continue;
         }
         names.push(f.display().to_string());
         recs.push(r);

@@ -173,7 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         let due = t0 + (tick as f64 * period_ns) as u64;
         let wait = due.saturating_sub(now);
-        if (wait > 0 || tick % 256 == 0) && ipc.termination_requested(Duration::from_nanos(wait)) {
+        if (wait > 0 || tick.is_multiple_of(256)) && ipc.termination_requested(Duration::from_nanos(wait)) {
             break;
         }
     }

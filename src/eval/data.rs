@@ -227,7 +227,7 @@ pub fn cycles_from_recording(rec: &crate::recording::Recording, rate_hz: f64) ->
         let bounds: Vec<std::ops::Range<usize>> = match &rec.cycle_starts {
             Some(starts) if !starts.is_empty() => crate::fit::reference::cycles_from_starts(starts, track.frames.len())
                 .map_err(|e| format!("{file}, track {}: {e}", track.name))?,
-            _ => vec![0..track.frames.len()],
+            _ => std::iter::once(0..track.frames.len()).collect(),
         };
         let several = bounds.len() > 1;
         for (ci, r) in bounds.into_iter().enumerate() {

@@ -126,10 +126,9 @@ pub fn flags_for_cycle(
         fc.steps = steps;
         fc.current = frames[t];
         fc.current_sigma = [0.01; NUM_JOINTS];
-        for s in 0..steps.min(k) {
-            fc.positions[s] = pos[s];
-            fc.sigma[s] = sig[s];
-        }
+        let n = steps.min(k);
+        fc.positions[..n].copy_from_slice(&pos[..n]);
+        fc.sigma[..n].copy_from_slice(&sig[..n]);
         fc.reasons = 0;
         fc.valid_joints = ALL_JOINTS_VALID;
         plan.fill_state(t0_s + t as f64 * dt, stamp, (t + pad) as u64 + 1, 128, &mut state);

@@ -99,7 +99,7 @@ pub fn fit_recordings(recs: &[Recording], o: &RecordingFitOptions) -> Result<(Mo
                 found.into_iter().map(|c| c.start..c.end).collect()
             }
             (CycleSource::Auto, Some(s)) if s.len() >= 2 => cycles_from_starts(s, frames.len())?,
-            _ => vec![0..frames.len()],
+            _ => std::iter::once(0..frames.len()).collect(),
         };
         for rg in ranges.into_iter().skip(o.skip_cycles) {
             let c: Vec<Pose> = frames[rg.clone()].iter().step_by(o.downsample).copied().collect();

@@ -55,16 +55,16 @@ pub fn cycles_from_starts(starts: &[usize], frames: usize) -> Result<Vec<Range<u
             return Err(FitError::Cycles(format!("cycle starts must increase: start {} = {} follows {}", i + 1, w[1], w[0])));
         }
     }
-    if let Some(&last) = starts.last() {
-        if last > frames {
-            return Err(FitError::Cycles(format!("cycle start {last} is beyond the {frames} frames")));
-        }
+    if let Some(&last) = starts.last()
+        && last > frames
+    {
+        return Err(FitError::Cycles(format!("cycle start {last} is beyond the {frames} frames")));
     }
     let mut out: Vec<Range<usize>> = starts.windows(2).map(|w| w[0]..w[1]).collect();
-    if let Some(&last) = starts.last() {
-        if frames >= last + 2 {
-            out.push(last..frames);
-        }
+    if let Some(&last) = starts.last()
+        && frames >= last + 2
+    {
+        out.push(last..frames);
     }
     Ok(out)
 }

@@ -239,10 +239,10 @@ pub fn lowpass(x: &[f64], rate_hz: f64, cutoff_hz: f64) -> Result<Vec<f64>, Segm
         *c *= g;
     }
     spec[0].im = 0.0;
-    if let Some(last) = spec.last_mut() {
-        if m % 2 == 0 {
-            last.im = 0.0;
-        }
+    if let Some(last) = spec.last_mut()
+        && m.is_multiple_of(2)
+    {
+        last.im = 0.0;
     }
     let mut out = inv.make_output_vec();
     inv.process(&mut spec, &mut out).map_err(|e| SegmentError::Fft(e.to_string()))?;

@@ -38,9 +38,10 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::skeleton::{Lengths, NUM_CHANNELS, NUM_JOINTS, PARENT};
 
 /// How per-model uncertainty is computed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum UncertaintySettings {
     /// The predictive variation in closed form (exact for the linear model; default).
+    #[default]
     ClosedForm,
     /// The seed's Monte-Carlo ensemble: `copies` noisy copies of the reference.
     MonteCarlo {
@@ -56,12 +57,6 @@ pub enum UncertaintySettings {
         /// Seed (mixed with the model index).
         seed: u64,
     },
-}
-
-impl Default for UncertaintySettings {
-    fn default() -> Self {
-        Self::ClosedForm
-    }
 }
 
 /// A 30 × 30 covariance, column-major.

@@ -285,10 +285,10 @@ pub fn run(
     }
     res.duplicates = d.duplicates;
     // End the last sidecar cleanly (SIGTERM), as an operator would.
-    if let Ok(pid) = i32::try_from(child.id()) {
-        if let Some(pid) = rustix::process::Pid::from_raw(pid) {
-            let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
-        }
+    if let Ok(pid) = i32::try_from(child.id())
+        && let Some(pid) = rustix::process::Pid::from_raw(pid)
+    {
+        let _ = rustix::process::kill_process(pid, rustix::process::Signal::TERM);
     }
     let t = monotonic_ns();
     while !matches!(child.try_wait(), Ok(Some(_))) {

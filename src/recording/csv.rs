@@ -85,48 +85,43 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Recording, RecordingError> {
             continue;
         }
         if let Some(c) = line.strip_prefix('#') {
-            if header.is_none() {
-                if let Some((k, v)) = c.split_once('=') {
-                    let (k, v) = (k.trim(), v.trim());
-                    match k {
-                        "rate_hz" => {
-                            let r = parse_f64(path, ln, "rate_hz", v)?;
-                            rate = Some(
-                                check_rate(path, r)
-                                    .map_err(|_| RecordingError::parse(path, ln, "a frame rate in (0, 100000] Hz", v))?,
-                            );
-                        }
-                        "subject" => subject = Some(v.to_string()).filter(|s| !s.is_empty()),
-                        "task" => task = Some(v.to_string()).filter(|s| !s.is_empty()),
-                        "synthetic" => {
-                            synthetic = match v.to_ascii_lowercase().as_str() {
-                                "true" | "1" | "yes" => true,
-                                "false" | "0" | "no" => false,
-                                _ => {
-                                    return Err(RecordingError::parse(path, ln, "`true` or `false` for synthetic", v));
-                                }
-                            }
-                        }
-                        "cycle_starts" => {
-                            let mut cs = Vec::new();
-                            for tok in v.split([' ', ',', '\t']).filter(|s| !s.is_empty()) {
-                                let f = tok.parse::<usize>().map_err(|_| {
-                                    RecordingError::parse(path, ln, "frame indices (non-negative integers) for cycle_starts", tok)
-                                })?;
-                                if cs.last().is_some_and(|&l| f <= l) {
-                                    return Err(RecordingError::parse(
-                                        path,
-                                        ln,
-                                        "increasing frame indices for cycle_starts",
-                                        tok,
-                                    ));
-                                }
-                                cs.push(f);
-                            }
-                            cycle_starts = Some((ln, cs));
-                        }
-                        _ => tracing::debug!(key = k, line = ln, "ignoring unknown CSV header key"),
+            if header.is_none()
+                && let Some((k, v)) = c.split_once('=')
+            {
+                let (k, v) = (k.trim(), v.trim());
+                match k {
+                    "rate_hz" => {
+                        let r = parse_f64(path, ln, "rate_hz", v)?;
+                        rate = Some(
+                            check_rate(path, r)
+                                .map_err(|_| RecordingError::parse(path, ln, "a frame rate in (0, 100000] Hz", v))?,
+                        );
                     }
+                    "subject" => subject = Some(v.to_string()).filter(|s| !s.is_empty()),
+                    "task" => task = Some(v.to_string()).filter(|s| !s.is_empty()),
+                    "synthetic" => {
+                        synthetic = match v.to_ascii_lowercase().as_str() {
+                            "true" | "1" | "yes" => true,
+                            "false" | "0" | "no" => false,
+                            _ => {
+                                return Err(RecordingError::parse(path, ln, "`true` or `false` for synthetic", v));
+                            }
+                        }
+                    }
+                    "cycle_starts" => {
+                        let mut cs = Vec::new();
+                        for tok in v.split([' ', ',', '\t']).filter(|s| !s.is_empty()) {
+                            let f = tok.parse::<usize>().map_err(|_| {
+                                RecordingError::parse(path, ln, "frame indices (non-negative integers) for cycle_starts", tok)
+                            })?;
+                            if cs.last().is_some_and(|&l| f <= l) {
+                                return Err(RecordingError::parse(path, ln, "increasing frame indices for cycle_starts", tok));
+                            }
+                            cs.push(f);
+                        }
+                        cycle_starts = Some((ln, cs));
+                    }
+                    _ => tracing::debug!(key = k, line = ln, "ignoring unknown CSV header key"),
                 }
             }
             continue;

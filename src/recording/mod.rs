@@ -220,10 +220,10 @@ pub fn load(path: &Path, opts: &LoadOptions) -> Result<Recording, RecordingError
             kth::read_folder(dir, opts.rate_hz)?
         }
     };
-    if fmt == Format::Csv {
-        if let Some(r) = opts.rate_hz {
-            rec.rate_hz = check_rate(path, r)?;
-        }
+    if fmt == Format::Csv
+        && let Some(r) = opts.rate_hz
+    {
+        rec.rate_hz = check_rate(path, r)?;
     }
     Ok(rec)
 }
