@@ -35,12 +35,15 @@
 //!    [`skeleton::from_angles`] or [`skeleton::from_angles_normalized`]) with the model's bone
 //!    lengths gives positions. A poor match (`PHASE_MATCH_POOR`) gives a conservative forecast.
 //! 7. **Anchoring** (seed §4.2.3, "appended to the last observed position"), selectable:
-//!    [`Anchor::Offset`] (default) also reconstructs the current frame through the model
-//!    (`y = x_{t−k} · Bmat`, the response row of "now") and adds, per joint, the difference
-//!    between the observed pose and that reconstruction to every predicted step — step 0 is then
-//!    continuous with the observed pose and the model's bias and the person's own bone lengths
-//!    cancel; [`Anchor::Hip`] puts the predicted hip at the observed hip and builds the limbs
-//!    from the predicted angles (the paper's literal reading).
+//!    [`Anchor::Hip`] (default) puts the predicted hip at the observed hip and builds the limbs
+//!    from the predicted angles (the paper's literal reading); [`Anchor::Offset`] also
+//!    reconstructs the current frame through the model (`y = x_{t−k} · Bmat`, the response row
+//!    of "now") and adds, per joint, the difference between the observed pose and that
+//!    reconstruction to every predicted step — step 0 is then continuous with the observed pose,
+//!    but the model's error in reconstructing "now" from a frame k old is added to every step.
+//!    Measured (`forewarn eval`, median SEE at 0.5 s / 1 s, 30 Hz, l = 1 s): HDM05 48 clips,
+//!    hip 2.281 / 3.092 m against offset 3.274 / 3.973 m; the synthetic task (9 cycles, seed 2)
+//!    0.338 / 0.556 m against 0.782 / 1.054 m. Offset was the default until 2026-12-14.
 //! 8. **Between model updates** (and for frames between grid slots) the last model forecast is
 //!    shifted to the frame's time (linear interpolation between its steps, its tail held with σ
 //!    with its reach bound growing at the conservative speed) and re-anchored at the current pose.
@@ -95,9 +98,9 @@ pub enum BackTransform {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Anchor {
     /// Per-joint offset between the observed pose and the model's reconstruction of it.
-    #[default]
     Offset,
-    /// Hip at the observed hip, limbs from the predicted angles.
+    /// Hip at the observed hip, limbs from the predicted angles (the seed's reading; default).
+    #[default]
     Hip,
 }
 
@@ -112,7 +115,7 @@ pub struct PredictorSettings {
     pub update_every: usize,
     /// Back-transform variant (default faithful).
     pub back_transform: BackTransform,
-    /// Anchoring variant (default offset).
+    /// Anchoring variant (default hip).
     pub anchor: Anchor,
     /// Bounded human speed for conservative spreads, m/s (default 2.0).
     pub max_human_speed_mps: f64,
@@ -149,7 +152,7 @@ impl Default for PredictorSettings {
             phase: None,
             update_every: 1,
             back_transform: BackTransform::Faithful,
-            anchor: Anchor::Offset,
+            anchor: Anchor::Hip,
             max_human_speed_mps: 2.0,
             max_joint_speed_mps: 6.0,
             jump_margin_m: 0.05,
@@ -1667,18 +1670,34 @@ mod tests {
     }
 
     #[test]
-    fn forecast_is_continuous_with_the_observed_pose() {
+    fn anchoring_ties_the_forecast_to_the_observed_pose() {
         let m = task_model(30.0, 3.0, 2.0, 0.5);
-        let mut p = Predictor::new(&m, &PredictorSettings::default()).unwrap();
         let mo = motion(30.0, 3.0, 4, 0.0, 0.0, 0.0, 3);
         let fr = frames(&mo.poses, 30.0, 1, 1_000_000_000);
+        // Offset: step 0 is continuous with the observed pose.
+        let mut p = Predictor::new(&m, &PredictorSettings { anchor: Anchor::Offset, ..PredictorSettings::default() }).unwrap();
         for f in &fr {
             let out = p.step(f, f.stamp_ns);
             if out.reasons & reason::CONSERVATIVE_FORECAST == 0 {
                 let d = skeleton::see(&out.positions[0], &out.current);
-                assert!(d < 0.5, "step 0 sum over joints {d} m from the current pose");
+                assert!(d < 0.5, "offset: step 0 sum over joints {d} m from the current pose");
             }
         }
         assert!(p.counters().predictions > 100);
+        // Hip (the default): every predicted step has its hip at the observed hip.
+        assert_eq!(PredictorSettings::default().anchor, Anchor::Hip);
+        let mut p = Predictor::new(&m, &PredictorSettings::default()).unwrap();
+        let mut model_forecasts = 0;
+        for f in &fr {
+            let out = p.step(f, f.stamp_ns);
+            if out.reasons & reason::CONSERVATIVE_FORECAST == 0 {
+                model_forecasts += 1;
+                for (s, pose) in out.positions.iter().take(out.steps).enumerate() {
+                    let d = skeleton::dist3(&pose[0], &out.current[0]);
+                    assert!(d < 1e-6, "hip: step {s} has the hip {d} m from the observed hip");
+                }
+            }
+        }
+        assert!(model_forecasts > 100, "{model_forecasts}");
     }
 }

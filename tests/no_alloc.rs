@@ -271,7 +271,7 @@ fn predictor_steps_allocate_nothing_in_any_mode_over_ten_thousand_frames_with_ba
     run(&PredictorSettings {
         phase_mode: PhaseMode::Fast,
         back_transform: BackTransform::Normalized,
-        anchor: Anchor::Hip,
+        anchor: Anchor::Offset,
         update_every: 3,
         ..PredictorSettings::default()
     });

@@ -391,8 +391,14 @@ fn motion_unlike_the_task_is_a_poor_phase_match_and_conservative() {
 fn a_pause_widens_the_reach_back_to_the_current_pose() {
     let m = model();
     let mo = held_out(79, 4);
-    for start in [m.window + 30, m.window + 45, m.window + 60, m.window + 75] {
-        let (mut p, fr) = warm(&m, PhaseMode::Fast, &mo, start);
+    let fr = testkit::frames(&mo.poses, RATE, 1, T0);
+    for (anchor, start) in [Anchor::Offset, Anchor::Hip]
+        .into_iter()
+        .flat_map(|a| [m.window + 30, m.window + 45, m.window + 60, m.window + 75].map(|s| (a, s)))
+    {
+        let s = PredictorSettings { phase_mode: PhaseMode::Fast, anchor, ..PredictorSettings::default() };
+        let mut p = Predictor::new(&m, &s).unwrap();
+        feed(&mut p, &fr[..start]);
         let pose = mo.poses[start];
         let moving = p.forecast().clone();
         let mut out = moving.clone();
@@ -412,10 +418,19 @@ fn a_pause_widens_the_reach_back_to_the_current_pose() {
         // the model alone predicts standing still; the widened reach covers the resumed motion
         let last = out.steps - 1;
         let reach = |f: &Forecast| (0..NUM_JOINTS).map(|j| f.sigma[last][j] + f.reach[last][j]).fold(0.0, f64::max);
-        assert!(widest < 0.05, "start {start}: the model predicts standing still ({widest:.3} m)");
+        // With offset anchoring the model's own answer is "stays"; with hip anchoring its limbs
+        // follow angles predicted from frames a window old (still moving), so they drift off the
+        // held pose — the widened reach above covers the held pose either way.
+        if anchor == Anchor::Offset {
+            assert!(widest < 0.05, "start {start}: the model predicts standing still ({widest:.3} m)");
+        }
+        // Widened towards the resumed motion: by more than 0.1 m with offset anchoring, whose
+        // forecast sits on the held pose; with hip anchoring the forecast has drifted part of
+        // the way already (0.07 m more at the least here).
+        let more = if anchor == Anchor::Offset { 0.1 } else { 0.05 };
         assert!(
-            reach(&out) > reach(&moving) + 0.1,
-            "start {start}: σ + reach at 0.5 s {:.3} m paused vs {:.3} m moving",
+            reach(&out) > reach(&moving) + more,
+            "{anchor:?} start {start}: σ + reach at 0.5 s {:.3} m paused vs {:.3} m moving",
             reach(&out),
             reach(&moving)
         );

@@ -87,7 +87,7 @@ pub struct Args {
 }
 
 /// Every method the command knows, by name.
-pub const ALL_METHODS: [Method; 14] = [
+pub const ALL_METHODS: [Method; 15] = [
     Method::ZeroVelocity,
     Method::ConstantVelocity,
     Method::DampedVelocity,
@@ -101,6 +101,7 @@ pub const ALL_METHODS: [Method; 14] = [
     Method::ForewarnExact,
     Method::ForewarnNormalized,
     Method::ForewarnSeed,
+    Method::ForewarnOffset,
     Method::ForewarnBlend,
 ];
 

@@ -58,7 +58,7 @@ pub enum Method {
     /// The tempo replay of every reference cycle on its own, averaged; spread = their
     /// standard deviation ([`forecasters::EnsembleReplay`]).
     PhaseReplayEnsemble,
-    /// forewarn: dense rrr collection + online predictor (fast phase, offset anchoring,
+    /// forewarn: dense rrr collection + online predictor (fast phase, hip anchoring,
     /// faithful back-transform: the predictor's defaults).
     Forewarn,
     /// forewarn with the exact (full subsequence DTW) phase matcher.
@@ -67,6 +67,9 @@ pub enum Method {
     ForewarnNormalized,
     /// The seed as published: exact DTW, faithful back-transform, hip anchoring.
     ForewarnSeed,
+    /// The predictor's defaults with offset anchoring instead of hip anchoring (the default
+    /// before 2026-12-14).
+    ForewarnOffset,
     /// The per-cycle replay ensemble ([`Method::PhaseReplayEnsemble`]) blended with damped
     /// constant velocity, the ensemble's weight going from `blend_weights[0]` at the first step
     /// to `blend_weights[1]` at the horizon.
@@ -90,6 +93,7 @@ impl Method {
             Method::ForewarnExact => "forewarn_exact_phase",
             Method::ForewarnNormalized => "forewarn_normalized",
             Method::ForewarnSeed => "forewarn_seed",
+            Method::ForewarnOffset => "forewarn_offset",
             Method::ForewarnBlend => "forewarn_blend",
         }
     }
@@ -157,6 +161,7 @@ impl Default for EvalSettings {
                 Method::ForewarnExact,
                 Method::ForewarnNormalized,
                 Method::ForewarnSeed,
+                Method::ForewarnOffset,
                 Method::ForewarnBlend,
             ],
             stride: 2,
@@ -213,7 +218,7 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
     let r = forecasters::build_reference(&frames);
     let needs_model = methods
         .iter()
-        .any(|m| matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed));
+        .any(|m| matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed | Method::ForewarnOffset));
     let model = if needs_model {
         match forewarn::fit_fold_model(&frames, &collection_settings(s)) {
             Ok(m) => Some(m),
@@ -267,6 +272,7 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
                 Method::ForewarnNormalized => {
                     pred(PredictorSettings { back_transform: BackTransform::Normalized, ..Default::default() })
                 }
+                Method::ForewarnOffset => pred(PredictorSettings { anchor: Anchor::Offset, ..Default::default() }),
                 Method::ForewarnSeed => pred(PredictorSettings {
                     phase_mode: PhaseMode::Exact,
                     anchor: Anchor::Hip,
