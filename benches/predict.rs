@@ -134,16 +134,7 @@ fn bench_step<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     }
     g.sample_size(100);
     let b = &model.models[100].b;
-    let xs: Vec<[f64; 30]> = frames[..61]
-        .iter()
-        .map(|f| {
-            let mut p = [[0.0; 3]; 10];
-            for (d, s) in p.iter_mut().zip(&f.joints) {
-                *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
-            }
-            forewarn::skeleton::flat_angles(&p)
-        })
-        .collect();
+    let xs: Vec<[f64; 30]> = frames[..61].iter().map(angles_of).collect();
     let bt = transpose_pad(b);
     g.bench_function("contract", |bch| {
         bch.iter(|| {
@@ -166,18 +157,18 @@ fn bench_step<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     g.finish();
 }
 
+/// A frame's flattened joint angles (paper Eq. 4), as the predictor computes them.
+fn angles_of(f: &PoseFrame) -> [f64; 30] {
+    let mut p = [[0.0; 3]; 10];
+    for (d, s) in p.iter_mut().zip(&f.joints) {
+        *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
+    }
+    forewarn::skeleton::flat_angles(&p)
+}
+
 fn bench_phase<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     let (model, frames) = setup();
-    let xs: Vec<[f64; 30]> = frames
-        .iter()
-        .map(|f| {
-            let mut p = [[0.0; 3]; 10];
-            for (d, s) in p.iter_mut().zip(&f.joints) {
-                *d = [f64::from(s[0]), f64::from(s[1]), f64::from(s[2])];
-            }
-            forewarn::skeleton::flat_angles(&p)
-        })
-        .collect();
+    let xs: Vec<[f64; 30]> = frames.iter().map(angles_of).collect();
     let mut g = c.benchmark_group(group);
     g.warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(4));
     for (name, mode) in [("fast", PhaseMode::Fast), ("exact", PhaseMode::Exact), ("exact_row", PhaseMode::Exact)] {

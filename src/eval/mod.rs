@@ -216,9 +216,12 @@ pub fn collection_settings(s: &EvalSettings) -> forewarn::CollectionSettings {
 pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) -> Vec<Option<Box<dyn Forecaster + Send>>> {
     let frames: Vec<&[crate::skeleton::Pose]> = reference.iter().map(|c| c.frames.as_slice()).collect();
     let r = forecasters::build_reference(&frames);
-    let needs_model = methods
-        .iter()
-        .any(|m| matches!(m, Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed | Method::ForewarnOffset));
+    let needs_model = methods.iter().any(|m| {
+        matches!(
+            m,
+            Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed | Method::ForewarnOffset
+        )
+    });
     let model = if needs_model {
         match forewarn::fit_fold_model(&frames, &collection_settings(s)) {
             Ok(m) => Some(m),
