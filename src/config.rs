@@ -16,6 +16,7 @@
 //! robot = "models/robots/ur5e.toml"
 //! max_people = 4
 //! frame_budget_us = 1000
+//! # cpu_latency_us = 0   # optional: hold a PM QoS CPU wake-up latency request (crate::pmqos)
 //!
 //! [services]
 //! pose = "forewarn/pose"
@@ -171,6 +172,9 @@ pub struct RawConfig {
     pub max_people: u64,
     /// Per-frame compute budget; a frame over it carries `INTERNAL_OVERRUN`, µs.
     pub frame_budget_us: u64,
+    /// If set, hold a PM QoS CPU wake-up latency request of this many µs while running
+    /// ([`crate::pmqos`]; system-wide, needs write access to `/dev/cpu_dma_latency`).
+    pub cpu_latency_us: Option<u64>,
     /// Service names.
     pub services: RawServices,
     /// Queue capacities.
@@ -191,6 +195,7 @@ impl Default for RawConfig {
             robot: PathBuf::from("models/robots/ur5e.toml"),
             max_people: 4,
             frame_budget_us: 1000,
+            cpu_latency_us: None,
             services: RawServices::default(),
             ipc: RawIpc::default(),
             watchdog: RawWatchdog::default(),
@@ -215,6 +220,11 @@ pub struct Overrides {
     /// `frame_budget_us`: per-frame compute budget, µs.
     #[arg(long, value_name = "US")]
     pub frame_budget_us: Option<u64>,
+    /// `cpu_latency_us`: hold a PM QoS CPU wake-up latency request of this many µs while
+    /// running (0 = idle CPUs poll instead of halting: lowest wake-up latency, most power;
+    /// system-wide; needs write access to /dev/cpu_dma_latency).
+    #[arg(long, value_name = "US")]
+    pub cpu_latency_us: Option<u64>,
     /// Sets all four service names to `PREFIX/pose`, `PREFIX/robot`, … (before the
     /// single-service flags below).
     #[arg(long, value_name = "PREFIX")]
@@ -271,6 +281,8 @@ pub struct Settings {
     pub max_people: usize,
     /// Per-frame compute budget.
     pub frame_budget: Duration,
+    /// PM QoS CPU wake-up latency to hold while running, µs (`None`: no request).
+    pub cpu_latency_us: Option<u32>,
     /// Service names (valid, distinct).
     pub services: ServiceNames,
     /// Publish a `Prediction` per frame.
@@ -341,6 +353,9 @@ impl RawConfig {
         if let Some(v) = o.frame_budget_us {
             self.frame_budget_us = v;
         }
+        if let Some(v) = o.cpu_latency_us {
+            self.cpu_latency_us = Some(v);
+        }
         if let Some(p) = &o.service_prefix {
             let n = ServiceNames::with_prefix(p);
             self.services.pose = n.pose;
@@ -402,6 +417,10 @@ impl RawConfig {
         }
         let max_people = int_in("max_people", self.max_people, 1, 64)? as usize;
         let frame_budget_us = int_in("frame_budget_us", self.frame_budget_us, 10, 1_000_000)?;
+        let cpu_latency_us = match self.cpu_latency_us {
+            None => None,
+            Some(v) => Some(int_in("cpu_latency_us", v, 0, u64::from(crate::pmqos::MAX_CPU_LATENCY_US))? as u32),
+        };
 
         let s = &self.services;
         let names = ServiceNames {
@@ -454,6 +473,7 @@ impl RawConfig {
             robot_path: self.robot.clone(),
             max_people,
             frame_budget: Duration::from_micros(frame_budget_us),
+            cpu_latency_us,
             services: names,
             publish_prediction: s.publish_prediction,
             capacities,
@@ -525,8 +545,9 @@ mod tests {
 
     #[test]
     fn out_of_range_values_name_their_key() {
-        let cases: [(&str, &str); 8] = [
+        let cases: [(&str, &str); 9] = [
             ("max_people = 0", "max_people"),
+            ("cpu_latency_us = 2000000", "cpu_latency_us"),
             ("[watchdog]\npose_ms = 5", "watchdog.pose_ms"),
             ("[watchdog]\nrobot_ms = 100000", "watchdog.robot_ms"),
             ("[watchdog]\nheartbeat_hz = nan", "watchdog.heartbeat_hz"),
@@ -563,5 +584,13 @@ mod tests {
         assert_eq!(s.services.hazard, "cell7/flags");
         assert_eq!(s.heartbeat_period, Duration::from_millis(20));
         assert!(!s.publish_prediction);
+        // No PM QoS request unless asked for, in the file or by flag.
+        assert_eq!(s.cpu_latency_us, None);
+        assert_eq!(
+            RawConfig::from_toml_str("cpu_latency_us = 20\n", "<t>").unwrap().validate().unwrap().cpu_latency_us,
+            Some(20)
+        );
+        raw.apply(&Overrides { cpu_latency_us: Some(0), ..Default::default() });
+        assert_eq!(raw.validate().expect("valid").cpu_latency_us, Some(0));
     }
 }

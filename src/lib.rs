@@ -27,6 +27,7 @@ pub mod model;
 pub mod model_file;
 pub mod phase;
 pub mod pipeline;
+pub mod pmqos;
 pub mod predict;
 pub mod recording;
 pub mod robot;

@@ -252,3 +252,46 @@ fn latency_helper_without_shared_memory_fails_at_start_with_a_clear_error() {
     assert!(err.contains("/dev/shm"), "error does not name shared memory:\n{err}");
     assert!(err.contains("iceoryx2"), "error does not say what failed:\n{err}");
 }
+
+/// `--cpu-latency-us`: the sidecar holds the PM QoS request (an open `/dev/cpu_dma_latency`)
+/// while it runs and answers as usual. Needs write access to the device (CI runs as root).
+#[test]
+fn pm_qos_request_is_held_while_the_sidecar_runs() {
+    let dir = common::scratch("pm_qos_held");
+    let p = prefix("pm_qos_held");
+    let ipc = Ipc::open("fwfault-pm_qos_held", &ServiceNames::with_prefix(&p), &Capacities::default()).expect("ipc");
+    let rx = ipc.hazard_receiver().expect("hazard receiver");
+    let mut sc =
+        Proc::spawn("sidecar", &dir, &["run", "--model", "builtin:synthetic", "--service-prefix", &p, "--cpu-latency-us", "0"]);
+    until(&rx, Duration::from_secs(30), |_| true).unwrap_or_else(|| panic!("sidecar never published:\n{}", sc.log()));
+    let fds = std::fs::read_dir(format!("/proc/{}/fd", sc.child.id())).expect("fd list");
+    let held = fds
+        .filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read_link(e.path()).ok())
+        .any(|t| t == Path::new("/dev/cpu_dma_latency"));
+    assert!(held, "the running sidecar holds no /dev/cpu_dma_latency request:\n{}", sc.log());
+    assert!(sc.log().contains("PM QoS"), "the request is not logged:\n{}", sc.log());
+    sc.terminate();
+    assert!(sc.wait_exit(Duration::from_secs(30)).is_some_and(|s| s.success()), "unclean exit:\n{}", sc.log());
+}
+
+/// `--cpu-latency-us` without write access to `/dev/cpu_dma_latency` (a read-only file bound
+/// over it in a private mount namespace; needs root, as CI runs): a clear error at start that
+/// names the device and the key, not a sidecar running without the asked-for request.
+#[test]
+fn pm_qos_request_unavailable_is_a_clear_error_at_start() {
+    let dir = common::scratch("no_pm_qos");
+    let p = prefix("no_pm_qos");
+    let stand_in = dir.join("cpu_dma_latency");
+    std::fs::write(&stand_in, b"").expect("stand-in file");
+    let cmd = format!(
+        "mount --bind {f} /dev/cpu_dma_latency && mount -o remount,ro,bind /dev/cpu_dma_latency && \
+         exec timeout 30 {BIN} run --model builtin:synthetic --service-prefix {p} --cpu-latency-us 0",
+        f = stand_in.display()
+    );
+    let out = Command::new("unshare").args(["-m", "sh", "-c", &cmd]).stdin(Stdio::null()).output().expect("unshare");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "sidecar started without its PM QoS request:\n{err}");
+    assert!(err.contains("/dev/cpu_dma_latency") && err.contains("cpu_latency_us"), "unclear error:\n{err}");
+    assert!(!err.contains("sidecar ready"), "reported ready before failing:\n{err}");
+}

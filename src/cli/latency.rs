@@ -109,6 +109,11 @@ pub struct Args {
     /// Background CPU load: this many busy threads in the parent process during the run.
     #[arg(long, default_value_t = 0)]
     pub load: usize,
+    /// Hold a PM QoS CPU wake-up latency request of this many µs during the run (system-wide:
+    /// every role, the floor and, with `--restart`, `forewarn run` see it; 0 = idle CPUs poll
+    /// instead of halting). Needs write access to /dev/cpu_dma_latency.
+    #[arg(long, value_name = "US")]
+    pub cpu_latency_us: Option<u32>,
     /// Write the per-mode figures as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -134,6 +139,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.frames <= args.warmup || args.flat_frames <= args.warmup {
         bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
     }
+    let _cpu_latency = match args.cpu_latency_us {
+        None => None,
+        Some(us) => Some(forewarn::pmqos::CpuLatencyRequest::hold(us)?),
+    };
     if let Some(n) = args.restart {
         return run_product(&args, n);
     }
@@ -196,7 +205,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let _ = t.join();
     }
     result?;
-    println!("forewarn latency — {} (load threads: {})", machine(), args.load);
+    println!("forewarn latency — {} (load threads: {}{})", machine(), args.load, cpu_latency_note(args.cpu_latency_us));
     print!("{}", report::table(&rows));
     println!(
         "(µs; flr = transport floor in the same run; ×p50 = end-to-end p50 ÷ floor p50; cmp = sidecar compute; alloc/f = heap allocations per message in the whole sidecar process)"
@@ -226,7 +235,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             r.e2e_hist.clear();
             r.floor_hist.clear();
         }
-        let doc = serde_json::json!({ "machine": machine(), "load_threads": args.load, "modes": out });
+        let doc = serde_json::json!({
+            "machine": machine(),
+            "load_threads": args.load,
+            "cpu_latency_us": args.cpu_latency_us,
+            "modes": out
+        });
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)?;
         }
@@ -238,6 +252,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("{lost} frames were lost");
     }
     Ok(())
+}
+
+/// The header's note on a PM QoS request held during the run.
+fn cpu_latency_note(us: Option<u32>) -> String {
+    us.map(|us| format!("; PM QoS CPU wake-up latency ≤ {us} µs held")).unwrap_or_default()
 }
 
 fn machine() -> String {
@@ -426,8 +445,9 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
     let r = product::run(&spec, &mut start, &log)?;
     let us = |ns: u64| ns as f64 / 1000.0;
     println!(
-        "forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state)",
-        machine()
+        "forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state{})",
+        machine(),
+        cpu_latency_note(args.cpu_latency_us)
     );
     println!(
         "forewarn-run/event/{:.0}Hz: e2e p50 {:.1} p90 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs; compute p50 {:.1} p99.9 {:.1} µs; \
@@ -467,7 +487,13 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
         );
     }
     if let Some(path) = &args.json {
-        let doc = serde_json::json!({ "machine": machine(), "scenario": "forewarn-run", "rate_hz": args.rate, "result": r });
+        let doc = serde_json::json!({
+            "machine": machine(),
+            "scenario": "forewarn-run",
+            "rate_hz": args.rate,
+            "cpu_latency_us": args.cpu_latency_us,
+            "result": r
+        });
         if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(d)?;
         }
