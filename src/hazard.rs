@@ -858,7 +858,7 @@ impl HazardEngine {
             // whether or not an earlier slot touches.
             let n_slots = if can_touch {
                 if human_box == Aabb::EVERYTHING {
-                    reasons |= self.shapes.build(f, &self.settings.shapes);
+                    reasons |= self.shapes.extend(f, &self.settings.shapes, usize::MAX);
                 }
                 n_slots
             } else {

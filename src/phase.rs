@@ -694,6 +694,11 @@ impl PhaseMatcher {
         self.ext.get(e * PAD..e * PAD + NUM_CHANNELS).unwrap_or(&[])
     }
 
+    /// The match at reference `phase` with normalised `cost`.
+    fn matched(&self, phase: usize, cost: f64) -> PhaseMatch {
+        PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false }
+    }
+
     fn quality(&self, cost: f64) -> MatchQuality {
         if !cost.is_finite() {
             MatchQuality::None
@@ -746,7 +751,7 @@ impl PhaseMatcher {
         match best_end(&self.row) {
             Some((e, cost)) => {
                 let phase = self.ext_to_phase(e);
-                PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false }
+                self.matched(phase, cost)
             }
             None => PhaseMatch::NONE,
         }
@@ -828,7 +833,7 @@ impl PhaseMatcher {
             Some((q, d, p)) => {
                 let phase = (start + q) % n;
                 let cost = f64::from(d) / f64::from(p.max(1.0));
-                PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false }
+                self.matched(phase, cost)
             }
             None => {
                 self.band_seeded = false;
@@ -923,8 +928,7 @@ impl PhaseMatcher {
         let Some((q, d)) = best else { return };
         let phase = (start + q) % n;
         let cost = f64::from(d) / f64::from(memory.max(1.0));
-        self.band_match =
-            PhaseMatch { index: self.phase_to_index(phase), phase, cost, quality: self.quality(cost), relocalized: false };
+        self.band_match = self.matched(phase, cost);
         self.band_seeded = true;
         self.relocalized = true;
         self.relocalizations += 1;

@@ -139,10 +139,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.frames <= args.warmup || args.flat_frames <= args.warmup {
         bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
     }
-    let _cpu_latency = match args.cpu_latency_us {
-        None => None,
-        Some(us) => Some(forewarn::pmqos::CpuLatencyRequest::hold(us)?),
-    };
+    // Held for the whole run (system-wide: the helpers and `forewarn run` see it too).
+    let _cpu_latency = args.cpu_latency_us.map(forewarn::pmqos::CpuLatencyRequest::hold).transpose()?;
     if let Some(n) = args.restart {
         return run_product(&args, n);
     }

@@ -62,14 +62,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     // Held for the whole run; dropping it (any return) ends the request.
-    let _cpu_latency = match settings.cpu_latency_us {
-        None => None,
-        Some(us) => {
-            let r = forewarn::pmqos::CpuLatencyRequest::hold(us)?;
-            tracing::info!(us = r.micros(), device = %r.path().display(), "holding a PM QoS CPU wake-up latency request");
-            Some(r)
-        }
-    };
+    let cpu_latency = settings.cpu_latency_us.map(forewarn::pmqos::CpuLatencyRequest::hold).transpose()?;
+    if let Some(r) = &cpu_latency {
+        tracing::info!(us = r.micros(), device = %r.path().display(), "holding a PM QoS CPU wake-up latency request");
+    }
     let ipc = Ipc::open(&args.node_name, &settings.services, &settings.capacities)?;
     let count = || super::latency::alloc_counts().0;
     let report = forewarn::run::serve_counting(&ipc, &mut pipeline, &settings, None, Some(&count))?;
