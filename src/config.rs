@@ -268,6 +268,10 @@ pub struct Overrides {
     /// `log.stats_interval_s`.
     #[arg(long, value_name = "S")]
     pub stats_interval_s: Option<f64>,
+    /// `hazard.ssm.human_speed`: `iso` (ISO 13855 approach speeds, the default) or
+    /// `predicted` (the monitored person's predicted reach, with an ISO fallback).
+    #[arg(long, value_name = "RULE")]
+    pub human_speed: Option<crate::ssm::HumanSpeedRule>,
 }
 
 /// Checked settings of the sidecar.
@@ -401,6 +405,9 @@ impl RawConfig {
         }
         if let Some(v) = o.stats_interval_s {
             self.log.stats_interval_s = v;
+        }
+        if let Some(v) = o.human_speed {
+            self.hazard.ssm.human_speed = v;
         }
     }
 

@@ -76,6 +76,9 @@ pub struct HazardSettings {
     pub shapes: ShapeSettings,
     /// ISO/TS 15066 terms (`[hazard.ssm]`).
     pub ssm: SsmSettings,
+    /// Search the forecast for a predicted contact with the robot's swept volume (default
+    /// true). Off, the decision is the SSM check alone (the `iso` pipeline of `forewarn cell`).
+    pub predicted_contact: bool,
     /// Distance at or below which a predicted shape counts as contact, m.
     pub clearance_m: f64,
     /// Largest under-estimate allowed from splitting tapered cones, m.
@@ -109,6 +112,7 @@ impl Default for HazardSettings {
         Self {
             shapes: ShapeSettings::default(),
             ssm: SsmSettings::default(),
+            predicted_contact: true,
             clearance_m: 0.0,
             taper_tol_m: 0.005,
             slow_margin_m: 0.2,
@@ -856,6 +860,7 @@ impl HazardEngine {
             // contact). A non-finite or negative forecast anywhere in the horizon makes the
             // bound infinite: then every slot is built now, so the failure is reported
             // whether or not an earlier slot touches.
+            let can_touch = can_touch && self.settings.predicted_contact;
             let n_slots = if can_touch {
                 if human_box == Aabb::EVERYTHING {
                     reasons |= self.shapes.extend(f, &self.settings.shapes, usize::MAX);

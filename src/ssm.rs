@@ -22,10 +22,25 @@
 
 use serde::Deserialize;
 
+/// Which rule gives the human term `S_h` of S_p (`[hazard.ssm] human_speed`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum HumanSpeedRule {
+    /// ISO/TS 15066 with the ISO 13855 approach speeds ([`SsmSettings::human_speed`]): the
+    /// person's speed is treated as not monitored. The default.
+    #[default]
+    Iso,
+    /// The monitored person's predicted approach, never below a kinematic floor, while the
+    /// forecast is trusted; the ISO rule otherwise (see [`crate::hazard`]).
+    Predicted,
+}
+
 /// Parameters of the S_p formula. Part of [`crate::hazard::HazardSettings`].
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SsmSettings {
+    /// Which rule gives S_h: `iso` (default) or `predicted`.
+    pub human_speed: HumanSpeedRule,
     /// T_r: time from a change of the scene to the robot starting to stop: sensing latency,
     /// this sidecar, the robot controller's cycle, s.
     pub reaction_time_s: f64,
@@ -53,6 +68,7 @@ pub struct SsmSettings {
 impl Default for SsmSettings {
     fn default() -> Self {
         Self {
+            human_speed: HumanSpeedRule::Iso,
             reaction_time_s: 0.1,
             stopping_time_s: None,
             stopping_distance_m: None,
