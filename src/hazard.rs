@@ -25,7 +25,8 @@
 //! 4. **Predicted contact**: the earliest slot whose limb cones come within `clearance_m` of a
 //!    robot volume (broad phase on boxes, then exact lower-bound distances).
 //! 5. **SSM** ([`crate::ssm`]): per link, current separation `d_l` (slot-0 shapes against the
-//!    link's capsule now) against `S_p,l` with the link's speed toward the person.
+//!    link's capsule now) against `S_p,l` with the link's speed toward the person, S_h by the
+//!    ISO rule or, while the forecast is trusted, the predicted rule (below).
 //!
 //! # Decision
 //! * STOP: contact predicted within `T_r + T_s`, or `d_l < S_p,l` for some link.
@@ -37,6 +38,36 @@
 //!   held until no SLOW-or-STOP cause was seen for `slow_release_s` more. Held levels carry
 //!   [`reason::HYSTERESIS_HOLD`]. A clock going backwards keeps the hold.
 //!
+//! # Predictive separation (`ssm.human_speed = "predicted"`)
+//! ISO/TS 15066 §5.5.4 defines the human term as `S_h = ∫ v_h dt` over `T_r + T_s` and
+//! prescribes the ISO 13855 speeds only when the person's speed is not monitored. With the
+//! predicted rule, per link l with current separation `d_l` above `near_distance_m` (0.5 m):
+//!
+//! ```text
+//! T     = T_r + T_s + T_det          T_det = surprise_detection_frames × the frame interval
+//! A_l   = d_l − min_{slots k within T} dist(shapes_k, link l now) + taper_tol
+//! F_l   = max_j v_j→l · T + ½ a_max T²      (v_j→l: joint j's measured speed toward link l)
+//! S_h,l = max(A_l, F_l)
+//! ```
+//!
+//! `A_l` is the largest approach of the forecast's spheres (z·σ + reach + body margin) and limb
+//! cones toward the link's current capsule (the robot's own motion stays in `S_r` and `S_s`);
+//! the distances are the same proven lower bounds as everywhere here, so `A_l` is an upper
+//! bound of the forecast's approach. `F_l` is the kinematic floor: however confident the
+//! forecast, `S_h` is never less than what a joint already moving toward the link at its
+//! measured speed ([`crate::surprise::Check::velocity_toward`]) covers in T while accelerating
+//! at `max_human_accel_mps2`.
+//!
+//! The rule is in force only while the forecast is **trusted**: no input reason bit but
+//! `HEARTBEAT` (tracked, warm, phase match good, no anomaly), every joint observed, the
+//! forecast reaching T, and the surprise monitor ([`crate::surprise`]) warm and finding the
+//! observed pose inside the spheres that the last `surprise_history` forecasts drew for this
+//! moment. Anything else returns to the ISO rule at once, and the ISO rule then stays latched
+//! for at least `T_r + T_s` (`iso_latch_min_s` if longer). Within `near_distance_m` of a link
+//! the ISO rule applies unchanged. [`reason::PREDICTED_SEPARATION`] is set when the reported
+//! `protective_distance_m` (the S_p of the link with the smallest margin) took its S_h from the
+//! forecast. The argument, its assumptions and its limits: `docs/predictive-separation.md`.
+//!
 //! # Input flags (the conservative level each maps to)
 //! | bit | level |
 //! |---|---|
@@ -47,7 +78,7 @@
 //! | any bit this version does not know | STOP |
 //! | `PHASE_MATCH_POOR`, `CONSERVATIVE_FORECAST`, `WARMING_UP`, `SEQUENCE_ANOMALY`, `TIMING_ANOMALY`, `IMPLAUSIBLE_MOTION`, `INTERNAL_OVERRUN` | SLOW at `degraded_speed_scale` when the person could reach the robot within the horizon (`min d_l < S_p,l + v_h · horizon`), else no change (the forecast is then still checked as usual) |
 //! | `HEARTBEAT` | none (passed through) |
-//! | output bits in the input (`PREDICTED_CONTACT`, `SEPARATION_BELOW_PROTECTIVE`, `MARGIN_SMALL`, `HYSTERESIS_HOLD`) | ignored (recomputed here) |
+//! | output bits in the input (`PREDICTED_CONTACT`, `SEPARATION_BELOW_PROTECTIVE`, `MARGIN_SMALL`, `HYSTERESIS_HOLD`, `PREDICTED_SEPARATION`) | ignored (recomputed here) |
 //!
 //! Robot state validation: `n_joints` ≠ the model's, `n_plan` > capacity, `plan_dt_ns` = 0 with
 //! a plan, non-finite `q`/`qd`/plan, a position outside the joint limits (+ `limit_tol_rad`), a
@@ -65,7 +96,8 @@ use crate::forecast::Forecast;
 use crate::robot::{Capsule, Frame, MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::shapes::{HumanShapes, ShapeBuffer, ShapeSettings};
 use crate::skeleton::{BONES, NUM_JOINTS, Vec3};
-use crate::ssm::{SsmSettings, SsmTerms};
+use crate::ssm::{HumanSpeedRule, SsmSettings, SsmTerms};
+use crate::surprise::{SurpriseMonitor, SurpriseSettings};
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, MAX_PLAN_STEPS, RobotState, reason, robot_status};
 
 /// Settings of the hazard stage (embedded in the sidecar's config as `[hazard]`).
@@ -207,8 +239,14 @@ pub const DEGRADED_REASONS: u32 = reason::PHASE_MATCH_POOR
     | reason::IMPLAUSIBLE_MOTION
     | reason::INTERNAL_OVERRUN;
 /// Output-only bits: ignored in the forecast's reasons.
-pub const OUTPUT_REASONS: u32 =
-    reason::PREDICTED_CONTACT | reason::SEPARATION_BELOW_PROTECTIVE | reason::MARGIN_SMALL | reason::HYSTERESIS_HOLD;
+pub const OUTPUT_REASONS: u32 = reason::PREDICTED_CONTACT
+    | reason::SEPARATION_BELOW_PROTECTIVE
+    | reason::MARGIN_SMALL
+    | reason::HYSTERESIS_HOLD
+    | reason::PREDICTED_SEPARATION;
+/// Input bits any of which keeps the predicted rule out (every input bit but the heartbeat's,
+/// and any bit this version does not know).
+pub const UNTRUSTED_REASONS: u32 = !(reason::HEARTBEAT | OUTPUT_REASONS);
 /// Every bit this version knows.
 pub const KNOWN_REASONS: u32 = (1 << reason::NAMES.len()) - 1;
 
@@ -230,8 +268,12 @@ pub struct HazardCounters {
     pub robot_stale: u64,
     /// Geometry failures.
     pub geometry_failures: u64,
-    /// Exact distance queries made by the predicted-contact check.
+    /// Exact distance queries made by the predicted-contact check and the predicted rule.
     pub exact_queries: u64,
+    /// Evaluations that used the predicted rule.
+    pub predicted: u64,
+    /// New frames the surprise monitor found outside the forecasts made for them.
+    pub surprises: u64,
 }
 
 /// Cached geometry of the robot state in use.
@@ -284,6 +326,10 @@ pub struct HazardEngine {
     last_stop_ns: Option<u64>,
     last_slow_ns: Option<u64>,
     held_scale: f64,
+    /// Surprise monitor of the predicted rule.
+    monitor: SurpriseMonitor,
+    /// The ISO rule is latched until this time (predicted rule).
+    iso_until_ns: Option<u64>,
     counters: HazardCounters,
 }
 
@@ -336,6 +382,12 @@ impl HazardEngine {
             last_stop_ns: None,
             last_slow_ns: None,
             held_scale: 1.0,
+            monitor: SurpriseMonitor::new(SurpriseSettings {
+                history: settings.ssm.surprise_history,
+                z: settings.shapes.z,
+                tolerance_m: settings.ssm.surprise_tolerance_m,
+            }),
+            iso_until_ns: None,
             counters: HazardCounters::default(),
             settings,
         })
@@ -443,11 +495,13 @@ impl HazardEngine {
         self.model.capsules_into(&q, out);
     }
 
-    /// Clears the hysteresis (a new session or person).
+    /// Clears the hysteresis and the surprise monitor (a new session or person).
     pub fn reset(&mut self) {
         self.last_stop_ns = None;
         self.last_slow_ns = None;
         self.held_scale = 1.0;
+        self.monitor.reset();
+        self.iso_until_ns = None;
     }
 
     /// Largest waypoint index with time ≤ `t` (0 if none).
@@ -663,21 +717,23 @@ impl HazardEngine {
     /// pose_stamp_ns, person, robot_seq, phase_index, model_index, match_cost, phase); leaves
     /// `seq`, `publish_ns` and `compute_ns` to the caller.
     ///
+    /// Stages: input flags and shapes now → robot volume ([`HazardEngine::update_robot`]) →
+    /// trust of the forecast ([`HazardEngine::trust_stage`]) → separation and SSM per link
+    /// ([`HazardEngine::separation_stage`]) → predicted contact
+    /// ([`HazardEngine::contact_stage`]) → decision with hysteresis
+    /// ([`HazardEngine::decide`]).
+    ///
     /// # Allocation
     /// None. Never fails: every problem is a reason bit and a conservative level.
     pub fn evaluate(&mut self, f: &Forecast, robot: Option<&RobotState>, now_ns: u64, out: &mut HazardFlags) {
         self.counters.evaluations += 1;
-        let s_clear = self.settings.clearance_m;
-        let taper = self.settings.taper_tol_m;
-        let nl = self.model.n_links();
-
-        let mut reasons = f.reasons & !OUTPUT_REASONS;
-        let unknown = reasons & !KNOWN_REASONS != 0;
-        reasons |= self.shapes.build_current(f, &self.settings.shapes);
+        let mut v = Verdict::unevaluated(f.reasons & !OUTPUT_REASONS);
+        let unknown = v.reasons & !KNOWN_REASONS != 0;
+        v.reasons |= self.shapes.build_current(f, &self.settings.shapes);
         let mut dt = f.dt_s;
         let mut steps = self.shapes.slots_available(f).saturating_sub(1);
         if steps > 0 && !(dt.is_finite() && dt > 0.0) {
-            reasons |= reason::GEOMETRY_FAILURE;
+            v.reasons |= reason::GEOMETRY_FAILURE;
             steps = 0;
             dt = 0.0;
         }
@@ -685,14 +741,13 @@ impl HazardEngine {
             None => reason::ROBOT_STATE_STALE,
             Some(st) => self.update_robot(st, now_ns),
         };
-        reasons |= robot_reasons;
+        v.reasons |= robot_reasons;
         if robot_reasons & reason::ROBOT_STATE_INVALID != 0 {
             self.counters.robot_invalid += 1;
         }
         if robot_reasons & reason::ROBOT_STATE_STALE != 0 {
             self.counters.robot_stale += 1;
         }
-
         out.pose_seq = f.pose_seq;
         out.pose_stamp_ns = f.pose_stamp_ns;
         out.person = f.person;
@@ -702,235 +757,381 @@ impl HazardEngine {
         out.match_cost = f.match_cost as f32;
         out.phase = f.phase as f32;
 
-        let mut joints = 0u32;
-        let mut limbs = 0u32;
-        let mut links = 0u32;
-        let mut min_sep = 0.0f64;
-        let mut s_p_out = f64::INFINITY;
-        let mut ttc = 0.0f64;
-        let mut raw = Level::Clear;
-        let mut scale: f64 = 1.0;
-
         if robot_reasons == 0 {
-            // --- current separation and SSM per link ---
-            let mut d = [f64::INFINITY; MAX_LINKS];
-            let mut limb_of = [0usize; MAX_LINKS];
-            let caps_now = self.robot.caps_now;
-            let Some(cur) = self.shapes.slots().first().copied() else {
-                // No slot at all cannot happen (build always makes slot 0); fail safe.
-                reasons |= reason::GEOMETRY_FAILURE;
-                return self.finish(out, reasons, unknown, Level::Stop, 0.0, 0, 0, 0, 0.0, f64::INFINITY, 0.0, now_ns);
-            };
-            // Measured human speed: mean over the stopping window of the forecast.
-            let window = self.settings.ssm.reaction_time_s + self.robot.t_s;
-            let v_meas = if steps > 0 {
-                let k = ((window / dt).ceil() as usize).clamp(1, steps);
-                let p = &f.positions[k - 1];
-                let mut v: f64 = 0.0;
-                for j in 0..NUM_JOINTS {
-                    v = v.max(crate::skeleton::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
-                }
-                v
-            } else {
-                0.0
-            };
-            // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
-            // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d), so a link with
-            // g − S_p(g) ≥ slow_margin (and, with a degraded forecast, beyond reach over the
-            // horizon) cannot change the decision: its exact distance is computed only if it
-            // could be the minimum separation reported.
-            let degraded = reasons & DEGRADED_REASONS != 0;
-            let horizon = steps as f64 * dt;
-            let mut exact = [false; MAX_LINKS];
-            let mut min_exact = f64::INFINITY;
-            for l in 0..nl {
-                let g = cur.aabb.gap(&Aabb::of_capsule(&caps_now[l]));
-                let t =
-                    self.settings.ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
-                // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
-                // boxes says nothing about penetration depth).
-                let needed =
-                    !(g > 0.0 && g - t.s_p >= self.settings.slow_margin_m) || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0));
-                d[l] = g;
-                if needed {
-                    let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
-                    d[l] = dl;
-                    limb_of[l] = b;
-                    exact[l] = true;
-                    min_exact = min_exact.min(dl);
+            let trust = self.trust_stage(f, steps, dt, now_ns, v.reasons);
+            let sep = self.separation_stage(f, steps, dt, &trust, v.reasons);
+            v.reasons |= sep.reasons;
+            v.level = sep.level;
+            v.scale = sep.scale;
+            v.links = sep.links;
+            v.limbs = sep.limbs;
+            v.min_separation_m = sep.min_sep;
+            v.protective_distance_m = sep.s_p;
+            v.time_to_contact_s = f64::INFINITY;
+            if let Some((ttc, hit)) = self.contact_stage(f, steps, dt, now_ns, &mut v.reasons) {
+                v.time_to_contact_s = ttc;
+                v.reasons |= reason::PREDICTED_CONTACT;
+                v.joints |= hit.joints;
+                v.limbs |= hit.limbs;
+                v.links |= hit.links;
+                let window = self.settings.ssm.reaction_time_s + self.robot.t_s;
+                if ttc <= window {
+                    v.level = Level::Stop;
+                } else {
+                    v.level = v.level.max(Level::Slow);
+                    let x = ((ttc - window) / self.settings.slow_ramp_s.max(1e-9)).clamp(0.0, 1.0);
+                    v.scale = v.scale.min(self.ramp(x));
                 }
             }
-            // The reported minimum: refine the remaining links in order of their gaps while a
-            // gap is below the smallest exact distance so far.
-            loop {
-                let mut next = None;
-                let mut gmin = min_exact;
-                for l in 0..nl {
-                    if !exact[l] && d[l] < gmin {
-                        gmin = d[l];
-                        next = Some(l);
-                    }
+            for (b, &(p, c)) in BONES.iter().enumerate() {
+                if v.limbs & (1 << b) != 0 && v.joints & ((1 << p) | (1 << c)) == 0 {
+                    v.joints |= (1 << p) | (1 << c);
                 }
-                let Some(l) = next else { break };
+            }
+        } else {
+            self.n_slots = 0;
+            self.per_link_d = [f64::INFINITY; MAX_LINKS];
+            // the forecast is still checked so that the monitor stays current
+            if self.settings.ssm.human_speed == HumanSpeedRule::Predicted {
+                self.monitor.observe(f);
+                self.latch_iso(now_ns, self.settings.ssm.reaction_time_s + self.robot.t_s.max(0.0));
+            }
+        }
+        self.decide(v, unknown, now_ns, out);
+    }
+
+    /// Starts (or extends) the ISO latch: the ISO rule is used until `now + hold_s` at least.
+    fn latch_iso(&mut self, now_ns: u64, hold_s: f64) {
+        let hold = hold_s.max(self.settings.ssm.iso_latch_min_s);
+        let until = now_ns.saturating_add(if hold.is_finite() { (hold.max(0.0) * 1e9) as u64 } else { u64::MAX });
+        if self.iso_until_ns.is_none_or(|t| t < until) {
+            self.iso_until_ns = Some(until);
+        }
+    }
+
+    /// Trust stage: may the predicted rule be used for this frame? (see the module doc,
+    /// "Predictive separation"). Also feeds the surprise monitor. With the ISO rule configured
+    /// it does nothing.
+    fn trust_stage(&mut self, f: &Forecast, steps: usize, dt: f64, now_ns: u64, reasons: u32) -> Trust {
+        let ssm = &self.settings.ssm;
+        if ssm.human_speed != HumanSpeedRule::Predicted {
+            return Trust::ISO;
+        }
+        let t_rs = ssm.reaction_time_s + self.robot.t_s;
+        let check = *self.monitor.observe(f);
+        let interval = self.monitor.frame_interval_s().max(dt);
+        let t_det = ssm.surprise_detection_frames * interval;
+        let total = t_rs + t_det;
+        // slots needed: every slot whose interval starts within `total` of now
+        let t0 = rel_s(f.pose_stamp_ns, self.robot.stamp_ns);
+        let now_rel = rel_s(now_ns, self.robot.stamp_ns);
+        let need = if dt > 0.0 { ((now_rel + total - t0) / dt).ceil() } else { f64::INFINITY };
+        let n_t = if need.is_finite() && need >= 0.0 { need as usize } else { usize::MAX };
+        let ok = reasons & UNTRUSTED_REASONS == 0
+            && check.warm
+            && !check.surprise
+            && n_t <= steps
+            && total.is_finite()
+            && f.valid_joints == crate::wire::ALL_JOINTS_VALID;
+        if check.new_frame && check.surprise {
+            self.counters.surprises += 1;
+        }
+        if !ok {
+            self.latch_iso(now_ns, t_rs);
+        }
+        let latched = self.iso_until_ns.is_some_and(|t| now_ns < t);
+        if !ok || latched {
+            return Trust { active: false, horizon_s: total, slots: 0, check };
+        }
+        self.counters.predicted += 1;
+        Trust { active: true, horizon_s: total, slots: n_t, check }
+    }
+
+    /// Separation stage: current separation per link and the protective distance of the rule
+    /// in force (ISO, or predicted while trusted), with link-level branch and bound.
+    fn separation_stage(&mut self, f: &Forecast, steps: usize, dt: f64, trust: &Trust, reasons: u32) -> Separation {
+        let nl = self.model.n_links();
+        let taper = self.settings.taper_tol_m;
+        let mut out =
+            Separation { level: Level::Clear, scale: 1.0, reasons: 0, links: 0, limbs: 0, min_sep: 0.0, s_p: f64::INFINITY };
+        let caps_now = self.robot.caps_now;
+        let Some(cur) = self.shapes.slots().first().copied() else {
+            // No slot at all cannot happen (build always makes slot 0); fail safe.
+            out.reasons |= reason::GEOMETRY_FAILURE;
+            out.level = Level::Stop;
+            out.scale = 0.0;
+            return out;
+        };
+        let ssm = &self.settings.ssm;
+        let t_rs = ssm.reaction_time_s + self.robot.t_s;
+        // Measured human speed (ISO rule): mean over the stopping window of the forecast.
+        let v_meas = if steps > 0 {
+            let k = ((t_rs / dt).ceil() as usize).clamp(1, steps);
+            let p = &f.positions[k - 1];
+            let mut v: f64 = 0.0;
+            for j in 0..NUM_JOINTS {
+                v = v.max(crate::skeleton::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
+            }
+            v
+        } else {
+            0.0
+        };
+        // Predicted rule: the slots within the horizon T and their union box.
+        let mut union_t = Aabb::EMPTY;
+        let (f_rest, f_up) = if trust.active {
+            out.reasons |= self.shapes.extend(f, &self.settings.shapes, trust.slots + 1);
+            for s in self.shapes.slots().iter().take(trust.slots + 1) {
+                union_t.grow(&s.aabb);
+            }
+            let t = trust.horizon_s;
+            let rest = 0.5 * self.settings.ssm.max_human_accel_mps2 * t * t;
+            (rest, trust.check.max_speed() * t + rest)
+        } else {
+            (0.0, 0.0)
+        };
+        let ssm = &self.settings.ssm;
+        let near = ssm.near_distance_m;
+        // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
+        // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d) for the ISO rule; for the
+        // predicted rule the margin d − S_p ≥ min(g_T − taper, g − F_up) − rest (g_T: gap of
+        // the union box of the slots within T, F_up: the floor at the largest joint speed).
+        // A link whose margin bound is ≥ slow_margin (and, with a degraded forecast, beyond
+        // reach over the horizon) cannot change the decision: its exact distance is computed
+        // only if it could be the minimum separation reported.
+        let degraded = reasons & DEGRADED_REASONS != 0;
+        let horizon = steps as f64 * dt;
+        let slow_margin = self.settings.slow_margin_m;
+        let mut d = [f64::INFINITY; MAX_LINKS];
+        let mut limb_of = [0usize; MAX_LINKS];
+        let mut exact = [false; MAX_LINKS];
+        let mut g_t = [f64::INFINITY; MAX_LINKS];
+        let mut min_exact = f64::INFINITY;
+        for l in 0..nl {
+            let lb = Aabb::of_capsule(&caps_now[l]);
+            let g = cur.aabb.gap(&lb);
+            let t = ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
+            let needed = if trust.active && g > near {
+                g_t[l] = union_t.gap(&lb);
+                let rest = t.s_p - t.s_h;
+                !((g_t[l] - taper).min(g - f_up) - rest >= slow_margin)
+            } else {
+                !(g > 0.0 && g - t.s_p >= slow_margin) || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0))
+            };
+            // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
+            // boxes says nothing about penetration depth).
+            d[l] = g;
+            if needed {
                 let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
                 d[l] = dl;
                 limb_of[l] = b;
                 exact[l] = true;
                 min_exact = min_exact.min(dl);
             }
-            self.per_link_d = d;
-            let mut worst_margin = f64::INFINITY;
-            min_sep = f64::INFINITY;
-            let mut sep_links = 0u32;
-            let mut sep_limbs = 0u32;
-            let mut reach_needed = f64::INFINITY;
-            for l in 0..nl {
-                let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
-                let t = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas);
-                let margin = d[l] - t.s_p;
-                if !(margin >= worst_margin) {
-                    worst_margin = margin;
-                    self.last_terms = t;
-                    s_p_out = t.s_p;
-                }
-                if !(d[l] >= min_sep) {
-                    min_sep = d[l];
-                }
-                if !(margin >= 0.0) {
-                    sep_links |= 1 << l;
-                    sep_limbs |= 1 << limb_of[l];
-                }
-                reach_needed = reach_needed.min(d[l] - t.s_p - t.v_h * horizon);
-            }
-            if sep_links != 0 {
-                reasons |= reason::SEPARATION_BELOW_PROTECTIVE;
-                raw = Level::Stop;
-                links |= sep_links;
-                limbs |= sep_limbs;
-            } else if worst_margin < self.settings.slow_margin_m {
-                reasons |= reason::MARGIN_SMALL;
-                raw = Level::Slow;
-                let x = (worst_margin / self.settings.slow_margin_m.max(1e-9)).clamp(0.0, 1.0);
-                scale = scale.min(self.ramp(x));
-            }
-            if reasons & DEGRADED_REASONS != 0 && !(reach_needed > 0.0) {
-                raw = raw.max(Level::Slow);
-                scale = scale.min(self.settings.degraded_speed_scale);
-            }
-
-            // --- predicted contact over the horizon ---
-            let stamp = self.robot.stamp_ns;
-            let t0 = rel_s(f.pose_stamp_ns, stamp);
-            let now_rel = rel_s(now_ns, stamp);
-            let n_slots = steps + 1;
-            let t_last = t0 + steps as f64 * dt;
-            let stop_until = now_rel + window;
-            // Stopping volume.
-            let use_stop = self.settings.use_stopping_volume;
-            for l in 0..nl {
-                let c = self.robot.caps_now[l];
-                let sc = Capsule { a: c.a, b: c.b, r: c.r + self.robot.stop_inflate[l] + self.settings.ssm.robot_uncertainty_m };
-                self.stop_caps[l] = sc;
-                self.stop_boxes[l] = Aabb::of_capsule(&sc);
-            }
-            // Whole-horizon broad phase: every slot volume lies in the current capsule grown by
-            // the path bound to the horizon's end (and the stopping volume in its own growth).
-            let human_box =
-                if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
-            let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
-            let j_end = self.wp_floor(end);
-            let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
-            let last_t = self.robot.wp_t[self.robot.n_wp.saturating_sub(1)];
-            let beyond = if !self.robot.stopped { (end - last_t).max(0.0) } else { 0.0 };
-            let mut can_touch = false;
-            for l in 0..nl {
-                let c = self.robot.caps_now[l];
-                let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l]).max(if use_stop {
-                    self.robot.stop_inflate[l]
-                } else {
-                    0.0
-                });
-                let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
-                if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
-                    can_touch = true;
-                    break;
-                }
-            }
-            // The slots' shapes are built as the search reaches them (it stops at the first
-            // contact). A non-finite or negative forecast anywhere in the horizon makes the
-            // bound infinite: then every slot is built now, so the failure is reported
-            // whether or not an earlier slot touches.
-            let can_touch = can_touch && self.settings.predicted_contact;
-            let n_slots = if can_touch {
-                if human_box == Aabb::EVERYTHING {
-                    reasons |= self.shapes.extend(f, &self.settings.shapes, usize::MAX);
-                }
-                n_slots
-            } else {
-                0
-            };
-            let mut first: Option<(usize, SlotHit)> = None;
-            let mut filled = 0;
-            let mut slot_caps = [Capsule::default(); MAX_LINKS];
-            let mut slot_boxes = [Aabb::EMPTY; MAX_LINKS];
-            for k in 0..n_slots {
-                let (ra, rb) = slot_interval(k, t0, dt, steps, now_rel);
-                self.slot_volume(ra, rb, &mut slot_caps, &mut slot_boxes);
-                if let (Some(dst), Some(bx), Some(t)) =
-                    (self.slot_caps.get_mut(k), self.slot_boxes.get_mut(k), self.slot_t0_ns.get_mut(k))
-                {
-                    *dst = slot_caps;
-                    *bx = slot_boxes;
-                    *t = ra;
-                    filled = k + 1;
-                }
-                if first.is_some() {
-                    break;
-                }
-                reasons |= self.shapes.extend(f, &self.settings.shapes, k + 1);
-                let Some(h) = self.shapes.slots().get(k) else { break };
-                let mut hit = collision::check_slot(h, &slot_caps, &slot_boxes, nl, s_clear, taper);
-                if use_stop && ra <= stop_until {
-                    let hs = collision::check_slot(h, &self.stop_caps, &self.stop_boxes, nl, s_clear, taper);
-                    hit.contact |= hs.contact;
-                    hit.limbs |= hs.limbs;
-                    hit.joints |= hs.joints;
-                    hit.links |= hs.links;
-                    hit.exact_queries += hs.exact_queries;
-                }
-                self.counters.exact_queries += hit.exact_queries as u64;
-                if hit.contact {
-                    first = Some((k, hit));
-                }
-            }
-            self.n_slots = filled;
-            ttc = f64::INFINITY;
-            if let Some((k, hit)) = first {
-                let tk = t0 + k as f64 * dt;
-                let ra = if k == 0 { t0 } else { tk - 0.5 * dt };
-                ttc = (ra - now_rel).max(0.0);
-                reasons |= reason::PREDICTED_CONTACT;
-                joints |= hit.joints;
-                limbs |= hit.limbs;
-                links |= hit.links;
-                if ttc <= window {
-                    raw = Level::Stop;
-                } else {
-                    raw = raw.max(Level::Slow);
-                    let x = ((ttc - window) / self.settings.slow_ramp_s.max(1e-9)).clamp(0.0, 1.0);
-                    scale = scale.min(self.ramp(x));
-                }
-            }
-            for (b, &(p, c)) in BONES.iter().enumerate() {
-                if limbs & (1 << b) != 0 && joints & ((1 << p) | (1 << c)) == 0 {
-                    joints |= (1 << p) | (1 << c);
-                }
-            }
-        } else {
-            self.n_slots = 0;
-            self.per_link_d = [f64::INFINITY; MAX_LINKS];
         }
-        self.finish(out, reasons, unknown, raw, scale, joints, limbs, links, min_sep, s_p_out, ttc, now_ns);
+        // The reported minimum: refine the remaining links in order of their gaps while a
+        // gap is below the smallest exact distance so far.
+        loop {
+            let mut next = None;
+            let mut gmin = min_exact;
+            for l in 0..nl {
+                if !exact[l] && d[l] < gmin {
+                    gmin = d[l];
+                    next = Some(l);
+                }
+            }
+            let Some(l) = next else { break };
+            let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
+            d[l] = dl;
+            limb_of[l] = b;
+            exact[l] = true;
+            min_exact = min_exact.min(dl);
+        }
+        self.per_link_d = d;
+        let mut worst_margin = f64::INFINITY;
+        let mut worst_predicted = false;
+        out.min_sep = f64::INFINITY;
+        let mut reach_needed = f64::INFINITY;
+        for l in 0..nl {
+            let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
+            let predicted = trust.active && d[l] > near;
+            let t = if predicted {
+                let s_h = if exact[l] {
+                    self.predicted_approach(f, l, d[l], trust, f_rest)
+                } else {
+                    // a pruned link: the bound its pruning used
+                    (d[l] - (g_t[l] - taper)).max(f_up)
+                };
+                self.settings.ssm.protective_distance_with_s_h(s_h, v_r, self.robot.t_s, self.robot.s_s[l])
+            } else {
+                self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas)
+            };
+            let margin = d[l] - t.s_p;
+            if !(margin >= worst_margin) {
+                worst_margin = margin;
+                self.last_terms = t;
+                out.s_p = t.s_p;
+                worst_predicted = predicted;
+            }
+            if !(d[l] >= out.min_sep) {
+                out.min_sep = d[l];
+            }
+            if !(margin >= 0.0) {
+                out.links |= 1 << l;
+                out.limbs |= 1 << limb_of[l];
+            }
+            reach_needed = reach_needed.min(d[l] - t.s_p - t.v_h * horizon);
+        }
+        if worst_predicted {
+            out.reasons |= reason::PREDICTED_SEPARATION;
+        }
+        if out.links != 0 {
+            out.reasons |= reason::SEPARATION_BELOW_PROTECTIVE;
+            out.level = Level::Stop;
+        } else if worst_margin < slow_margin {
+            out.reasons |= reason::MARGIN_SMALL;
+            out.level = Level::Slow;
+            let x = (worst_margin / slow_margin.max(1e-9)).clamp(0.0, 1.0);
+            out.scale = out.scale.min(self.ramp(x));
+        }
+        if degraded && !(reach_needed > 0.0) {
+            out.level = out.level.max(Level::Slow);
+            out.scale = out.scale.min(self.settings.degraded_speed_scale);
+        }
+        out
+    }
+
+    /// S_h of the predicted rule for link `l` at current separation `d`: the largest approach
+    /// of the forecast's shapes toward the link's current capsule within T (plus the taper
+    /// tolerance of the lower-bound distances), never less than the kinematic floor (each
+    /// joint's measured speed toward the link × T + ½ a_max T²; `f_rest` = ½ a_max T²).
+    fn predicted_approach(&mut self, f: &Forecast, l: usize, d: f64, trust: &Trust, f_rest: f64) -> f64 {
+        let cap = self.robot.caps_now[l];
+        let taper = self.settings.taper_tol_m;
+        let mut v_toward: f64 = 0.0;
+        for j in 0..NUM_JOINTS {
+            let p = &f.current[j];
+            let target = closest_on_segment(p, &cap.a, &cap.b);
+            v_toward = v_toward.max(trust.check.velocity_toward(j, p, &target));
+        }
+        let floor = v_toward * trust.horizon_s + f_rest;
+        // Only distances below d − floor + taper can make the approach exceed the floor.
+        let mut best = d - floor + taper;
+        let lb = Aabb::of_capsule(&cap);
+        for s in self.shapes.slots().iter().take(trust.slots + 1).skip(1) {
+            if !(s.aabb.gap(&lb) < best) {
+                continue;
+            }
+            let (dk, _) = collision::min_distance_link(s, &cap, taper);
+            self.counters.exact_queries += 1;
+            if !(dk >= best) {
+                best = dk;
+            }
+        }
+        let approach = d - best + taper;
+        // NaN → +inf (fail safe)
+        if approach.is_nan() { f64::INFINITY } else { approach.max(floor) }
+    }
+
+    /// Contact stage: the earliest slot whose shapes come within `clearance_m` of the robot's
+    /// volume for its interval (or of the stopping volume, for slots within T_r + T_s), and the
+    /// time to it. `None` when no contact is predicted or the search is off.
+    fn contact_stage(&mut self, f: &Forecast, steps: usize, dt: f64, now_ns: u64, reasons: &mut u32) -> Option<(f64, SlotHit)> {
+        let nl = self.model.n_links();
+        let s_clear = self.settings.clearance_m;
+        let taper = self.settings.taper_tol_m;
+        let window = self.settings.ssm.reaction_time_s + self.robot.t_s;
+        let stamp = self.robot.stamp_ns;
+        let t0 = rel_s(f.pose_stamp_ns, stamp);
+        let now_rel = rel_s(now_ns, stamp);
+        let n_slots = steps + 1;
+        let t_last = t0 + steps as f64 * dt;
+        let stop_until = now_rel + window;
+        // Stopping volume.
+        let use_stop = self.settings.use_stopping_volume;
+        for l in 0..nl {
+            let c = self.robot.caps_now[l];
+            let sc = Capsule { a: c.a, b: c.b, r: c.r + self.robot.stop_inflate[l] + self.settings.ssm.robot_uncertainty_m };
+            self.stop_caps[l] = sc;
+            self.stop_boxes[l] = Aabb::of_capsule(&sc);
+        }
+        if !self.settings.predicted_contact {
+            self.n_slots = 0;
+            return None;
+        }
+        // Whole-horizon broad phase: every slot volume lies in the current capsule grown by
+        // the path bound to the horizon's end (and the stopping volume in its own growth).
+        let human_box = if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
+        let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
+        let j_end = self.wp_floor(end);
+        let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
+        let last_t = self.robot.wp_t[self.robot.n_wp.saturating_sub(1)];
+        let beyond = if !self.robot.stopped { (end - last_t).max(0.0) } else { 0.0 };
+        let mut can_touch = false;
+        for l in 0..nl {
+            let c = self.robot.caps_now[l];
+            let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l]).max(if use_stop {
+                self.robot.stop_inflate[l]
+            } else {
+                0.0
+            });
+            let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
+            if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
+                can_touch = true;
+                break;
+            }
+        }
+        // The slots' shapes are built as the search reaches them (it stops at the first
+        // contact). A non-finite or negative forecast anywhere in the horizon makes the
+        // bound infinite: then every slot is built now, so the failure is reported
+        // whether or not an earlier slot touches.
+        let n_slots = if can_touch {
+            if human_box == Aabb::EVERYTHING {
+                *reasons |= self.shapes.extend(f, &self.settings.shapes, usize::MAX);
+            }
+            n_slots
+        } else {
+            0
+        };
+        let mut first: Option<(usize, SlotHit)> = None;
+        let mut filled = 0;
+        let mut slot_caps = [Capsule::default(); MAX_LINKS];
+        let mut slot_boxes = [Aabb::EMPTY; MAX_LINKS];
+        for k in 0..n_slots {
+            let (ra, rb) = slot_interval(k, t0, dt, steps, now_rel);
+            self.slot_volume(ra, rb, &mut slot_caps, &mut slot_boxes);
+            if let (Some(dst), Some(bx), Some(t)) =
+                (self.slot_caps.get_mut(k), self.slot_boxes.get_mut(k), self.slot_t0_ns.get_mut(k))
+            {
+                *dst = slot_caps;
+                *bx = slot_boxes;
+                *t = ra;
+                filled = k + 1;
+            }
+            if first.is_some() {
+                break;
+            }
+            *reasons |= self.shapes.extend(f, &self.settings.shapes, k + 1);
+            let Some(h) = self.shapes.slots().get(k) else { break };
+            let mut hit = collision::check_slot(h, &slot_caps, &slot_boxes, nl, s_clear, taper);
+            if use_stop && ra <= stop_until {
+                let hs = collision::check_slot(h, &self.stop_caps, &self.stop_boxes, nl, s_clear, taper);
+                hit.contact |= hs.contact;
+                hit.limbs |= hs.limbs;
+                hit.joints |= hs.joints;
+                hit.links |= hs.links;
+                hit.exact_queries += hs.exact_queries;
+            }
+            self.counters.exact_queries += hit.exact_queries as u64;
+            if hit.contact {
+                first = Some((k, hit));
+            }
+        }
+        self.n_slots = filled;
+        first.map(|(k, hit)| {
+            let tk = t0 + k as f64 * dt;
+            let ra = if k == 0 { t0 } else { tk - 0.5 * dt };
+            ((ra - now_rel).max(0.0), hit)
+        })
     }
 
     /// Speed scale on the SLOW ramp for urgency `x` ∈ [0, 1] (0 = most urgent).
@@ -964,23 +1165,10 @@ impl HazardEngine {
         best
     }
 
-    /// Applies the input-flag table and hysteresis and writes the output.
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        &mut self,
-        out: &mut HazardFlags,
-        mut reasons: u32,
-        unknown: bool,
-        mut raw: Level,
-        mut scale: f64,
-        joints: u32,
-        limbs: u32,
-        links: u32,
-        min_sep: f64,
-        s_p: f64,
-        ttc: f64,
-        now_ns: u64,
-    ) {
+    /// Decision: applies the input-flag table and hysteresis to a [`Verdict`] and writes the
+    /// output fields this stage owns.
+    fn decide(&mut self, v: Verdict, unknown: bool, now_ns: u64, out: &mut HazardFlags) {
+        let Verdict { level: mut raw, mut scale, mut reasons, joints, limbs, links, .. } = v;
         if reasons & STOP_REASONS != 0 || unknown {
             raw = Level::Stop;
         }
@@ -1029,11 +1217,92 @@ impl HazardEngine {
         out.joints = joints;
         out.limbs = limbs;
         out.links = links;
-        out.min_separation_m = if min_sep.is_nan() { 0.0 } else { min_sep as f32 };
-        out.protective_distance_m = s_p as f32;
-        out.time_to_contact_s = ttc as f32;
+        out.min_separation_m = if v.min_separation_m.is_nan() { 0.0 } else { v.min_separation_m as f32 };
+        out.protective_distance_m = v.protective_distance_m as f32;
+        out.time_to_contact_s = v.time_to_contact_s as f32;
         out.speed_scale = scale.clamp(0.0, 1.0) as f32;
     }
+}
+
+/// The decision of one evaluation before hysteresis (the decision stage's input).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verdict {
+    /// Level from the checks (before the input-flag table and hysteresis).
+    pub level: Level,
+    /// Speed scale from the checks.
+    pub scale: f64,
+    /// Reason bits so far.
+    pub reasons: u32,
+    /// Joints involved.
+    pub joints: u32,
+    /// Limbs involved.
+    pub limbs: u32,
+    /// Robot links involved.
+    pub links: u32,
+    /// Current minimum separation, m.
+    pub min_separation_m: f64,
+    /// S_p used (the link with the smallest margin), m.
+    pub protective_distance_m: f64,
+    /// Earliest predicted contact, s (+inf = none).
+    pub time_to_contact_s: f64,
+}
+
+impl Verdict {
+    /// The verdict before any check: level CLEAR, separation 0, S_p infinite, time to contact
+    /// 0 — what is reported when the geometry cannot be evaluated (the robot-state reason bits
+    /// then make it STOP).
+    fn unevaluated(reasons: u32) -> Verdict {
+        Verdict {
+            level: Level::Clear,
+            scale: 1.0,
+            reasons,
+            joints: 0,
+            limbs: 0,
+            links: 0,
+            min_separation_m: 0.0,
+            protective_distance_m: f64::INFINITY,
+            time_to_contact_s: 0.0,
+        }
+    }
+}
+
+/// What the separation stage found.
+#[derive(Debug, Clone, Copy)]
+struct Separation {
+    level: Level,
+    scale: f64,
+    reasons: u32,
+    links: u32,
+    limbs: u32,
+    min_sep: f64,
+    s_p: f64,
+}
+
+/// What the trust stage decided for one evaluation.
+#[derive(Debug, Clone, Copy)]
+struct Trust {
+    /// The predicted rule is in force.
+    active: bool,
+    /// T = T_r + T_s + the surprise monitor's detection time, s.
+    horizon_s: f64,
+    /// Slots within T (slot 0 = now).
+    slots: usize,
+    /// The monitor's check of this frame.
+    check: crate::surprise::Check,
+}
+
+impl Trust {
+    const ISO: Trust = Trust { active: false, horizon_s: 0.0, slots: 0, check: crate::surprise::Check::NONE };
+}
+
+/// The point of segment a–b closest to `p`.
+#[inline]
+fn closest_on_segment(p: &Vec3, a: &Vec3, b: &Vec3) -> Vec3 {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if l2 > 1e-18 { ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    lerp3(a, b, t)
 }
 
 /// Time interval of slot k, s relative to the robot stamp: halfway to the neighbours, clipped
@@ -1238,5 +1507,200 @@ mod tests {
         let err = HazardEngine::new(ur5e(), bad).unwrap_err().to_string();
         assert!(err.contains("slow_scale_min") && err.contains("1.5"), "{err}");
         assert!(HazardSettings::default().validate().is_ok());
+    }
+}
+
+#[cfg(test)]
+mod predicted_tests {
+    use super::*;
+    use crate::robot::tests::ur5e;
+
+    const T0: u64 = 10_000_000_000;
+    const DT: f64 = 1.0 / 60.0;
+
+    /// Frames until the predicted rule may be in force: 4 to warm the monitor, then the latch
+    /// of T_r + T_s (0.1 s + 0.3 s at this robot speed) from the last cold frame.
+    const WARM: usize = 3 + 24;
+
+    fn stamp(i: usize) -> u64 {
+        T0 + (i as f64 * DT * 1e9).round() as u64
+    }
+
+    fn robot_state(stamp: u64) -> RobotState {
+        let mut st = RobotState::default();
+        let q = [0.5f32, -1.3, 1.9, -2.17, -1.57, 0.0, 0.0, 0.0];
+        st.seq = stamp;
+        st.stamp_ns = stamp;
+        st.plan_start_ns = stamp;
+        st.plan_dt_ns = 10_000_000;
+        st.n_joints = 6;
+        st.n_plan = 100;
+        st.q = q;
+        for i in 0..100 {
+            st.plan[i] = q;
+            st.plan[i][0] += 0.003 * i as f32;
+        }
+        st.qd[0] = 0.3;
+        st
+    }
+
+    /// Frame `i` of a person whose joints sit at `p(i)` (hip at (x, y_i, 1.0), y measured as in
+    /// the tests above), forecast to move on at `v_forecast` m/s along +y with spread
+    /// `sigma(step)`.
+    fn frame(i: usize, x: f64, y: f64, v_forecast: f64, sigma: impl Fn(usize) -> f64) -> Forecast {
+        let y = y + ur5e().base.t.y - 0.85;
+        let mut f = Forecast::with_capacity(60);
+        f.pose_seq = i as u64 + 1;
+        f.pose_stamp_ns = stamp(i);
+        f.dt_s = DT;
+        f.steps = 60;
+        f.valid_joints = crate::wire::ALL_JOINTS_VALID;
+        let mut p = [[0.0; 3]; NUM_JOINTS];
+        for (j, pj) in p.iter_mut().enumerate() {
+            *pj = [x + 0.05 * (j % 3) as f64, y, 1.0 + 0.07 * j as f64];
+        }
+        f.current = p;
+        f.current_sigma = [0.01; NUM_JOINTS];
+        for k in 0..60 {
+            let mut q = p;
+            for pj in q.iter_mut() {
+                pj[1] += v_forecast * (k + 1) as f64 * DT;
+            }
+            f.positions[k] = q;
+            f.sigma[k] = [sigma(k); NUM_JOINTS];
+        }
+        f
+    }
+
+    fn settings(rule: HumanSpeedRule) -> HazardSettings {
+        let mut s = HazardSettings::default();
+        s.ssm.human_speed = rule;
+        s
+    }
+
+    fn engines() -> (HazardEngine, HazardEngine) {
+        (
+            HazardEngine::new(ur5e(), settings(HumanSpeedRule::Iso)).unwrap(),
+            HazardEngine::new(ur5e(), settings(HumanSpeedRule::Predicted)).unwrap(),
+        )
+    }
+
+    /// Runs both rules over the same frames; returns (iso, predicted) flags per frame.
+    fn run(frames: &[Forecast]) -> Vec<(HazardFlags, HazardFlags)> {
+        let (mut iso, mut pred) = engines();
+        frames
+            .iter()
+            .map(|f| {
+                let (mut a, mut b) = (HazardFlags::default(), HazardFlags::default());
+                let st = robot_state(f.pose_stamp_ns);
+                iso.evaluate(f, Some(&st), f.pose_stamp_ns, &mut a);
+                pred.evaluate(f, Some(&st), f.pose_stamp_ns, &mut b);
+                (a, b)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_trusted_still_person_gets_a_smaller_protective_distance_and_the_bit() {
+        let frames: Vec<Forecast> = (0..WARM + 5).map(|i| frame(i, 0.0, -0.9, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        let out = run(&frames);
+        for (i, (a, b)) in out.iter().enumerate() {
+            assert_eq!(a.reasons & reason::PREDICTED_SEPARATION, 0, "the ISO rule never sets the bit");
+            if i < WARM {
+                // the monitor is cold (4 frames), then the ISO rule stays latched for
+                // T_r + T_s: the ISO rule, exactly
+                assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "frame {i}");
+                assert_eq!(a.protective_distance_m, b.protective_distance_m, "frame {i}");
+            }
+        }
+        let (a, b) = out[WARM + 4];
+        assert!(b.reasons & reason::PREDICTED_SEPARATION != 0, "{b:?}");
+        assert!(b.protective_distance_m < a.protective_distance_m - 0.1, "iso {a:?}\npredicted {b:?}");
+        assert!(a.min_separation_m > 0.5 && a.min_separation_m == b.min_separation_m);
+    }
+
+    #[test]
+    fn a_wrong_forecast_falls_back_to_the_iso_rule_within_one_frame_and_stays_latched() {
+        // the forecasts say "stays"; at frame 10 the person is 10 cm further along +y
+        let jump = WARM + 5;
+        let mut frames: Vec<Forecast> =
+            (0..jump + WARM + 5).map(|i| frame(i, 0.0, -0.9, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        for (i, f) in frames.iter_mut().enumerate().skip(jump) {
+            *f = frame(i, 0.0, -0.8, 0.0, |k| 0.002 * (k + 1) as f64);
+        }
+        let out = run(&frames);
+        assert!(out[jump - 1].1.reasons & reason::PREDICTED_SEPARATION != 0);
+        let (a, b) = out[jump];
+        assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "{b:?}");
+        assert_eq!(a.protective_distance_m, b.protective_distance_m);
+        // latched for at least T_r + T_s (0.1 s + the stopping time ≥ 0.3 s: ≥ 24 frames)
+        let hold = (0.1 + 0.3) / DT;
+        for (i, (a, b)) in out.iter().enumerate().skip(jump).take(hold.floor() as usize) {
+            assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "frame {i} during the latch");
+            assert!(b.protective_distance_m >= a.protective_distance_m, "frame {i}");
+        }
+        // and trusted again once the latch has run out and the monitor agrees
+        let last = out.len() - 1;
+        assert!(out[last].1.reasons & reason::PREDICTED_SEPARATION != 0, "{:?}", out[last].1);
+    }
+
+    #[test]
+    fn untrusted_forecasts_use_the_iso_rule() {
+        for bit in [
+            reason::PHASE_MATCH_POOR,
+            reason::CONSERVATIVE_FORECAST,
+            reason::WARMING_UP,
+            reason::TIMING_ANOMALY,
+            reason::SEQUENCE_ANOMALY,
+            reason::IMPLAUSIBLE_MOTION,
+            1 << 27,
+        ] {
+            let at = WARM + 2;
+            let mut frames: Vec<Forecast> = (0..at + 10).map(|i| frame(i, 0.0, -0.9, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+            frames[at].reasons = bit;
+            let out = run(&frames);
+            assert!(out[at - 1].1.reasons & reason::PREDICTED_SEPARATION != 0, "bit {bit:#x}");
+            for (i, (a, b)) in out.iter().enumerate().skip(at) {
+                assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "bit {bit:#x}, frame {i}");
+                assert!(b.protective_distance_m >= a.protective_distance_m, "bit {bit:#x}, frame {i}");
+            }
+        }
+        // a joint not observed
+        let at = WARM + 2;
+        let mut frames: Vec<Forecast> = (0..at + 1).map(|i| frame(i, 0.0, -0.9, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        frames[at].valid_joints &= !(1 << 6);
+        let out = run(&frames);
+        assert!(out[at - 1].1.reasons & reason::PREDICTED_SEPARATION != 0);
+        assert_eq!(out[at].1.reasons & reason::PREDICTED_SEPARATION, 0);
+    }
+
+    #[test]
+    fn the_kinematic_floor_holds_when_the_forecast_says_stays_but_the_person_moves_at_2_mps() {
+        // each frame the person is 2 m/s · dt further toward the robot (+y), but every forecast
+        // says "stays" — with spreads wide enough that the surprise monitor accepts it
+        let frames: Vec<Forecast> =
+            (0..WARM + 10).map(|i| frame(i, 0.0, -2.4 + 2.0 * i as f64 * DT, 0.0, |k| 0.05 * (k + 1) as f64)).collect();
+        let out = run(&frames);
+        let mut checked = 0;
+        for (i, (a, b)) in out.iter().enumerate().skip(WARM) {
+            if b.reasons & reason::PREDICTED_SEPARATION == 0 {
+                continue;
+            }
+            checked += 1;
+            // floor = 2 m/s × T + ½ a T² with T ≥ T_r + T_s: at least the ISO near speed's S_h
+            assert!(b.protective_distance_m >= a.protective_distance_m - 1e-4, "frame {i}:\niso {a:?}\npredicted {b:?}");
+        }
+        assert!(checked > 0, "the predicted rule was in force on some frame");
+    }
+
+    #[test]
+    fn within_half_a_metre_of_a_link_the_iso_rule_applies() {
+        let frames: Vec<Forecast> = (0..WARM + 5).map(|i| frame(i, 0.0, -0.05, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        let out = run(&frames);
+        let (a, b) = out[WARM + 4];
+        assert!(a.min_separation_m <= 0.5, "{a:?}");
+        assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0);
+        assert_eq!(a.protective_distance_m, b.protective_distance_m);
+        assert_eq!(a.level, b.level);
     }
 }

@@ -35,5 +35,6 @@ pub mod run;
 pub mod shapes;
 pub mod skeleton;
 pub mod ssm;
+pub mod surprise;
 pub mod synth;
 pub mod wire;

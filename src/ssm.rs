@@ -63,6 +63,21 @@ pub struct SsmSettings {
     /// Z_r: position uncertainty of the robot (joint sensing and tracking error), m. Also
     /// added to every robot volume of the predicted-contact check.
     pub robot_uncertainty_m: f64,
+    /// a_max of the predicted rule's kinematic floor, m/s²: the largest acceleration of a
+    /// joint toward the robot assumed while the person is on the forecast (default 5: the peak
+    /// hand acceleration of an unhurried reach; see `docs/predictive-separation.md`).
+    pub max_human_accel_mps2: f64,
+    /// Forecasts the surprise monitor compares with each new frame (1..=8); the predicted rule
+    /// needs that many (warm monitor).
+    pub surprise_history: usize,
+    /// Absolute slack of the surprise monitor's spheres, m (interpolation between steps).
+    pub surprise_tolerance_m: f64,
+    /// The monitor's detection time in frame intervals (added to T_r + T_s for the predicted
+    /// rule's horizon).
+    pub surprise_detection_frames: f64,
+    /// Least time the ISO rule stays in force after the forecast stopped being trusted, s (at
+    /// least T_r + T_s whatever this says).
+    pub iso_latch_min_s: f64,
 }
 
 impl Default for SsmSettings {
@@ -78,6 +93,11 @@ impl Default for SsmSettings {
             intrusion_distance_m: 0.02,
             human_uncertainty_m: 0.02,
             robot_uncertainty_m: 0.01,
+            max_human_accel_mps2: 5.0,
+            surprise_history: 4,
+            surprise_tolerance_m: 0.01,
+            surprise_detection_frames: 2.0,
+            iso_latch_min_s: 0.0,
         }
     }
 }
@@ -143,6 +163,31 @@ impl SsmSettings {
         SsmTerms { v_h, v_r, t_r, t_s, s_h, s_r, s_s, c, z_d, z_r, s_p }
     }
 
+    /// S_p for one link with a given human term `s_h` (m; the predicted rule's), robot speed
+    /// toward the person `v_r`, stopping time `t_s` and distance `s_s`; `v_h` is reported as
+    /// `s_h / (T_r + T_s)`. Non-finite inputs give `s_p = +inf`.
+    ///
+    /// # Allocation
+    /// None.
+    #[inline]
+    pub fn protective_distance_with_s_h(&self, s_h: f64, v_r: f64, t_s: f64, s_s: f64) -> SsmTerms {
+        let t_r = self.reaction_time_s;
+        let t_s = self.stopping_time_s.unwrap_or(t_s);
+        let s_s = self.stopping_distance_m.unwrap_or(s_s);
+        let v_r = if v_r.is_nan() { f64::INFINITY } else { v_r.max(0.0) };
+        let s_h = if s_h.is_nan() { f64::INFINITY } else { s_h.max(0.0) };
+        let s_r = v_r * t_r;
+        let c = self.intrusion_distance_m;
+        let z_d = self.human_uncertainty_m;
+        let z_r = self.robot_uncertainty_m;
+        let mut s_p = s_h + s_r + s_s + c + z_d + z_r;
+        if !s_p.is_finite() {
+            s_p = f64::INFINITY;
+        }
+        let v_h = if t_r + t_s > 0.0 { s_h / (t_r + t_s) } else { s_h };
+        SsmTerms { v_h, v_r, t_r, t_s, s_h, s_r, s_s, c, z_d, z_r, s_p }
+    }
+
     /// Checks the ranges; the error names the key and value.
     ///
     /// # Errors
@@ -164,6 +209,19 @@ impl SsmSettings {
         pos("intrusion_distance_m", self.intrusion_distance_m)?;
         pos("human_uncertainty_m", self.human_uncertainty_m)?;
         pos("robot_uncertainty_m", self.robot_uncertainty_m)?;
+        pos("max_human_accel_mps2", self.max_human_accel_mps2)?;
+        pos("surprise_tolerance_m", self.surprise_tolerance_m)?;
+        pos("iso_latch_min_s", self.iso_latch_min_s)?;
+        if !(1..=crate::surprise::MAX_HISTORY).contains(&self.surprise_history) {
+            return Err(format!(
+                "ssm.surprise_history = {}: must be in 1..={}",
+                self.surprise_history,
+                crate::surprise::MAX_HISTORY
+            ));
+        }
+        if !(self.surprise_detection_frames.is_finite() && self.surprise_detection_frames >= 1.0) {
+            return Err(format!("ssm.surprise_detection_frames = {}: must be finite and >= 1", self.surprise_detection_frames));
+        }
         Ok(())
     }
 }

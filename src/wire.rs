@@ -185,9 +185,13 @@ pub mod reason {
     pub const HEARTBEAT: u32 = 1 << 16;
     /// Level held up by hysteresis after the cause cleared.
     pub const HYSTERESIS_HOLD: u32 = 1 << 17;
+    /// The protective distance `protective_distance_m` took its human term S_h from the
+    /// monitored person's trusted forecast (`ssm.human_speed = predicted`), not from the ISO
+    /// 13855 approach speeds.
+    pub const PREDICTED_SEPARATION: u32 = 1 << 18;
 
     /// Names of the bits, in bit order (for logs and tables).
-    pub const NAMES: [&str; 18] = [
+    pub const NAMES: [&str; 19] = [
         "predicted_contact",
         "separation_below_protective",
         "pose_stale",
@@ -206,6 +210,7 @@ pub mod reason {
         "person_capacity",
         "heartbeat",
         "hysteresis_hold",
+        "predicted_separation",
     ];
 }
 
@@ -441,7 +446,7 @@ mod tests {
         assert_eq!(Level::from_u32(7), Level::Stop);
         assert!(Level::Stop > Level::Slow && Level::Slow > Level::Clear);
         assert_eq!(HazardFlags::default().level(), Level::Stop);
-        assert_eq!(reason::NAMES.len(), 18);
-        assert_eq!(1u32 << (reason::NAMES.len() - 1), reason::HYSTERESIS_HOLD);
+        assert_eq!(reason::NAMES.len(), 19);
+        assert_eq!(1u32 << (reason::NAMES.len() - 1), reason::PREDICTED_SEPARATION);
     }
 }
