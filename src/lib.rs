@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
 
+pub mod alloc_count;
 pub mod clock;
 pub mod collision;
 pub mod config;

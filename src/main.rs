@@ -6,6 +6,11 @@ use clap::{Parser, Subcommand};
 
 mod cli;
 
+/// The binary counts its heap allocations (`forewarn::alloc_count`): `forewarn run` logs them
+/// per frame, `forewarn latency` reports them.
+#[global_allocator]
+static GLOBAL: forewarn::alloc_count::CountingAlloc = forewarn::alloc_count::CountingAlloc;
+
 /// forewarn — predictive safety sidecar for human-robot collaboration.
 #[derive(Parser, Debug)]
 #[command(name = "forewarn", version, about, long_about = None, propagate_version = true)]

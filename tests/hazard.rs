@@ -15,33 +15,12 @@ use forewarn::wire::{HazardFlags, Level, RobotState, reason};
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
 
-// Counting allocator, per thread, so that parallel tests do not disturb each other.
-struct CountingAlloc;
-thread_local! {
-    static ALLOCS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
-}
-#[allow(unsafe_code)]
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same layout contract as the caller's.
-        unsafe { std::alloc::System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
-        // SAFETY: p was allocated by System with l.
-        unsafe { std::alloc::System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: as for realloc.
-        unsafe { std::alloc::System.realloc(p, l, n) }
-    }
-}
+// Counting allocator (the binary's, `forewarn::alloc_count`); read per thread, so that parallel
+// tests do not disturb each other.
 #[global_allocator]
-static GLOBAL: CountingAlloc = CountingAlloc;
+static GLOBAL: forewarn::alloc_count::CountingAlloc = forewarn::alloc_count::CountingAlloc;
 fn allocations() -> u64 {
-    ALLOCS.with(|c| c.get())
+    forewarn::alloc_count::thread().allocations
 }
 
 fn ur5e() -> RobotModel {

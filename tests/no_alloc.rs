@@ -3,63 +3,21 @@
 //! every bad-input case the predictor handles mixed in — with zero allocations, reallocations
 //! and deallocations asserted.
 //!
-//! Its own test binary because it owns the `#[global_allocator]`. The counter is per thread
-//! (only the test's own thread is counted) so the harness's other threads cannot disturb it.
-#![allow(unsafe_code)]
+//! Its own test binary because it installs the counting `#[global_allocator]`
+//! ([`forewarn::alloc_count`], the one the `forewarn` binary installs). The test reads the
+//! per-thread counts (only the test's own thread) so the harness's other threads cannot
+//! disturb it.
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
+use forewarn::alloc_count::{self, CountingAlloc};
 use forewarn::predict::testkit;
 use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorSettings};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
 use forewarn::wire::{PoseFrame, reason};
 
-struct Counting;
-
-thread_local! {
-    static ON: Cell<bool> = const { Cell::new(false) };
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-    static FREES: Cell<u64> = const { Cell::new(0) };
-}
-
-fn bump(c: &'static std::thread::LocalKey<Cell<u64>>) {
-    // try_with: thread-local storage may be gone while a thread shuts down
-    let _ = ON.try_with(|on| {
-        if on.get() {
-            let _ = c.try_with(|v| v.set(v.get() + 1));
-        }
-    });
-}
-
-// SAFETY: forwards every call to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump(&ALLOCS);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump(&ALLOCS);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump(&ALLOCS);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        bump(&FREES);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAlloc = CountingAlloc;
 
 const RATE: f64 = 30.0;
 
@@ -238,13 +196,13 @@ fn run(settings: &PredictorSettings) {
         p.step(f, *now);
     }
     let mut seen = 0u32;
-    ON.with(|c| c.set(true));
+    let before = alloc_count::thread();
     for (f, now) in &frames[warm..] {
         seen |= p.step(f, *now).reasons;
     }
     p.reset();
-    ON.with(|c| c.set(false));
-    let (a, d) = (ALLOCS.with(|c| c.get()), FREES.with(|c| c.get()));
+    let counted = alloc_count::thread().since(&before);
+    let (a, d) = (counted.allocations, counted.deallocations);
     let steps = frames.len() - warm;
     assert!(steps >= 10_000, "{steps} steps");
     assert_eq!((a, d), (0, 0), "{:?}: {a} allocations, {d} deallocations in {steps} steps", settings.phase_mode);
@@ -279,10 +237,13 @@ fn predictor_steps_allocate_nothing_in_any_mode_over_ten_thousand_frames_with_ba
 
 #[test]
 fn the_counter_sees_an_allocation() {
-    // the instrument itself works: a Vec made while counting is seen
-    ON.with(|c| c.set(true));
+    // the instrument itself works: a Vec made while counting is seen, in the thread's and in
+    // the process's counts
+    assert!(alloc_count::installed());
+    let (t0, p0) = (alloc_count::thread(), alloc_count::process());
     let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(16));
     drop(v);
-    ON.with(|c| c.set(false));
-    assert!(ALLOCS.with(|c| c.get()) >= 1 && FREES.with(|c| c.get()) >= 1);
+    let (t, p) = (alloc_count::thread().since(&t0), alloc_count::process().since(&p0));
+    assert!(t.allocations >= 1 && t.deallocations >= 1 && t.bytes >= 128, "{t:?}");
+    assert!(p.allocations >= t.allocations && p.deallocations >= t.deallocations, "{p:?} vs {t:?}");
 }

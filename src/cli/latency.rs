@@ -5,9 +5,8 @@
 //! pose publisher, the sidecar and the flags subscriber, each its own process; see
 //! [`forewarn::latency`] for what they exchange and docs/latency.md for how to read the figures.
 //!
-//! This file also installs the binary's global allocator: the system allocator behind relaxed
-//! atomic counters (`stats_alloc`), always on, so that any `forewarn` process can report the heap
-//! allocations it makes per frame, IPC included.
+//! The allocation figures come from the binary's counting allocator ([`forewarn::alloc_count`],
+//! installed in `src/main.rs`).
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
@@ -19,16 +18,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use forewarn::latency::report::{self, ModeReport, RssSample};
 use forewarn::latency::{self, ComputeKind, RunSpec, Transport, Wake};
-use stats_alloc::{INSTRUMENTED_SYSTEM, StatsAlloc};
 
-/// The binary's allocator: the system allocator with allocation counters.
-#[global_allocator]
-static GLOBAL: &StatsAlloc<std::alloc::System> = &INSTRUMENTED_SYSTEM;
-
-/// Allocations and bytes allocated by this process so far.
-pub fn alloc_counts() -> (u64, u64) {
-    let s = GLOBAL.stats();
-    (s.allocations as u64 + s.reallocations as u64, s.bytes_allocated as u64)
+/// Allocations (reallocations included) and bytes allocated by this process so far.
+fn alloc_counts() -> (u64, u64) {
+    let c = forewarn::alloc_count::process();
+    (c.allocations, c.bytes)
 }
 
 /// Which modes to measure.

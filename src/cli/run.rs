@@ -67,7 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tracing::info!(us = r.micros(), device = %r.path().display(), "holding a PM QoS CPU wake-up latency request");
     }
     let ipc = Ipc::open(&args.node_name, &settings.services, &settings.capacities)?;
-    let count = || super::latency::alloc_counts().0;
+    let count = || forewarn::alloc_count::process().allocations;
     let report = forewarn::run::serve_counting(&ipc, &mut pipeline, &settings, None, Some(&count))?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
     Ok(())
