@@ -2,7 +2,9 @@
 # The Python peer against a real sidecar: pip-installs the official iceoryx2 package, builds
 # forewarn, starts `forewarn run` (the bundled default model) and `forewarn robot-sim` on a
 # private service prefix, runs examples/python/peer.py and asserts that every frame it sent was
-# answered by exactly one HazardFlags (the peer exits non-zero otherwise).
+# answered by exactly one HazardFlags, all from one publisher, and that a second hazard publisher
+# (a stray process) is refused by iceoryx2 while the sidecar keeps serving (the peer exits
+# non-zero otherwise).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -36,7 +38,8 @@ done
 grep -q "sidecar ready" "$LOGDIR/sidecar.log" || { echo "sidecar did not start"; cat "$LOGDIR/sidecar.log"; exit 1; }
 sleep 0.2
 
-if "$PYTHON" examples/python/peer.py --prefix "$PREFIX" --frames 300 --rate 120; then
+if "$PYTHON" examples/python/peer.py --prefix "$PREFIX" --frames 300 --rate 120 --check-single-writer \
+    && kill -0 "$SIDECAR_PID" 2>/dev/null; then
     echo "1 passed, 0 failed"
 else
     echo "sidecar log:"; tail -20 "$LOGDIR/sidecar.log"

@@ -29,6 +29,7 @@
 //! pose_buffer = 256
 //! hazard_buffer = 256
 //! pose_backpressure_ms = 100
+//! max_trackers = 1
 //!
 //! [watchdog]
 //! pose_ms = 200
@@ -113,6 +114,8 @@ pub struct RawIpc {
     pub hazard_buffer: u64,
     /// How long a pose publisher waits on a full queue before it drops that frame, ms.
     pub pose_backpressure_ms: u64,
+    /// Pose publishers (trackers) the pose service takes at once; a further one is refused.
+    pub max_trackers: u64,
 }
 
 impl Default for RawIpc {
@@ -122,6 +125,7 @@ impl Default for RawIpc {
             pose_buffer: c.pose_buffer as u64,
             hazard_buffer: c.hazard_buffer as u64,
             pose_backpressure_ms: c.pose_backpressure.as_millis() as u64,
+            max_trackers: c.max_trackers as u64,
         }
     }
 }
@@ -253,6 +257,9 @@ pub struct Overrides {
     /// `ipc.pose_backpressure_ms`.
     #[arg(long, value_name = "MS")]
     pub pose_backpressure_ms: Option<u64>,
+    /// `ipc.max_trackers`: pose publishers the pose service takes at once.
+    #[arg(long, value_name = "N")]
+    pub max_trackers: Option<u64>,
     /// `watchdog.pose_ms`.
     #[arg(long, value_name = "MS")]
     pub pose_watchdog_ms: Option<u64>,
@@ -391,6 +398,9 @@ impl RawConfig {
         if let Some(v) = o.pose_backpressure_ms {
             self.ipc.pose_backpressure_ms = v;
         }
+        if let Some(v) = o.max_trackers {
+            self.ipc.max_trackers = v;
+        }
         if let Some(v) = o.pose_watchdog_ms {
             self.watchdog.pose_ms = v;
         }
@@ -457,9 +467,11 @@ impl RawConfig {
         let pose_buffer = int_in("ipc.pose_buffer", self.ipc.pose_buffer, 1, 4096)? as usize;
         let hazard_buffer = int_in("ipc.hazard_buffer", self.ipc.hazard_buffer, 1, 4096)? as usize;
         let backpressure = int_in("ipc.pose_backpressure_ms", self.ipc.pose_backpressure_ms, 0, 10_000)?;
+        let max_trackers = int_in("ipc.max_trackers", self.ipc.max_trackers, 1, 16)? as usize;
         let capacities = Capacities {
             pose_buffer,
             hazard_buffer,
+            max_trackers,
             pose_backpressure: Duration::from_millis(backpressure),
             ..Capacities::default()
         };
@@ -552,7 +564,7 @@ mod tests {
 
     #[test]
     fn out_of_range_values_name_their_key() {
-        let cases: [(&str, &str); 9] = [
+        let cases: [(&str, &str); 10] = [
             ("max_people = 0", "max_people"),
             ("cpu_latency_us = 2000000", "cpu_latency_us"),
             ("[watchdog]\npose_ms = 5", "watchdog.pose_ms"),
@@ -560,6 +572,7 @@ mod tests {
             ("[watchdog]\nheartbeat_hz = nan", "watchdog.heartbeat_hz"),
             ("[watchdog]\npose_ms = 500\nperson_forget_s = 0.2", "watchdog.person_forget_s"),
             ("[ipc]\npose_buffer = 0", "ipc.pose_buffer"),
+            ("[ipc]\nmax_trackers = 0", "ipc.max_trackers"),
             ("[services]\nhazard = \"forewarn/pose\"", "services.hazard"),
             ("[log]\nstats_interval_s = -1", "log.stats_interval_s"),
         ];

@@ -102,7 +102,12 @@ impl ServiceNames {
     }
 }
 
-/// Capacities fixed when the services are created. All processes must agree.
+/// Capacities fixed when the services are created: the sidecar creates its four services with
+/// them and, finding a service another process created, refuses to start unless it has exactly
+/// these settings ([`IpcSetupError::Settings`]). A peer that creates a service first (it starts
+/// before the sidecar) creates it with its own `Capacities`, so peers and sidecar must agree;
+/// a peer that opens an existing service asks for nothing beyond its payload type and overflow
+/// behaviour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Capacities {
     /// Queue length of a pose subscriber (frames buffered before the publisher must wait).
@@ -113,11 +118,13 @@ pub struct Capacities {
     pub hazard_buffer: usize,
     /// Queue length of a prediction subscriber.
     pub prediction_buffer: usize,
-    /// Publishers per service.
-    pub max_publishers: usize,
+    /// Pose publishers (trackers) the pose service takes at once; a further one is refused by
+    /// iceoryx2 at publisher creation. The robot, hazard and prediction services take
+    /// [`SINGLE_WRITER`] publisher each.
+    pub max_trackers: usize,
     /// Subscribers per service.
     pub max_subscribers: usize,
-    /// Notifiers and listeners per event service.
+    /// Listeners per event service.
     pub max_event_ports: usize,
     /// Nodes (processes) per service.
     pub max_nodes: usize,
@@ -126,6 +133,13 @@ pub struct Capacities {
     pub pose_backpressure: Duration,
 }
 
+/// Publishers (and event notifiers) of the robot, hazard and prediction services: one writer
+/// each — the robot's control loop, and the sidecar twice. A second publisher on one of them
+/// is refused by iceoryx2 itself (`ExceedsMaxSupportedPublishers`). This guards against
+/// accidents and stray processes, not against a hostile process of the same user
+/// (docs/threat-model.md).
+pub const SINGLE_WRITER: usize = 1;
+
 impl Default for Capacities {
     fn default() -> Self {
         Self {
@@ -133,11 +147,38 @@ impl Default for Capacities {
             robot_buffer: 4,
             hazard_buffer: 256,
             prediction_buffer: 4,
-            max_publishers: 4,
+            max_trackers: 1,
             max_subscribers: 8,
             max_event_ports: 16,
             max_nodes: 16,
             pose_backpressure: Duration::from_millis(100),
+        }
+    }
+}
+
+impl Capacities {
+    /// How the publish-subscribe service of `topic` is built.
+    pub fn shape(&self, topic: Topic) -> ServiceShape {
+        let (buffer, safe_overflow) = match topic {
+            Topic::Pose => (self.pose_buffer, false),
+            Topic::Robot => (self.robot_buffer, true),
+            Topic::Hazard => (self.hazard_buffer, true),
+            Topic::Prediction => (self.prediction_buffer, true),
+        };
+        ServiceShape {
+            buffer,
+            safe_overflow,
+            max_publishers: self.writers(topic),
+            max_subscribers: self.max_subscribers,
+            max_nodes: self.max_nodes,
+        }
+    }
+
+    /// Publishers (and notifiers) the service of `topic` takes.
+    pub fn writers(&self, topic: Topic) -> usize {
+        match topic {
+            Topic::Pose => self.max_trackers,
+            Topic::Robot | Topic::Hazard | Topic::Prediction => SINGLE_WRITER,
         }
     }
 }
@@ -208,10 +249,7 @@ pub enum IpcSetupError {
         cause: String,
     },
     /// A publish-subscribe or event service could not be opened or created.
-    #[error(
-        "cannot open or create the {kind} service {name:?} ({topic}): {cause} \
-         (another process may have created it with other capacities or payload type)"
-    )]
+    #[error("cannot open or create the {kind} service {name:?} ({topic}): {cause}")]
     Service {
         /// Which service.
         topic: Topic,
@@ -221,6 +259,56 @@ pub enum IpcSetupError {
         name: String,
         /// What iceoryx2 said.
         cause: String,
+    },
+    /// A service that another process created has a setting that differs from what this
+    /// process needs: for the sidecar, any setting that is not exactly its own.
+    #[error(
+        "the {kind} service {name:?} ({topic}) already exists with {setting} = {existing}, but {} needs {expected}: \
+         another process created it with other settings. Stop the processes that use it and start the sidecar first, \
+         or give every process the same [ipc] settings",
+        .role.who()
+    )]
+    Settings {
+        /// Which service.
+        topic: Topic,
+        /// `publish-subscribe` or `event`.
+        kind: &'static str,
+        /// Its name.
+        name: String,
+        /// The setting that differs (`max_publishers`, `subscriber buffer`, …).
+        setting: &'static str,
+        /// Its value in the existing service.
+        existing: String,
+        /// The value this process creates it with.
+        expected: String,
+        /// Which side found it.
+        role: Role,
+    },
+    /// Every writer slot of a service is taken: the pose service takes `ipc.max_trackers`
+    /// publishers, the others one.
+    #[error(
+        "cannot create a {port} on the {topic} service {name:?}: it takes {max} and that is taken \
+         (another process publishes there; the pose service takes ipc.max_trackers publishers, \
+         robot, hazard and prediction one each)"
+    )]
+    WritersTaken {
+        /// Which service.
+        topic: Topic,
+        /// `publisher` or `notifier`.
+        port: &'static str,
+        /// Service name.
+        name: String,
+        /// Writers the service takes.
+        max: usize,
+    },
+    /// Hazard flags and predictions are published by the sidecar's node only
+    /// ([`Ipc::open_sidecar`]).
+    #[error("only the sidecar publishes on the {topic} service {name:?} (open its node with Ipc::open_sidecar)")]
+    NotSidecar {
+        /// Which service.
+        topic: Topic,
+        /// Service name.
+        name: String,
     },
     /// A port (publisher, subscriber, notifier, listener) could not be created.
     #[error("cannot create a {port} on the {topic} service {name:?}: {cause}")]
@@ -305,7 +393,7 @@ fn service_name(topic: Topic, name: &str) -> Result<ServiceName, IpcSetupError> 
     ServiceName::new(name).map_err(|e| IpcSetupError::ServiceName { topic, name: name.to_string(), cause: format!("{e:?}") })
 }
 
-/// How a publish-subscribe service is built (fixed when it is created; every opener must agree).
+/// How a publish-subscribe service is built (fixed when it is created).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ServiceShape {
     /// Queue length of each subscriber.
@@ -313,7 +401,7 @@ pub struct ServiceShape {
     /// Overwrite the oldest sample when a subscriber's queue is full (else the publisher's
     /// backpressure strategy applies).
     pub safe_overflow: bool,
-    /// Publishers per service.
+    /// Publishers per service (also the notifiers of its event service).
     pub max_publishers: usize,
     /// Subscribers per service.
     pub max_subscribers: usize,
@@ -321,30 +409,219 @@ pub struct ServiceShape {
     pub max_nodes: usize,
 }
 
-/// Opens or creates the publish-subscribe service `name` for `T` with `shape` (no history,
-/// at most two borrowed samples per subscriber) on `node`. [`Ipc`] builds its four services
-/// with it; the latency tool its own. `topic` only names the service in errors.
+/// History kept for late subscribers: none (a late reader must not act on an old level).
+const HISTORY: usize = 0;
+/// Samples a subscriber may hold at once ([`Receiver::receive`] returns each at once).
+const BORROWED: usize = 2;
+
+/// Which side of the services an [`Ipc`] node is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The sidecar: it owns the four services. It creates them, or, finding one that another
+    /// process created, checks that every setting is exactly its own and refuses to start
+    /// otherwise ([`IpcSetupError::Settings`]).
+    Sidecar,
+    /// Every other process (tracker, robot loop, viewer, tools, tests): it opens a service
+    /// asking only for its payload type and overflow behaviour — never for more publishers,
+    /// queue or nodes than the sidecar created — and creates it with its own [`Capacities`]
+    /// only when it does not exist yet.
+    Peer,
+}
+
+impl Role {
+    fn who(&self) -> &'static str {
+        match self {
+            Role::Sidecar => "the sidecar",
+            Role::Peer => "this process",
+        }
+    }
+}
+
+/// How long opening or creating one service may take when other processes create or remove it
+/// at the same moment (iceoryx2 reports such a race as "hangs in creation", "is marked for
+/// destruction" or "already exists"; each is retried).
+const SERVICE_SETUP_LIMIT: Duration = Duration::from_secs(5);
+
+/// What a failed open or create attempt means for the next attempt.
+enum Attempt<T> {
+    Done(T),
+    /// The service does not exist: create it.
+    Missing,
+    /// Another process is creating or removing it: try again shortly.
+    Busy,
+    Failed(String),
+}
+
+fn retry_setup<F, T>(
+    topic: Topic,
+    kind: &'static str,
+    name: &str,
+    mut open: impl FnMut() -> Attempt<F>,
+    mut create: impl FnMut() -> Attempt<F>,
+    check: impl Fn(&F) -> Result<T, IpcSetupError>,
+) -> Result<(F, T), IpcSetupError> {
+    let fail = |cause: String| IpcSetupError::Service { topic, kind, name: name.to_string(), cause };
+    let t0 = std::time::Instant::now();
+    loop {
+        let found = match open() {
+            Attempt::Missing => create(),
+            other => other,
+        };
+        match found {
+            Attempt::Done(f) => {
+                let t = check(&f)?;
+                return Ok((f, t));
+            }
+            Attempt::Failed(cause) => return Err(fail(cause)),
+            Attempt::Missing | Attempt::Busy => {
+                if t0.elapsed() > SERVICE_SETUP_LIMIT {
+                    return Err(fail(format!("still being created or removed by another process after {SERVICE_SETUP_LIMIT:?}")));
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+}
+
+fn settings_err(
+    topic: Topic,
+    kind: &'static str,
+    name: &str,
+    role: Role,
+) -> impl Fn(&'static str, String, String) -> IpcSetupError {
+    let name = name.to_string();
+    move |setting, existing, expected| IpcSetupError::Settings {
+        topic,
+        kind,
+        name: name.clone(),
+        setting,
+        existing,
+        expected,
+        role,
+    }
+}
+
+/// Opens the publish-subscribe service `name` for `T`, or creates it with `shape`, and checks
+/// what it found as `role` requires ([`Role`]). `topic` only names the service in errors.
 ///
 /// # Errors
-/// [`IpcSetupError::ServiceName`] or [`IpcSetupError::Service`].
-pub fn open_publish_subscribe<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
+/// [`IpcSetupError::ServiceName`], [`IpcSetupError::Service`] (cannot open or create; other
+/// payload type) or [`IpcSetupError::Settings`] (exists with other settings).
+fn open_publish_subscribe<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<IpcService>,
     topic: Topic,
     name: &str,
     shape: &ServiceShape,
+    role: Role,
 ) -> Result<ps_factory::PortFactory<IpcService, T, ()>, IpcSetupError> {
+    use iceoryx2::service::builder::publish_subscribe::{PublishSubscribeCreateError as C, PublishSubscribeOpenError as O};
     let sn = service_name(topic, name)?;
-    node.service_builder(&sn)
+    let kind = "publish-subscribe";
+    let open = || match node.service_builder(&sn).publish_subscribe::<T>().open() {
+        Ok(f) => Attempt::Done(f),
+        Err(O::DoesNotExist) => Attempt::Missing,
+        Err(O::HangsInCreation | O::IsMarkedForDestruction | O::ServiceInCorruptedState) => Attempt::Busy,
+        Err(O::IncompatibleTypes) => Attempt::Failed(format!(
+            "it exists with another payload type than {} ({} bytes): a peer of another forewarn version?",
+            core::any::type_name::<T>(),
+            core::mem::size_of::<T>()
+        )),
+        Err(e) => Attempt::Failed(format!("{e:?}")),
+    };
+    let create = || match node
+        .service_builder(&sn)
         .publish_subscribe::<T>()
         .enable_safe_overflow(shape.safe_overflow)
         .subscriber_max_buffer_size(shape.buffer)
-        .history_size(0)
-        .subscriber_max_borrowed_samples(2)
+        .history_size(HISTORY)
+        .subscriber_max_borrowed_samples(BORROWED)
         .max_publishers(shape.max_publishers)
         .max_subscribers(shape.max_subscribers)
         .max_nodes(shape.max_nodes)
-        .open_or_create()
-        .map_err(|e| IpcSetupError::Service { topic, kind: "publish-subscribe", name: name.to_string(), cause: format!("{e:?}") })
+        .create()
+    {
+        Ok(f) => Attempt::Done(f),
+        Err(C::AlreadyExists | C::IsBeingCreatedByAnotherInstance | C::HangsInCreation) => Attempt::Busy,
+        Err(e) => Attempt::Failed(format!("{e:?}")),
+    };
+    let differs = settings_err(topic, kind, name, role);
+    let check = |f: &ps_factory::PortFactory<IpcService, T, ()>| -> Result<(), IpcSetupError> {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        let c = f.static_config();
+        let mut found: Vec<(&'static str, String, String)> =
+            vec![("safe overflow", c.has_safe_overflow().to_string(), shape.safe_overflow.to_string())];
+        if role == Role::Sidecar {
+            let counts = [
+                ("max_publishers", c.max_publishers(), shape.max_publishers),
+                ("subscriber buffer", c.subscriber_max_buffer_size(), shape.buffer),
+                ("max_subscribers", c.max_subscribers(), shape.max_subscribers),
+                ("max_nodes", c.max_nodes(), shape.max_nodes),
+                ("history", c.history_size(), HISTORY),
+                ("borrowed samples", c.subscriber_max_borrowed_samples(), BORROWED),
+            ];
+            found.extend(counts.iter().map(|&(k, a, b)| (k, a.to_string(), b.to_string())));
+        }
+        match found.into_iter().find(|(_, a, b)| a != b) {
+            Some((setting, existing, expected)) => Err(differs(setting, existing, expected)),
+            None => Ok(()),
+        }
+    };
+    retry_setup(topic, kind, name, open, create, check).map(|(f, ())| f)
+}
+
+/// Opens the event service `name`, or creates it with `notifiers` notifiers and `listeners`
+/// listeners, and checks what it found as `role` requires.
+fn open_event(
+    node: &Node<IpcService>,
+    topic: Topic,
+    name: &str,
+    notifiers: usize,
+    listeners: usize,
+    max_nodes: usize,
+    role: Role,
+) -> Result<event_factory::PortFactory<IpcService>, IpcSetupError> {
+    use iceoryx2::service::builder::event::{EventCreateError as C, EventOpenError as O};
+    let sn = service_name(topic, name)?;
+    let kind = "event";
+    let open = || match node.service_builder(&sn).event().open() {
+        Ok(f) => Attempt::Done(f),
+        Err(O::DoesNotExist) => Attempt::Missing,
+        Err(O::HangsInCreation | O::IsMarkedForDestruction | O::ServiceInCorruptedState) => Attempt::Busy,
+        Err(e) => Attempt::Failed(format!("{e:?}")),
+    };
+    let create = || match node
+        .service_builder(&sn)
+        .event()
+        .max_notifiers(notifiers)
+        .max_listeners(listeners)
+        .max_nodes(max_nodes)
+        .create()
+    {
+        Ok(f) => Attempt::Done(f),
+        Err(C::AlreadyExists | C::IsBeingCreatedByAnotherInstance) => Attempt::Busy,
+        Err(e) => Attempt::Failed(format!("{e:?}")),
+    };
+    let differs = settings_err(topic, kind, name, role);
+    let check = |f: &event_factory::PortFactory<IpcService>| -> Result<(), IpcSetupError> {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        if role != Role::Sidecar {
+            return Ok(());
+        }
+        let c = f.static_config();
+        let counts = [
+            ("max_notifiers", c.max_notifiers(), notifiers),
+            ("max_listeners", c.max_listeners(), listeners),
+            ("max_nodes", c.max_nodes(), max_nodes),
+        ];
+        if let Some(&(setting, a, b)) = counts.iter().find(|(_, a, b)| a != b) {
+            return Err(differs(setting, a.to_string(), b.to_string()));
+        }
+        if let Some(d) = c.deadline() {
+            return Err(differs("deadline", format!("{d:?}"), "none".into()));
+        }
+        Ok(())
+    };
+    retry_setup(topic, kind, name, open, create, check).map(|(f, ())| f)
 }
 
 /// A forewarn iceoryx2 node with the service names and capacities every port is made with.
@@ -352,16 +629,23 @@ pub struct Ipc {
     node: Node<IpcService>,
     names: ServiceNames,
     caps: Capacities,
+    role: Role,
     cleanup: CleanupReport,
 }
 
 impl fmt::Debug for Ipc {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Ipc").field("node", &self.node.name()).field("names", &self.names).field("caps", &self.caps).finish()
+        f.debug_struct("Ipc")
+            .field("node", &self.node.name())
+            .field("names", &self.names)
+            .field("caps", &self.caps)
+            .field("role", &self.role)
+            .finish()
     }
 }
 
 impl Ipc {
+    /// A peer's node ([`Role::Peer`]): a tracker, a robot loop, a viewer, a tool, a test.
     /// Creates the node `node_name`, removes what dead nodes left behind, and checks the names.
     ///
     /// iceoryx2 installs its SIGINT/SIGTERM handler with the node; [`Ipc::termination_requested`]
@@ -370,6 +654,19 @@ impl Ipc {
     /// # Errors
     /// [`IpcSetupError`] naming the node or service that failed.
     pub fn open(node_name: &str, names: &ServiceNames, caps: &Capacities) -> Result<Self, IpcSetupError> {
+        Self::open_as(node_name, names, caps, Role::Peer)
+    }
+
+    /// The sidecar's node ([`Role::Sidecar`]): as [`Ipc::open`], and every service it opens
+    /// must have exactly the settings of `caps` ([`IpcSetupError::Settings`] otherwise).
+    ///
+    /// # Errors
+    /// As [`Ipc::open`].
+    pub fn open_sidecar(node_name: &str, names: &ServiceNames, caps: &Capacities) -> Result<Self, IpcSetupError> {
+        Self::open_as(node_name, names, caps, Role::Sidecar)
+    }
+
+    fn open_as(node_name: &str, names: &ServiceNames, caps: &Capacities, role: Role) -> Result<Self, IpcSetupError> {
         names.check()?;
         quiet_iceoryx2_log();
         let nn = NodeName::new(node_name)
@@ -379,7 +676,7 @@ impl Ipc {
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<IpcService>()
             .map_err(|e| IpcSetupError::Node { name: node_name.to_string(), cause: format!("{e:?}") })?;
-        let mut ipc = Self { node, names: names.clone(), caps: *caps, cleanup: CleanupReport::default() };
+        let mut ipc = Self { node, names: names.clone(), caps: *caps, role, cleanup: CleanupReport::default() };
         ipc.cleanup = ipc.cleanup_dead_nodes();
         Ok(ipc)
     }
@@ -441,33 +738,17 @@ impl Ipc {
         &self,
         topic: Topic,
     ) -> Result<ps_factory::PortFactory<IpcService, T, ()>, IpcSetupError> {
-        let (buffer, safe_overflow) = match topic {
-            Topic::Pose => (self.caps.pose_buffer, false),
-            Topic::Robot => (self.caps.robot_buffer, true),
-            Topic::Hazard => (self.caps.hazard_buffer, true),
-            Topic::Prediction => (self.caps.prediction_buffer, true),
-        };
-        let shape = ServiceShape {
-            buffer,
-            safe_overflow,
-            max_publishers: self.caps.max_publishers,
-            max_subscribers: self.caps.max_subscribers,
-            max_nodes: self.caps.max_nodes,
-        };
-        open_publish_subscribe::<T>(&self.node, topic, self.name_of(topic), &shape)
+        open_publish_subscribe::<T>(&self.node, topic, self.name_of(topic), &self.caps.shape(topic), self.role)
     }
 
     fn event_service(&self, topic: Topic) -> Result<event_factory::PortFactory<IpcService>, IpcSetupError> {
-        let name_str = self.name_of(topic);
-        let name = service_name(topic, name_str)?;
-        self.node
-            .service_builder(&name)
-            .event()
-            .max_notifiers(self.caps.max_event_ports)
-            .max_listeners(self.caps.max_event_ports)
-            .max_nodes(self.caps.max_nodes)
-            .open_or_create()
-            .map_err(|e| IpcSetupError::Service { topic, kind: "event", name: name_str.to_string(), cause: format!("{e:?}") })
+        let c = &self.caps;
+        open_event(&self.node, topic, self.name_of(topic), c.writers(topic), c.max_event_ports, c.max_nodes, self.role)
+    }
+
+    /// Which side of the services this node is on.
+    pub fn role(&self) -> Role {
+        self.role
     }
 
     fn name_of(&self, topic: Topic) -> &str {
@@ -479,11 +760,18 @@ impl Ipc {
         }
     }
 
+    fn taken(&self, topic: Topic, port: &'static str) -> IpcSetupError {
+        IpcSetupError::WritersTaken { topic, port, name: self.name_of(topic).to_string(), max: self.caps.writers(topic) }
+    }
+
     fn port_err(&self, topic: Topic, port: &'static str, cause: impl fmt::Debug) -> IpcSetupError {
         IpcSetupError::Port { topic, port, name: self.name_of(topic).to_string(), cause: format!("{cause:?}") }
     }
 
     fn sender<T: fmt::Debug + ZeroCopySend + Copy + 'static>(&self, topic: Topic) -> Result<Sender<T>, IpcSetupError> {
+        if matches!(topic, Topic::Hazard | Topic::Prediction) && self.role != Role::Sidecar {
+            return Err(IpcSetupError::NotSidecar { topic, name: self.name_of(topic).to_string() });
+        }
         let service = self.ps_service::<T>(topic)?;
         if topic == Topic::Hazard {
             // One sidecar per set of services: a second one would answer every frame twice.
@@ -513,8 +801,14 @@ impl Ipc {
         } else {
             builder
         };
-        let publisher = builder.create().map_err(|e| self.port_err(topic, "publisher", e))?;
-        let notifier = event.notifier_builder().create().map_err(|e| self.port_err(topic, "notifier", e))?;
+        let publisher = builder.create().map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => self.taken(topic, "publisher"),
+            e => self.port_err(topic, "publisher", e),
+        })?;
+        let notifier = event.notifier_builder().create().map_err(|e| match e {
+            iceoryx2::port::notifier::NotifierCreateError::ExceedsMaxSupportedNotifiers => self.taken(topic, "notifier"),
+            e => self.port_err(topic, "notifier", e),
+        })?;
         Ok(Sender { publisher, notifier, topic, discarded, _service: service, _event: event })
     }
 
@@ -629,6 +923,35 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Sender<T> {
     }
 }
 
+/// The publisher a received sample came from: iceoryx2's system-wide unique publisher port id
+/// (`UniquePublisherId`; pid, creation time and a counter). Every sample of one publisher port
+/// carries the same origin; two publisher ports — in two processes, or one process restarted —
+/// never share one. iceoryx2 takes it from the connection the sample arrived on (the publisher
+/// registered in the service), not from a field the publisher writes into the sample.
+///
+/// `Copy`, compared and hashed as a `u128`; `u128::from(origin)` for logs and other languages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct PublisherOrigin(u128);
+
+impl PublisherOrigin {
+    /// The id as a number.
+    pub fn value(self) -> u128 {
+        self.0
+    }
+}
+
+impl From<PublisherOrigin> for u128 {
+    fn from(o: PublisherOrigin) -> u128 {
+        o.0
+    }
+}
+
+impl fmt::Display for PublisherOrigin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:032x}", self.0)
+    }
+}
+
 /// A subscriber and the listener that is woken when new samples arrive.
 pub struct Receiver<T: fmt::Debug + ZeroCopySend + Copy + 'static> {
     subscriber: Subscriber<IpcService, T, ()>,
@@ -653,8 +976,21 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
     /// # Allocation
     /// None in forewarn's code.
     pub fn receive(&self) -> Result<Option<T>, IpcReceiveError> {
+        Ok(self.receive_with_origin()?.map(|(value, _)| value))
+    }
+
+    /// As [`Receiver::receive`], with the [`PublisherOrigin`] of the publisher that sent the
+    /// sample. A robot control loop keeps the origin of the `HazardFlags` it acts on and latches
+    /// STOP when it changes (README, "For robot control loops").
+    ///
+    /// # Errors
+    /// [`IpcReceiveError`].
+    ///
+    /// # Allocation
+    /// None in forewarn's code.
+    pub fn receive_with_origin(&self) -> Result<Option<(T, PublisherOrigin)>, IpcReceiveError> {
         match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(Some(sample)) => Ok(Some((*sample.payload(), PublisherOrigin(sample.origin().value())))),
             Ok(None) => Ok(None),
             Err(iceoryx2::port::ReceiveError::ExceedsMaxBorrows) => Err(IpcReceiveError::ExceedsMaxBorrows),
             Err(_) => Err(IpcReceiveError::Connection),
@@ -705,7 +1041,7 @@ mod tests {
     fn pose_frames_and_flags_round_trip_through_shared_memory() {
         let names = unique("roundtrip");
         let caps = Capacities::default();
-        let ipc = Ipc::open("forewarn-ipc-test", &names, &caps).expect("open node");
+        let ipc = Ipc::open_sidecar("forewarn-ipc-test", &names, &caps).expect("open node");
         let rx = ipc.pose_receiver().expect("pose receiver");
         let tx = ipc.pose_sender().expect("pose sender");
         for seq in 1..=100u64 {
@@ -764,5 +1100,128 @@ mod tests {
         let err = Ipc::open("forewarn-ipc-bad", &names, &Capacities::default()).expect_err("empty name");
         let msg = err.to_string();
         assert!(msg.contains("pose service name"), "{msg}");
+    }
+
+    /// A raw iceoryx2 node of its own, as a process that does not use this module would have.
+    fn foreign_node(name: &str) -> Node<IpcService> {
+        quiet_iceoryx2_log();
+        NodeBuilder::new().name(&NodeName::new(name).expect("node name")).create::<IpcService>().expect("foreign node")
+    }
+
+    #[test]
+    fn a_foreign_process_may_read_the_hazard_service_but_cannot_publish_on_it() {
+        let names = unique("single-writer");
+        let caps = Capacities::default();
+        let sidecar = Ipc::open_sidecar("forewarn-ipc-sw-sidecar", &names, &caps).expect("sidecar node");
+        let tx = sidecar.hazard_sender().expect("the sidecar's hazard sender");
+
+        // Opened with nothing asked beyond the payload type, as a stray script would.
+        let node = foreign_node("forewarn-ipc-sw-stray");
+        let sn = ServiceName::new(&names.hazard).expect("name");
+        let service = node.service_builder(&sn).publish_subscribe::<HazardFlags>().open().expect("open hazard");
+        let sub = service.subscriber_builder().create().expect("a foreign subscriber is fine");
+        let refused = service.publisher_builder().create().map(|_| ()).expect_err("a second publisher");
+        assert_eq!(refused, iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers);
+        let ev = node.service_builder(&sn).event().open().expect("open hazard event");
+        assert!(ev.notifier_builder().create().is_err(), "a second hazard notifier");
+
+        // The sidecar's publisher still reaches the foreign reader.
+        assert_eq!(sub.receive().map(|s| s.is_none()), Ok(true));
+        let flags = HazardFlags { seq: 1, level: 2, ..Default::default() };
+        assert_eq!(tx.send(&flags), Ok(1));
+        assert_eq!(sub.receive().expect("receive").map(|s| *s.payload()), Some(flags));
+
+        // Through this module a peer is refused before it reaches iceoryx2, and a second
+        // robot loop is refused by iceoryx2 with a message that says what is taken.
+        let peer = Ipc::open("forewarn-ipc-sw-peer", &names, &caps).expect("peer node");
+        let err = peer.hazard_sender().expect_err("a peer publishing hazard flags");
+        assert!(matches!(err, IpcSetupError::NotSidecar { topic: Topic::Hazard, .. }), "{err}");
+        let err = peer.prediction_sender().expect_err("a peer publishing predictions");
+        assert!(matches!(err, IpcSetupError::NotSidecar { topic: Topic::Prediction, .. }), "{err}");
+        let _robot = peer.robot_sender().expect("the robot loop");
+        let other = Ipc::open("forewarn-ipc-sw-robot2", &names, &caps).expect("second peer");
+        let err = other.robot_sender().expect_err("a second robot publisher");
+        assert!(matches!(err, IpcSetupError::WritersTaken { topic: Topic::Robot, max: 1, .. }), "{err}");
+        assert!(err.to_string().contains("takes 1"), "{err}");
+    }
+
+    #[test]
+    fn the_sidecar_refuses_a_service_created_with_other_settings_and_names_the_setting() {
+        let names = unique("settings");
+        let caps = Capacities::default();
+        let node = foreign_node("forewarn-ipc-settings-stray");
+        let sn = ServiceName::new(&names.hazard).expect("name");
+        // Everything as the sidecar makes it, except four publisher slots.
+        let _stray = node
+            .service_builder(&sn)
+            .publish_subscribe::<HazardFlags>()
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(caps.hazard_buffer)
+            .history_size(HISTORY)
+            .subscriber_max_borrowed_samples(BORROWED)
+            .max_publishers(4)
+            .max_subscribers(caps.max_subscribers)
+            .max_nodes(caps.max_nodes)
+            .create()
+            .expect("stray service");
+        let sidecar = Ipc::open_sidecar("forewarn-ipc-settings-sidecar", &names, &caps).expect("node");
+        let err = sidecar.hazard_sender().expect_err("settings differ");
+        match &err {
+            IpcSetupError::Settings { topic, setting, existing, expected, .. } => {
+                assert_eq!((*topic, *setting, existing.as_str(), expected.as_str()), (Topic::Hazard, "max_publishers", "4", "1"));
+            }
+            e => panic!("unexpected error: {e}"),
+        }
+        let msg = err.to_string();
+        assert!(msg.contains("max_publishers = 4") && msg.contains("the sidecar needs 1"), "{msg}");
+
+        // A peer opens the same service without asking for more (it reads, it does not own).
+        let peer = Ipc::open("forewarn-ipc-settings-peer", &names, &caps).expect("peer");
+        assert!(peer.hazard_receiver().is_ok());
+
+        // A pose service made with another queue length is refused too, naming that setting.
+        let other = Capacities { pose_buffer: 64, ..caps };
+        let early = Ipc::open("forewarn-ipc-settings-tracker", &names, &other).expect("tracker");
+        let _tracker = early.pose_sender().expect("the tracker creates the pose service first");
+        let err = sidecar.pose_receiver().expect_err("queue length differs");
+        assert!(matches!(err, IpcSetupError::Settings { setting: "subscriber buffer", .. }), "{err}");
+    }
+
+    #[test]
+    fn publisher_origin_is_one_per_publisher_port() {
+        let names = unique("origin");
+        let caps = Capacities { max_trackers: 2, ..Capacities::default() };
+        let sidecar = Ipc::open_sidecar("forewarn-ipc-origin-sidecar", &names, &caps).expect("sidecar");
+        let rx = sidecar.pose_receiver().expect("pose receiver");
+        assert_eq!(rx.receive(), Ok(None));
+        let a = Ipc::open("forewarn-ipc-origin-a", &names, &caps).expect("tracker a");
+        let b = Ipc::open("forewarn-ipc-origin-b", &names, &caps).expect("tracker b");
+        let (ta, tb) = (a.pose_sender().expect("a"), b.pose_sender().expect("b"));
+        assert_eq!(rx.receive(), Ok(None)); // attaches to both
+        for seq in 1..=3 {
+            ta.send(&PoseFrame { seq, person: 1, ..Default::default() }).expect("send a");
+            tb.send(&PoseFrame { seq, person: 2, ..Default::default() }).expect("send b");
+        }
+        let mut by_person: std::collections::BTreeMap<u32, Vec<PublisherOrigin>> = Default::default();
+        while let Some((f, origin)) = rx.receive_with_origin().expect("receive") {
+            by_person.entry(f.person).or_default().push(origin);
+        }
+        let (oa, ob) = (&by_person[&1], &by_person[&2]);
+        assert_eq!((oa.len(), ob.len()), (3, 3));
+        assert!(oa.iter().all(|o| *o == oa[0]), "one publisher, one origin: {oa:?}");
+        assert!(ob.iter().all(|o| *o == ob[0]), "one publisher, one origin: {ob:?}");
+        assert_ne!(oa[0], ob[0], "two publishers, two origins");
+        assert_eq!(u128::from(oa[0]), oa[0].value());
+
+        // A publisher made again (a restarted sidecar, say) is a new origin.
+        let hrx = sidecar.hazard_receiver().expect("hazard receiver");
+        let first = sidecar.hazard_sender().expect("hazard sender");
+        first.send(&HazardFlags { seq: 1, ..Default::default() }).expect("send");
+        let (_, o1) = hrx.receive_with_origin().expect("receive").expect("a sample");
+        drop(first);
+        let second = sidecar.hazard_sender().expect("hazard sender again");
+        second.send(&HazardFlags { seq: 1, ..Default::default() }).expect("send");
+        let (_, o2) = hrx.receive_with_origin().expect("receive").expect("a sample");
+        assert_ne!(o1, o2);
     }
 }

@@ -11,11 +11,19 @@
 //!
 //! The two streams are interleaved frame by frame (floor frames half a period after the
 //! end-to-end frames) so both see the same machine at the same moments; the ratio end to end ÷
-//! floor is what the figures mean on any machine. Transports: iceoryx2 shared memory
-//! ([`Transport::Iceoryx2`]) and, as the baseline a user might pick instead, a Unix-domain datagram
-//! socket carrying the same `repr(C)` bytes ([`Transport::UnixSocket`], see [`codec`]). Wake-up:
-//! blocking event wait or busy polling. Pacing: a fixed rate or flat out (closed loop: the
-//! publisher sends the next frame when the previous answer is back).
+//! floor is what the figures mean on any machine. Both travel the same services, queues and
+//! wake-ups: a floor frame is a pose frame of person [`FLOOR_PERSON`], answered without compute.
+//!
+//! Transports: iceoryx2 shared memory through the sidecar's own IPC layer ([`Transport::Iceoryx2`]:
+//! [`crate::ipc`]'s `Sender`/`Receiver`, the sidecar role's node opened with
+//! [`Ipc::open_sidecar`] like `forewarn run`'s, so it creates and checks the services the same
+//! way) and, as the baseline a user might pick instead, a Unix-domain datagram socket carrying
+//! the same `repr(C)` bytes ([`Transport::UnixSocket`], see [`codec`]). The socket baseline is
+//! kept because it answers a question the floor cannot — would plain sockets do as well? — and it
+//! shares nothing with the iceoryx2 path to keep in step: no iceoryx2 code, no validation (the
+//! sidecar role's compute is the real pipeline on either transport). Wake-up: blocking event wait
+//! or busy polling. Pacing: a fixed rate or flat out (closed loop: the publisher sends the next
+//! frame when the previous answer is back).
 //!
 //! Called by `src/cli/latency.rs`; costs what the run is configured to cost (a paced run of
 //! N frames at R Hz takes N / R seconds).
@@ -23,7 +31,8 @@
 //! # Allocation
 //! The roles allocate at start (histograms, sockets, ports). Per frame the sidecar role's own
 //! code allocates nothing; what iceoryx2 allocates per sample is counted by the binary's
-//! counting allocator and reported as `allocations_per_frame` (see docs/latency.md).
+//! counting allocator ([`crate::alloc_count`]) and reported as `allocations_per_frame` (see
+//! docs/latency.md).
 
 pub mod codec;
 pub mod product;
@@ -35,25 +44,24 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::clock::monotonic_ns;
-use crate::ipc as ipc_shape;
+use crate::ipc::{Capacities, Ipc, IpcSendError, IpcSetupError, Receiver, Sender, ServiceNames};
 use crate::model::Model;
 use crate::pipeline::{PipelineBuilder, SidecarPipeline};
 use crate::robot::RobotModel;
 use crate::robot::plan::{self, Plan};
-use crate::skeleton::{self, NUM_JOINTS, Pose};
+use crate::skeleton::Pose;
 use crate::synth;
-use crate::wire::{self, HazardFlags, MAX_PLAN_STEPS, PoseFrame, RobotState, reason};
+use crate::wire::{self, HazardFlags, MAX_PLAN_STEPS, PoseFrame, RobotState};
 
 /// `seq` of the frame that tells the sidecar and the subscriber to finish.
 pub const STOP_SEQ: u64 = u64::MAX;
+
+/// `person` of the floor stream's frames and answers: the sidecar role answers them without
+/// compute (no person of the pipeline ever has this id in a latency run).
+pub const FLOOR_PERSON: u32 = u32::MAX;
 
 /// Transport between the three processes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -138,15 +146,15 @@ pub fn pin_role(role: PinRole) -> Result<Option<usize>, LatencyError> {
     Ok(Some(cpu))
 }
 
-/// The sidecar role's per-frame compute.
+/// The sidecar role's per-frame compute. The validation-only stage this tool once had (a third
+/// copy of the frame checks) is gone: the floor stream measures the transport alone, and the
+/// pipeline validates frames with its own checks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum ComputeKind {
-    /// The real pipeline of `forewarn run` (`PipelineCompute`): predictor + hazard engine per
-    /// frame, with the bundled default model and robot.
+    /// The real pipeline of `forewarn run` (`PipelineCompute`): validation, predictor and
+    /// hazard engine per frame, with the bundled default model and robot.
     #[default]
     Pipeline,
-    /// Frame validation and the joint-angle transform only (`ValidateCompute`).
-    Validate,
 }
 
 impl RunSpec {
@@ -173,16 +181,10 @@ impl RunSpec {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum LatencyError {
-    /// An iceoryx2 node, service or port could not be created.
-    #[error("iceoryx2 {what} `{name}`: {detail} (is /dev/shm writable and not full?)")]
-    Ipc {
-        /// What was being created.
-        what: &'static str,
-        /// Service or node name.
-        name: String,
-        /// The iceoryx2 error.
-        detail: String,
-    },
+    /// An iceoryx2 node, service or port could not be set up ([`crate::ipc`]'s error, which
+    /// names the node or service).
+    #[error(transparent)]
+    Ipc(Box<IpcSetupError>),
     /// A socket operation failed.
     #[error("unix socket {path}: {source}")]
     Socket {
@@ -202,8 +204,14 @@ pub enum LatencyError {
     Compute(String),
 }
 
-fn ipc_err(what: &'static str, name: &str, e: impl core::fmt::Debug) -> LatencyError {
-    LatencyError::Ipc { what, name: name.to_string(), detail: format!("{e:?}") }
+impl From<IpcSetupError> for LatencyError {
+    fn from(e: IpcSetupError) -> Self {
+        LatencyError::Ipc(Box::new(e))
+    }
+}
+
+fn transfer<E: core::fmt::Display>(what: &'static str) -> impl Fn(E) -> LatencyError {
+    move |e| LatencyError::Transfer(format!("{what}: {e}"))
 }
 
 /// What the publisher reports when it is done.
@@ -464,76 +472,6 @@ impl FrameCompute for PipelineCompute {
     }
 }
 
-/// Frame validation and the joint-angle transform (paper Eq. 4) with bone-length checks against
-/// the first valid frame — the stages of the online path available without a fitted model.
-///
-/// # Allocation
-/// None.
-#[derive(Debug, Default)]
-pub struct ValidateCompute {
-    ref_lengths: Option<skeleton::Lengths>,
-    last_seq: Option<u64>,
-    last_stamp: u64,
-}
-
-impl FrameCompute for ValidateCompute {
-    fn name(&self) -> &'static str {
-        "validate+angles"
-    }
-    fn compute(&mut self, frame: &PoseFrame, now_ns: u64, out: &mut HazardFlags) {
-        let mut reasons = 0u32;
-        let mut pose: Pose = [[0.0; 3]; NUM_JOINTS];
-        for (dst, src) in pose.iter_mut().zip(frame.joints.iter()) {
-            for v in 0..3 {
-                let x = src.get(v).copied().unwrap_or(f32::NAN);
-                if !x.is_finite() || x.abs() > 100.0 {
-                    reasons |= reason::POSE_INVALID;
-                }
-                if let Some(d) = dst.get_mut(v) {
-                    *d = f64::from(x);
-                }
-            }
-        }
-        if frame.valid & wire::ALL_JOINTS_VALID != wire::ALL_JOINTS_VALID {
-            reasons |= reason::POSE_INVALID;
-        }
-        match self.last_seq {
-            Some(s) if frame.seq != s.wrapping_add(1) => reasons |= reason::SEQUENCE_ANOMALY,
-            _ => {}
-        }
-        if frame.stamp_ns > now_ns.saturating_add(1_000_000) || frame.stamp_ns < self.last_stamp {
-            reasons |= reason::TIMING_ANOMALY;
-        }
-        self.last_seq = Some(frame.seq);
-        self.last_stamp = frame.stamp_ns;
-        let mut angles = [[0.0; 3]; NUM_JOINTS];
-        let mut lengths = [0.0; NUM_JOINTS];
-        let bad = skeleton::to_angles(&pose, &mut angles, &mut lengths);
-        if bad != 0 {
-            reasons |= reason::POSE_INVALID;
-            out.joints = bad;
-        }
-        if reasons & reason::POSE_INVALID == 0 {
-            match &self.ref_lengths {
-                None => self.ref_lengths = Some(lengths),
-                Some(r) => {
-                    for j in 1..NUM_JOINTS {
-                        let (a, b) = (lengths.get(j).copied().unwrap_or(0.0), r.get(j).copied().unwrap_or(0.0));
-                        if (a - b).abs() > 0.2 * b.max(0.05) {
-                            reasons |= reason::IMPLAUSIBLE_MOTION;
-                            out.joints |= 1 << j;
-                        }
-                    }
-                }
-            }
-        }
-        out.reasons = reasons;
-        out.level = if reasons != 0 { wire::Level::Stop as u32 } else { wire::Level::Clear as u32 };
-        out.speed_scale = if reasons != 0 { 0.0 } else { 1.0 };
-        out.phase = angles.first().and_then(|a| a.first()).copied().unwrap_or(0.0) as f32;
-    }
-}
-
 fn answer(frame: &PoseFrame, compute: Option<&mut dyn FrameCompute>, seq: u64) -> HazardFlags {
     let t0 = monotonic_ns();
     let mut out =
@@ -558,112 +496,57 @@ fn ready() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// iceoryx2 plumbing.
-
-type Svc = ipc::Service;
-
-struct IoxNames {
-    pose: String,
-    floor_pose: String,
-    hazard: String,
-    floor_hazard: String,
-    pose_ev: String,
-    hazard_ev: String,
-}
-
-impl IoxNames {
-    fn new(prefix: &str) -> Self {
-        Self {
-            pose: format!("{prefix}/pose"),
-            floor_pose: format!("{prefix}/floor/pose"),
-            hazard: format!("{prefix}/hazard"),
-            floor_hazard: format!("{prefix}/floor/hazard"),
-            pose_ev: format!("{prefix}/pose"),
-            hazard_ev: format!("{prefix}/hazard"),
-        }
-    }
-}
-
-fn node() -> Result<Node<Svc>, LatencyError> {
-    // iceoryx2 warns on the console about its default config; keep it to errors unless
-    // `IOX2_LOG_LEVEL` says otherwise.
-    set_log_level_from_env_or(LogLevel::Error);
-    NodeBuilder::new().create::<Svc>().map_err(|e| ipc_err("node", "latency", e))
-}
-
-fn service_name(n: &str) -> Result<ServiceName, LatencyError> {
-    ServiceName::new(n).map_err(|e| ipc_err("service name", n, e))
-}
+// iceoryx2 plumbing: the sidecar's own IPC layer.
 
 /// Queue length of every latency subscriber: flat out, answers come every ≈ 20 µs, and a
 /// reader descheduled for 5 ms on a loaded 2-core machine would overrun a 256-deep queue.
 const LATENCY_BUFFER: usize = 4096;
 
-/// The latency services: deep queues (no run fills them unless a reader stalls for
-/// `LATENCY_BUFFER` messages), the oldest sample overwritten if one ever did (the subscriber
-/// then counts a lost frame).
-const LATENCY_SHAPE: ipc_shape::ServiceShape =
-    ipc_shape::ServiceShape { buffer: LATENCY_BUFFER, safe_overflow: true, max_publishers: 2, max_subscribers: 4, max_nodes: 8 };
-
-fn pubsub<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
-    node: &Node<Svc>,
-    n: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, LatencyError> {
-    let topic = if n.ends_with("/hazard") { ipc_shape::Topic::Hazard } else { ipc_shape::Topic::Pose };
-    ipc_shape::open_publish_subscribe::<T>(node, topic, n, &LATENCY_SHAPE).map_err(|e| ipc_err("publish-subscribe service", n, e))
+/// The latency services: [`Capacities::default`] with deep pose and hazard queues (no run fills
+/// them unless a reader stalls for `LATENCY_BUFFER` messages; a full hazard queue overwrites
+/// its oldest answer and the subscriber counts a lost frame, a full pose queue makes the
+/// publisher give that frame up after the backpressure bound).
+fn latency_capacities() -> Capacities {
+    Capacities { pose_buffer: LATENCY_BUFFER, hazard_buffer: LATENCY_BUFFER, ..Capacities::default() }
 }
 
-fn publisher<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
-    node: &Node<Svc>,
-    n: &str,
-) -> Result<Publisher<Svc, T, ()>, LatencyError> {
-    pubsub::<T>(node, n)?.publisher_builder().max_loaned_samples(4).create().map_err(|e| ipc_err("publisher", n, e))
+/// The node of `role` on the run's services (`<channel>/pose`, `<channel>/hazard`).
+fn latency_ipc(spec: &RunSpec, role: &str, sidecar: bool) -> Result<Ipc, LatencyError> {
+    let names = ServiceNames::with_prefix(&spec.channel);
+    let node = format!("forewarn-latency-{role}");
+    let caps = latency_capacities();
+    Ok(if sidecar { Ipc::open_sidecar(&node, &names, &caps)? } else { Ipc::open(&node, &names, &caps)? })
 }
 
-fn subscriber<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(
-    node: &Node<Svc>,
-    n: &str,
-) -> Result<Subscriber<Svc, T, ()>, LatencyError> {
-    pubsub::<T>(node, n)?.subscriber_builder().buffer_size(LATENCY_BUFFER).create().map_err(|e| ipc_err("subscriber", n, e))
-}
-
-fn event(node: &Node<Svc>, n: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, LatencyError> {
-    node.service_builder(&service_name(n)?).event().open_or_create().map_err(|e| ipc_err("event service", n, e))
-}
-
-fn notifier(node: &Node<Svc>, n: &str) -> Result<Notifier<Svc>, LatencyError> {
-    event(node, n)?.notifier_builder().create().map_err(|e| ipc_err("notifier", n, e))
-}
-
-fn listener(node: &Node<Svc>, n: &str) -> Result<Listener<Svc>, LatencyError> {
-    event(node, n)?.listener_builder().create().map_err(|e| ipc_err("listener", n, e))
-}
-
-fn send<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(p: &Publisher<Svc, T, ()>, v: T) -> Result<(), LatencyError> {
-    let s = p.loan_uninit().map_err(|e| LatencyError::Transfer(format!("loan: {e:?}")))?;
-    s.write_payload(v).send().map_err(|e| LatencyError::Transfer(format!("send: {e:?}")))?;
-    Ok(())
-}
-
-fn recv<T: ZeroCopySend + core::fmt::Debug + Copy + 'static>(s: &Subscriber<Svc, T, ()>) -> Result<Option<T>, LatencyError> {
-    match s.receive() {
-        Ok(Some(sample)) => Ok(Some(*sample.payload())),
-        Ok(None) => Ok(None),
-        Err(e) => Err(LatencyError::Transfer(format!("receive: {e:?}"))),
+/// Sends one sample and wakes its readers. A pose frame given up on a full queue is not an
+/// error here: it is never answered, and the subscriber counts it lost.
+fn send<T: iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + Copy + 'static>(
+    tx: &Sender<T>,
+    v: &T,
+) -> Result<(), LatencyError> {
+    match tx.send(v) {
+        Ok(_) | Err(IpcSendError::NotDelivered) => Ok(()),
+        Err(e) => Err(LatencyError::Transfer(format!("send: {e}"))),
     }
 }
 
-/// Waits for the next message the way [`Wake`] says.
+fn recv<T: iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + Copy + 'static>(
+    rx: &Receiver<T>,
+) -> Result<Option<T>, LatencyError> {
+    rx.receive().map_err(transfer("receive"))
+}
+
+/// Waits for the next message the way [`Wake`] says, on a [`Receiver`]'s wake-ups. With
+/// [`Wake::Busy`] the wake-ups are never consumed: iceoryx2 then coalesces further notifications
+/// without a system call, as if nobody listened.
 struct Waiter {
-    listener: Option<Listener<Svc>>,
     wake: Wake,
     idle_since: Option<u64>,
 }
 
 impl Waiter {
-    fn new(node: &Node<Svc>, event: &str, wake: Wake) -> Result<Waiter, LatencyError> {
-        let listener = if wake == Wake::Busy { None } else { Some(listener(node, event)?) };
-        Ok(Waiter { listener, wake, idle_since: None })
+    fn new(wake: Wake) -> Waiter {
+        Waiter { wake, idle_since: None }
     }
 
     /// A message arrived (or one is due now): spin again before blocking.
@@ -672,7 +555,10 @@ impl Waiter {
     }
 
     /// Nothing was there: wait a little.
-    fn idle(&mut self) -> Result<(), LatencyError> {
+    fn idle<T: iceoryx2::prelude::ZeroCopySend + core::fmt::Debug + Copy + 'static>(
+        &mut self,
+        rx: &Receiver<T>,
+    ) -> Result<(), LatencyError> {
         let block = match self.wake {
             Wake::Event => true,
             Wake::Busy => false,
@@ -681,17 +567,13 @@ impl Waiter {
                 now.saturating_sub(*self.idle_since.get_or_insert(now)) >= HYBRID_SPIN_NS
             }
         };
-        match (&self.listener, block) {
-            (Some(l), true) => l
-                .timed_wait(|_| {}, Duration::from_millis(500))
-                .map(|_| ())
-                .map_err(|e| LatencyError::Transfer(format!("wait: {e:?}"))),
-            _ => {
-                // Busy polling: give the core away only if another task is runnable (on a
-                // 2-core machine three processes share two cores), otherwise come straight back.
-                std::thread::yield_now();
-                Ok(())
-            }
+        if block {
+            rx.wait_wakeup(Duration::from_millis(500)).map(|_| ()).map_err(transfer("wait"))
+        } else {
+            // Busy polling: give the core away only if another task is runnable (on a
+            // 2-core machine three processes share two cores), otherwise come straight back.
+            std::thread::yield_now();
+            Ok(())
         }
     }
 }
@@ -762,48 +644,38 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
     }
     match spec.transport {
         Transport::Iceoryx2 => {
-            let n = IoxNames::new(&spec.channel);
-            let node = node()?;
-            let pose = publisher::<PoseFrame>(&node, &n.pose)?;
-            let floor = publisher::<PoseFrame>(&node, &n.floor_pose)?;
-            let notify = notifier(&node, &n.pose_ev)?;
+            let ipc = latency_ipc(spec, "publisher", false)?;
+            let pose = ipc.pose_sender()?;
             // Closed loop (flat out): the publisher also reads the answers.
-            let mut back = if period_ns.is_none() {
-                Some((
-                    subscriber::<HazardFlags>(&node, &n.hazard)?,
-                    subscriber::<HazardFlags>(&node, &n.floor_hazard)?,
-                    Waiter::new(&node, &n.hazard_ev, spec.wake)?,
-                ))
-            } else {
-                None
-            };
+            let mut back = if period_ns.is_none() { Some((ipc.hazard_receiver()?, Waiter::new(spec.wake))) } else { None };
             ready();
             std::thread::sleep(Duration::from_millis(50));
             let mut next = monotonic_ns();
             for k in 0..spec.frames {
-                for (stream, p) in [(0u8, &pose), (1u8, &floor)] {
+                for floor in [false, true] {
                     if let Some(period) = period_ns {
-                        let due = next + if stream == 0 { 0 } else { period / 2 };
+                        let due = next + if floor { period / 2 } else { 0 };
                         sleep_until(due);
                     }
                     let mut f = motion.frame(k);
+                    if floor {
+                        f.person = FLOOR_PERSON;
+                    }
                     f.stamp_ns = monotonic_ns();
-                    send(p, f)?;
-                    notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
-                    if let Some((hz, fhz, waiter)) = &mut back {
-                        let s = if stream == 0 { &*hz } else { &*fhz };
+                    send(&pose, &f)?;
+                    if let Some((rx, waiter)) = &mut back {
                         let deadline = monotonic_ns() + 2_000_000_000;
                         waiter.active();
                         'wait: loop {
-                            while let Some(a) = recv(s)? {
-                                if a.pose_seq == k {
+                            while let Some(a) = recv(rx)? {
+                                if a.pose_seq == k && (a.person == FLOOR_PERSON) == floor {
                                     break 'wait;
                                 }
                             }
                             if monotonic_ns() > deadline {
                                 break; // a lost answer; the subscriber counts it
                             }
-                            waiter.idle()?;
+                            waiter.idle(rx)?;
                         }
                     }
                 }
@@ -814,9 +686,8 @@ pub fn run_publisher(spec: &RunSpec) -> Result<PubResult, LatencyError> {
                 }
             }
             std::thread::sleep(Duration::from_millis(20));
-            let stop = PoseFrame { seq: STOP_SEQ, stamp_ns: monotonic_ns(), ..Default::default() };
-            send(&floor, stop)?;
-            notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
+            let stop = PoseFrame { seq: STOP_SEQ, stamp_ns: monotonic_ns(), person: FLOOR_PERSON, ..Default::default() };
+            send(&pose, &stop)?;
         }
         Transport::UnixSocket => {
             let me = bind(&spec.channel, "pub.sock", spec.wake)?;
@@ -931,43 +802,40 @@ pub fn run_sidecar(
         };
     match spec.transport {
         Transport::Iceoryx2 => {
-            let n = IoxNames::new(&spec.channel);
-            let node = node()?;
-            let pose = subscriber::<PoseFrame>(&node, &n.pose)?;
-            let floor = subscriber::<PoseFrame>(&node, &n.floor_pose)?;
-            let hazard = publisher::<HazardFlags>(&node, &n.hazard)?;
-            let floor_hazard = publisher::<HazardFlags>(&node, &n.floor_hazard)?;
-            let notify = notifier(&node, &n.hazard_ev)?;
-            let mut waiter = Waiter::new(&node, &n.pose_ev, spec.wake)?;
+            let ipc = latency_ipc(spec, "sidecar", true)?;
+            let pose = ipc.pose_receiver()?;
+            let hazard = ipc.hazard_sender()?;
+            let mut waiter = Waiter::new(spec.wake);
             ready();
             'run: loop {
                 let mut any = false;
-                for (is_floor, s, p) in [(false, &pose, &hazard), (true, &floor, &floor_hazard)] {
-                    while let Some(f) = recv(s)? {
-                        any = true;
-                        match on_frame(is_floor, &f, &mut res, &mut *compute) {
-                            Some(a) => {
-                                send(p, a)?;
-                                notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
-                                if !is_floor {
-                                    compute.prepare(monotonic_ns());
-                                }
-                                window_end = alloc_count();
+                while let Some(f) = recv(&pose)? {
+                    any = true;
+                    let is_floor = f.person == FLOOR_PERSON;
+                    match on_frame(is_floor, &f, &mut res, &mut *compute) {
+                        Some(a) => {
+                            send(&hazard, &a)?;
+                            if !is_floor {
+                                compute.prepare(monotonic_ns());
                             }
-                            None => {
-                                let mut a = HazardFlags { pose_seq: STOP_SEQ, ..Default::default() };
-                                a.publish_ns = monotonic_ns();
-                                send(&floor_hazard, a)?;
-                                notify.notify().map_err(|e| LatencyError::Transfer(format!("notify: {e:?}")))?;
-                                break 'run;
-                            }
+                            window_end = alloc_count();
+                        }
+                        None => {
+                            let a = HazardFlags {
+                                pose_seq: STOP_SEQ,
+                                person: FLOOR_PERSON,
+                                publish_ns: monotonic_ns(),
+                                ..Default::default()
+                            };
+                            send(&hazard, &a)?;
+                            break 'run;
                         }
                     }
                 }
                 if any {
                     waiter.active();
                 } else {
-                    waiter.idle()?;
+                    waiter.idle(&pose)?;
                 }
             }
         }
@@ -1096,22 +964,18 @@ pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResul
     let mut last_rx = monotonic_ns();
     match spec.transport {
         Transport::Iceoryx2 => {
-            let n = IoxNames::new(&spec.channel);
-            let node = node()?;
-            let hazard = subscriber::<HazardFlags>(&node, &n.hazard)?;
-            let floor = subscriber::<HazardFlags>(&node, &n.floor_hazard)?;
-            let mut waiter = Waiter::new(&node, &n.hazard_ev, spec.wake)?;
+            let ipc = latency_ipc(spec, "subscriber", false)?;
+            let hazard = ipc.hazard_receiver()?;
+            let mut waiter = Waiter::new(spec.wake);
             ready();
             'run: loop {
                 let mut any = false;
-                for (is_floor, s) in [(false, &hazard), (true, &floor)] {
-                    while let Some(a) = recv(s)? {
-                        let now = monotonic_ns();
-                        any = true;
-                        last_rx = now;
-                        if !t.add(is_floor, &a, now) {
-                            break 'run;
-                        }
+                while let Some(a) = recv(&hazard)? {
+                    let now = monotonic_ns();
+                    any = true;
+                    last_rx = now;
+                    if !t.add(a.person == FLOOR_PERSON, &a, now) {
+                        break 'run;
                     }
                 }
                 if any {
@@ -1120,7 +984,7 @@ pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResul
                     if monotonic_ns() - last_rx > idle_ns {
                         break;
                     }
-                    waiter.idle()?;
+                    waiter.idle(&hazard)?;
                 }
             }
         }
@@ -1153,6 +1017,8 @@ pub fn run_subscriber(spec: &RunSpec, idle_timeout: Duration) -> Result<SubResul
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::skeleton::{self, NUM_JOINTS};
+    use crate::wire::reason;
 
     #[test]
     fn synthetic_motion_moves_with_plausible_bones_and_loops() {
@@ -1177,30 +1043,6 @@ mod tests {
         let n = m.len() as u64;
         assert_eq!(m.frame(n).joints, m.frame(0).joints);
         assert_eq!(m.frame(n).seq, n);
-    }
-
-    #[test]
-    fn validate_compute_clears_good_frames_and_flags_bad_ones() {
-        let m = Motion::synthetic().expect("motion");
-        let mut c = ValidateCompute::default();
-        let mut out = HazardFlags::default();
-        for k in 0..5 {
-            let mut f = m.frame(k);
-            f.stamp_ns = 1000 + k;
-            c.compute(&f, 2000, &mut out);
-            assert_eq!(out.reasons, 0, "frame {k}");
-            assert_eq!(out.level(), wire::Level::Clear);
-        }
-        let mut f = m.frame(5);
-        f.stamp_ns = 1005;
-        f.joints[9][0] = f32::NAN;
-        c.compute(&f, 2000, &mut out);
-        assert_ne!(out.reasons & reason::POSE_INVALID, 0);
-        assert_eq!(out.level(), wire::Level::Stop);
-        let mut f = m.frame(9);
-        f.stamp_ns = 1006;
-        c.compute(&f, 2000, &mut out);
-        assert_ne!(out.reasons & reason::SEQUENCE_ANOMALY, 0);
     }
 
     #[test]

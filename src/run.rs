@@ -613,7 +613,7 @@ mod tests {
             let names = names.clone();
             let stop = Arc::clone(&stop);
             std::thread::spawn(move || {
-                let ipc = Ipc::open("forewarn-run-test-sidecar", &names, &settings.capacities).expect("ipc");
+                let ipc = Ipc::open_sidecar("forewarn-run-test-sidecar", &names, &settings.capacities).expect("ipc");
                 let mut p =
                     Pipeline::from_stages(PipelineSettings::from(&settings), || (Echo(Forecast::with_capacity(2)), Clear));
                 serve(&ipc, &mut p, &settings, Some(&stop)).expect("serve")

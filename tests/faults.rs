@@ -240,7 +240,7 @@ fn latency_helper_without_shared_memory_fails_at_start_with_a_clear_error() {
         frames: 100,
         warmup: 10,
         channel: prefix("no_shm_latency"),
-        compute: forewarn::latency::ComputeKind::Validate,
+        compute: forewarn::latency::ComputeKind::Pipeline,
         pin: false,
     };
     let spec = serde_json::to_string(&spec).expect("spec json");

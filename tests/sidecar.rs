@@ -283,3 +283,92 @@ fn killing_the_pose_publisher_yields_pose_stale_stop_within_the_watchdog() {
     flags.poll_until(Duration::from_millis(300), |_| false);
     assert!(flags.heartbeats.iter().filter(|h| h.person == 1 && h.seq > stale.seq).all(|h| h.level() == Level::Stop));
 }
+
+/// A raw iceoryx2 node in this process, as a script with the official package would make one:
+/// nothing of `forewarn::ipc`, the service opened with nothing asked beyond its payload type.
+fn stray_node(name: &str) -> iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service> {
+    use iceoryx2::prelude::*;
+    set_log_level_from_env_or(LogLevel::Error);
+    NodeBuilder::new().name(&NodeName::new(name).expect("node name")).create::<ipc::Service>().expect("stray node")
+}
+
+/// The incident behind the single-writer rule: while `forewarn run` serves, another process of
+/// the same user opens `PREFIX/hazard` and tries to publish a CLEAR. It may read the flags; its
+/// publisher is refused by iceoryx2 (one publisher slot), and the sidecar keeps serving with the
+/// same publisher id.
+#[test]
+fn a_foreign_process_reads_the_hazard_flags_but_is_refused_a_publisher_and_the_sidecar_serves_on() {
+    use iceoryx2::prelude::*;
+    let dir = common::scratch("sidecar_stray_publisher");
+    let p = prefix("stray");
+    let names = ServiceNames::with_prefix(&p);
+    let ipc = Ipc::open("fwtest-stray", &names, &Capacities::default()).expect("ipc");
+    let mut flags = Flags::new(&ipc);
+    let mut sidecar = Proc::spawn("sidecar", &dir, &sidecar_args(&p, &[]));
+    flags.wait_for_sidecar();
+
+    let node = stray_node("fwtest-stray-script");
+    let name = ServiceName::new(&names.hazard).expect("service name");
+    let service = node.service_builder(&name).publish_subscribe::<HazardFlags>().open().expect("the stray opens the service");
+    let subscriber = service.subscriber_builder().create().expect("the stray subscribes");
+    let refused = service.publisher_builder().create().map(|_| ()).expect_err("the stray got a publisher");
+    assert_eq!(refused, iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers);
+
+    // The stray reads what the sidecar publishes (a heartbeat within a few periods).
+    let t0 = Instant::now();
+    let stray_got = loop {
+        if let Some(s) = subscriber.receive().expect("stray receive") {
+            break (*s.payload(), s.origin().value());
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "the stray read nothing");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert_eq!(stray_got.0.level(), Level::Stop, "nobody tracked: the sidecar says STOP");
+
+    // The sidecar still serves: newer flags keep coming, all from one publisher, the one the
+    // stray saw.
+    let mut origins = std::collections::BTreeSet::new();
+    let mut newer = 0;
+    let t1 = Instant::now();
+    while newer < 5 {
+        if let Some((f, origin)) = flags.rx.receive_with_origin().expect("receive") {
+            origins.insert(u128::from(origin));
+            newer += usize::from(f.seq > stray_got.0.seq);
+        }
+        assert!(t1.elapsed() < Duration::from_secs(30), "the sidecar stopped publishing");
+        let _ = flags.rx.wait_wakeup(Duration::from_millis(20));
+    }
+    assert_eq!(origins.into_iter().collect::<Vec<_>>(), vec![stray_got.1], "one publisher of hazard flags");
+    assert!(sidecar.child.try_wait().expect("try_wait").is_none(), "the sidecar exited:\n{}", sidecar.log());
+}
+
+/// A service that another process created with other settings (here: the hazard service with
+/// four publisher slots, as every forewarn process made it before the single-writer rule): the
+/// sidecar refuses to start and says which setting differs.
+#[test]
+fn the_sidecar_refuses_to_start_on_a_hazard_service_with_other_settings_and_names_the_setting() {
+    use iceoryx2::prelude::*;
+    let dir = common::scratch("sidecar_other_settings");
+    let p = prefix("settings");
+    let names = ServiceNames::with_prefix(&p);
+    let caps = Capacities::default();
+    let node = stray_node("fwtest-settings-creator");
+    let _service = node
+        .service_builder(&ServiceName::new(&names.hazard).expect("name"))
+        .publish_subscribe::<HazardFlags>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(caps.hazard_buffer)
+        .history_size(0)
+        .subscriber_max_borrowed_samples(2)
+        .max_publishers(4)
+        .max_subscribers(caps.max_subscribers)
+        .max_nodes(caps.max_nodes)
+        .create()
+        .expect("hazard service with four publisher slots");
+    let mut sidecar = Proc::spawn("sidecar", &dir, &sidecar_args(&p, &[]));
+    let status = sidecar.wait_exit(Duration::from_secs(60));
+    let log = sidecar.log();
+    assert!(status.is_some_and(|s| !s.success()), "the sidecar started on a service with four publisher slots:\n{log}");
+    assert!(log.contains("max_publishers = 4") && log.contains(&names.hazard), "the refusal does not name the setting:\n{log}");
+    assert!(!log.contains("sidecar ready"), "reported ready before refusing:\n{log}");
+}

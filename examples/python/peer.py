@@ -9,11 +9,19 @@ Run a sidecar first (`forewarn run`), then:
 The ctypes structures below match forewarn's `#[repr(C)]` wire types byte for byte (see
 include/forewarn_wire.h and the README's layout tables); each states the Rust `#[type_name]`
 through a static `type_name()`, which the iceoryx2 package uses as the service's payload type
-name. The service settings (overflow, buffer sizes, port counts) are the ones forewarn creates
-the services with, so the peer may start before or after the sidecar.
+name. The sidecar creates the services (the hazard and prediction services with one publisher
+slot, the pose service with `ipc.max_trackers`); the peer opens them asking for nothing beyond
+the payload type and the overflow behaviour, retrying until the sidecar has created them, so it
+never asks for more publishers, queue or nodes than the sidecar made.
+
+Like a robot control loop, it notes the publisher id of every HazardFlags (iceoryx2's sample
+header); a control loop latches STOP when that id changes (README, "For robot control loops").
+With --check-single-writer it also tries to publish on the hazard service, as a stray process
+would, and expects iceoryx2 to refuse.
 
 Exit status 0 when every frame sent was answered by exactly one HazardFlags (matched by person
-and sequence number), 1 otherwise.
+and sequence number), all flags came from one publisher and (with --check-single-writer) the
+second hazard publisher was refused; 1 otherwise.
 """
 
 import argparse
@@ -96,31 +104,28 @@ STANDING = [
 ]
 
 
-def pubsub(node, name, payload, safe_overflow, buffer):
-    """The publish-subscribe service with forewarn's capacities (src/ipc.rs, `Capacities`)."""
-    return (
-        node.service_builder(iox2.ServiceName.new(name))
-        .publish_subscribe(payload)
-        .enable_safe_overflow(safe_overflow)
-        .subscriber_max_buffer_size(buffer)
-        .history_size(0)
-        .subscriber_max_borrowed_samples(2)
-        .max_publishers(4)
-        .max_subscribers(8)
-        .max_nodes(16)
-        .open_or_create()
-    )
+def opened(what, open_call, deadline):
+    """Retries `open_call` until the service exists (the sidecar creates it) or `deadline`."""
+    while True:
+        try:
+            return open_call()
+        except (iox2.PublishSubscribeOpenError, iox2.EventOpenError) as e:
+            if time.monotonic() > deadline:
+                raise SystemExit(f"python peer: {what} not available: {e} (is `forewarn run` serving?)")
+            time.sleep(0.05)
 
 
-def event(node, name):
-    return (
-        node.service_builder(iox2.ServiceName.new(name))
-        .event()
-        .max_notifiers(16)
-        .max_listeners(16)
-        .max_nodes(16)
-        .open_or_create()
+def pubsub(node, name, payload, safe_overflow, deadline):
+    """Opens a sidecar's publish-subscribe service, asking only for the payload type and the
+    overflow behaviour (never for more publishers, queue or nodes than the sidecar created)."""
+    builder = lambda: (  # noqa: E731
+        node.service_builder(iox2.ServiceName.new(name)).publish_subscribe(payload).enable_safe_overflow(safe_overflow).open()
     )
+    return opened(name, builder, deadline)
+
+
+def event(node, name, deadline):
+    return opened(f"{name} (event)", lambda: node.service_builder(iox2.ServiceName.new(name)).event().open(), deadline)
 
 
 def main() -> int:
@@ -130,15 +135,22 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=60.0, help="frames per second")
     ap.add_argument("--person", type=int, default=1, help="person id of the frames")
     ap.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the last answers")
+    ap.add_argument("--wait", type=float, default=30.0, help="seconds to wait for the sidecar's services")
+    ap.add_argument(
+        "--check-single-writer",
+        action="store_true",
+        help="also try to publish on the hazard service, as a stray process would; expect a refusal",
+    )
     args = ap.parse_args()
 
     iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
     node = iox2.NodeBuilder.new().name(iox2.NodeName.new("forewarn-python-peer")).create(iox2.ServiceType.Ipc)
     node.try_cleanup_dead_nodes()
 
-    pose_service = pubsub(node, f"{args.prefix}/pose", PoseFrame, False, 256)
-    pose_event = event(node, f"{args.prefix}/pose")
-    hazard_service = pubsub(node, f"{args.prefix}/hazard", HazardFlags, True, 256)
+    deadline = time.monotonic() + args.wait
+    pose_service = pubsub(node, f"{args.prefix}/pose", PoseFrame, False, deadline)
+    pose_event = event(node, f"{args.prefix}/pose", deadline)
+    hazard_service = pubsub(node, f"{args.prefix}/hazard", HazardFlags, True, deadline)
 
     publisher = pose_service.publisher_builder().max_loaned_samples(2).create()
     notifier = pose_event.notifier_builder().create()
@@ -147,6 +159,8 @@ def main() -> int:
     answers = {}  # pose_seq -> number of answers
     levels = {}
     latencies_us = []
+    publishers = set()  # publisher ids of every HazardFlags received
+    newest = [0]  # highest HazardFlags.seq received
 
     def drain():
         while True:
@@ -154,6 +168,8 @@ def main() -> int:
             if sample is None:
                 return
             flags = sample.payload().contents
+            publishers.add(sample.header.publisher_id.value)
+            newest[0] = max(newest[0], flags.seq)
             if flags.person != args.person or flags.reasons & HEARTBEAT:
                 continue
             answers[flags.pose_seq] = answers.get(flags.pose_seq, 0) + 1
@@ -189,6 +205,27 @@ def main() -> int:
         time.sleep(0.005)
     drain()
 
+    stray_refused = None
+    if args.check_single_writer:
+        try:
+            stray = hazard_service.publisher_builder().create()
+        except iox2.PublisherCreateError as e:
+            stray_refused = str(e)
+        else:
+            del stray
+        print(
+            "python peer: a second hazard publisher was "
+            + (f"refused by iceoryx2 ({stray_refused})" if stray_refused else "ACCEPTED: the sidecar is not the only writer")
+        )
+        # The sidecar serves on: newer flags (heartbeats) keep coming.
+        before, until = newest[0], time.monotonic() + 2.0
+        while newest[0] <= before and time.monotonic() < until:
+            drain()
+            time.sleep(0.01)
+        if newest[0] <= before:
+            print("python peer: no HazardFlags after the refused publisher", file=sys.stderr)
+            stray_refused = None
+
     missing = [s for s in range(1, args.frames + 1) if s not in answers]
     duplicated = [s for s, n in answers.items() if n > 1]
     latencies_us.sort()
@@ -196,10 +233,15 @@ def main() -> int:
     print(
         f"python peer: sent {args.frames} frames, answered {len(answers)}, "
         f"missing {len(missing)}, duplicated {len(duplicated)}, levels {levels}, "
-        f"round trip p50 {p50:.0f} us (Python side)"
+        f"round trip p50 {p50:.0f} us (Python side), hazard publishers seen {len(publishers)}"
     )
     if missing or duplicated:
         print(f"missing: {missing[:10]} duplicated: {duplicated[:10]}", file=sys.stderr)
+        return 1
+    if len(publishers) != 1:
+        print(f"HazardFlags from {len(publishers)} publishers: {sorted(publishers)}", file=sys.stderr)
+        return 1
+    if args.check_single_writer and stray_refused is None:
         return 1
     return 0
 

@@ -384,7 +384,6 @@ fn run_role(role: Role, args: &Args) -> anyhow::Result<()> {
         Role::Publisher => serde_json::to_string(&latency::run_publisher(&spec)?)?,
         Role::Sidecar => {
             let mut compute: Box<dyn latency::FrameCompute> = match spec.compute {
-                ComputeKind::Validate => Box::new(latency::ValidateCompute::default()),
                 ComputeKind::Pipeline => Box::new(latency::PipelineCompute::from_files(&args.model, &args.robot)?),
             };
             serde_json::to_string(&latency::run_sidecar(&spec, compute.as_mut(), &alloc_counts)?)?

@@ -66,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(r) = &cpu_latency {
         tracing::info!(us = r.micros(), device = %r.path().display(), "holding a PM QoS CPU wake-up latency request");
     }
-    let ipc = Ipc::open(&args.node_name, &settings.services, &settings.capacities)?;
+    let ipc = Ipc::open_sidecar(&args.node_name, &settings.services, &settings.capacities)?;
     let count = || forewarn::alloc_count::process().allocations;
     let report = forewarn::run::serve_counting(&ipc, &mut pipeline, &settings, None, Some(&count))?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
