@@ -8,12 +8,12 @@
 //! ([`crate::run`]), `replay`, `robot-sim`, `demo`, the latency tools and the tests.
 //!
 //! # Service layout (DESIGN.md §3)
-//! | service (default name)  | payload        | overflow | buffer (default) |
-//! |-------------------------|----------------|----------|------------------|
-//! | `forewarn/pose`         | [`PoseFrame`]  | no: publisher retries, bounded | 256 |
-//! | `forewarn/robot`        | [`RobotState`] | yes (newest wins) | 4 |
-//! | `forewarn/hazard`       | [`HazardFlags`]| yes (newest wins) | 256 |
-//! | `forewarn/prediction`   | [`Prediction`] | yes (newest wins) | 4 |
+//! | service (default name)  | payload        | publishers | overflow | buffer (default) |
+//! |-------------------------|----------------|------------|----------|------------------|
+//! | `forewarn/pose`         | [`PoseFrame`]  | [`Capacities::max_trackers`] (1) | no: publisher retries, bounded | 256 |
+//! | `forewarn/robot`        | [`RobotState`] | 1: the robot loop | yes (newest wins) | 4 |
+//! | `forewarn/hazard`       | [`HazardFlags`]| 1: the sidecar | yes (newest wins) | 256 |
+//! | `forewarn/prediction`   | [`Prediction`] | 1: the sidecar | yes (newest wins) | 4 |
 //!
 //! Pose frames are never overwritten in the sidecar's queue: a full queue makes the pose
 //! publisher retry for up to [`Capacities::pose_backpressure`] and then fail that send with
@@ -22,9 +22,22 @@
 //! behind, so a stuck reader can never stall the sidecar; every [`HazardFlags`] carries its own
 //! `seq`, so a reader sees such a gap.
 //!
-//! Capacities are fixed by the builders when a service is created; every forewarn process
-//! opens the services with the same [`Capacities`], and a peer in another language states the
-//! same values (see `examples/python/peer.py`).
+//! # One writer, and who creates the services
+//! iceoryx2 refuses a publisher (or notifier) beyond a service's slots, so a stray process
+//! cannot publish flags next to the sidecar's ([`SINGLE_WRITER`]). Capacities are fixed when a
+//! service is created. The sidecar's node ([`Ipc::open_sidecar`], [`Role::Sidecar`]) creates
+//! the services, or checks that one it finds has exactly its settings and refuses to start
+//! otherwise ([`IpcSetupError::Settings`] names the setting). Every other node ([`Ipc::open`])
+//! opens a service asking only for its payload type and overflow behaviour, so it never asks
+//! for more than the sidecar created, and creates it with its own [`Capacities`] only when it
+//! does not exist yet; a peer in another language opens the sidecar's services the same way
+//! (`examples/python/peer.py`). Only the sidecar's node publishes flags and predictions. This
+//! is an accident guard, not a defence against a hostile process of the same user
+//! (docs/threat-model.md).
+//!
+//! # Publisher ids
+//! [`Receiver::receive_with_origin`] returns each sample's [`PublisherOrigin`], for a control
+//! loop that latches STOP when the publisher of its flags changes.
 //!
 //! # Dead nodes
 //! [`Ipc::open`] removes what dead iceoryx2 nodes (killed processes) left behind before it

@@ -37,6 +37,11 @@
 //! 2–3 heartbeat periods — a missing heartbeat *is* a STOP); `STOP` for any `level` value it
 //! does not know. It resumes only when fresh flags say so. The sidecar exiting, hanging or
 //! losing its shared memory therefore stops the robot instead of leaving the last CLEAR in force.
+//! It reads the flags with their publisher id ([`Receiver::receive_with_origin`]) and latches
+//! STOP when the id changes, until an operator re-arms (docs/threat-model.md).
+//!
+//! `ipc` must be the sidecar's node ([`Ipc::open_sidecar`]): it creates the services, checks the
+//! settings of any it finds, and is the only node allowed to publish flags and predictions.
 //!
 //! # Signals and errors
 //! SIGINT / SIGTERM (iceoryx2's handler, checked through [`Ipc::termination_requested`] on
