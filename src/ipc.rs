@@ -1156,6 +1156,10 @@ mod tests {
         let err = other.robot_sender().expect_err("a second robot publisher");
         assert!(matches!(err, IpcSetupError::WritersTaken { topic: Topic::Robot, max: 1, .. }), "{err}");
         assert!(err.to_string().contains("takes 1"), "{err}");
+        // The pose service takes ipc.max_trackers (default 1) trackers.
+        let _tracker = peer.pose_sender().expect("the tracker");
+        let err = other.pose_sender().expect_err("a tracker too many");
+        assert!(matches!(err, IpcSetupError::WritersTaken { topic: Topic::Pose, max: 1, .. }), "{err}");
     }
 
     #[test]

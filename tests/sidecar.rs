@@ -372,3 +372,39 @@ fn the_sidecar_refuses_to_start_on_a_hazard_service_with_other_settings_and_name
     assert!(log.contains("max_publishers = 4") && log.contains(&names.hazard), "the refusal does not name the setting:\n{log}");
     assert!(!log.contains("sidecar ready"), "reported ready before refusing:\n{log}");
 }
+
+/// The trust boundary is the Unix user (docs/threat-model.md): while a sidecar serves, every
+/// iceoryx2 file it and its peers use is readable and writable by their user only (iceoryx2's
+/// permissions without `dev_permissions`). The one exception is iceoryx2's 16-byte global
+/// management segment (`*.global_mgmt`, a node counter, world-writable by design).
+#[test]
+fn the_shared_memory_files_are_private_to_the_user() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = common::scratch("sidecar_permissions");
+    let p = prefix("perm");
+    let names = ServiceNames::with_prefix(&p);
+    let ipc = Ipc::open("fwtest-perm", &names, &Capacities::default()).expect("ipc");
+    let mut flags = Flags::new(&ipc);
+    let _sidecar = Proc::spawn("sidecar", &dir, &sidecar_args(&p, &[]));
+    flags.wait_for_sidecar();
+
+    fn walk(path: &Path, out: &mut Vec<(PathBuf, u32)>) {
+        let Ok(entries) = std::fs::read_dir(path) else { return };
+        for e in entries.flatten() {
+            let Ok(meta) = e.metadata() else { continue }; // removed meanwhile by another test
+            let name = e.file_name().to_string_lossy().into_owned();
+            if meta.is_dir() {
+                walk(&e.path(), out);
+            } else if name.starts_with("iox2_") {
+                out.push((e.path(), meta.permissions().mode() & 0o777));
+            }
+        }
+    }
+    let mut files = Vec::new();
+    walk(Path::new("/dev/shm"), &mut files);
+    walk(Path::new("/tmp/iceoryx2"), &mut files);
+    assert!(files.iter().any(|(f, _)| f.to_string_lossy().ends_with(".data")), "no iceoryx2 data segment found: {files:?}");
+    let open: Vec<_> =
+        files.iter().filter(|(f, mode)| mode & 0o077 != 0 && !f.to_string_lossy().ends_with(".global_mgmt")).collect();
+    assert!(open.is_empty(), "iceoryx2 files open to group or others: {open:?}");
+}
