@@ -460,8 +460,8 @@ enum Attempt<T> {
     Done(T),
     /// The service does not exist: create it.
     Missing,
-    /// Another process is creating or removing it: try again shortly.
-    Busy,
+    /// Another process is creating or removing it (what iceoryx2 said): try again shortly.
+    Busy(String),
     Failed(String),
 }
 
@@ -486,9 +486,13 @@ fn retry_setup<F, T>(
                 return Ok((f, t));
             }
             Attempt::Failed(cause) => return Err(fail(cause)),
-            Attempt::Missing | Attempt::Busy => {
+            Attempt::Missing => {}
+            Attempt::Busy(cause) => {
                 if t0.elapsed() > SERVICE_SETUP_LIMIT {
-                    return Err(fail(format!("still being created or removed by another process after {SERVICE_SETUP_LIMIT:?}")));
+                    return Err(fail(format!(
+                        "{cause} for {SERVICE_SETUP_LIMIT:?} (another process creating or removing it, or what a killed \
+                         process left behind: `iox2 service list`, files under /dev/shm and /tmp/iceoryx2)"
+                    )));
                 }
                 std::thread::sleep(Duration::from_millis(10));
             }
@@ -533,7 +537,7 @@ fn open_publish_subscribe<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     let open = || match node.service_builder(&sn).publish_subscribe::<T>().open() {
         Ok(f) => Attempt::Done(f),
         Err(O::DoesNotExist) => Attempt::Missing,
-        Err(O::HangsInCreation | O::IsMarkedForDestruction | O::ServiceInCorruptedState) => Attempt::Busy,
+        Err(e @ (O::HangsInCreation | O::IsMarkedForDestruction | O::ServiceInCorruptedState)) => Attempt::Busy(format!("{e:?}")),
         Err(O::IncompatibleTypes) => Attempt::Failed(format!(
             "it exists with another payload type than {} ({} bytes): a peer of another forewarn version?",
             core::any::type_name::<T>(),
@@ -554,7 +558,7 @@ fn open_publish_subscribe<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .create()
     {
         Ok(f) => Attempt::Done(f),
-        Err(C::AlreadyExists | C::IsBeingCreatedByAnotherInstance | C::HangsInCreation) => Attempt::Busy,
+        Err(e @ (C::AlreadyExists | C::IsBeingCreatedByAnotherInstance | C::HangsInCreation)) => Attempt::Busy(format!("{e:?}")),
         Err(e) => Attempt::Failed(format!("{e:?}")),
     };
     let differs = settings_err(topic, kind, name, role);
@@ -599,7 +603,7 @@ fn open_event(
     let open = || match node.service_builder(&sn).event().open() {
         Ok(f) => Attempt::Done(f),
         Err(O::DoesNotExist) => Attempt::Missing,
-        Err(O::HangsInCreation | O::IsMarkedForDestruction | O::ServiceInCorruptedState) => Attempt::Busy,
+        Err(e @ (O::HangsInCreation | O::IsMarkedForDestruction | O::ServiceInCorruptedState)) => Attempt::Busy(format!("{e:?}")),
         Err(e) => Attempt::Failed(format!("{e:?}")),
     };
     let create = || match node
@@ -611,7 +615,7 @@ fn open_event(
         .create()
     {
         Ok(f) => Attempt::Done(f),
-        Err(C::AlreadyExists | C::IsBeingCreatedByAnotherInstance) => Attempt::Busy,
+        Err(e @ (C::AlreadyExists | C::IsBeingCreatedByAnotherInstance)) => Attempt::Busy(format!("{e:?}")),
         Err(e) => Attempt::Failed(format!("{e:?}")),
     };
     let differs = settings_err(topic, kind, name, role);
