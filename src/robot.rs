@@ -4,7 +4,8 @@
 //! Input → output: a TOML robot description (`models/robots/*.toml`) → [`RobotModel`]; joint
 //! positions → world frames ([`RobotModel::frames_into`]) and link capsules
 //! ([`RobotModel::capsules_into`]). Called by [`crate::hazard`] (per robot state), by
-//! [`plan`] (pick-and-place plans for tests and `robot-sim`) and by the demo. Loading
+//! [`plan`] (pick-and-place plans for tests and `robot-sim`), by [`follower`] (the reference
+//! control loop that obeys the hazard flags) and by the demo. Loading
 //! allocates; every per-frame function writes into caller storage and allocates nothing. One
 //! forward-kinematics pass is O(joints) 3×3 products (≈ 0.2 µs for six joints).
 //!
@@ -68,6 +69,7 @@
 // link loops index several parallel arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
+pub mod follower;
 pub mod plan;
 
 use std::path::Path;
