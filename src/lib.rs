@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
 
+pub mod cell;
 pub mod clock;
 pub mod collision;
 pub mod config;
@@ -35,5 +36,6 @@ pub mod run;
 pub mod shapes;
 pub mod skeleton;
 pub mod ssm;
+pub mod surprise;
 pub mod synth;
 pub mod wire;

@@ -33,6 +33,8 @@ enum Command {
     Inspect(cli::inspect::Args),
     /// Evaluate prediction error (SEE), baselines, coverage and hazard detection.
     Eval(cli::eval::Args),
+    /// Simulate the closed loop (people, sidecar, obeying robot) on recordings: contacts and throughput per policy.
+    Cell(cli::cell::Args),
     /// Measure end-to-end latency over real shared memory.
     Latency(cli::latency::Args),
     /// Generate the synthetic repetitive assembly task as CSV.
@@ -53,6 +55,7 @@ fn main() -> ExitCode {
         Command::Fit(a) => cli::fit::run(a),
         Command::Inspect(a) => cli::inspect::run(a),
         Command::Eval(a) => cli::eval::run(a),
+        Command::Cell(a) => cli::cell::run(a),
         Command::Latency(a) => cli::latency::run(a),
         Command::Synth(a) => cli::synth::run(a),
         Command::InspectRecording(a) => cli::inspect_recording::run(a),

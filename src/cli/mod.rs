@@ -1,4 +1,5 @@
 //! One file per subcommand.
+pub mod cell;
 pub mod demo;
 pub mod eval;
 pub mod fit;

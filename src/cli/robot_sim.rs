@@ -1,19 +1,35 @@
-//! `forewarn robot-sim`: publishes `RobotState` for the bundled cobot (UR5e) running the
-//! pick-and-place plan of [`forewarn::robot::plan`], with its planned motion over the horizon,
-//! on the `robot` service (+ wake-up), at a fixed rate until SIGINT/SIGTERM or `--duration`.
+//! `forewarn robot-sim`: the reference robot control loop over iceoryx2 — the bundled cobot
+//! (UR5e) runs the pick-and-place plan of [`forewarn::robot::plan`] and **obeys the hazard
+//! flags** ([`forewarn::robot::follower`]: time scaling along the path, category 2 stop, stop on
+//! silence after `--watchdog-ms`, STOP latched when the flags' publisher changes until the
+//! operator re-arms by typing `rearm` on stdin). It subscribes to the `hazard` service and
+//! publishes `RobotState` on the `robot` service (+ wake-up) at `--rate` until SIGINT/SIGTERM
+//! or `--duration`.
 //!
-//! Each state carries the current `q`, `qd` and the next `--plan-steps` waypoints every plan
-//! sample period (8 ms by default: 128 steps ≈ 1 s, the prediction horizon).
+//! Each state carries the current `q`, `qd` and `--plan-steps` waypoints every `--plan-dt-ms`:
+//! the fastest motion the robot can still execute from there (its rate ramping up at the resume
+//! bound), so the sidecar never checks a slower sweep than the robot can run.
+//!
+//! `--open-loop` keeps the old behaviour: the plan at its nominal timing, flags ignored (plan
+//! waypoints every plan sample, 8 ms by default). `--hold` stands still at the start
+//! configuration (plan = the held pose) and ignores the flags.
+//!
+//! At the end it logs `throughput` (plan time executed ÷ time elapsed), the number of STOP
+//! commands and the share of time spent stopped or slowed (the demo reads them).
 
+use std::io::BufRead;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
 use forewarn::clock::monotonic_ns;
-use forewarn::ipc::{Capacities, Ipc, ServiceNames};
+use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
 use forewarn::robot::RobotModel;
+use forewarn::robot::follower::{Follower, FollowerSettings};
 use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
-use forewarn::wire::{MAX_PLAN_STEPS, RobotState};
+use forewarn::wire::{HazardFlags, Level, MAX_PLAN_STEPS, RobotState};
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
@@ -21,30 +37,72 @@ pub struct Args {
     /// Robot model file.
     #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
     pub robot: PathBuf,
-    /// Publish rate, Hz.
+    /// Control (and publish) rate, Hz.
     #[arg(long, default_value_t = 125.0)]
     pub rate: f64,
     /// Planned waypoints per state (≤ 128).
     #[arg(long, default_value_t = MAX_PLAN_STEPS)]
     pub plan_steps: usize,
+    /// Time between published waypoints in closed loop, ms (128 × 10 ms covers 1.27 s).
+    #[arg(long, default_value_t = 10.0)]
+    pub plan_dt_ms: f64,
     /// Fraction of the joint velocity limits the plan uses (0..1].
     #[arg(long, default_value_t = 0.3)]
     pub speed_fraction: f64,
     /// Start this far into the pick-and-place cycle, s.
     #[arg(long, default_value_t = 0.0)]
     pub start_s: f64,
+    /// No hazard flags for this long → STOP, ms (2–3 heartbeat periods of the sidecar).
+    #[arg(long, default_value_t = 150)]
+    pub watchdog_ms: u64,
+    /// Path acceleration bound when resuming, 1/s (1 = the plan's timing per second).
+    #[arg(long, default_value_t = forewarn::robot::follower::RESUME_RATE_PER_S)]
+    pub resume_rate: f64,
+    /// Ignore the hazard flags: run the plan at its nominal timing (the pre-closed-loop mode).
+    #[arg(long)]
+    pub open_loop: bool,
     /// Hold still at the start configuration instead of moving (plan = the held pose).
     #[arg(long)]
     pub hold: bool,
     /// Stop after this many seconds (default: run until SIGINT/SIGTERM).
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
-    /// Service name prefix (`PREFIX/robot`).
+    /// Service name prefix (`PREFIX/robot`, `PREFIX/hazard`).
     #[arg(long, default_value = "forewarn", value_name = "PREFIX")]
     pub service_prefix: String,
     /// Robot service name (overrides the prefix).
     #[arg(long, value_name = "NAME")]
     pub robot_service: Option<String>,
+    /// Hazard service name (overrides the prefix).
+    #[arg(long, value_name = "NAME")]
+    pub hazard_service: Option<String>,
+}
+
+/// The publisher id of the hazard flags just taken from `rx` — the **one place** it is read.
+///
+/// The control loop latches STOP when this changes (a restarted or second sidecar). iceoryx2
+/// keeps a publisher id in each sample's header, but [`Receiver::receive`] hands out the
+/// payload only, so today every sample reads as the same publisher: a restarted sidecar's flags
+/// are then ignored as stale (`seq` restarts) and the watchdog holds STOP until robot-sim is
+/// restarted — fail safe, but not the re-arm path. Read the header's id here once the receiver
+/// gives it out.
+fn hazard_publisher_id(_rx: &Receiver<HazardFlags>) -> u128 {
+    0
+}
+
+/// Lines `rearm` on stdin set the flag (operator re-arm after a latched STOP).
+fn spawn_rearm_reader(flag: Arc<AtomicBool>) {
+    let spawned = std::thread::Builder::new().name("rearm".into()).spawn(move || {
+        for line in std::io::stdin().lock().lines() {
+            let Ok(line) = line else { break };
+            if line.trim().eq_ignore_ascii_case("rearm") {
+                flag.store(true, Ordering::Relaxed);
+            }
+        }
+    });
+    if let Err(e) = spawned {
+        tracing::warn!("no re-arm reader on stdin: {e}");
+    }
 }
 
 /// Entry point.
@@ -60,28 +118,53 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.plan_steps
     );
     anyhow::ensure!(args.start_s.is_finite(), "--start-s must be finite");
+    anyhow::ensure!(!(args.open_loop && args.hold), "--open-loop and --hold exclude each other");
     let model = RobotModel::load(&args.robot).with_context(|| format!("loading robot model {}", args.robot.display()))?;
     let settings = PickPlaceSettings { speed_fraction: args.speed_fraction, ..PickPlaceSettings::default() };
     let plan = pick_and_place(&model, &settings).context("building the pick-and-place plan")?;
+    let follower_settings = FollowerSettings {
+        watchdog_s: args.watchdog_ms as f64 * 1e-3,
+        resume_rate_per_s: args.resume_rate,
+        plan_dt_s: args.plan_dt_ms * 1e-3,
+        plan_steps: args.plan_steps,
+        ..FollowerSettings::default()
+    };
+    follower_settings.validate().context("robot-sim settings")?;
     let mut names = ServiceNames::with_prefix(&args.service_prefix);
     if let Some(n) = &args.robot_service {
         names.robot = n.clone();
     }
+    if let Some(n) = &args.hazard_service {
+        names.hazard = n.clone();
+    }
     let ipc = Ipc::open("forewarn-robot-sim", &names, &Capacities::default())?;
     let tx = ipc.robot_sender()?;
+    let closed_loop = !args.open_loop && !args.hold;
+    let rx = if closed_loop { Some(ipc.hazard_receiver()?) } else { None };
+    let rearm = Arc::new(AtomicBool::new(false));
+    if closed_loop {
+        spawn_rearm_reader(rearm.clone());
+    }
+    let t0 = monotonic_ns();
+    let mut follower = Follower::new(model.clone(), plan.clone(), follower_settings, args.start_s, t0)?;
     tracing::info!(
         robot = %model.name,
         service = %names.robot,
+        hazard = %names.hazard,
+        mode = if closed_loop { "closed loop" } else if args.hold { "hold" } else { "open loop" },
         cycle_s = plan.duration_s(),
         rate_hz = args.rate,
+        watchdog_ms = args.watchdog_ms,
         "robot-sim publishing"
     );
     let period_ns = (1e9 / args.rate) as u64;
-    let t0 = monotonic_ns();
     let end_ns = args.duration.map(|d| t0.saturating_add((d.max(0.0) * 1e9) as u64));
     let mut state = RobotState::default();
     let mut seq = 0u64;
     let mut failures = 0u64;
+    let mut receive_errors = 0u64;
+    let mut time_at = [0u64; 3];
+    let mut last_ns = t0;
     let mut next = t0;
     loop {
         let now = monotonic_ns();
@@ -89,15 +172,42 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
         seq += 1;
-        let t = if args.hold { args.start_s } else { args.start_s + (now - t0) as f64 * 1e-9 };
-        plan.fill_state(t, now, seq, args.plan_steps, &mut state);
-        if args.hold {
-            state.qd = [0.0; forewarn::wire::MAX_ROBOT_JOINTS];
-            let q = state.q;
-            for row in state.plan.iter_mut().take(args.plan_steps) {
-                *row = q;
+        if let Some(rx) = &rx {
+            loop {
+                match rx.receive() {
+                    Ok(Some(f)) => {
+                        follower.receive(&f, hazard_publisher_id(rx), now);
+                    }
+                    Ok(None) => break,
+                    Err(_) => {
+                        receive_errors += 1;
+                        break;
+                    }
+                }
+            }
+            if rearm.swap(false, Ordering::Relaxed) {
+                tracing::warn!(latched = follower.latched(), "operator re-arm");
+                follower.rearm();
+            }
+            let was = follower.command().level;
+            time_at[was as usize] += now.saturating_sub(last_ns);
+            follower.tick(now);
+            if follower.command().level == Level::Stop && was != Level::Stop {
+                tracing::debug!(causes = follower.command().causes, reasons = follower.command().reasons, "STOP");
+            }
+            follower.fill_state(seq, &mut state);
+        } else {
+            let t = if args.hold { args.start_s } else { args.start_s + (now - t0) as f64 * 1e-9 };
+            plan.fill_state(t, now, seq, args.plan_steps, &mut state);
+            if args.hold {
+                state.qd = [0.0; forewarn::wire::MAX_ROBOT_JOINTS];
+                let q = state.q;
+                for row in state.plan.iter_mut().take(args.plan_steps) {
+                    *row = q;
+                }
             }
         }
+        last_ns = now;
         if tx.send(&state).is_err() {
             failures += 1;
         }
@@ -107,6 +217,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
     }
-    tracing::info!(states = seq, send_failures = failures, "robot-sim done");
+    let elapsed_s = (last_ns - t0) as f64 * 1e-9;
+    if closed_loop && elapsed_s > 0.0 {
+        let c = follower.counters();
+        let total = time_at.iter().sum::<u64>().max(1) as f64;
+        tracing::info!(
+            states = seq,
+            send_failures = failures,
+            receive_errors,
+            throughput = format!("{:.3}", (follower.path_time_s() - args.start_s) / elapsed_s),
+            stops = c.stops,
+            stop_fraction = format!("{:.3}", time_at[Level::Stop as usize] as f64 / total),
+            slow_fraction = format!("{:.3}", time_at[Level::Slow as usize] as f64 / total),
+            flags_accepted = c.accepted,
+            flags_stale_seq = c.stale_seq,
+            watchdog_cycles = c.watchdog_cycles,
+            "robot-sim done"
+        );
+    } else {
+        tracing::info!(states = seq, send_failures = failures, "robot-sim done");
+    }
     Ok(())
 }

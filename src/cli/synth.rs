@@ -1,13 +1,32 @@
-//! `forewarn synth`: write the bundled synthetic screwing task as forewarn CSV.
+//! `forewarn synth`: write the bundled synthetic screwing task (or, with `--motion`, walking or
+//! turning) as forewarn CSV.
 //!
 //! Input → output: generator settings → a CSV file (see `docs/csv-format.md`) marked
 //! `synthetic = true`, with the true cycle starts in its header. Calls
-//! [`forewarn::synth::generate`] and [`forewarn::recording::csv::write`].
+//! [`forewarn::synth::generate`] (screwing), [`forewarn::surprise::other_motion`] (walking,
+//! turning) and [`forewarn::recording::csv::write`]. `--sudden-reach` edits every cycle with
+//! [`forewarn::surprise::sudden_reach`]: at a seeded random frame the person reaches for the
+//! bundled robot at 2 m/s (aimed at the robot running its plan from the first frame at nominal
+//! speed, as `robot-sim` starts), then returns to the task.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
+use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
+use forewarn::surprise::{OtherMotion, OtherSettings, SuddenReach, other_motion, sudden_reach};
 use forewarn::synth::{SynthSettings, generate};
+
+/// Which motion to generate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Motion {
+    /// The bundled screwing-assembly task.
+    Screwing,
+    /// Walking along the bench edge and back (a surprise for a screwing model).
+    Walking,
+    /// Turning on the spot (a surprise for a screwing model).
+    Turning,
+}
 
 /// Arguments of `forewarn synth`.
 #[derive(clap::Args, Debug)]
@@ -42,6 +61,17 @@ pub struct Args {
     /// Cycle-to-cycle path variation (1-σ of via points per axis), metres.
     #[arg(long, default_value_t = 0.015)]
     pub path_variation_m: f64,
+    /// Motion: the screwing task, or walking / turning (synthetic surprises for the closed
+    /// loop; `--people`, `--heights` and the variation settings apply to screwing only).
+    #[arg(long, value_enum, default_value = "screwing")]
+    pub motion: Motion,
+    /// In every cycle, at a seeded random frame, reach for the robot at 2 m/s, then return
+    /// (`forewarn::surprise`; synthetic edit).
+    #[arg(long)]
+    pub sudden_reach: bool,
+    /// Robot the sudden reach aims at.
+    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
+    pub robot: PathBuf,
 }
 
 /// Generate and write.
@@ -54,9 +84,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         noise_m: a.noise_m,
         timing_variation: a.timing_variation,
         path_variation_m: a.path_variation_m,
-        heights_m: a.heights,
+        heights_m: a.heights.clone(),
     };
-    let mut rec = generate(&s)?;
+    let mut rec = match a.motion {
+        Motion::Screwing => generate(&s)?,
+        Motion::Walking | Motion::Turning => other_motion(&OtherSettings {
+            motion: if a.motion == Motion::Walking { OtherMotion::Walking } else { OtherMotion::Turning },
+            rate_hz: a.rate,
+            cycles: a.cycles,
+            seed: a.seed,
+            noise_m: a.noise_m,
+        })?,
+    };
+    if a.sudden_reach {
+        add_sudden_reaches(&mut rec, &a)?;
+    }
     rec.source = a.out.clone();
     forewarn::recording::csv::write(&a.out, &rec).with_context(|| format!("writing {}", a.out.display()))?;
     tracing::info!(
@@ -66,5 +108,38 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         people = rec.people.len(),
         "wrote synthetic recording"
     );
+    Ok(())
+}
+
+/// One sudden reach per cycle of every track (module doc).
+fn add_sudden_reaches(rec: &mut forewarn::recording::Recording, a: &Args) -> anyhow::Result<()> {
+    let robot = RobotModel::load(&a.robot).with_context(|| format!("robot {}", a.robot.display()))?;
+    let plan = pick_and_place(&robot, &PickPlaceSettings::default()).context("the robot's plan")?;
+    let settings = SuddenReach { return_s: Some(1.0), latest_before_end_s: 2.5, ..SuddenReach::default() };
+    let movable = forewarn::surprise::movable_links(&robot);
+    let rate = rec.rate_hz;
+    let links_at = |i: usize, out: &mut Vec<Capsule>| {
+        let mut q = [0.0; MAX_JOINTS];
+        plan.config_at(i as f64 / rate, &mut q);
+        let mut caps = [Capsule::default(); MAX_LINKS];
+        robot.capsules_into(&q, &mut caps);
+        out.clear();
+        out.extend_from_slice(&caps[..robot.n_links()]);
+    };
+    let n = rec.frames();
+    let starts = rec.cycle_starts.clone().unwrap_or_else(|| vec![0]);
+    for (ti, track) in rec.people.iter_mut().enumerate() {
+        for (ci, &c0) in starts.iter().enumerate() {
+            let c1 = starts.get(ci + 1).copied().unwrap_or(n).min(track.frames.len());
+            if c1 <= c0 {
+                continue;
+            }
+            let seed = a.seed ^ ((ti as u64) << 32) ^ (ci as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let onset = c0 + forewarn::surprise::pick_onset(c1 - c0, rate, seed, &settings);
+            let edited = sudden_reach(&track.frames, rate, onset, &movable, links_at, &settings);
+            track.frames = edited;
+        }
+    }
+    tracing::info!(cycles = starts.len(), "sudden reaches added (synthetic edit)");
     Ok(())
 }

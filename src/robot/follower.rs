@@ -627,7 +627,7 @@ mod tests {
     fn run_clear(f: &mut Follower, seq: &mut u64, from_ns: u64, until_ns: u64) {
         let mut t = from_ns;
         while t < until_ns {
-            if (t - from_ns) % (20 * MS) == 0 {
+            if (t - from_ns).is_multiple_of(20 * MS) {
                 *seq += 1;
                 f.receive(&flags(*seq, 0, Level::Clear, 1.0), 1, t);
             }
@@ -665,7 +665,7 @@ mod tests {
         let mut standstill = None;
         while t < t_stop + 2000 * MS {
             t += DT;
-            if (t - t_stop) % (20 * MS) == 0 {
+            if (t - t_stop).is_multiple_of(20 * MS) {
                 seq += 1;
                 f.receive(&flags(seq, 0, Level::Stop, 0.0), 1, t);
             }

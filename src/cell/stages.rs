@@ -1,0 +1,135 @@
+//! Forecast stages of the closed-loop cell beyond the sidecar's single predictor: the
+//! **oracle** (the recording's true future) and the **run-time choice** among several models.
+//!
+//! Input → output: pose frames (as the sidecar's pipeline hands them over) → a [`Forecast`].
+//! Used by [`crate::cell`] through [`crate::pipeline::Pipeline::from_pairs`]. Both allocate in
+//! `new` only; `step` costs O(k · 10) (oracle) or one predictor step per model (choice).
+
+use crate::forecast::Forecast;
+use crate::pipeline::ForecastStage;
+use crate::predict::Predictor;
+use crate::skeleton::{NUM_JOINTS, Pose};
+use crate::wire::{ALL_JOINTS_VALID, PoseFrame};
+
+/// The true future as the forecast, with zero spread: the headroom of prediction.
+///
+/// Frame `seq` s is taken as frame s − 1 of `truth` (the cell numbers its frames from 1); the
+/// forecast's step i is `truth[s + i]` (the last frame repeated past the end), `sigma` and
+/// `reach` are 0, no reason bits.
+#[derive(Debug, Clone)]
+pub struct Oracle {
+    truth: Vec<Pose>,
+    k: usize,
+    dt_s: f64,
+    f: Forecast,
+}
+
+impl Oracle {
+    /// An oracle of `k` steps over `truth` sampled at `rate_hz`.
+    pub fn new(truth: Vec<Pose>, rate_hz: f64, k: usize) -> Self {
+        Self { truth, k, dt_s: 1.0 / rate_hz, f: Forecast::with_capacity(k) }
+    }
+}
+
+impl ForecastStage for Oracle {
+    fn step(&mut self, frame: &PoseFrame, _now_ns: u64) -> &Forecast {
+        let n = self.truth.len();
+        let f = &mut self.f;
+        f.person = frame.person;
+        f.pose_seq = frame.seq;
+        f.pose_stamp_ns = frame.stamp_ns;
+        f.dt_s = self.dt_s;
+        f.reasons = 0;
+        f.valid_joints = ALL_JOINTS_VALID;
+        f.current_sigma = [0.0; NUM_JOINTS];
+        f.current_reach = [0.0; NUM_JOINTS];
+        if n == 0 {
+            f.steps = 0;
+            return &self.f;
+        }
+        let i = (frame.seq as usize).saturating_sub(1).min(n - 1);
+        f.current = self.truth[i];
+        f.steps = self.k;
+        for s in 0..self.k {
+            f.positions[s] = self.truth[(i + 1 + s).min(n - 1)];
+            f.sigma[s] = [0.0; NUM_JOINTS];
+            f.reach[s] = [0.0; NUM_JOINTS];
+        }
+        &self.f
+    }
+    fn forecast(&self) -> &Forecast {
+        &self.f
+    }
+    fn reset(&mut self) {
+        self.f.steps = 0;
+    }
+}
+
+/// Several models run side by side; each frame the forecast of the one whose phase match is
+/// best (lowest DTW match cost; a non-finite cost counts as worst, ties go to the first) is
+/// handed on — one model per task, chosen at run time, as a cell with several tasks would.
+#[derive(Debug)]
+pub struct BestMatch {
+    stages: Vec<Predictor>,
+    best: usize,
+    picks: Vec<u64>,
+}
+
+impl BestMatch {
+    /// Over these predictors (at least one).
+    pub fn new(stages: Vec<Predictor>) -> Self {
+        let n = stages.len();
+        Self { stages, best: 0, picks: vec![0; n] }
+    }
+    /// How often each model was chosen.
+    pub fn picks(&self) -> &[u64] {
+        &self.picks
+    }
+}
+
+impl ForecastStage for BestMatch {
+    fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
+        let mut best = 0;
+        let mut cost = f64::INFINITY;
+        for (i, p) in self.stages.iter_mut().enumerate() {
+            let c = p.step(frame, now_ns).match_cost;
+            let c = if c.is_finite() { c } else { f64::INFINITY };
+            if c < cost {
+                cost = c;
+                best = i;
+            }
+        }
+        self.best = best;
+        if let Some(n) = self.picks.get_mut(best) {
+            *n += 1;
+        }
+        self.forecast()
+    }
+    fn forecast(&self) -> &Forecast {
+        self.stages[self.best.min(self.stages.len() - 1)].forecast()
+    }
+    fn reset(&mut self) {
+        for p in &mut self.stages {
+            p.reset();
+        }
+        self.best = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_oracle_hands_on_the_true_future_with_zero_spread() {
+        let truth: Vec<Pose> = (0..10).map(|i| [[i as f64, 0.0, 1.0]; NUM_JOINTS]).collect();
+        let mut o = Oracle::new(truth, 30.0, 4);
+        let f = o.step(&PoseFrame { seq: 3, stamp_ns: 99, ..Default::default() }, 99);
+        assert_eq!((f.steps, f.pose_seq, f.pose_stamp_ns), (4, 3, 99));
+        assert_eq!(f.current[0][0], 2.0);
+        assert_eq!(f.positions.iter().map(|p| p[0][0]).collect::<Vec<_>>(), vec![3.0, 4.0, 5.0, 6.0]);
+        assert!(f.sigma.iter().chain(f.reach.iter()).all(|s| s.iter().all(|x| *x == 0.0)));
+        let f = o.step(&PoseFrame { seq: 9, ..Default::default() }, 0);
+        assert_eq!(f.positions.iter().map(|p| p[0][0]).collect::<Vec<_>>(), vec![9.0, 9.0, 9.0, 9.0]);
+    }
+}
