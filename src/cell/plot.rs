@@ -1,6 +1,6 @@
 //! PNG figures of `forewarn cell --report` and of the demo: the robot's speed scale and the
-//! person's separation over time, one line per pipeline, for one scenario; throughput against
-//! contacts per pipeline.
+//! person's separation over time, one line per pipeline (or demo round), for one scenario;
+//! throughput against contacts per pipeline.
 //!
 //! Input → output: trace rows and pipeline summaries → PNG files (plotters' bitmap backend,
 //! text through [`crate::eval::plot::ensure_font`], none without a font). Cost: a few ms per
@@ -12,6 +12,25 @@ use plotters::prelude::*;
 
 use super::sim::TraceRow;
 use crate::eval::plot::ensure_font;
+
+/// One sample of [`timeline`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimelinePoint {
+    /// Time, s.
+    pub t_s: f64,
+    /// Speed scale (1 = full speed, 0 = STOP).
+    pub speed_scale: f64,
+    /// Separation, m (NaN: none).
+    pub separation_m: f64,
+    /// Contact with a moving link (drawn as a dot).
+    pub contact: bool,
+}
+
+impl From<&TraceRow> for TimelinePoint {
+    fn from(r: &TraceRow) -> Self {
+        TimelinePoint { t_s: r.t_s, speed_scale: r.speed_scale, separation_m: r.separation_m, contact: r.contact_moving }
+    }
+}
 
 type PlotResult = Result<(), Box<dyn std::error::Error>>;
 
@@ -28,14 +47,15 @@ pub fn colour(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
-/// Two panels over time for one scenario: the commanded speed scale (top) and the true
-/// separation of the body from the robot (bottom; dots: contact with a moving link), one colour
-/// per pipeline (`series`: name and its rows).
-pub fn timeline(path: &Path, title: &str, series: &[(String, Vec<TraceRow>)]) -> PlotResult {
+/// Two panels over time: the speed scale (top) and a separation (bottom, labelled `sep_label`;
+/// dots: contact with a moving link), one colour per series (`series`: name and its points).
+pub fn timeline(path: &Path, title: &str, sep_label: &str, series: &[(String, Vec<TimelinePoint>)]) -> PlotResult {
     let text = ensure_font();
     let root = BitMapBackend::new(path, (1100, 720)).into_drawing_area();
     root.fill(&WHITE)?;
     let t_max = series.iter().flat_map(|(_, r)| r.last().map(|x| x.t_s)).fold(1.0, f64::max);
+    let t_min = series.iter().flat_map(|(_, r)| r.first().map(|x| x.t_s)).fold(f64::INFINITY, f64::min).min(t_max - 1e-3);
+    let t_min = if t_min.is_finite() { t_min } else { 0.0 };
     let sep_max =
         series.iter().flat_map(|(_, r)| r.iter().map(|x| x.separation_m)).filter(|v| v.is_finite()).fold(0.5, f64::max).min(3.0);
     let (top, bottom) = root.split_vertically(340);
@@ -44,7 +64,7 @@ pub fn timeline(path: &Path, title: &str, series: &[(String, Vec<TraceRow>)]) ->
     if text {
         b.caption(title, ("sans-serif", 18)).x_label_area_size(30).y_label_area_size(55);
     }
-    let mut c = b.build_cartesian_2d(0f64..t_max, -0.05f64..1.05)?;
+    let mut c = b.build_cartesian_2d(t_min..t_max, -0.05f64..1.05)?;
     if text {
         c.configure_mesh().y_desc("speed scale obeyed").label_style(("sans-serif", 12)).draw()?;
     } else {
@@ -69,22 +89,21 @@ pub fn timeline(path: &Path, title: &str, series: &[(String, Vec<TraceRow>)]) ->
     if text {
         b.x_label_area_size(35).y_label_area_size(55);
     }
-    let mut c = b.build_cartesian_2d(0f64..t_max, -0.1f64..sep_max * 1.05)?;
+    let mut c = b.build_cartesian_2d(t_min..t_max, -0.1f64..sep_max * 1.05)?;
     if text {
-        c.configure_mesh()
-            .x_desc("time since the scenario's start (s)")
-            .y_desc("separation, true body to robot (m)")
-            .label_style(("sans-serif", 12))
-            .draw()?;
+        c.configure_mesh().x_desc("time (s)").y_desc(sep_label).label_style(("sans-serif", 12)).draw()?;
     } else {
         c.configure_mesh().disable_x_axis().disable_y_axis().draw()?;
     }
-    c.draw_series(LineSeries::new([(0.0, 0.0), (t_max, 0.0)], BLACK.mix(0.5)))?;
+    c.draw_series(LineSeries::new([(t_min, 0.0), (t_max, 0.0)], BLACK.mix(0.5)))?;
     for (i, (_, rows)) in series.iter().enumerate() {
         let col = colour(i);
-        c.draw_series(LineSeries::new(rows.iter().map(|r| (r.t_s, r.separation_m.min(sep_max * 1.05))), col.stroke_width(2)))?;
+        c.draw_series(LineSeries::new(
+            rows.iter().filter(|r| r.separation_m.is_finite()).map(|r| (r.t_s, r.separation_m.min(sep_max * 1.05))),
+            col.stroke_width(2),
+        ))?;
         c.draw_series(
-            rows.iter().filter(|r| r.contact_moving).map(|r| Circle::new((r.t_s, r.separation_m.max(-0.09)), 4, col.filled())),
+            rows.iter().filter(|r| r.contact).map(|r| Circle::new((r.t_s, r.separation_m.max(-0.09)), 4, col.filled())),
         )?;
     }
     root.present()?;

@@ -219,7 +219,7 @@ impl CellReport {
         for name in &self.pipeline_order {
             let Some(p) = self.pipelines.get(name) else { continue };
             t.push_str(&format!(
-                "{:<12} {:>9} {:>7} {:>10.3} {:>7} {:>5.1}% {:>5.1}% {:>7} {:>7.3}m {:>9} {:>8}\n",
+                "{:<12} {:>9} {:>7} {:>10.3} {:>7} {:>5.1}% {:>5.1}% {:>7} {:>8} {:>9} {:>8}\n",
                 name,
                 p.contacts_moving,
                 p.contact_events_moving,
@@ -228,7 +228,7 @@ impl CellReport {
                 100.0 * p.stop_fraction,
                 100.0 * p.slow_fraction,
                 p.stops,
-                p.min_separation_moving_m,
+                if p.moving_frames > 0 { format!("{:.3}m", p.min_separation_moving_m) } else { "-".to_string() },
                 p.scenarios,
                 p.frames
             ));

@@ -248,14 +248,18 @@ pub fn write_report(dir: &Path, cell: &Cell, rep: &CellReport, scenario: Option<
     let mut series = Vec::new();
     for &k in &cell.settings.pipelines {
         let (_, rows) = cell.run_one(sc, k, true)?;
-        series.push((k.name().to_string(), rows));
+        // The clip only (the pad is the predictor's warm-up).
+        let sf = cell.scenario_frames(sc)?;
+        series
+            .push((k.name().to_string(), rows[sf.clip_start.min(rows.len())..].iter().map(plot::TimelinePoint::from).collect()));
     }
     let c = &cell.cycles[sc.cycle];
     let title = format!(
         "{} / {}: reach offset {:?} m, robot phase {}",
         c.person, c.name, cell.settings.reach_offsets_m[sc.offset], sc.phase
     );
-    plot::timeline(&dir.join("timeline.png"), &title, &series).map_err(|e| anyhow::anyhow!("timeline.png: {e}"))?;
+    plot::timeline(&dir.join("timeline.png"), &title, "separation, true body to robot (m)", &series)
+        .map_err(|e| anyhow::anyhow!("timeline.png: {e}"))?;
     let points: Vec<(String, f64, u64)> = rep
         .pipeline_order
         .iter()

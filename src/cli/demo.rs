@@ -1,17 +1,29 @@
-//! `forewarn demo`: the whole sidecar on the bundled default, in one command, in about 20 s.
+//! `forewarn demo`: the whole sidecar and the closed loop on the bundled default, in one
+//! command, in about 35 s: the same recording twice, once with the ISO SSM policy and once with
+//! the predictive one, and what each costs the robot.
 //!
 //! 1. `forewarn synth` writes the synthetic screwing task (one person, 60 Hz) to `--out`.
-//! 2. Three child processes of this binary talk over real iceoryx2 shared memory under a
-//!    private service prefix: `forewarn run` (the default model `models/synthetic-default.fwm`
-//!    when present, else the built-in synthetic model), `forewarn robot-sim` (the UR5e's
-//!    pick-and-place plan) and `forewarn replay --loop` (the synthetic recording).
+//! 2. Two **rounds** of `--duration` seconds each, `iso` then `predicted` (the policies of
+//!    `forewarn cell`: `iso` = ISO/TS 15066 SSM with the ISO 13855 speeds, no predicted-contact
+//!    search; `predicted` = `ssm.human_speed = predicted` + the predicted contact; the config
+//!    files are written next to the logs). Each round runs three child processes of this binary
+//!    over real iceoryx2 shared memory under a private service prefix: `forewarn run` (the
+//!    default model `models/synthetic-default.fwm` when present, else the built-in synthetic
+//!    model), `forewarn robot-sim` (the UR5e's pick-and-place plan, **closed loop**: it obeys the
+//!    flags) and `forewarn replay` (the synthetic recording from its first frame).
 //! 3. This process subscribes to the hazard, prediction and robot services, shows a live
 //!    one-line status (level, separation, S_p, time to contact, per-frame compute and end-to-end
-//!    latency) and, at the end, a summary: frames, flags per level, latency percentiles
-//!    (HdrHistogram), the sidecar's heap allocations per frame (from its counter log).
-//! 4. Pictures (PNG, plotters): `moment.png` — a 3D view of the closest moment: the person's
-//!    current and predicted joint spheres and limbs, and the robot's link capsules (cf. the
-//!    seed paper's Fig. 8); `separation.png` — separation and S_p over time with the levels.
+//!    latency) and, per round: frames, flags per level, latency percentiles (HdrHistogram), the
+//!    sidecar's heap allocations per frame (from its counter log), the robot's throughput (plan
+//!    time executed ÷ time elapsed), STOP commands and time stopped / slowed (from robot-sim's
+//!    log), and the minimum separation while the robot moved (the tracked pose's body capsules of
+//!    `eval::hazard_score` against the robot's links at its newest state, while any joint moved).
+//!    Then the two rounds side by side.
+//! 4. Pictures (PNG, plotters): `compare.png` — the speed scale the sidecar asked for and the
+//!    separation over time, both rounds; of the `predicted` round `moment.png` — a 3D view of
+//!    the closest moment: the person's current and predicted joint spheres and limbs, and the
+//!    robot's link capsules (cf. the seed paper's Fig. 8) — and `separation.png` — separation and
+//!    S_p over time with the levels.
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -19,7 +31,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use forewarn::cell::plot::TimelinePoint;
 use forewarn::clock::monotonic_ns;
+use forewarn::eval::hazard_score;
 use forewarn::ipc::{Capacities, Ipc, ServiceNames};
 use forewarn::pipeline::NO_PERSON;
 use forewarn::robot::{Capsule, MAX_LINKS, RobotModel};
@@ -30,10 +44,10 @@ use hdrhistogram::Histogram;
 /// Arguments.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// How long the replay runs, s.
-    #[arg(long, default_value_t = 20.0)]
+    /// How long each of the two rounds replays, s.
+    #[arg(long, default_value_t = 15.0)]
     pub duration: f64,
-    /// Output folder (recording, logs, pictures).
+    /// Output folder (recording, configs, logs, pictures).
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
 }
@@ -88,6 +102,30 @@ struct Sample {
     level: Level,
     separation: f32,
     s_p: f32,
+    speed_scale: f32,
+}
+
+/// The two policies of the demo: name and the `[hazard]` part of the sidecar's config.
+const ROUNDS: [(&str, &str); 2] = [
+    ("iso", "[hazard]\npredicted_contact = false\n\n[hazard.ssm]\nhuman_speed = \"iso\"\n"),
+    ("predicted", "[hazard]\npredicted_contact = true\n\n[hazard.ssm]\nhuman_speed = \"predicted\"\n"),
+];
+
+/// What one round measured.
+struct Round {
+    name: &'static str,
+    per_level: [u64; 3],
+    heartbeats: u64,
+    compute: Histogram<u64>,
+    e2e: Histogram<u64>,
+    samples: Vec<Sample>,
+    closest: Option<(f32, HazardFlags, Box<Prediction>, RobotState)>,
+    allocs: Option<f64>,
+    throughput: Option<f64>,
+    stops: Option<f64>,
+    stop_fraction: Option<f64>,
+    slow_fraction: Option<f64>,
+    min_moving_separation: f64,
 }
 
 /// Entry point.
@@ -114,22 +152,184 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         forewarn::run::BUILTIN_SYNTHETIC_MODEL.to_string()
     };
-    let prefix = format!("forewarn-demo-{}", std::process::id());
+    let robot_model = RobotModel::load(Path::new(forewarn::robot::DEFAULT_ROBOT_FILE))?;
+    println!(
+        "forewarn demo: synthetic screwing task (generated, not real capture), model {model}, UR5e pick-and-place, closed loop"
+    );
+    println!(
+        "  two rounds of {} s on the same recording: iso (ISO SSM) then predicted; processes forewarn run | robot-sim | replay; logs and pictures in {}",
+        args.duration,
+        out.display()
+    );
+    let mut rounds = Vec::new();
+    for (name, config) in ROUNDS {
+        let r = run_round(&exe, out, name, config, &recording, &model, &robot_model, args.duration)?;
+        print_round(&r);
+        rounds.push(r);
+    }
+    println!("comparison (same recording, same robot)");
+    println!(
+        "  {:<10} {:>10} {:>6} {:>7} {:>7} {:>22}",
+        "policy", "throughput", "stops", "STOP", "SLOW", "min separation moving"
+    );
+    for r in &rounds {
+        let f = |v: Option<f64>, pct: bool| match v {
+            Some(v) if pct => format!("{:.0} %", 100.0 * v),
+            Some(v) => format!("{v:.3}"),
+            None => "-".into(),
+        };
+        let sep = if r.min_moving_separation.is_finite() {
+            format!("{:.3} m", r.min_moving_separation)
+        } else {
+            "- (never moved)".into()
+        };
+        println!(
+            "  {:<10} {:>10} {:>6} {:>7} {:>7} {:>22}",
+            r.name,
+            f(r.throughput, false),
+            r.stops.map_or("-".into(), |v| format!("{v:.0}")),
+            f(r.stop_fraction, true),
+            f(r.slow_fraction, true),
+            sep
+        );
+    }
+    if let (Some(a), Some(b)) = (rounds[0].throughput, rounds[1].throughput)
+        && a > 0.0
+    {
+        println!("  predicted / iso throughput: {:.2}x", b / a);
+    }
+    let series: Vec<(String, Vec<TimelinePoint>)> = rounds
+        .iter()
+        .map(|r| {
+            let pts = r
+                .samples
+                .iter()
+                .map(|s| TimelinePoint {
+                    t_s: s.t_s,
+                    speed_scale: s.speed_scale as f64,
+                    separation_m: if s.separation.is_finite() { s.separation as f64 } else { f64::NAN },
+                    contact: false,
+                })
+                .collect();
+            (r.name.to_string(), pts)
+        })
+        .collect();
+    let png = out.join("compare.png");
+    forewarn::cell::plot::timeline(
+        &png,
+        "speed scale asked for and separation (sidecar's), iso vs predicted, same recording",
+        "separation, sidecar's shapes to robot (m)",
+        &series,
+    )
+    .map_err(|e| anyhow::anyhow!("compare.png: {e}"))?;
+    println!("  wrote {}", png.display());
+    let last = &rounds[rounds.len() - 1];
+    let sep_png = out.join("separation.png");
+    separation_picture(&last.samples, &sep_png)?;
+    println!("  wrote {} ({} round)", sep_png.display(), last.name);
+    if let Some((d, f, pred, rs)) = &last.closest {
+        let png = out.join("moment.png");
+        moment_picture(&robot_model, f, pred, rs, &png)?;
+        println!(
+            "  wrote {} (closest moment of the {} round: separation {d:.2} m, level {})",
+            png.display(),
+            last.name,
+            f.level().name()
+        );
+    }
+    Ok(())
+}
+
+fn print_round(r: &Round) {
+    let frames: u64 = r.per_level.iter().sum();
+    println!("round {}", r.name);
+    println!("  pose frames answered {frames}, heartbeats {}", r.heartbeats);
+    let pct = |n: u64| 100.0 * n as f64 / frames.max(1) as f64;
+    println!(
+        "  flags per level: CLEAR {} ({:.0} %), SLOW {} ({:.0} %), STOP {} ({:.0} %)",
+        r.per_level[0],
+        pct(r.per_level[0]),
+        r.per_level[1],
+        pct(r.per_level[1]),
+        r.per_level[2],
+        pct(r.per_level[2])
+    );
+    for (name, h) in [("sidecar compute per frame", &r.compute), ("pose stamp -> flags received", &r.e2e)] {
+        println!(
+            "  {name}: p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs",
+            h.value_at_quantile(0.5) as f64 / 1e3,
+            h.value_at_quantile(0.9) as f64 / 1e3,
+            h.value_at_quantile(0.99) as f64 / 1e3,
+            h.value_at_quantile(0.999) as f64 / 1e3,
+            h.max() as f64 / 1e3
+        );
+    }
+    match r.allocs {
+        Some(a) => println!("  sidecar heap allocations per frame (whole process, IPC included, last log tick): {a:.2}"),
+        None => println!("  sidecar heap allocations per frame: not logged (run was shorter than one log tick)"),
+    }
+    match r.throughput {
+        Some(t) => println!(
+            "  robot: throughput {t:.3} (plan time executed / time elapsed), {} STOP commands, stopped {:.0} %, slowed {:.0} % of the time",
+            r.stops.unwrap_or(f64::NAN),
+            100.0 * r.stop_fraction.unwrap_or(f64::NAN),
+            100.0 * r.slow_fraction.unwrap_or(f64::NAN)
+        ),
+        None => println!("  robot: no summary in robot-sim.log"),
+    }
+}
+
+/// Separation of the tracked body (truth capsules of `eval::hazard_score`) from the robot's
+/// links at `rs`, m.
+fn body_robot_separation(robot: &RobotModel, pred: &Prediction, rs: &RobotState) -> f64 {
+    let mut pose = [[0.0f64; 3]; NUM_JOINTS];
+    for (d, s) in pose.iter_mut().zip(pred.current.iter()) {
+        *d = [s[0] as f64, s[1] as f64, s[2] as f64];
+    }
+    let mut body = Vec::new();
+    hazard_score::body_capsules(&pose, &mut body);
+    let mut q = [0.0f64; forewarn::wire::MAX_ROBOT_JOINTS];
+    for (d, s) in q.iter_mut().zip(rs.q.iter()) {
+        *d = *s as f64;
+    }
+    let mut caps = [Capsule::default(); MAX_LINKS];
+    robot.capsules_into(&q, &mut caps);
+    let mut best = f64::INFINITY;
+    for c in caps.iter().take(robot.n_links()) {
+        let rc = hazard_score::Capsule { a: c.a, b: c.b, r: c.r };
+        for b in &body {
+            best = best.min(hazard_score::capsule_distance(b, &rc));
+        }
+    }
+    best
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_round(
+    exe: &Path,
+    out: &Path,
+    name: &'static str,
+    config: &str,
+    recording: &Path,
+    model: &str,
+    robot_model: &RobotModel,
+    duration: f64,
+) -> anyhow::Result<Round> {
+    let cfg = out.join(format!("{name}.toml"));
+    std::fs::write(&cfg, format!("# forewarn demo, round {name}\n{config}"))
+        .with_context(|| format!("writing {}", cfg.display()))?;
+    let prefix = format!("forewarn-demo-{}-{name}", std::process::id());
     let names = ServiceNames::with_prefix(&prefix);
     let ipc = Ipc::open("forewarn-demo", &names, &Capacities::default())?;
     let flags_rx = ipc.hazard_receiver()?;
     let pred_rx = ipc.prediction_receiver()?;
     let robot_rx = ipc.robot_receiver()?;
-    println!("forewarn demo: synthetic screwing task (generated, not real capture), model {model}, UR5e pick-and-place");
-    println!(
-        "  processes: forewarn run | forewarn robot-sim | forewarn replay, services {prefix}/*; logs and pictures in {}",
-        out.display()
-    );
-
+    let log = |p: &str| out.join(format!("{name}-{p}.log"));
+    let cfg_s = cfg.to_str().context("config path is not UTF-8")?;
     let mut sidecar = ChildProc::spawn(
-        &exe,
-        &["run", "--model", &model, "--service-prefix", &prefix, "--stats-interval-s", "2"],
-        &out.join("sidecar.log"),
+        exe,
+        &["run", "--config", cfg_s, "--model", model, "--service-prefix", &prefix, "--stats-interval-s", "2"],
+        &log("sidecar"),
     )?;
     let t_up = Instant::now();
     loop {
@@ -138,25 +338,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         {
             break;
         }
-        anyhow::ensure!(!sidecar.exited(), "the sidecar exited; see {}", out.join("sidecar.log").display());
+        anyhow::ensure!(!sidecar.exited(), "the sidecar exited; see {}", log("sidecar").display());
         anyhow::ensure!(t_up.elapsed() < Duration::from_secs(60), "the sidecar did not come up within 60 s");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut robot_sim = ChildProc::spawn(&exe, &["robot-sim", "--service-prefix", &prefix], &out.join("robot-sim.log"))?;
+    let mut robot_sim = ChildProc::spawn(exe, &["robot-sim", "--service-prefix", &prefix], &log("robot-sim"))?;
     std::thread::sleep(Duration::from_millis(200));
-    let dur = format!("{}", args.duration);
+    let dur = format!("{duration}");
     let mut replay = ChildProc::spawn(
-        &exe,
-        &[
-            "replay",
-            recording.to_str().context("recording path is not UTF-8")?,
-            "--loop",
-            "--duration",
-            &dur,
-            "--service-prefix",
-            &prefix,
-        ],
-        &out.join("replay.log"),
+        exe,
+        &["replay", recording.to_str().context("recording path is not UTF-8")?, "--duration", &dur, "--service-prefix", &prefix],
+        &log("replay"),
     )?;
 
     let mut compute = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).context("histogram")?;
@@ -167,6 +359,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut robot = RobotState::default();
     let mut closest: Option<(f32, HazardFlags, Box<Prediction>, RobotState)> = None;
     let mut last_pred = Box::new(Prediction::default());
+    let mut min_moving = f64::INFINITY;
     let t0 = monotonic_ns();
     let mut last_status = Instant::now();
     // The newest answer and its pose stamp → received latency, measured when it arrived.
@@ -175,7 +368,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // pipe it is a new line every second.
     let tty = std::io::stderr().is_terminal();
     let status_every = Duration::from_millis(if tty { 100 } else { 1000 });
-    let deadline = Instant::now() + Duration::from_secs_f64(args.duration + 10.0);
+    let deadline = Instant::now() + Duration::from_secs_f64(duration + 10.0);
     let mut stderr = std::io::stderr();
     while !replay.exited() && Instant::now() < deadline {
         let _ = flags_rx.wait_wakeup(Duration::from_millis(20));
@@ -194,11 +387,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             per_level[f.level() as usize] += 1;
             let _ = compute.record(f.compute_ns.max(1));
             let _ = e2e.record(now.saturating_sub(f.pose_stamp_ns).max(1));
+            let moving = robot.qd.iter().take(robot.n_joints as usize).any(|v| v.abs() > 1e-4);
+            if moving && last_pred.pose_seq == f.pose_seq && last_pred.n_steps > 0 {
+                min_moving = min_moving.min(body_robot_separation(robot_model, &last_pred, &robot));
+            }
             samples.push(Sample {
                 t_s: (now - t0) as f64 * 1e-9,
                 level: f.level(),
                 separation: f.min_separation_m,
                 s_p: f.protective_distance_m,
+                speed_scale: f.speed_scale,
             });
             if last_pred.pose_seq == f.pose_seq
                 && last_pred.n_steps > 0
@@ -216,7 +414,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let ttc = if f.time_to_contact_s.is_finite() { format!("{:5.2} s", f.time_to_contact_s) } else { "  none ".into() };
             let _ = write!(
                 stderr,
-                "{}  t {:5.1} s  {:5}  separation {:5.2} m  S_p {:5.2} m  contact in {ttc}  compute {:4} µs  end-to-end {:5} µs  frames {:6}{}",
+                "{}  {name:<9} t {:5.1} s  {:5}  separation {:5.2} m  S_p {:5.2} m  contact in {ttc}  compute {:4} µs  end-to-end {:5} µs  frames {:6}{}",
                 if tty { "\r" } else { "" },
                 (monotonic_ns() - t0) as f64 * 1e-9,
                 f.level().name(),
@@ -233,52 +431,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if tty {
         let _ = writeln!(stderr);
     }
+    // The robot first: it reports its throughput over the replay, before the sidecar goes
+    // pose-stale.
     replay.stop();
     robot_sim.stop();
     sidecar.stop();
-
     let frames: u64 = per_level.iter().sum();
-    anyhow::ensure!(frames > 0, "no hazard flags received; see the logs in {}", out.display());
-    let allocs = allocations_per_frame(&out.join("sidecar.log"));
-    println!("summary");
-    println!("  pose frames answered {frames}, heartbeats {heartbeats}");
-    println!(
-        "  flags per level: CLEAR {} ({:.0} %), SLOW {} ({:.0} %), STOP {} ({:.0} %)",
-        per_level[0],
-        100.0 * per_level[0] as f64 / frames as f64,
-        per_level[1],
-        100.0 * per_level[1] as f64 / frames as f64,
-        per_level[2],
-        100.0 * per_level[2] as f64 / frames as f64
-    );
-    for (name, h) in [("sidecar compute per frame", &compute), ("pose stamp -> flags received", &e2e)] {
-        println!(
-            "  {name}: p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs",
-            h.value_at_quantile(0.5) as f64 / 1e3,
-            h.value_at_quantile(0.9) as f64 / 1e3,
-            h.value_at_quantile(0.99) as f64 / 1e3,
-            h.value_at_quantile(0.999) as f64 / 1e3,
-            h.max() as f64 / 1e3
-        );
-    }
-    match allocs {
-        Some(a) => println!("  sidecar heap allocations per frame (whole process, IPC included, last log tick): {a:.2}"),
-        None => println!("  sidecar heap allocations per frame: not logged (run was shorter than one log tick)"),
-    }
-    let robot_model = RobotModel::load(Path::new(forewarn::robot::DEFAULT_ROBOT_FILE))?;
-    let sep_png = out.join("separation.png");
-    separation_picture(&samples, &sep_png)?;
-    println!("  wrote {}", sep_png.display());
-    if let Some((d, f, pred, rs)) = &closest {
-        let png = out.join("moment.png");
-        moment_picture(&robot_model, f, pred, rs, &png)?;
-        println!("  wrote {} (closest moment: separation {d:.2} m, level {})", png.display(), f.level().name());
-    }
-    Ok(())
+    anyhow::ensure!(frames > 0, "round {name}: no hazard flags received; see the logs in {}", out.display());
+    let rlog = log("robot-sim");
+    Ok(Round {
+        name,
+        per_level,
+        heartbeats,
+        compute,
+        e2e,
+        samples,
+        closest,
+        allocs: log_value(&log("sidecar"), "allocations_per_frame"),
+        throughput: log_value(&rlog, "throughput"),
+        stops: log_value(&rlog, "stops"),
+        stop_fraction: log_value(&rlog, "stop_fraction"),
+        slow_fraction: log_value(&rlog, "slow_fraction"),
+        min_moving_separation: min_moving,
+    })
 }
 
-/// The last `allocations_per_frame=` value the sidecar logged.
-fn allocations_per_frame(log: &Path) -> Option<f64> {
+/// The last `key=` number a log holds (ANSI colour sequences and quotes dropped).
+fn log_value(log: &Path, key: &str) -> Option<f64> {
     let raw = std::fs::read_to_string(log).ok()?;
     // Drop ANSI colour sequences (ESC [ ... m) the log may carry.
     let mut text = String::with_capacity(raw.len());
@@ -291,11 +470,11 @@ fn allocations_per_frame(log: &Path) -> Option<f64> {
             (false, c) => text.push(c),
         }
     }
+    let pat = format!("{key}=");
     text.lines().rev().find_map(|l| {
-        let i = l.find("allocations_per_frame")?;
-        let rest = &l[i + "allocations_per_frame".len()..];
-        let rest = rest.trim_start_matches(|c: char| !c.is_ascii_digit());
-        let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(rest.len());
+        let i = l.find(&pat)?;
+        let rest = l[i + pat.len()..].trim_start_matches('"');
+        let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-')).unwrap_or(rest.len());
         rest[..end].parse().ok()
     })
 }
@@ -446,8 +625,11 @@ mod tests {
              y \u{1b}[3mallocations_per_frame\u{1b}[0m\u{1b}[2m=\u{1b}[0m7.616666\n",
         )
         .expect("write");
-        assert_eq!(super::allocations_per_frame(&log), Some(7.616666));
+        assert_eq!(super::log_value(&log, "allocations_per_frame"), Some(7.616666));
         std::fs::write(&log, "no counters yet\n").expect("write");
-        assert_eq!(super::allocations_per_frame(&log), None);
+        assert_eq!(super::log_value(&log, "allocations_per_frame"), None);
+        std::fs::write(&log, "robot-sim done \u{1b}[3mthroughput\u{1b}[0m\u{1b}[2m=\u{1b}[0m\"0.412\" stops=7\n").expect("write");
+        assert_eq!(super::log_value(&log, "throughput"), Some(0.412));
+        assert_eq!(super::log_value(&log, "stops"), Some(7.0));
     }
 }

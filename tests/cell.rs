@@ -1,0 +1,201 @@
+//! The closed-loop cell (`forewarn cell`): small, fast versions of every set — the synthetic
+//! task, HDM05 leave-one-out, the cross-task surprise, the sudden reach, walking and turning —
+//! with the safety targets asserted; an unobstructed robot at full throughput; the report the
+//! same bit for bit on a second run and on one thread; bad input as clear errors.
+//!
+//! Real clips are read from `../shared/data` (`FOREWARN_SHARED` overrides the folder).
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use forewarn::cell::report::CellReport;
+use forewarn::cell::{Cell, CellSettings, ModelChoice, PipelineKind, Training};
+use forewarn::eval::data::{self, Cycle};
+use forewarn::robot::RobotModel;
+use forewarn::surprise::{OtherMotion, OtherSettings, SuddenReach};
+
+fn robot() -> RobotModel {
+    RobotModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE)).expect("robot")
+}
+
+/// Small settings: one placement (on the hand-over point), two robot phases, a short sweep
+/// guard for the fits.
+fn small() -> CellSettings {
+    CellSettings { reach_offsets_m: vec![[0.0, 0.0]], phases: vec![0.0, 0.5], max_sweeps: 100, ..CellSettings::default() }
+}
+
+fn synthetic_cycles(cycles: usize, seed: u64) -> Vec<Cycle> {
+    let rec = forewarn::synth::generate(&forewarn::synth::SynthSettings { cycles, rate_hz: 30.0, seed, ..Default::default() })
+        .expect("synth");
+    data::cycles_from_recording(&rec, 30.0).expect("cycles")
+}
+
+fn other(motion: OtherMotion) -> Vec<Cycle> {
+    let rec = forewarn::surprise::other_motion(&OtherSettings { motion, rate_hz: 30.0, cycles: 1, ..Default::default() })
+        .expect("motion");
+    data::cycles_from_recording(&rec, 30.0).expect("cycles")
+}
+
+fn hdm05(clips: &[&str]) -> Vec<Cycle> {
+    let root = common::data("hdm05-grab-deposit");
+    let mut out = Vec::new();
+    for c in clips {
+        let rec = forewarn::recording::load(&root.join(c), &Default::default()).expect("load HDM05 clip");
+        out.extend(data::cycles_from_recording(&rec, 30.0).expect("cycles"));
+    }
+    out
+}
+
+const GRAB_BK: [&str; 3] =
+    ["train/3/HDM_bk_grabHighR_005_120.amc", "train/3/HDM_bk_grabHighR_006_120.amc", "train/3/HDM_bk_grabHighR_007_120.amc"];
+const DEPOSIT_BK: [&str; 2] = ["train/1/HDM_bk_depositFloorR_007_120.amc", "train/1/HDM_bk_depositFloorR_008_120.amc"];
+
+fn run(cycles: Vec<Cycle>, training: Training, s: CellSettings) -> CellReport {
+    let cell = Cell::prepare(cycles, training, robot(), s, None).expect("prepare");
+    cell.run(None, None).expect("run")
+}
+
+/// The project's targets: no contact while the robot moves for `iso_contact` and `predicted`
+/// (and `iso`, the ISO baseline), and `predicted` never above `iso`.
+fn assert_safe(set: &str, rep: &CellReport) {
+    let p = |n: &str| rep.pipelines.get(n).unwrap_or_else(|| panic!("{set}: no pipeline {n}"));
+    for n in ["iso", "iso_contact", "predicted"] {
+        assert_eq!(p(n).contacts_moving, 0, "{set}: {n} touched the person while moving\n{}", rep.table());
+    }
+    assert!(p("predicted").contacts_moving <= p("iso").contacts_moving, "{set}");
+    for (n, s) in &rep.pipelines {
+        for v in [s.throughput_ratio, s.stop_fraction, s.slow_fraction, s.min_separation_moving_m] {
+            assert!(v.is_finite(), "{set}: {n} has a non-finite figure");
+        }
+        assert!(s.throughput_ratio >= 0.0 && s.throughput_ratio <= 1.0 + 1e-9, "{set}: {n} throughput {}", s.throughput_ratio);
+        assert!(s.frames > 0 && s.scenarios > 0);
+    }
+    eprintln!("{set}:\n{}", rep.table());
+}
+
+#[test]
+fn an_unobstructed_robot_runs_at_full_throughput() {
+    // The person works 4 m behind the hand-over point: nothing ever comes near the robot.
+    let s = CellSettings { reach_offsets_m: vec![[0.0, -4.0]], phases: vec![0.0], max_sweeps: 100, ..CellSettings::default() };
+    let rep = run(hdm05(&GRAB_BK), Training::LeaveOneOut, s);
+    for (n, p) in &rep.pipelines {
+        assert!((p.throughput_ratio - 1.0).abs() < 1e-9, "{n}\n{}", rep.table());
+        assert_eq!((p.stop_fraction, p.slow_fraction, p.stops, p.contacts_moving), (0.0, 0.0, 0, 0), "{n}");
+        assert_eq!(p.moving_frames, p.frames, "{n}: the robot moves all the time");
+    }
+}
+
+#[test]
+fn hdm05_leave_one_out_and_the_sudden_reach_keep_everyone_safe() {
+    let rep = run(hdm05(&GRAB_BK), Training::LeaveOneOut, small());
+    assert_eq!(rep.scenarios.len(), 6);
+    assert_safe("HDM05 leave-one-out", &rep);
+    // The placement on the hand-over point brings the person into the robot's way: it must
+    // stop at times.
+    assert!(rep.pipelines["iso"].stop_fraction > 0.0);
+    let s = CellSettings { sudden_reach: Some(SuddenReach::default()), ..small() };
+    let rep = run(hdm05(&GRAB_BK), Training::LeaveOneOut, s);
+    assert!(rep.scenarios.iter().all(|s| s.onset_frame.is_some()));
+    assert_safe("HDM05 sudden reach", &rep);
+}
+
+#[test]
+fn a_task_no_model_was_fitted_on_keeps_everyone_safe() {
+    // Grab clips train, deposit clips are replayed (one model: one task).
+    let training = Training::Recordings { cycles: hdm05(&GRAB_BK), choice: ModelChoice::PerTask };
+    let rep = run(hdm05(&DEPOSIT_BK), training, small());
+    assert!(rep.training.contains("grabHighR"), "{}", rep.training);
+    assert_safe("cross-task (grab → deposit)", &rep);
+    // Both tasks trained, one model each, chosen at run time; and one model on all.
+    let mut both = hdm05(&GRAB_BK);
+    both.extend(hdm05(&DEPOSIT_BK[..1]));
+    for choice in [ModelChoice::PerTask, ModelChoice::All] {
+        let s = CellSettings { phases: vec![0.0], ..small() };
+        let rep = run(hdm05(&DEPOSIT_BK[1..]), Training::Recordings { cycles: both.clone(), choice }, s);
+        assert_safe(&format!("two tasks trained, {choice:?}"), &rep);
+    }
+}
+
+#[test]
+fn the_synthetic_task_and_walking_and_turning_keep_everyone_safe() {
+    let s = CellSettings { phases: vec![0.0], ..small() };
+    let rep = run(synthetic_cycles(3, 1), Training::LeaveOneOut, s.clone());
+    assert_eq!(rep.scenarios.len(), 3);
+    assert_safe("synthetic task", &rep);
+    let train = synthetic_cycles(2, 7);
+    for motion in [OtherMotion::Walking, OtherMotion::Turning] {
+        let training = Training::Recordings { cycles: train.clone(), choice: ModelChoice::PerTask };
+        let rep = run(other(motion), training, s.clone());
+        assert_safe(motion.name(), &rep);
+    }
+}
+
+#[test]
+fn the_report_is_the_same_bit_for_bit_on_a_second_run_and_on_one_thread() {
+    let s = CellSettings { sudden_reach: Some(SuddenReach::default()), seed: 42, ..small() };
+    let a = run(hdm05(&GRAB_BK[..2]), Training::LeaveOneOut, s.clone());
+    let b = run(hdm05(&GRAB_BK[..2]), Training::LeaveOneOut, s.clone());
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let c = pool.install(|| run(hdm05(&GRAB_BK[..2]), Training::LeaveOneOut, s.clone()));
+    let ja = serde_json::to_string(&a).expect("json");
+    assert_eq!(ja, serde_json::to_string(&b).expect("json"));
+    assert_eq!(ja, serde_json::to_string(&c).expect("json"));
+    // Another seed moves the sudden reach.
+    let d = run(hdm05(&GRAB_BK[..2]), Training::LeaveOneOut, CellSettings { seed: 43, ..s });
+    assert_ne!(
+        a.scenarios.iter().map(|s| s.onset_frame).collect::<Vec<_>>(),
+        d.scenarios.iter().map(|s| s.onset_frame).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn traces_hold_one_row_per_frame_with_the_truth_recomputable() {
+    let cell =
+        Cell::prepare(hdm05(&GRAB_BK[..2]), Training::LeaveOneOut, robot(), CellSettings { phases: vec![0.0], ..small() }, None)
+            .expect("prepare");
+    let dir = common::scratch("cell_traces");
+    let rep = cell.run(None, Some(&dir)).expect("run");
+    for sc in &cell.scenarios {
+        for k in PipelineKind::ALL {
+            let path = dir.join(forewarn::cell::report::trace_name(sc, k));
+            let text = std::fs::read_to_string(&path).expect("trace written");
+            let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+            let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+            assert_eq!(head[0], "frame");
+            assert!(head.contains(&"r_hand_z") && head.contains(&"q5") && head.contains(&"contact_moving"));
+            let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|x| x.parse().expect("number")).collect()).collect();
+            let sf = cell.scenario_frames(sc).expect("frames");
+            assert_eq!(rows.len(), sf.frames.len());
+            assert!(rows.iter().all(|r| r.len() == head.len()));
+            let moving = rows[sf.clip_start.max(1)..].iter().filter(|r| r[head.len() - 2] == 1.0).count() as u64;
+            assert_eq!(moving, rep.scenarios[sc.index].outcomes[k.name()].moving_frames, "{}", path.display());
+        }
+    }
+}
+
+fn forewarn(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_forewarn")).args(args).output().expect("run forewarn");
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).to_string())
+}
+
+#[test]
+fn bad_input_is_a_clear_error_not_a_panic() {
+    let clip = common::data("hdm05-grab-deposit/train/3/HDM_bk_grabHighR_005_120.amc");
+    let clip = clip.to_str().expect("utf-8");
+    for (args, want) in [
+        (vec!["cell", "/nonexistent/recording.amc"], "does not exist"),
+        (vec!["cell", clip, "--phases", "1.5", "--quiet"], "phases"),
+        (vec!["cell", clip, "--window", "1", "--horizon", "2", "--quiet"], "horizon"),
+        (vec!["cell", clip, "--watchdog-ms", "0", "--quiet"], "watchdog"),
+        (vec!["cell", clip, "--task", "juggling", "--quiet"], "juggling"),
+        (vec!["cell", clip, "--quiet"], "no scenario"),
+        (vec!["cell", clip, "--reach-speed=-2", "--sudden-reach", "--quiet"], "speed_mps"),
+    ] {
+        let (ok, err) = forewarn(&args);
+        assert!(!ok, "{args:?} succeeded");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
