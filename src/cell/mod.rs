@@ -536,13 +536,12 @@ impl Cell {
                     .collect();
                 let models = fitted.into_iter().collect::<Result<Vec<_>, _>>()?;
                 sets.push(ModelSet { label: training_label.clone(), models });
-                let train_names: Vec<String> = train.iter().map(cycle_label).collect();
-                for (i, c) in cycles.iter().enumerate() {
-                    if train_names.contains(&cycle_label(c)) {
-                        tracing::warn!("{} is replayed and also trained on", cycle_label(c));
-                    }
-                    set_of[i] = Some(0);
+                let train_names: std::collections::BTreeSet<String> = train.iter().map(cycle_label).collect();
+                let both = cycles.iter().filter(|c| train_names.contains(&cycle_label(c))).count();
+                if both > 0 {
+                    tracing::warn!("{both} of the {} replayed cycles are also trained on", cycles.len());
                 }
+                set_of.fill(Some(0));
             }
         }
         let mut scenarios = Vec::new();
@@ -672,7 +671,8 @@ impl Cell {
                     .collect::<Result<Vec<_>, _>>()
                     .map_err(PipelineError::from)?;
                 let engine = HazardEngine::new(self.robot.clone(), hazard).map_err(PipelineError::from)?;
-                let mut p = Pipeline::from_pairs(ps, vec![(BestMatch::new(preds), engine)]);
+                let stage = BestMatch::new(preds).ok_or_else(|| CellError::Settings("a model set without models".into()))?;
+                let mut p = Pipeline::from_pairs(ps, vec![(stage, engine)]);
                 sim::simulate(&mut p, &scene, &ls, trace)?
             }
         };

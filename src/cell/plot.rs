@@ -66,7 +66,7 @@ pub fn timeline(path: &Path, title: &str, sep_label: &str, series: &[(String, Ve
     }
     let mut c = b.build_cartesian_2d(t_min..t_max, -0.05f64..1.05)?;
     if text {
-        c.configure_mesh().y_desc("speed scale obeyed").label_style(("sans-serif", 12)).draw()?;
+        c.configure_mesh().y_desc("speed scale").label_style(("sans-serif", 12)).draw()?;
     } else {
         c.configure_mesh().disable_x_axis().disable_y_axis().draw()?;
     }
@@ -138,7 +138,7 @@ pub fn tradeoff(path: &Path, title: &str, points: &[(String, f64, u64)]) -> Plot
         if text {
             c.draw_series(std::iter::once(Text::new(
                 format!("{name} ({x:.3}, {y})"),
-                (*x - 0.25, *y as f64 + 0.04 * y_max * (1.0 + i as f64)),
+                ((*x + 0.02).min(0.75), *y as f64 + 0.05 * y_max * (1.0 + i as f64)),
                 ("sans-serif", 14).into_font().color(&col),
             )))?;
         }

@@ -76,10 +76,13 @@ pub struct BestMatch {
 }
 
 impl BestMatch {
-    /// Over these predictors (at least one).
-    pub fn new(stages: Vec<Predictor>) -> Self {
+    /// Over these predictors; `None` when there are none.
+    pub fn new(stages: Vec<Predictor>) -> Option<Self> {
+        if stages.is_empty() {
+            return None;
+        }
         let n = stages.len();
-        Self { stages, best: 0, picks: vec![0; n] }
+        Some(Self { stages, best: 0, picks: vec![0; n] })
     }
     /// How often each model was chosen.
     pub fn picks(&self) -> &[u64] {
@@ -106,7 +109,9 @@ impl ForecastStage for BestMatch {
         self.forecast()
     }
     fn forecast(&self) -> &Forecast {
-        self.stages[self.best.min(self.stages.len() - 1)].forecast()
+        // `new` refuses an empty set, and `best` is always an index of it.
+        let i = self.best.min(self.stages.len().saturating_sub(1));
+        self.stages[i].forecast()
     }
     fn reset(&mut self) {
         for p in &mut self.stages {

@@ -124,6 +124,10 @@ pub struct Args {
     /// between the pipelines).
     #[arg(long)]
     pub figure_scenario: Option<usize>,
+    /// Run only these scenarios (indices as in the JSON and the trace file names; the same
+    /// seeds, so the same runs).
+    #[arg(long, value_delimiter = ',', value_name = "I")]
+    pub scenarios: Vec<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -189,7 +193,7 @@ fn settings(a: &Args) -> anyhow::Result<CellSettings> {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let s = settings(&a)?;
-    let robot = RobotModel::load(&a.robot).with_context(|| format!("robot {}", a.robot.display()))?;
+    let robot = RobotModel::load(&a.robot)?;
     let mut cycles = load_cycles(&a.recordings, a.asf.as_deref(), s.rate_hz)?;
     if let Some(t) = &a.task {
         cycles.retain(|c| &c.task == t);
@@ -207,7 +211,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     tracing::info!(cycles = cycles.len(), "loaded");
     let fit_bar = bar(!a.quiet, "fit");
-    let cell = Cell::prepare(cycles, training, robot, s, fit_bar.as_ref())?;
+    let mut cell = Cell::prepare(cycles, training, robot, s, fit_bar.as_ref())?;
+    if !a.scenarios.is_empty() {
+        let n = cell.scenarios.len();
+        if let Some(bad) = a.scenarios.iter().find(|&&i| i >= n) {
+            anyhow::bail!("--scenarios {bad}: there are {n} scenarios (0..{n})");
+        }
+        cell.scenarios.retain(|sc| a.scenarios.contains(&sc.index));
+    }
     if let Some(b) = &fit_bar {
         b.finish_and_clear();
     }
@@ -219,12 +230,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(b) = &run_bar {
         b.finish_and_clear();
     }
+    let layout = if a.scenarios.is_empty() {
+        format!(
+            " ({} cycles × {} placements × {} robot phases)",
+            rep.cycles,
+            cell.settings.reach_offsets_m.len(),
+            cell.settings.phases.len()
+        )
+    } else {
+        format!(" (chosen: {:?})", a.scenarios)
+    };
     println!(
-        "forewarn cell: {} scenarios ({} cycles × {} placements × {} robot phases), {}{}",
+        "forewarn cell: {} scenarios{layout}, {}{}",
         cell.scenarios.len(),
-        rep.cycles,
-        cell.settings.reach_offsets_m.len(),
-        cell.settings.phases.len(),
         rep.training,
         if cell.settings.sudden_reach.is_some() { ", sudden reach in every clip (synthetic edit)" } else { "" }
     );
@@ -244,7 +262,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 pub fn write_report(dir: &Path, cell: &Cell, rep: &CellReport, scenario: Option<usize>) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let idx = scenario.unwrap_or_else(|| rep.telling_scenario());
-    let sc = cell.scenarios.get(idx).with_context(|| format!("no scenario {idx} (there are {})", cell.scenarios.len()))?;
+    let sc = cell
+        .scenarios
+        .iter()
+        .find(|sc| sc.index == idx)
+        .with_context(|| format!("no scenario {idx} in this run ({} scenarios)", cell.scenarios.len()))?;
     let mut series = Vec::new();
     for &k in &cell.settings.pipelines {
         let (_, rows) = cell.run_one(sc, k, true)?;
