@@ -15,6 +15,7 @@
 #![deny(unsafe_code)]
 
 pub mod alloc_count;
+pub mod cell;
 pub mod clock;
 pub mod collision;
 pub mod config;

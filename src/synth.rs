@@ -36,6 +36,9 @@
 //! xoshiro256** generator, no platform-dependent randomness). Person k's motion depends only on
 //! the seed, k and its height.
 
+
+pub mod surprise;
+
 use crate::recording::{ALL_VALID, Recording, Track};
 use crate::skeleton::{NUM_JOINTS, Pose, Vec3};
 
