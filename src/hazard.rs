@@ -91,12 +91,13 @@
 
 use serde::Deserialize;
 
-use crate::collision::{self, Aabb, SlotHit};
+use crate::collision::{self, SlotHit};
 use crate::forecast::Forecast;
-use crate::robot::{Capsule, Frame, MAX_JOINTS, MAX_LINKS, RobotModel};
+use crate::geom::{self, Aabb, Capsule, Vec3};
+use crate::robot::{Frame, MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::shapes::{HumanShapes, ShapeBuffer, ShapeSettings};
-use crate::skeleton::{BONES, NUM_JOINTS, Vec3};
-use crate::ssm::{HumanSpeedRule, SsmSettings, SsmTerms};
+use crate::skeleton::{BONES, NUM_JOINTS};
+use crate::ssm::{HumanSpeedRule, SsmSettings};
 use crate::surprise::{SurpriseMonitor, SurpriseSettings};
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, MAX_PLAN_STEPS, RobotState, reason, robot_status};
 
@@ -321,7 +322,6 @@ pub struct HazardEngine {
     n_slots: usize,
     stop_caps: [Capsule; MAX_LINKS],
     stop_boxes: [Aabb; MAX_LINKS],
-    last_terms: SsmTerms,
     per_link_d: [f64; MAX_LINKS],
     last_stop_ns: Option<u64>,
     last_slow_ns: Option<u64>,
@@ -377,7 +377,6 @@ impl HazardEngine {
             n_slots: 0,
             stop_caps: [Capsule::default(); MAX_LINKS],
             stop_boxes: [Aabb::EMPTY; MAX_LINKS],
-            last_terms: SsmTerms::default(),
             per_link_d: [f64::INFINITY; MAX_LINKS],
             last_stop_ns: None,
             last_slow_ns: None,
@@ -407,7 +406,7 @@ impl HazardEngine {
     }
     /// Human shapes of the last evaluation: slot 0 = current pose, then the predicted steps up
     /// to the first predicted contact (only slot 0 when the whole-horizon broad phase ruled
-    /// out any contact; call [`HazardEngine::build_all_shapes`] for pictures of every step).
+    /// out any contact; [`ShapeBuffer::build`] makes every step's, for pictures).
     pub fn human_shapes(&self) -> &[HumanShapes] {
         self.shapes.slots()
     }
@@ -442,14 +441,6 @@ impl HazardEngine {
         self.slot_robot_volumes()
     }
 
-    /// Builds every slot's shapes of `f` (for pictures); returns reason bits as
-    /// [`ShapeBuffer::build`].
-    ///
-    /// # Allocation
-    /// None.
-    pub fn build_all_shapes(&mut self, f: &Forecast) -> u32 {
-        self.shapes.build(f, &self.settings.shapes)
-    }
     /// Robot link capsules at the last robot state's `q` (valid after an evaluation with a
     /// usable robot state).
     pub fn robot_capsules_now(&self) -> &[Capsule] {
@@ -465,34 +456,9 @@ impl HazardEngine {
     pub fn stopping_volume(&self) -> &[Capsule] {
         self.stop_caps.get(..self.model.n_links()).unwrap_or(&[])
     }
-    /// The S_p terms of the link with the smallest SSM margin in the last evaluation.
-    pub fn last_ssm_terms(&self) -> &SsmTerms {
-        &self.last_terms
-    }
     /// Current separation per link of the last evaluation, m.
     pub fn separation_per_link(&self) -> &[f64] {
         self.per_link_d.get(..self.model.n_links()).unwrap_or(&[])
-    }
-
-    /// Robot link capsules at absolute time `t_ns` along the last robot state's trajectory
-    /// (current `q`, then the plan, joint-linear; held at the plan's end). For pictures.
-    ///
-    /// # Allocation
-    /// None.
-    pub fn robot_capsules_at(&self, t_ns: u64, out: &mut [Capsule; MAX_LINKS]) {
-        let r = &self.robot;
-        let mut q = [0.0; MAX_JOINTS];
-        if r.n_wp > 0 {
-            let t = rel_s(t_ns, r.stamp_ns);
-            let i = self.wp_floor(t);
-            let j = (i + 1).min(r.n_wp - 1);
-            let (ti, tj) = (r.wp_t[i], r.wp_t[j]);
-            let f = if tj > ti { ((t - ti) / (tj - ti)).clamp(0.0, 1.0) } else { 0.0 };
-            for k in 0..MAX_JOINTS {
-                q[k] = r.wp_q[i][k] + f * (r.wp_q[j][k] - r.wp_q[i][k]);
-            }
-        }
-        self.model.capsules_into(&q, out);
     }
 
     /// Clears the hysteresis and the surprise monitor (a new session or person).
@@ -638,8 +604,9 @@ impl HazardEngine {
             let mut ss = 0.0;
             for j in 0..link.frame.min(n) {
                 let o = r.frames_now[j].t;
-                let d0 = ((p0[0] - o.x).powi(2) + (p0[1] - o.y).powi(2) + (p0[2] - o.z).powi(2)).sqrt();
-                let d1 = ((p1[0] - o.x).powi(2) + (p1[1] - o.y).powi(2) + (p1[2] - o.z).powi(2)).sqrt();
+                let o = [o.x, o.y, o.z];
+                let d0 = geom::dist3(&p0, &o);
+                let d1 = geom::dist3(&p1, &o);
                 let later: f64 = (j + 1..link.frame.min(n)).map(|i| e[i] * m.rho(l, i)).sum();
                 let rt = m.rho(l, j).min(d0.max(d1) + later);
                 infl += e[j] * rt;
@@ -655,13 +622,13 @@ impl HazardEngine {
                     let fr = &r.frames_now[j];
                     let z = fr.r.column(2);
                     let o = fr.t;
-                    let w = [x[0] - o.x, x[1] - o.y, x[2] - o.z];
-                    let c = [z[1] * w[2] - z[2] * w[1], z[2] * w[0] - z[0] * w[2], z[0] * w[1] - z[1] * w[0]];
+                    let w = geom::sub(*x, [o.x, o.y, o.z]);
+                    let c = geom::cross([z[0], z[1], z[2]], w);
                     for k in 0..3 {
                         v[k] += qd[j] * c[k];
                     }
                 }
-                vmax = vmax.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+                vmax = vmax.max(geom::norm3(&v));
                 r.vel[l][e] = v;
             }
             r.speed_max[l] = vmax;
@@ -870,7 +837,7 @@ impl HazardEngine {
             let p = &f.positions[k - 1];
             let mut v: f64 = 0.0;
             for j in 0..NUM_JOINTS {
-                v = v.max(crate::skeleton::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
+                v = v.max(geom::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
             }
             v
         } else {
@@ -968,7 +935,6 @@ impl HazardEngine {
             let margin = d[l] - t.s_p;
             if !(margin >= worst_margin) {
                 worst_margin = margin;
-                self.last_terms = t;
                 out.s_p = t.s_p;
                 worst_predicted = predicted;
             }
@@ -1010,7 +976,7 @@ impl HazardEngine {
         let mut v_toward: f64 = 0.0;
         for j in 0..NUM_JOINTS {
             let p = &f.current[j];
-            let target = closest_on_segment(p, &cap.a, &cap.b);
+            let target = geom::closest_point_segment(p, &cap.a, &cap.b);
             v_toward = v_toward.max(trust.check.velocity_toward(j, p, &target));
         }
         let floor = v_toward * trust.horizon_s + f_rest;
@@ -1147,17 +1113,17 @@ impl HazardEngine {
         let r = &self.robot;
         let (Some(cap), Some(vel)) = (r.caps_now.get(l), r.vel.get(l)) else { return f64::INFINITY };
         let Some(cone) = cur.cones.get(limb) else { return f64::INFINITY };
-        let (s, t) = collision::closest_params_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
-        let h = lerp3(&cone.a, &cone.b, s);
-        let p = lerp3(&cap.a, &cap.b, t);
-        let dir = [h[0] - p[0], h[1] - p[1], h[2] - p[2]];
-        let dn = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        let (s, t) = geom::closest_params_segment_segment(&cone.a, &cone.b, &cap.a, &cap.b);
+        let h = geom::lerp(cone.a, cone.b, s);
+        let p = geom::lerp(cap.a, cap.b, t);
+        let dir = geom::sub(h, p);
+        let dn = geom::norm3(&dir);
         if !(dn > 1e-9) {
             return r.speed_max[l];
         }
         let mut best: f64 = 0.0;
         for v in vel {
-            let sp = (v[0] * dir[0] + v[1] * dir[1] + v[2] * dir[2]) / dn;
+            let sp = geom::dot(*v, dir) / dn;
             if !(sp <= best) {
                 best = sp;
             }
@@ -1295,16 +1261,6 @@ impl Trust {
     const ISO: Trust = Trust { active: false, horizon_s: 0.0, slots: 0, check: crate::surprise::Check::NONE };
 }
 
-/// The point of segment a–b closest to `p`.
-#[inline]
-fn closest_on_segment(p: &Vec3, a: &Vec3, b: &Vec3) -> Vec3 {
-    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
-    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
-    let t = if l2 > 1e-18 { ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0) } else { 0.0 };
-    lerp3(a, b, t)
-}
-
 /// Time interval of slot k, s relative to the robot stamp: halfway to the neighbours, clipped
 /// to the horizon; with no predicted steps, from the pose to now.
 #[inline]
@@ -1315,11 +1271,6 @@ fn slot_interval(k: usize, t0: f64, dt: f64, steps: usize, now_rel: f64) -> (f64
     let tk = t0 + k as f64 * dt;
     let t_last = t0 + steps as f64 * dt;
     ((tk - 0.5 * dt).max(t0), (tk + 0.5 * dt).min(t_last))
-}
-
-#[inline]
-fn lerp3(a: &Vec3, b: &Vec3, t: f64) -> Vec3 {
-    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
 }
 
 #[cfg(test)]

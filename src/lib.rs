@@ -21,6 +21,7 @@ pub mod config;
 pub mod eval;
 pub mod fit;
 pub mod forecast;
+pub mod geom;
 pub mod hazard;
 pub mod ipc;
 pub mod latency;

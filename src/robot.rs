@@ -63,6 +63,20 @@
 //! The stopping volume uses the same bound with a joint box: if each joint can still move at
 //! most `e_j` (reaction travel `|q̇_j|·T_r` plus its stopping angle) in either direction, every
 //! link point stays within `Σ_j e_j ρ_j` of where it is now.
+//!
+//! # Link shapes
+//! Each `[[links]]` table is one capsule, rigid in its frame. The decision works on the capsules
+//! in the cell frame in f64 ([`Capsule`], [`RobotModel::capsules_into`]); the same links as
+//! parry3d values are [`RobotModel::link_shapes`] (a [`parry3d::shape::Capsule`] in the link's
+//! own frame, from the file) with their poses as arguments ([`RobotModel::link_pose`], f32).
+//!
+//! Convex hulls (`ConvexPolyhedron` from points) are not offered: the bound above holds for any
+//! point set (with `|x_local|` the largest vertex norm), but the hazard stage would need a
+//! proven lower bound of the limb cone–hull distance (parry's GJK in f32 is not one; the
+//! separating-axis gap `min n·y − max n·x` along a direction GJK proposes, with both support
+//! functions in f64, would be), hull-aware closest points for the link's speed toward the person,
+//! and boxes of the inflated hull. The bundled UR5e's links are close to cylinders, which
+//! capsules fit; a robot that needs hulls is the reason to add all three.
 
 // `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
 // link loops index several parallel arrays at once.
@@ -75,7 +89,8 @@ use std::path::Path;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
 
-use crate::skeleton::Vec3;
+pub use crate::geom::Capsule;
+use crate::geom::{Vec3, is_finite3, norm3};
 use crate::wire::MAX_ROBOT_JOINTS;
 
 /// Maximum number of joints of a [`RobotModel`] (the wire limit).
@@ -108,6 +123,13 @@ impl Frame {
         let v = self.r * Vector3::new(p[0], p[1], p[2]) + self.t;
         [v.x, v.y, v.z]
     }
+    /// The frame as a parry3d pose (f32; the rotation as the quaternion of the f32 matrix).
+    pub fn to_parry(&self) -> parry3d::math::Pose {
+        use parry3d::math::{Matrix, Rotation, Vector};
+        let col = |c: usize| Vector::new(self.r[(0, c)] as f32, self.r[(1, c)] as f32, self.r[(2, c)] as f32);
+        let rot = Rotation::from_mat3(&Matrix::from_cols(col(0), col(1), col(2)));
+        parry3d::math::Pose::from_parts(Vector::new(self.t.x as f32, self.t.y as f32, self.t.z as f32), rot)
+    }
     /// From translation and roll-pitch-yaw (Rz(yaw)·Ry(pitch)·Rx(roll)).
     pub fn from_xyz_rpy(xyz: Vec3, rpy: Vec3) -> Self {
         let r = nalgebra::Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
@@ -125,17 +147,6 @@ impl Frame {
         let (st, ct) = theta.sin_cos();
         Frame { r: Matrix3::new(ct, -st * ca, st * sa, st, ct * ca, -ct * sa, 0.0, sa, ca), t: Vector3::new(a * ct, a * st, d) }
     }
-}
-
-/// A capsule in the cell frame: the segment `a`–`b` inflated by `r`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Capsule {
-    /// Segment start, m.
-    pub a: Vec3,
-    /// Segment end, m.
-    pub b: Vec3,
-    /// Radius, m.
-    pub r: f64,
 }
 
 /// One revolute joint (standard DH row plus limits).
@@ -284,6 +295,8 @@ pub struct RobotModel {
     pub links: Vec<LinkSpec>,
     /// Stopping data.
     pub stopping: StoppingData,
+    /// The links as parry3d capsules in their own frames (see the module doc).
+    link_shapes: Vec<parry3d::shape::Capsule>,
     /// `rho[l][j]`: configuration-independent bound on the distance from any point of link l's
     /// segment to joint j's axis origin (0 when joint j does not move link l).
     rho: [[f64; MAX_JOINTS]; MAX_LINKS],
@@ -293,10 +306,6 @@ pub struct RobotModel {
 
 fn invalid(path: &str, key: impl Into<String>, value: impl std::fmt::Display, reason: &str) -> RobotFileError {
     RobotFileError::Invalid { path: path.to_string(), key: key.into(), value: value.to_string(), reason: reason.to_string() }
-}
-
-fn finite3(v: &Vec3) -> bool {
-    v.iter().all(|x| x.is_finite())
 }
 
 impl RobotModel {
@@ -328,10 +337,10 @@ impl RobotModel {
         if n == 0 || n > MAX_JOINTS {
             return Err(invalid(p, "joints", n, "need 1..=8 joints"));
         }
-        if !finite3(&f.base.xyz) || !finite3(&f.base.rpy) {
+        if !is_finite3(&f.base.xyz) || !is_finite3(&f.base.rpy) {
             return Err(invalid(p, "base", format!("{:?} {:?}", f.base.xyz, f.base.rpy), "must be finite"));
         }
-        if !finite3(&f.tool.tcp) {
+        if !is_finite3(&f.tool.tcp) {
             return Err(invalid(p, "tool.tcp", format!("{:?}", f.tool.tcp), "must be finite"));
         }
         for (i, j) in f.joints.iter().enumerate() {
@@ -355,7 +364,7 @@ impl RobotModel {
             if l.frame > n {
                 return Err(invalid(p, format!("links[{i}].frame"), l.frame, "frame index beyond the last joint"));
             }
-            if !finite3(&l.p0) || !finite3(&l.p1) {
+            if !is_finite3(&l.p0) || !is_finite3(&l.p1) {
                 return Err(invalid(p, format!("links[{i}].p0/p1"), format!("{:?} {:?}", l.p0, l.p1), "must be finite"));
             }
             if !(l.radius.is_finite() && l.radius > 0.0) {
@@ -397,7 +406,7 @@ impl RobotModel {
         }
         let mut rho = [[0.0; MAX_JOINTS]; MAX_LINKS];
         for (li, l) in f.links.iter().enumerate() {
-            let local = crate::skeleton::norm3(&l.p0).max(crate::skeleton::norm3(&l.p1));
+            let local = norm3(&l.p0).max(norm3(&l.p1));
             for j in 0..l.frame {
                 let chain: f64 = f.joints[j..l.frame].iter().map(|js| (js.a * js.a + js.d * js.d).sqrt()).sum();
                 rho[li][j] = chain + local;
@@ -407,7 +416,19 @@ impl RobotModel {
         for (o, j) in sc_alpha.iter_mut().zip(f.joints.iter()) {
             *o = j.alpha.sin_cos();
         }
+        let link_shapes = f
+            .links
+            .iter()
+            .map(|l| {
+                parry3d::shape::Capsule::new(
+                    crate::geom::to_parry_vector(&l.p0),
+                    crate::geom::to_parry_vector(&l.p1),
+                    l.radius as f32,
+                )
+            })
+            .collect();
         Ok(Self {
+            link_shapes,
             sc_alpha,
             name: f.name,
             source: f.source,
@@ -446,6 +467,22 @@ impl RobotModel {
             let qi = q.get(i).copied().unwrap_or(0.0);
             let (sa, ca) = self.sc_alpha[i];
             out[i + 1] = out[i].compose(&Frame::dh_sc(qi + j.theta_offset, j.d, j.a, sa, ca));
+        }
+    }
+
+    /// The links as parry3d shapes, each in its own link frame (`links[l].frame`), f32: put
+    /// shape `l` at [`RobotModel::link_pose`] in a parry scene. Same geometry as
+    /// [`RobotModel::capsules_into`] up to f32 rounding.
+    pub fn link_shapes(&self) -> &[parry3d::shape::Capsule] {
+        &self.link_shapes
+    }
+
+    /// Pose of link `l`'s shape in the cell frame, from already computed frames (identity for
+    /// an index beyond the links).
+    pub fn link_pose(&self, frames: &[Frame; MAX_JOINTS + 1], l: usize) -> parry3d::math::Pose {
+        match self.links.get(l) {
+            Some(link) => frames[link.frame.min(MAX_JOINTS)].to_parry(),
+            None => parry3d::math::Pose::IDENTITY,
         }
     }
 

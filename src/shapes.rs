@@ -8,26 +8,41 @@
 //!
 //! * Sphere of joint j: radius `z · σ_j + reach_j + body_margin_j` (σ: the forecast's spread; reach: its hard distance bound, unscaled).
 //! * Limb cone of bone (p, c): the convex hull of the two joint spheres, a tapered capsule
-//!   ([`LimbCone`]; it implements parry3d's [`SupportMap`] so that parry's GJK-based queries
-//!   can use it, but the hazard stage itself uses the closed-form distances of
-//!   [`crate::collision`]).
+//!   ([`LimbCone`]).
 //! * Temporal cover: each slot stands for the time interval halfway to its neighbours. The
 //!   forecast is linear between steps, so a joint at any time in the interval is a ball with
 //!   centre within `|Δp|/2` of the slot's centre and radius at most `r + max(0, Δr)/2`; with
 //!   `temporal_inflation` (default on) each sphere grows by `(|Δp| + max(0, Δr)) / 2` toward the
 //!   farther neighbour, so the slot's shapes contain the person over its whole interval.
+//!
+//! # As parry3d shapes
+//! The shapes are kept in f64 cell coordinates for the decision (see [`crate::geom`] for why);
+//! each is also a parry3d (f32) value a user can put in a parry scene of their own:
+//! [`Sphere::to_parry`] gives a [`Ball`] and its [`Pose`] (a translation), and [`LimbCone`]
+//! implements parry's [`Shape`] in the cell frame (pose: identity, or the cell's pose in the
+//! user's world): [`SupportMap`] (exact), [`PointQuery`] (closed form for points outside, GJK/EPA
+//! for the boundary point of a point inside when `solid` is false), [`RayCast`] (parry's GJK ray
+//! cast on the support map), local AABB and bounding sphere (exact, rounded outward to f32).
+//! `query::distance` between a limb cone and a parry shape therefore works; for two support
+//! maps it runs GJK in f32, which the hazard stage does not use: its cone–capsule distance is
+//! the closed-form lower bound of [`crate::collision::dist_cone_capsule`].
 
 // `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
 // link loops index several parallel arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
-use parry3d::math::Vector;
-use parry3d::shape::SupportMap;
+use parry3d::bounding_volume::{Aabb as ParryAabb, BoundingSphere};
+use parry3d::mass_properties::MassProperties;
+use parry3d::math::{Pose, Real, Vector};
+use parry3d::query::details::{local_point_projection_on_support_map, local_ray_intersection_with_support_map_with_params};
+use parry3d::query::gjk::VoronoiSimplex;
+use parry3d::query::{PointProjection, PointQuery, Ray, RayCast, RayIntersection};
+use parry3d::shape::{Ball, ConvexPolyhedron, FeatureId, Shape, ShapeType, SupportMap, TypedShape};
 use serde::Deserialize;
 
-use crate::collision::Aabb;
 use crate::forecast::Forecast;
-use crate::skeleton::{BONES, NUM_BONES, NUM_JOINTS, Pose, Vec3, dist3};
+use crate::geom::{self, Aabb, Vec3, dist3, f32_down, f32_up, from_parry_vector, to_parry_vector};
+use crate::skeleton::{BONES, NUM_BONES, NUM_JOINTS};
 use crate::wire::reason;
 
 /// A ball.
@@ -37,6 +52,14 @@ pub struct Sphere {
     pub c: Vec3,
     /// Radius, m.
     pub r: f64,
+}
+
+impl Sphere {
+    /// The ball as a parry3d value and its pose in the cell frame (f32; the radius rounded up,
+    /// so the parry ball contains this one up to the rounding of the centre).
+    pub fn to_parry(&self) -> (Ball, Pose) {
+        (Ball::new(f32_up(self.r)), Pose::from_translation(to_parry_vector(&self.c)))
+    }
 }
 
 /// A limb cone: the convex hull of two balls (a tapered capsule).
@@ -81,8 +104,162 @@ impl LimbCone {
 
 impl SupportMap for LimbCone {
     fn local_support_point(&self, dir: Vector) -> Vector {
-        let p = self.support(&[dir.x as f64, dir.y as f64, dir.z as f64]);
-        Vector::new(p[0] as f32, p[1] as f32, p[2] as f32)
+        to_parry_vector(&self.support(&from_parry_vector(dir)))
+    }
+}
+
+impl LimbCone {
+    /// The point of the cone closest to `p` and the signed distance to it: the cone is the
+    /// union of the balls `B(c(u), r(u))` (module doc), so its distance to `p` is
+    /// `min_u f(u)` with `f(u) = |p − c(u)| − r(u)`, convex in u. Its stationary point is
+    /// `u* = u₀ + s·h / (|d|·√(1 − s²))` (u₀, h: the projection parameter and distance of `p`
+    /// on the axis line `a + u·d`, `s = (r_b − r_a)/|d|`), clamped to [0, 1]; when one ball
+    /// contains the other (`|s| ≥ 1`) the larger ball is the cone. Returns `(u*, point, f(u*))`:
+    /// for `f > 0` the exact closest point and distance (up to rounding), for `f ≤ 0` (p inside)
+    /// `point` is `p`'s projection on the boundary of the ball at `u*` and `-f` a lower bound of
+    /// its depth.
+    ///
+    /// # Performance
+    /// Three square roots, no iteration.
+    pub fn closest_point(&self, p: &Vec3) -> (f64, Vec3, f64) {
+        let d = geom::sub(self.b, self.a);
+        let q = geom::sub(*p, self.a);
+        let l2 = geom::dot(d, d);
+        let dr = self.rb - self.ra;
+        let u = if !(l2 > 0.0) || dr * dr >= l2 {
+            if dr > 0.0 { 1.0 } else { 0.0 }
+        } else {
+            let qd = geom::dot(q, d);
+            let u0 = qd / l2;
+            let h = (geom::dot(q, q) - qd * u0).max(0.0).sqrt();
+            let l = l2.sqrt();
+            let s = dr / l;
+            (u0 + s * h / (l * (1.0 - s * s).sqrt())).clamp(0.0, 1.0)
+        };
+        let c = geom::lerp(self.a, self.b, u);
+        let r = self.ra + u * dr;
+        let to_p = geom::sub(*p, c);
+        let n = geom::norm3(&to_p);
+        let dir = if n > 0.0 { geom::scale(to_p, 1.0 / n) } else { [0.0, 0.0, 1.0] };
+        (u, geom::add(c, geom::scale(dir, r)), n - r)
+    }
+
+    /// The smallest ball containing the cone: `(centre, radius)`.
+    pub fn bounding_sphere(&self) -> (Vec3, f64) {
+        let l = dist3(&self.a, &self.b);
+        if l + self.rb <= self.ra {
+            return (self.a, self.ra);
+        }
+        if l + self.ra <= self.rb {
+            return (self.b, self.rb);
+        }
+        let r = 0.5 * (l + self.ra + self.rb);
+        let t = if l > 0.0 { (r - self.ra) / l } else { 0.0 };
+        (geom::lerp(self.a, self.b, t), r)
+    }
+
+    fn scaled_uniform(&self, k: f64) -> LimbCone {
+        LimbCone { a: geom::scale(self.a, k), b: geom::scale(self.b, k), ra: self.ra * k.abs(), rb: self.rb * k.abs() }
+    }
+
+    /// Support points along 2 × 64 spread directions: the vertices of an inscribed polyhedron.
+    fn support_cloud(&self) -> Vec<Vector> {
+        const N: usize = 64;
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..N)
+            .flat_map(|i| {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / N as f64;
+                let w = (1.0 - z * z).sqrt();
+                let th = golden * i as f64;
+                let d = [w * th.cos(), w * th.sin(), z];
+                [to_parry_vector(&self.support(&d)), to_parry_vector(&self.support(&geom::scale(d, -1.0)))]
+            })
+            .collect()
+    }
+}
+
+impl PointQuery for LimbCone {
+    fn project_local_point(&self, pt: Vector, solid: bool) -> PointProjection {
+        let p = from_parry_vector(pt);
+        let (_, point, dist) = self.closest_point(&p);
+        if dist > 0.0 {
+            PointProjection::new(false, to_parry_vector(&point))
+        } else if solid {
+            PointProjection::new(true, pt)
+        } else {
+            local_point_projection_on_support_map(self, &mut VoronoiSimplex::new(), pt, false)
+        }
+    }
+
+    fn project_local_point_and_get_feature(&self, pt: Vector) -> (PointProjection, FeatureId) {
+        (self.project_local_point(pt, false), FeatureId::Face(0))
+    }
+}
+
+impl RayCast for LimbCone {
+    fn cast_local_ray_and_get_normal(&self, ray: &Ray, max_time_of_impact: Real, solid: bool) -> Option<RayIntersection> {
+        local_ray_intersection_with_support_map_with_params(self, &mut VoronoiSimplex::new(), ray, max_time_of_impact, solid)
+    }
+}
+
+/// A limb cone as a parry3d shape in the cell frame (see the module doc). `shape_type` is
+/// `Custom`; mass properties are those of the polyhedron spanned by 128 support points (it is
+/// inscribed: its volume is below the cone's by about 1 %); `scale_dyn` supports uniform scales
+/// only (a non-uniform scale of a cone is no cone) and returns `None` otherwise.
+impl Shape for LimbCone {
+    fn compute_local_aabb(&self) -> ParryAabb {
+        let b = self.aabb();
+        ParryAabb::new(
+            Vector::new(f32_down(b.min[0]), f32_down(b.min[1]), f32_down(b.min[2])),
+            Vector::new(f32_up(b.max[0]), f32_up(b.max[1]), f32_up(b.max[2])),
+        )
+    }
+
+    fn compute_local_bounding_sphere(&self) -> BoundingSphere {
+        let (c, r) = self.bounding_sphere();
+        let c32 = to_parry_vector(&c);
+        // grow by the rounding of the centre so that the f32 ball still contains the cone
+        BoundingSphere::new(c32, f32_up(r + dist3(&c, &from_parry_vector(c32))))
+    }
+
+    fn clone_dyn(&self) -> Box<dyn Shape> {
+        Box::new(*self)
+    }
+
+    fn scale_dyn(&self, scale: Vector, _num_subdivisions: u32) -> Option<Box<dyn Shape>> {
+        let k = scale.x;
+        (k == scale.y && k == scale.z).then(|| Box::new(self.scaled_uniform(k as f64)) as Box<dyn Shape>)
+    }
+
+    fn mass_properties(&self, density: Real) -> MassProperties {
+        match ConvexPolyhedron::from_convex_hull(&self.support_cloud()) {
+            Some(poly) => poly.mass_properties(density),
+            None => MassProperties::from_ball(density, self.ra.max(self.rb) as f32),
+        }
+    }
+
+    fn shape_type(&self) -> ShapeType {
+        ShapeType::Custom
+    }
+
+    fn as_typed_shape(&self) -> TypedShape<'_> {
+        TypedShape::Custom(self)
+    }
+
+    fn ccd_thickness(&self) -> Real {
+        self.ra.min(self.rb) as f32
+    }
+
+    fn ccd_angular_thickness(&self) -> Real {
+        std::f32::consts::FRAC_PI_2
+    }
+
+    fn is_convex(&self) -> bool {
+        true
+    }
+
+    fn as_support_map(&self) -> Option<&dyn SupportMap> {
+        Some(self as &dyn SupportMap)
     }
 }
 
@@ -347,7 +524,7 @@ impl ShapeBuffer {
 
 /// Slot k's pose, 1-σ spread and reach bound (slot 0 = the current pose).
 #[inline]
-fn pose_at(f: &Forecast, k: usize) -> (&Pose, &[f64; NUM_JOINTS], &[f64; NUM_JOINTS]) {
+fn pose_at(f: &Forecast, k: usize) -> (&crate::skeleton::Pose, &[f64; NUM_JOINTS], &[f64; NUM_JOINTS]) {
     if k == 0 {
         return (&f.current, &f.current_sigma, &f.current_reach);
     }

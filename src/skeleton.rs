@@ -31,8 +31,7 @@ pub const NUM_BONES: usize = 9;
 /// Number of angle channels of one frame (10 joints × 3 axes).
 pub const NUM_CHANNELS: usize = NUM_JOINTS * 3;
 
-/// A point or vector in the cell frame, metres.
-pub type Vec3 = [f64; 3];
+pub use crate::geom::Vec3;
 /// One frame of joint positions, metres, cell frame (z up). Index = [`Joint`] as usize.
 pub type Pose = [Vec3; NUM_JOINTS];
 /// One frame in joint-angle space: `angles[j][v]` = α_v of joint j's segment, radians in [0, π].
@@ -102,17 +101,9 @@ fn parent_point(pose: &Pose, j: usize) -> Vec3 {
     }
 }
 
-/// Euclidean norm of a 3-vector.
-#[inline]
-pub fn norm3(v: &Vec3) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
-}
-
-/// Euclidean distance between two points.
-#[inline]
-pub fn dist3(a: &Vec3, b: &Vec3) -> f64 {
-    norm3(&[a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-}
+/// The vector helpers are [`crate::geom`]'s; these two are re-exported here for the callers
+/// that have always found them with the skeleton.
+pub use crate::geom::{dist3, norm3};
 
 /// Segment lengths of a pose (hip: distance from origin). Non-finite input gives NaN entries.
 pub fn segment_lengths(pose: &Pose) -> Lengths {

@@ -36,8 +36,12 @@
 //! xoshiro256** generator, no platform-dependent randomness). Person k's motion depends only on
 //! the seed, k and its height.
 
+use crate::geom::{Vec3, add, cross, dot, lerp, norm3, scale, sub, unit_or};
 use crate::recording::{ALL_VALID, Recording, Track};
-use crate::skeleton::{NUM_JOINTS, Pose, Vec3};
+use crate::skeleton::{NUM_JOINTS, Pose};
+
+/// The direction a zero vector is normalised to.
+const UP: Vec3 = [0.0, 0.0, 1.0];
 
 /// Settings of the generator. `Default` is the bundled default (60 Hz, 9 cycles, one person).
 #[derive(Debug, Clone, PartialEq)]
@@ -177,35 +181,6 @@ pub fn generate(s: &SynthSettings) -> Result<Recording, SynthError> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// vector helpers
-
-fn add(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn mul(a: Vec3, k: f64) -> Vec3 {
-    [a[0] * k, a[1] * k, a[2] * k]
-}
-fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-fn norm(a: Vec3) -> f64 {
-    dot(a, a).sqrt()
-}
-fn unit(a: Vec3) -> Vec3 {
-    let n = norm(a);
-    if n > 1e-12 { mul(a, 1.0 / n) } else { [0.0, 0.0, 1.0] }
-}
-fn lerp(a: Vec3, b: Vec3, s: f64) -> Vec3 {
-    add(a, mul(sub(b, a), s))
-}
-
-// ---------------------------------------------------------------------------------------------
 // random numbers: xoshiro256** seeded by splitmix64, Box–Muller normals
 
 struct Rng {
@@ -312,13 +287,13 @@ impl Body {
         let fwd = [psi.sin(), psi.cos(), 0.0];
         let right = [psi.cos(), -psi.sin(), 0.0];
         let z = [0.0, 0.0, 1.0];
-        let lower = add(mul(z, (0.5 * theta).cos()), mul(fwd, (0.5 * theta).sin()));
-        let upper = add(mul(z, theta.cos()), mul(fwd, theta.sin()));
-        let spine = add(hip, mul(lower, self.lower_spine));
-        let neck = add(spine, mul(upper, self.upper_spine));
-        let down = mul(upper, -self.shoulder_drop);
-        let rs = add(add(neck, mul(right, self.shoulder_half)), down);
-        let ls = add(add(neck, mul(right, -self.shoulder_half)), down);
+        let lower = add(scale(z, (0.5 * theta).cos()), scale(fwd, (0.5 * theta).sin()));
+        let upper = add(scale(z, theta.cos()), scale(fwd, theta.sin()));
+        let spine = add(hip, scale(lower, self.lower_spine));
+        let neck = add(spine, scale(upper, self.upper_spine));
+        let down = scale(upper, -self.shoulder_drop);
+        let rs = add(add(neck, scale(right, self.shoulder_half)), down);
+        let ls = add(add(neck, scale(right, -self.shoulder_half)), down);
         (hip, spine, neck, ls, rs, right)
     }
 
@@ -330,7 +305,7 @@ impl Body {
         loop {
             let off = hip_offset(rw, theta);
             let (_, _, _, ls, rs, _) = self.torso(theta, psi, off, 0.0);
-            if (norm(sub(rw, rs)) <= reach && norm(sub(lw, ls)) <= reach) || theta >= 0.9 {
+            if (norm3(&sub(rw, rs)) <= reach && norm3(&sub(lw, ls)) <= reach) || theta >= 0.9 {
                 return (theta, psi, off);
             }
             theta += 0.01;
@@ -347,17 +322,17 @@ fn hip_offset(rw: Vec3, theta: f64) -> Vec3 {
 /// Bone lengths are kept exactly; an unreachable target is approached along its direction.
 fn two_link(s: Vec3, w: Vec3, a: f64, b: f64, pole: Vec3) -> (Vec3, Vec3) {
     let d_vec = sub(w, s);
-    let d = norm(d_vec).clamp((a - b).abs() + 1e-4, (a + b) * 0.9995);
-    let u = unit(d_vec);
+    let d = norm3(&d_vec).clamp((a - b).abs() + 1e-4, (a + b) * 0.9995);
+    let u = unit_or(d_vec, UP);
     let cos_b = ((a * a + d * d - b * b) / (2.0 * a * d)).clamp(-1.0, 1.0);
     let sin_b = (1.0 - cos_b * cos_b).sqrt();
-    let mut v = sub(pole, mul(u, dot(pole, u)));
-    if norm(v) < 1e-9 {
+    let mut v = sub(pole, scale(u, dot(pole, u)));
+    if norm3(&v) < 1e-9 {
         v = cross(u, [1.0, 0.0, 0.0]);
     }
-    let v = unit(v);
-    let elbow = add(s, add(mul(u, a * cos_b), mul(v, a * sin_b)));
-    let wrist = add(elbow, mul(unit(sub(add(s, mul(u, d)), elbow)), b));
+    let v = unit_or(v, UP);
+    let elbow = add(s, add(scale(u, a * cos_b), scale(v, a * sin_b)));
+    let wrist = add(elbow, scale(unit_or(sub(add(s, scale(u, d)), elbow), UP), b));
     (elbow, wrist)
 }
 
@@ -491,10 +466,10 @@ fn pose_of(body: &Body, k: &Key, t: f64) -> Pose {
     let depression = (-g[2]).atan2(horiz);
     let pitch = (0.8 * k.theta + 0.5 * depression).clamp(-0.3, 1.1);
     let az = [g[0] / horiz, g[1] / horiz, 0.0];
-    let head = add(neck, mul(add(mul([0.0, 0.0, 1.0], pitch.cos()), mul(az, pitch.sin())), body.neck_head));
+    let head = add(neck, scale(add(scale([0.0, 0.0, 1.0], pitch.cos()), scale(az, pitch.sin())), body.neck_head));
     let down = [0.0, 0.0, -1.0];
-    let rpole = unit(add(add(mul(right, 0.6), down), [0.0, -0.2, 0.0]));
-    let lpole = unit(add(add(mul(right, -0.6), down), [0.0, -0.2, 0.0]));
+    let rpole = unit_or(add(add(scale(right, 0.6), down), [0.0, -0.2, 0.0]), UP);
+    let lpole = unit_or(add(add(scale(right, -0.6), down), [0.0, -0.2, 0.0]), UP);
     let (re, rw) = two_link(rs, k.rw, body.upper_arm, body.forearm, rpole);
     let (le, lw) = two_link(ls, k.lw, body.upper_arm, body.forearm, lpole);
     [hip, spine, neck, head, ls, le, lw, rs, re, rw]
