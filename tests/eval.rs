@@ -4,7 +4,7 @@ mod common;
 
 use forewarn::eval::data::{self, Cycle, Split};
 use forewarn::eval::forecasters::{self, ConstantVelocity, PhaseReplay, ZeroVelocity};
-use forewarn::eval::hazard_score::{self, Capsule, HazardScore, RobotTrack};
+use forewarn::eval::hazard_score::{self, HazardScore, RobotTrack, TruthCapsule};
 use forewarn::eval::metrics::{self, Calibration, CoverageCount, Residuals};
 use forewarn::eval::stats;
 use forewarn::skeleton::{NUM_JOINTS, Pose};
@@ -243,7 +243,7 @@ fn segment_distance_matches_brute_force_sampling() {
         let q1 = [rnd(), rnd(), rnd()];
         let p2 = [rnd(), rnd(), rnd()];
         let q2 = if rnd() > 0.8 { p2 } else { [rnd(), rnd(), rnd()] };
-        let d = hazard_score::segment_distance(&p1, &q1, &p2, &q2);
+        let d = hazard_score::truth_segment_distance(&p1, &q1, &p2, &q2);
         let mut best = f64::INFINITY;
         let n = 200;
         for i in 0..=n {
@@ -263,10 +263,10 @@ fn segment_distance_matches_brute_force_sampling() {
 /// A bar robot sweeping along x at height 1.1 m, y = 0.2: x(t) = −1 + 0.5 t.
 struct Bar;
 impl RobotTrack for Bar {
-    fn links_at(&self, t: f64, out: &mut Vec<Capsule>) {
+    fn links_at(&self, t: f64, out: &mut Vec<TruthCapsule>) {
         out.clear();
         let x = -1.0 + 0.5 * t;
-        out.push(Capsule { a: [x, 0.2, 1.0], b: [x, 0.2, 1.2], r: 0.05 });
+        out.push(TruthCapsule { a: [x, 0.2, 1.0], b: [x, 0.2, 1.2], r: 0.05 });
     }
 }
 

@@ -33,7 +33,7 @@ use crate::skeleton::{Joint, NUM_JOINTS, Pose, dist3};
 use crate::wire::{ALL_JOINTS_VALID, HazardFlags, Level, RobotState, reason};
 
 use super::forecasters::Forecaster;
-use super::hazard_score::{self, Capsule, HazardScore, RobotTrack};
+use super::hazard_score::{self, HazardScore, RobotTrack, TruthCapsule};
 use super::metrics::{self, Calibration};
 
 /// Robot phase offsets (fractions of the plan period) per replayed cycle.
@@ -57,14 +57,14 @@ pub struct PlanTrack<'a> {
 }
 
 impl RobotTrack for PlanTrack<'_> {
-    fn links_at(&self, t_s: f64, out: &mut Vec<Capsule>) {
+    fn links_at(&self, t_s: f64, out: &mut Vec<TruthCapsule>) {
         out.clear();
         let mut q = [0.0; MAX_JOINTS];
         self.plan.config_at(t_s, &mut q);
         let mut caps = [crate::robot::Capsule::default(); MAX_LINKS];
         self.model.capsules_into(&q[..self.model.dof()], &mut caps);
         for c in caps.iter().take(self.model.n_links()) {
-            out.push(Capsule { a: c.a, b: c.b, r: c.r });
+            out.push(TruthCapsule { a: c.a, b: c.b, r: c.r });
         }
     }
 }

@@ -21,10 +21,22 @@
 //! in seconds; an event with no flag at c − 1 has lead time 0 and counts as missed.
 //!
 //! Cost: O(K · 10 · links · substeps) per origin for the truth. Allocation: callers' vectors.
+//!
+//! # Independent of the hazard stage's geometry, on purpose
+//! The truth is the oracle the closed-loop figures of `forewarn cell` and the hazard-detection
+//! scores of `forewarn eval` rest on, so it shares no geometry code with what it judges: it has
+//! its own capsule ([`TruthCapsule`]), its own segment distance ([`truth_segment_distance`],
+//! Ericson's closed form written out again) and its own vector helpers, and uses nothing of
+//! [`crate::geom`], [`crate::collision`] or [`crate::shapes`]. A bug there then shows up as
+//! a disagreement here instead of hiding in both. Do not replace these with the kernel's
+//! (`tests/eval.rs` checks this one against brute-force sampling on its own).
 
 use serde::Serialize;
 
-use crate::skeleton::{BONES, Joint, NUM_JOINTS, Pose, Vec3};
+use crate::skeleton::{BONES, Joint, NUM_JOINTS, Pose};
+
+/// A point in the cell frame, m (the truth's own name for it).
+type P3 = [f64; 3];
 
 /// Radius of the body capsules of the truth, m.
 pub const BODY_RADIUS_M: f64 = 0.05;
@@ -35,27 +47,33 @@ pub const HAZARD_TRUTH_DOC: &str = "contact within the horizon: some frame in (t
 /// Robot samples between two frames when sweeping.
 pub const SWEEP_SUBSTEPS: usize = 2;
 
-/// A capsule: segment a–b, radius r.
+/// A capsule of the truth: segment a–b, radius r. Deliberately not [`crate::geom::Capsule`]
+/// (module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Capsule {
+pub struct TruthCapsule {
     /// One end, m.
-    pub a: Vec3,
+    pub a: P3,
     /// Other end, m.
-    pub b: Vec3,
+    pub b: P3,
     /// Radius, m.
     pub r: f64,
 }
 
-fn sub(a: &Vec3, b: &Vec3) -> Vec3 {
+fn sub(a: &P3, b: &P3) -> P3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
-fn dot(a: &Vec3, b: &Vec3) -> f64 {
+fn dot(a: &P3, b: &P3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn dist(a: &P3, b: &P3) -> f64 {
+    let d = sub(a, b);
+    dot(&d, &d).sqrt()
 }
 
 /// Exact distance between segments p1–q1 and p2–q2 (closed form, clamped parameters; Ericson,
-/// *Real-Time Collision Detection* §5.1.9).
-pub fn segment_distance(p1: &Vec3, q1: &Vec3, p2: &Vec3, q2: &Vec3) -> f64 {
+/// *Real-Time Collision Detection* §5.1.9). The truth's own copy, deliberately not
+/// [`crate::geom::dist_segment_segment`] (module doc).
+pub fn truth_segment_distance(p1: &P3, q1: &P3, p2: &P3, q2: &P3) -> f64 {
     let d1 = sub(q1, p1);
     let d2 = sub(q2, p2);
     let r = sub(p1, p2);
@@ -65,7 +83,7 @@ pub fn segment_distance(p1: &Vec3, q1: &Vec3, p2: &Vec3, q2: &Vec3) -> f64 {
     let eps = 1e-18;
     let (s, t);
     if a <= eps && e <= eps {
-        return crate::skeleton::dist3(p1, p2);
+        return dist(p1, p2);
     }
     if a <= eps {
         s = 0.0;
@@ -93,32 +111,38 @@ pub fn segment_distance(p1: &Vec3, q1: &Vec3, p2: &Vec3, q2: &Vec3) -> f64 {
     }
     let c1 = [p1[0] + d1[0] * s, p1[1] + d1[1] * s, p1[2] + d1[2] * s];
     let c2 = [p2[0] + d2[0] * t, p2[1] + d2[1] * t, p2[2] + d2[2] * t];
-    crate::skeleton::dist3(&c1, &c2)
+    dist(&c1, &c2)
 }
 
-/// Signed distance between two capsules (negative = overlap).
-pub fn capsule_distance(x: &Capsule, y: &Capsule) -> f64 {
-    segment_distance(&x.a, &x.b, &y.a, &y.b) - x.r - y.r
+/// Signed distance between two capsules of the truth (negative = overlap).
+pub fn truth_capsule_distance(x: &TruthCapsule, y: &TruthCapsule) -> f64 {
+    truth_segment_distance(&x.a, &x.b, &y.a, &y.b) - x.r - y.r
 }
 
 /// The truth's body shapes of one pose: 9 limb capsules and the head sphere.
-pub fn body_capsules(p: &Pose, out: &mut Vec<Capsule>) {
+pub fn body_capsules(p: &Pose, out: &mut Vec<TruthCapsule>) {
     out.clear();
     for (a, b) in BONES {
-        out.push(Capsule { a: p[a], b: p[b], r: BODY_RADIUS_M });
+        out.push(TruthCapsule { a: p[a], b: p[b], r: BODY_RADIUS_M });
     }
     let h = p[Joint::Head as usize];
-    out.push(Capsule { a: h, b: h, r: HEAD_RADIUS_M });
+    out.push(TruthCapsule { a: h, b: h, r: HEAD_RADIUS_M });
 }
 
 /// The robot's link capsules as a function of time (seconds from the start of its plan).
 pub trait RobotTrack {
     /// Link capsules at time `t_s` into `out` (cleared first).
-    fn links_at(&self, t_s: f64, out: &mut Vec<Capsule>);
+    fn links_at(&self, t_s: f64, out: &mut Vec<TruthCapsule>);
 }
 
 /// Minimum signed distance between the body `body` and the robot swept over [t0, t1].
-pub fn min_distance_swept(body: &[Capsule], robot: &dyn RobotTrack, t0: f64, t1: f64, scratch: &mut [Vec<Capsule>; 2]) -> f64 {
+pub fn min_distance_swept(
+    body: &[TruthCapsule],
+    robot: &dyn RobotTrack,
+    t0: f64,
+    t1: f64,
+    scratch: &mut [Vec<TruthCapsule>; 2],
+) -> f64 {
     let n = SWEEP_SUBSTEPS + 2;
     let mut best = f64::INFINITY;
     robot.links_at(t0, &mut scratch[0]);
@@ -127,11 +151,11 @@ pub fn min_distance_swept(body: &[Capsule], robot: &dyn RobotTrack, t0: f64, t1:
         robot.links_at(t, &mut scratch[1]);
         let (prev, cur) = (&scratch[0], &scratch[1]);
         for (l0, l1) in prev.iter().zip(cur.iter()) {
-            let travel = crate::skeleton::dist3(&l0.a, &l1.a).max(crate::skeleton::dist3(&l0.b, &l1.b));
-            let inflated = Capsule { a: l0.a, b: l0.b, r: l0.r + 0.5 * travel };
-            let inflated1 = Capsule { a: l1.a, b: l1.b, r: l1.r + 0.5 * travel };
+            let travel = dist(&l0.a, &l1.a).max(dist(&l0.b, &l1.b));
+            let inflated = TruthCapsule { a: l0.a, b: l0.b, r: l0.r + 0.5 * travel };
+            let inflated1 = TruthCapsule { a: l1.a, b: l1.b, r: l1.r + 0.5 * travel };
             for c in body {
-                best = best.min(capsule_distance(c, &inflated)).min(capsule_distance(c, &inflated1));
+                best = best.min(truth_capsule_distance(c, &inflated)).min(truth_capsule_distance(c, &inflated1));
             }
         }
         scratch.swap(0, 1);
