@@ -34,6 +34,11 @@
 //! reaches them (34 of 61 slots); far 3.62 → 3.61 µs and near 49.7 → 50.6 µs in the same runs
 //! (no contact: every slot is searched either way).
 //!
+//! Geometry kernel moved into `geom`, shapes as parry3d values (2026-12-16 20:20–20:33, Intel
+//! Xeon family 6 model 167, load 7.6–9.3; `main` 66bc5b7 and branch `geom` built first and run
+//! alternately, four runs each, median of criterion's medians; details in `benches/README.md`):
+//! far 7.16 → 6.87 µs wall, 3.58 → 3.58 µs CPU; near 99.8 → 98.4 µs wall, 49.1 → 49.4 µs CPU.
+//!
 //! `near` makes 430 exact cone–capsule distance queries per evaluation (printed on stderr).
 //! Targets (issue 5): far ≤ 5 µs, near ≤ 60 µs median.
 
