@@ -24,7 +24,7 @@
 //!   put all of them in it. Conversions round to nearest (≤ 2⁻²⁴ relative per coordinate,
 //!   0.12 µm at 2 m); boxes and bounding spheres handed to parry are rounded outward.
 //!
-//! # Distances (never over-estimated beyond f64 rounding)
+//! # Distances and their errors
 //! * [`dist_segment_segment`], [`closest_params_segment_segment`]: closest points of two
 //!   segments (Ericson, *Real-Time Collision Detection* §5.1.9 — the routine parry's
 //!   `closest_points_segment_segment` implements too), evaluated at points of both segments.
@@ -32,14 +32,20 @@
 //!   (a few ulps of the coordinates: < 1e-14 m for a cell within 10 m of its origin), and it
 //!   is exact when the closest points are found exactly. One difference to parry's routine:
 //!   two segments are treated as parallel when `a·e − b² ≤ 1e-14·a·e` (sin² of the angle
-//!   ≤ 1e-14), where parry uses `f32::EPSILON` and a 4-ulp test; for such pairs the clamped
-//!   procedure then starts from `s = 0`, which is exact for parallel segments and over-estimates
-//!   by at most `|d1|·1e-7` otherwise (0.1 µm for a 1 m link).
-//! * [`dist_point_segment`], [`closest_param_point_segment`]: projection on the segment, clamped;
+//!   ≤ 1e-14), where parry3d uses `a·e − b² ≤ f32::EPSILON` or a 4-ulp test (angles up to ≈ 7e-4 rad
+//!   for 1 m segments, more for shorter ones). For
+//!   such pairs the clamped procedure starts from `s = 0`, which is exact for parallel segments.
+//!   Otherwise it is exact for segment 1 replaced by its projection `s ↦ p1 + s (d1·n) n` on the
+//!   direction `n` of segment 2, which moves no point by more than `|d1⊥| = √((a·e − b²)/e)`;
+//!   so it over-estimates by at most `2|d1⊥| ≤ 2e-7·|d1|` (0.2 µm for a 1 m link). The decision
+//!   does not subtract this (nor the rounding): both are far below any margin of the cell,
+//!   and subtracting would move the figures of every parallel pair.
+//! * [`dist_point_segment`], [`closest_point_segment`]: projection on the segment, clamped;
 //!   exact up to rounding. A ball–capsule distance is `dist_point_segment − r_ball − r_capsule`.
 //! * Capsule–capsule: `dist_segment_segment − r₁ − r₂`, exact. parry3d 0.31's
-//!   `query::distance` for two `Capsule`s goes through generic GJK and over-estimates (measured
-//!   up to 11 mm on random pairs, `tests/geometry.rs` prints the figure); it is not used.
+//!   `query::distance` for two `Capsule`s goes through generic GJK in f32 and over-estimates
+//!   (up to 11 mm measured on random pairs before; 8.7 mm on the pairs of `tests/geometry.rs`,
+//!   which prints the figure); the decision does not use it.
 //! * [`Aabb::gap`]: a lower bound of the distance between anything inside two boxes.
 //!
 //! Limb cone–capsule (a lower bound with a stated error) is in [`crate::collision`]. Each
@@ -118,7 +124,7 @@ pub fn is_finite3(v: &Vec3) -> bool {
 /// Parameter `t ∈ [0, 1]` of the point of segment `a`–`b` closest to `p` (0 for a point
 /// segment).
 #[inline]
-pub fn closest_param_point_segment(p: &Vec3, a: &Vec3, b: &Vec3) -> f64 {
+fn closest_param_point_segment(p: &Vec3, a: &Vec3, b: &Vec3) -> f64 {
     let ab = sub(*b, *a);
     let l2 = dot(ab, ab);
     if l2 > 0.0 { (dot(sub(*p, *a), ab) / l2).clamp(0.0, 1.0) } else { 0.0 }

@@ -392,10 +392,6 @@ impl HazardEngine {
         })
     }
 
-    /// The robot model.
-    pub fn model(&self) -> &RobotModel {
-        &self.model
-    }
     /// The settings.
     pub fn settings(&self) -> &HazardSettings {
         &self.settings
