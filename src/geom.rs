@@ -35,9 +35,12 @@
 //!   ≤ 1e-14), where parry3d uses `a·e − b² ≤ f32::EPSILON` or a 4-ulp test (angles up to ≈ 7e-4 rad
 //!   for 1 m segments, more for shorter ones). For
 //!   such pairs the clamped procedure starts from `s = 0`, which is exact for parallel segments.
-//!   Otherwise it is exact for segment 1 replaced by its projection `s ↦ p1 + s (d1·n) n` on the
-//!   direction `n` of segment 2, which moves no point by more than `|d1⊥| = √((a·e − b²)/e)`;
-//!   so it over-estimates by at most `2|d1⊥| ≤ 2e-7·|d1|` (0.2 µm for a 1 m link). The decision
+//!   Otherwise, let segment 1' be segment 1 projected on the direction `n` of segment 2,
+//!   `s ↦ p1 + s (d1·n) n`: it moves no point by more than `|d1⊥| = √((a·e − b²)/e)`, so the
+//!   true distance is ≥ the parallel pair's minus `|d1⊥|`; and the result (the distance of `p1`
+//!   to segment 2, or of an end of segment 2 to segment 1) is ≤ the parallel pair's plus
+//!   `|d1⊥|`, since for parallel segments those points realise the minimum. So it
+//!   over-estimates by at most `2|d1⊥| ≤ 2e-7·|d1|` (0.2 µm for a 1 m link). The decision
 //!   does not subtract this (nor the rounding): both are far below any margin of the cell,
 //!   and subtracting would move the figures of every parallel pair.
 //! * [`dist_point_segment`], [`closest_point_segment`]: projection on the segment, clamped;

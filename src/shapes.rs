@@ -82,15 +82,15 @@ impl LimbCone {
     /// Support point (furthest point along `dir`) of the hull, in f64. A zero direction gives `a`.
     #[inline]
     pub fn support(&self, dir: &Vec3) -> Vec3 {
-        let n = (dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2]).sqrt();
+        let n = geom::norm3(dir);
         if !(n > 0.0) {
             return self.a;
         }
         let u = [dir[0] / n, dir[1] / n, dir[2] / n];
-        let sa = self.a[0] * u[0] + self.a[1] * u[1] + self.a[2] * u[2] + self.ra;
-        let sb = self.b[0] * u[0] + self.b[1] * u[1] + self.b[2] * u[2] + self.rb;
+        let sa = geom::dot(self.a, u) + self.ra;
+        let sb = geom::dot(self.b, u) + self.rb;
         let (c, r) = if sa >= sb { (self.a, self.ra) } else { (self.b, self.rb) };
-        [c[0] + r * u[0], c[1] + r * u[1], c[2] + r * u[2]]
+        geom::add(c, geom::scale(u, r))
     }
 
     /// Bounding box.

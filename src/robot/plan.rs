@@ -19,7 +19,7 @@
 use nalgebra::{SMatrix, SVector, Vector3};
 
 use super::{Frame, MAX_JOINTS, RobotModel};
-use crate::skeleton::Vec3;
+use crate::geom::Vec3;
 use crate::wire::{MAX_PLAN_STEPS, RobotState};
 
 /// Settings of the pick-and-place plan (defaults: the cell layout of the project brief).
@@ -301,8 +301,8 @@ impl Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::dist3;
     use crate::robot::tests::ur5e;
-    use crate::skeleton::dist3;
 
     #[test]
     fn keyframes_reach_pick_and_place_with_the_tool_down() {
