@@ -21,8 +21,8 @@
 //!   argument (parry's "shapes are values, poses are arguments");
 //!   [`crate::shapes::Sphere::to_parry`] a [`parry3d::shape::Ball`] and its pose; and
 //!   [`crate::shapes::LimbCone`] implements parry's `Shape`. A user who keeps a parry scene can
-//!   put all of them in it. Conversions round to nearest (≤ 2⁻²⁴ relative per coordinate,
-//!   0.12 µm at 2 m); boxes and bounding spheres handed to parry are rounded outward.
+//!   put all of them in it. Points are rounded to the nearest f32 (≤ 2⁻²⁴ relative per
+//!   coordinate, 0.12 µm at 2 m); radii, boxes and bounding spheres are rounded outward.
 //!
 //! # Distances and their errors
 //! * [`dist_segment_segment`], [`closest_params_segment_segment`]: closest points of two
@@ -203,9 +203,10 @@ pub struct Capsule {
 }
 
 impl Capsule {
-    /// The same capsule as a parry3d value in the cell frame (pose: identity), rounded to f32.
+    /// The same capsule as a parry3d value in the cell frame (pose: identity): ends rounded to
+    /// the nearest f32, the radius up.
     pub fn to_parry(&self) -> parry3d::shape::Capsule {
-        parry3d::shape::Capsule::new(to_parry_vector(&self.a), to_parry_vector(&self.b), self.r as f32)
+        parry3d::shape::Capsule::new(to_parry_vector(&self.a), to_parry_vector(&self.b), f32_up(self.r))
     }
 }
 

@@ -423,7 +423,7 @@ impl RobotModel {
                 parry3d::shape::Capsule::new(
                     crate::geom::to_parry_vector(&l.p0),
                     crate::geom::to_parry_vector(&l.p1),
-                    l.radius as f32,
+                    crate::geom::f32_up(l.radius),
                 )
             })
             .collect();
