@@ -38,7 +38,7 @@
 
 use std::collections::VecDeque;
 
-use crate::eval::hazard_score::{self, Capsule as TruthCapsule, RobotTrack};
+use crate::eval::hazard_score::{self, RobotTrack, TruthCapsule};
 use crate::pipeline::{ForecastStage, HazardStage, Pipeline};
 use crate::robot::follower::{Follower, FollowerError, FollowerSettings};
 use crate::robot::plan::Plan;
@@ -345,7 +345,7 @@ pub fn simulate<F: ForecastStage, H: HazardStage>(
             for c in caps[1].iter().take(nl) {
                 let rc = TruthCapsule { a: c.a, b: c.b, r: c.r };
                 for b in &body {
-                    sep = sep.min(hazard_score::capsule_distance(b, &rc));
+                    sep = sep.min(hazard_score::truth_capsule_distance(b, &rc));
                 }
             }
             r.separation_m = sep;

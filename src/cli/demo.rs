@@ -296,9 +296,9 @@ fn body_robot_separation(robot: &RobotModel, pred: &Prediction, rs: &RobotState)
     robot.capsules_into(&q, &mut caps);
     let mut best = f64::INFINITY;
     for c in caps.iter().take(robot.n_links()) {
-        let rc = hazard_score::Capsule { a: c.a, b: c.b, r: c.r };
+        let rc = hazard_score::TruthCapsule { a: c.a, b: c.b, r: c.r };
         for b in &body {
-            best = best.min(hazard_score::capsule_distance(b, &rc));
+            best = best.min(hazard_score::truth_capsule_distance(b, &rc));
         }
     }
     best
