@@ -73,7 +73,7 @@ pub struct SsmSettings {
     /// Absolute slack of the surprise monitor's spheres, m (interpolation between steps).
     pub surprise_tolerance_m: f64,
     /// The monitor's detection time in frame intervals (added to T_r + T_s for the predicted
-    /// rule's horizon).
+    /// rule's horizon; default 1: every frame is checked).
     pub surprise_detection_frames: f64,
     /// Least time the ISO rule stays in force after the forecast stopped being trusted, s (at
     /// least T_r + T_s whatever this says).
@@ -96,7 +96,7 @@ impl Default for SsmSettings {
             max_human_accel_mps2: 5.0,
             surprise_history: 4,
             surprise_tolerance_m: 0.01,
-            surprise_detection_frames: 2.0,
+            surprise_detection_frames: 1.0,
             iso_latch_min_s: 0.0,
         }
     }

@@ -36,7 +36,6 @@
 //! xoshiro256** generator, no platform-dependent randomness). Person k's motion depends only on
 //! the seed, k and its height.
 
-
 pub mod surprise;
 
 use crate::geom::{Vec3, add, cross, dot, lerp, norm3, scale, sub, unit_or};
