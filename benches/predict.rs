@@ -4,9 +4,13 @@
 //! real sizes, which is all the timing depends on. Inputs are seeded (motion seed 5).
 //!
 //! Ids:
-//! * `predict/step`        — the whole per-frame stage, fast phase, u = 1 (validate → angles →
+//! * `predict/step`        — the whole per-frame stage with the seed's method, fast phase, u = 1 (validate → angles →
 //!   window → banded DTW → B_i → 61 contracted products → 60 back-transforms → σ).
-//! * `predict/step_exact`  — the same with the exact phase matcher (u = 1).
+//! * `predict/step_ensemble` — the same stage with the sidecar's default forecaster, the
+//!   per-cycle replay ensemble (`forewarn::ensemble`) over nine recorded cycles of 2,460
+//!   frames: nine banded DTW steps, nine replays of 60 steps, mean and spread. Target: ≤ 2×
+//!   `predict/step` in the same run.
+//! * `predict/step_exact`  — the seed's method with the exact phase matcher (u = 1).
 //! * `predict/contract`    — the 61 products x · Bmat of one update (f32, transposed: what
 //!   `step` uses); `predict/contract_f64` — the same with the plain f64 column-major product.
 //! * `phase/fast`          — one banded streaming step (+ coarse rows / re-localisation when due).
@@ -78,15 +82,20 @@ use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use forewarn::phase::{AngleWindow, PhaseMatcher, PhaseMode, PhaseSettings};
 use forewarn::predict::testkit;
-use forewarn::predict::{Predictor, PredictorSettings, contract, contract_t32, transpose_pad};
+use forewarn::predict::{Predictor, PredictorMethod, PredictorSettings, contract, contract_t32, transpose_pad};
 use forewarn::wire::PoseFrame;
 
 const RATE: f64 = 60.0;
 const PERIOD_S: f64 = 41.0; // n = 2,460 → extended reference 2,700
 
 fn setup() -> (forewarn::model::Model, Vec<PoseFrame>) {
-    let model = testkit::task_model(RATE, PERIOD_S, 4.0, 1.0);
+    let mut model = testkit::task_model(RATE, PERIOD_S, 4.0, 1.0);
     assert_eq!(model.extended_len(), 2700);
+    // the ensemble's members: nine recorded cycles, as many as the bundled synthetic model has
+    let rec = testkit::motion(RATE, PERIOD_S, 9, 0.1, 0.05, 0.002, 11);
+    let n = rec.poses.len() / 9;
+    model.cycles = rec.poses.chunks(n).filter(|c| c.len() == n).map(|c| c.to_vec()).collect();
+    assert_eq!(model.cycles.len(), 9);
     let mo = testkit::motion(RATE, PERIOD_S, 2, 0.1, 0.05, 0.002, 5);
     let frames = testkit::frames(&mo.poses, RATE, 1, 1_000_000_000);
     (model, frames)
@@ -113,8 +122,12 @@ fn bench_step<M: Measurement>(c: &mut Criterion<M>, group: &str) {
     let (model, frames) = setup();
     let mut g = c.benchmark_group(group);
     g.warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(4));
-    for (name, mode) in [("step", PhaseMode::Fast), ("step_exact", PhaseMode::Exact)] {
-        let s = PredictorSettings { phase_mode: mode, ..PredictorSettings::default() };
+    for (name, mode, method) in [
+        ("step", PhaseMode::Fast, PredictorMethod::Seed),
+        ("step_ensemble", PhaseMode::Fast, PredictorMethod::Ensemble),
+        ("step_exact", PhaseMode::Exact, PredictorMethod::Seed),
+    ] {
+        let s = PredictorSettings { phase_mode: mode, method, ..PredictorSettings::default() };
         let mut p = Predictor::new(&model, &s).unwrap();
         let mut feed = Feed { frames: &frames, i: 0, dt_ns: (1e9 / RATE) as u64 };
         for _ in 0..600 {

@@ -164,6 +164,15 @@ impl Default for RawLog {
     }
 }
 
+/// `[predictor]`: which forecaster the sidecar runs.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawPredictor {
+    /// `ensemble` (the per-cycle replay ensemble, the default: the best held-out SEE measured,
+    /// docs/eval.md) or `seed` (the seed paper's regression collection).
+    pub method: crate::predict::PredictorMethod,
+}
+
 /// The configuration file as read, before checking.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -187,6 +196,8 @@ pub struct RawConfig {
     pub watchdog: RawWatchdog,
     /// Logging.
     pub log: RawLog,
+    /// Forecaster (`[predictor]`).
+    pub predictor: RawPredictor,
     /// Hazard stage (`[hazard]`, `[hazard.shapes]`, `[hazard.ssm]`; see
     /// [`crate::hazard::HazardSettings`]).
     pub hazard: HazardSettings,
@@ -204,6 +215,7 @@ impl Default for RawConfig {
             ipc: RawIpc::default(),
             watchdog: RawWatchdog::default(),
             log: RawLog::default(),
+            predictor: RawPredictor::default(),
             hazard: HazardSettings::default(),
         }
     }
@@ -279,6 +291,10 @@ pub struct Overrides {
     /// `predicted` (the monitored person's predicted reach, with an ISO fallback).
     #[arg(long, value_name = "RULE")]
     pub human_speed: Option<crate::ssm::HumanSpeedRule>,
+    /// `predictor.method`: `ensemble` (the per-cycle replay ensemble, the default) or `seed`
+    /// (the seed paper's regression collection).
+    #[arg(long, value_name = "METHOD")]
+    pub predictor_method: Option<crate::predict::PredictorMethod>,
 }
 
 /// Checked settings of the sidecar.
@@ -310,6 +326,8 @@ pub struct Settings {
     pub person_forget: Duration,
     /// Counter log interval.
     pub stats_interval: Duration,
+    /// The forecaster.
+    pub predictor_method: crate::predict::PredictorMethod,
     /// Hazard-stage settings (checked).
     pub hazard: HazardSettings,
 }
@@ -416,6 +434,9 @@ impl RawConfig {
         if let Some(v) = o.stats_interval_s {
             self.log.stats_interval_s = v;
         }
+        if let Some(v) = o.predictor_method {
+            self.predictor.method = v;
+        }
         if let Some(v) = o.human_speed {
             self.hazard.ssm.human_speed = v;
         }
@@ -501,6 +522,7 @@ impl RawConfig {
             heartbeat_period: Duration::from_secs_f64(1.0 / hz),
             person_forget: Duration::from_secs_f64(forget),
             stats_interval: Duration::from_secs_f64(stats),
+            predictor_method: self.predictor.method,
             hazard: self.hazard.clone(),
         })
     }

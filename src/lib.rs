@@ -19,6 +19,7 @@ pub mod cell;
 pub mod clock;
 pub mod collision;
 pub mod config;
+pub mod ensemble;
 pub mod eval;
 pub mod fit;
 pub mod forecast;

@@ -18,7 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::skeleton::{Angles, Lengths, NUM_CHANNELS, NUM_JOINTS};
+use crate::skeleton::{Angles, Lengths, NUM_CHANNELS, NUM_JOINTS, Pose};
 
 /// How uncertainty was obtained for a model collection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -96,6 +96,14 @@ pub struct Model {
     pub uncertainty: UncertaintyMethod,
     /// Provenance.
     pub provenance: Provenance,
+    /// The recorded cycles the reference was built from, at `rate_hz`, joint positions in the
+    /// cell frame (m): the members of the run-time replay ensemble
+    /// ([`crate::ensemble`]). Empty for a format-1 file (the seed's method only).
+    pub cycles: Vec<Vec<Pose>>,
+    /// Scale of the ensemble's spread, calibrated at fit time by leave-one-cycle-out
+    /// ([`crate::fit::ensemble::calibrate`]) so that z = 3 balls hold the target share of
+    /// held-out joints; 1 when not calibrated.
+    pub ensemble_sigma_scale: f64,
 }
 
 /// The skeleton this build of forewarn understands.
@@ -154,6 +162,17 @@ impl Model {
         }
         if self.models.is_empty() {
             return bad("the collection has no models");
+        }
+        for (i, c) in self.cycles.iter().enumerate() {
+            if c.len() < 2 {
+                return Err(ModelInvalid(format!("recorded cycle {i} has {} frames (need ≥ 2)", c.len())));
+            }
+            if !c.iter().flatten().flatten().all(|x| x.is_finite()) {
+                return Err(ModelInvalid(format!("recorded cycle {i} contains non-finite positions")));
+            }
+        }
+        if !(self.ensemble_sigma_scale.is_finite() && self.ensemble_sigma_scale > 0.0) {
+            return Err(ModelInvalid(format!("ensemble_sigma_scale {} must be finite and > 0", self.ensemble_sigma_scale)));
         }
         let mut last = None;
         for (i, m) in self.models.iter().enumerate() {

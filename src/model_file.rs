@@ -3,7 +3,7 @@
 //! Written by `forewarn fit`, read by `run`, `eval`, `inspect` and the tests. Loading a
 //! 1,350-model file is one read, one CRC pass and a copy of the arrays (milliseconds).
 //!
-//! # Format, version 1 (all integers and floats little-endian)
+//! # Format, version 2 (all integers and floats little-endian)
 //! | offset | size | content |
 //! |---|---|---|
 //! | 0 | 8 | magic `FWMODEL\0` |
@@ -16,7 +16,15 @@
 //! Payload: the reference (n × 30 f64, frame-major, then joint, then axis: `t·30 + 3j + v`), the
 //! reference spread (same), then per model: `newest` (u32), `sweeps` (u32), `objective` (f64),
 //! `b` (900 values, `b[p + 30 q]`), `sigma_angle` (k·30), `sigma_m` (k·10), the last three in the
-//! header's precision.
+//! header's precision; then (version 2) the recorded cycles of the run-time ensemble
+//! ([`Model::cycles`]): for each cycle in the header's `cycle_lengths`, its frames' positions
+//! (`t·30 + 3j + v`, m) in the header's precision (f32 rounds a position by < 0.1 µm).
+//!
+//! # Versions
+//! Version 2 (2026-12-20) adds the recorded cycles and the ensemble's spread scale
+//! (`cycle_lengths`, `ensemble_sigma_scale` in the header). A version-1 file still loads, with no
+//! cycles: the seed's method runs on it, and the ensemble (the sidecar's default method) refuses
+//! it with a message that says how to refit ([`crate::predict::PredictorError::NoCycles`]).
 //!
 //! # Precision
 //! [`Precision::F32`] (the default) stores the per-model arrays as f32: a relative rounding of at
@@ -40,8 +48,10 @@ use crate::skeleton::{Lengths, NUM_CHANNELS, NUM_JOINTS};
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"FWMODEL\0";
-/// The format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this build writes.
+pub const FORMAT_VERSION: u32 = 2;
+/// The oldest format version this build reads.
+pub const OLDEST_READABLE_VERSION: u32 = 1;
 const PREFIX: usize = 16;
 
 /// Storage precision of the per-model arrays.
@@ -103,6 +113,16 @@ pub struct Header {
     pub payload_bytes: u64,
     /// Human-readable payload layout.
     pub layout: String,
+    /// Frames of each recorded cycle stored after the models (version 2; empty in version 1).
+    #[serde(default)]
+    pub cycle_lengths: Vec<usize>,
+    /// The ensemble's spread scale ([`Model::ensemble_sigma_scale`]; 1 in version 1).
+    #[serde(default = "one")]
+    pub ensemble_sigma_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 /// Why a model file could not be written or read.
@@ -142,7 +162,9 @@ pub enum ModelFileError {
         expected: [u8; 8],
     },
     /// A format version this build does not read.
-    #[error("model file format version {found}; this build reads version {supported}")]
+    #[error(
+        "model file format version {found}; this build reads versions 1 to {supported} (refit the model with this build's `forewarn fit`, see models/README.md)"
+    )]
     UnsupportedVersion {
         /// Version in the file.
         found: u32,
@@ -192,9 +214,10 @@ pub enum ModelFileError {
     Invalid(#[from] ModelInvalid),
 }
 
-fn payload_size(n: usize, models: usize, horizon: usize, precision: Precision) -> u64 {
+fn payload_size(n: usize, models: usize, horizon: usize, precision: Precision, cycle_lengths: &[usize]) -> u64 {
     let per_model = 4 + 4 + 8 + precision.bytes() * (NUM_CHANNELS * NUM_CHANNELS + horizon * (NUM_CHANNELS + NUM_JOINTS));
-    (2 * n * NUM_CHANNELS * 8 + models * per_model) as u64
+    let cycles: usize = cycle_lengths.iter().map(|l| l * NUM_CHANNELS * precision.bytes()).sum();
+    (2 * n * NUM_CHANNELS * 8 + models * per_model + cycles) as u64
 }
 
 /// Encodes a model (validated first).
@@ -204,6 +227,7 @@ fn payload_size(n: usize, models: usize, horizon: usize, precision: Precision) -
 pub fn to_bytes(model: &Model, precision: Precision) -> Result<Vec<u8>, ModelFileError> {
     model.validate()?;
     let n = model.reference.len();
+    let cycle_lengths: Vec<usize> = model.cycles.iter().map(Vec::len).collect();
     let header = Header {
         skeleton: model.skeleton.clone(),
         num_joints: NUM_JOINTS,
@@ -221,10 +245,13 @@ pub fn to_bytes(model: &Model, precision: Precision) -> Result<Vec<u8>, ModelFil
         uncertainty: model.uncertainty,
         provenance: model.provenance.clone(),
         precision,
-        payload_bytes: payload_size(n, model.models.len(), model.horizon, precision),
+        payload_bytes: payload_size(n, model.models.len(), model.horizon, precision, &cycle_lengths),
         layout: "reference f64[n][10][3]; spread f64[n][10][3]; per model: newest u32, sweeps u32, objective f64, \
-                 b[900] (b[p + 30 q]), sigma_angle[k][30], sigma_m[k][10] in `precision`; little-endian"
+                 b[900] (b[p + 30 q]), sigma_angle[k][30], sigma_m[k][10] in `precision`; then per recorded cycle \
+                 [cycle_lengths[c]][10][3] positions in `precision`; little-endian"
             .into(),
+        cycle_lengths,
+        ensemble_sigma_scale: model.ensemble_sigma_scale,
     };
     let json = serde_json::to_vec(&header).map_err(|e| ModelFileError::Header { reason: e.to_string() })?;
     let mut out = Vec::with_capacity(PREFIX + json.len() + header.payload_bytes as usize + 4);
@@ -253,6 +280,11 @@ pub fn to_bytes(model: &Model, precision: Precision) -> Result<Vec<u8>, ModelFil
         put(&mut out, &m.b);
         put(&mut out, &m.sigma_angle);
         put(&mut out, &m.sigma_m);
+    }
+    for c in &model.cycles {
+        for p in c {
+            put(&mut out, p.as_flattened());
+        }
     }
     debug_assert_eq!((out.len() - start) as u64, header.payload_bytes);
     let crc = crc32fast::hash(&out);
@@ -318,7 +350,7 @@ fn checked_header(bytes: &[u8]) -> Result<(Header, usize), ModelFileError> {
         return Err(ModelFileError::Truncated { expected: (PREFIX + 4) as u64, actual: len });
     }
     let version = u32_at(bytes, 8);
-    if version != FORMAT_VERSION {
+    if !(OLDEST_READABLE_VERSION..=FORMAT_VERSION).contains(&version) {
         return Err(ModelFileError::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
     }
     let hlen = u32_at(bytes, 12) as usize;
@@ -354,7 +386,10 @@ fn checked_header(bytes: &[u8]) -> Result<(Header, usize), ModelFileError> {
             expected_joints: NUM_JOINTS,
         });
     }
-    let need = payload_size(header.reference_len, header.models, header.horizon, header.precision);
+    if version < 2 && (!header.cycle_lengths.is_empty() || header.ensemble_sigma_scale != 1.0) {
+        return Err(ModelFileError::Header { reason: "a version-1 header carries version-2 fields".into() });
+    }
+    let need = payload_size(header.reference_len, header.models, header.horizon, header.precision, &header.cycle_lengths);
     if need != header.payload_bytes {
         return Err(ModelFileError::Dimensions { expected: need, found: header.payload_bytes });
     }
@@ -427,6 +462,8 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Model, ModelFileError> {
         let sigma_m = read(h.horizon * NUM_JOINTS, &mut at);
         models.push(RegressionModel { newest, b, sigma_angle, sigma_m, objective: f64::from_le_bytes(o), sweeps });
     }
+    let cycles: Vec<Vec<[[f64; 3]; NUM_JOINTS]>> =
+        h.cycle_lengths.iter().map(|&len| frames(read(len * NUM_CHANNELS, &mut at))).collect();
     let model = Model {
         skeleton: h.skeleton,
         rate_hz: h.rate_hz,
@@ -442,6 +479,8 @@ pub fn from_bytes(bytes: &[u8]) -> Result<Model, ModelFileError> {
         models,
         uncertainty: h.uncertainty,
         provenance: h.provenance,
+        cycles,
+        ensemble_sigma_scale: h.ensemble_sigma_scale,
     };
     model.validate()?;
     Ok(model)
@@ -494,6 +533,8 @@ mod tests {
                 forewarn_version: "0.1.0".into(),
                 synthetic: true,
             },
+            cycles: vec![(0..5).map(|t| [[0.1 * t as f64, 0.2, 1.0 + 0.01 * t as f64]; NUM_JOINTS]).collect(); 2],
+            ensemble_sigma_scale: 1.7,
         }
     }
 
@@ -542,9 +583,11 @@ mod tests {
     #[test]
     fn other_version_and_foreign_file_are_named() {
         let mut b = to_bytes(&small_model(), Precision::F32).unwrap();
-        b[8..12].copy_from_slice(&2u32.to_le_bytes());
+        b[8..12].copy_from_slice(&3u32.to_le_bytes());
         match from_bytes(&b) {
-            Err(ModelFileError::UnsupportedVersion { found: 2, supported: 1 }) => {}
+            Err(e @ ModelFileError::UnsupportedVersion { found: 3, supported: 2 }) => {
+                assert!(e.to_string().contains("forewarn fit"), "{e}")
+            }
             other => panic!("{other:?}"),
         }
         assert!(matches!(from_bytes(b"PK\x03\x04 not a model file"), Err(ModelFileError::BadMagic { .. })));
@@ -564,6 +607,36 @@ mod tests {
         let crc = crc32fast::hash(&out);
         out.extend_from_slice(&crc.to_le_bytes());
         out
+    }
+
+    #[test]
+    fn a_version_1_file_loads_without_recorded_cycles() {
+        // a version-1 file: no cycles, no version-2 header fields, version 1 in the prefix
+        let mut m = small_model();
+        m.cycles.clear();
+        m.ensemble_sigma_scale = 1.0;
+        let mut b = with_header(&m, |h| {
+            let o = h.as_object_mut().unwrap();
+            o.remove("cycle_lengths");
+            o.remove("ensemble_sigma_scale");
+        });
+        b[8..12].copy_from_slice(&1u32.to_le_bytes());
+        let n = b.len();
+        let crc = crc32fast::hash(&b[..n - 4]);
+        b[n - 4..].copy_from_slice(&crc.to_le_bytes());
+        let r = from_bytes(&b).unwrap();
+        assert!(r.cycles.is_empty());
+        assert_eq!(r.ensemble_sigma_scale, 1.0);
+        assert_eq!(r.models.len(), m.models.len());
+        // and version 2 keeps the cycles exactly
+        let full = small_model();
+        let r2 = from_bytes(&to_bytes(&full, Precision::F64).unwrap()).unwrap();
+        assert_eq!(r2.cycles, full.cycles);
+        let r3 = from_bytes(&to_bytes(&full, Precision::F32).unwrap()).unwrap();
+        for (a, b) in r3.cycles.iter().flatten().flatten().flatten().zip(full.cycles.iter().flatten().flatten().flatten()) {
+            assert!((a - b).abs() <= 1e-7 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        assert_eq!(r2.ensemble_sigma_scale, 1.7);
     }
 
     #[test]

@@ -565,8 +565,21 @@ impl PhaseMatcher {
     /// # Errors
     /// [`PhaseError`] for an empty model or out-of-range settings.
     pub fn new(model: &Model, settings: &PhaseSettings) -> Result<Self, PhaseError> {
-        let n = model.reference_len();
-        let window = model.window;
+        Self::for_reference(&model.reference, model.window, settings)
+    }
+
+    /// Builds the matcher for any cyclic reference (a model's, or one recorded cycle of the
+    /// run-time ensemble, [`crate::ensemble`]) and window `window`; the extended reference is
+    /// built as [`Model::extended_frame`] does.
+    ///
+    /// # Errors
+    /// [`PhaseError`] for an empty reference or window, or out-of-range settings.
+    pub fn for_reference(
+        reference: &[crate::skeleton::Angles],
+        window: usize,
+        settings: &PhaseSettings,
+    ) -> Result<Self, PhaseError> {
+        let n = reference.len();
         if n == 0 || window == 0 {
             return Err(PhaseError::EmptyModel { reference: n, window });
         }
@@ -595,7 +608,7 @@ impl PhaseMatcher {
         let mut flat = [0.0f64; NUM_CHANNELS];
         let mut padded = [0.0f32; PAD];
         for e in 0..ext_len {
-            if let Some(a) = model.extended_frame(e) {
+            if let Some(a) = reference.get((e % n + n - window % n) % n) {
                 crate::skeleton::flatten_angles(a, &mut flat);
             }
             to_padded(&flat, &mut padded);
@@ -1147,6 +1160,8 @@ mod tests {
                 .collect(),
             uncertainty: UncertaintyMethod::EnsembleClosedForm,
             provenance: Provenance::default(),
+            cycles: Vec::new(),
+            ensemble_sigma_scale: 1.0,
         }
     }
 

@@ -112,6 +112,7 @@ impl<'m> PipelineBuilder<'m> {
     pub fn settings(mut self, settings: &Settings) -> Self {
         self.pipeline = PipelineSettings::from(settings);
         self.hazard = settings.hazard.clone();
+        self.predictor.method = settings.predictor_method;
         self.robot_path = Some(settings.robot_path.clone());
         self
     }

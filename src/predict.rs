@@ -29,7 +29,15 @@
 //! 5. **Window and phase**: each grid slot's joint angles (Eq. 4) go into the ring of the last l
 //!    frames and into the [`crate::phase`] matcher (exact or fast). Until l slots are in,
 //!    `WARMING_UP` and a conservative forecast.
-//! 6. **Model forecast** every `update_every` slots: the match picks the model B_i with the
+//! 6. **Model forecast** every `update_every` slots, by the selected [`PredictorMethod`]:
+//!    * [`PredictorMethod::Ensemble`] (the default): the per-cycle replay ensemble
+//!      ([`crate::ensemble`]) — every recorded cycle of the model matched on its own (fast
+//!      banded DTW), its motion after the match replayed from the observed pose, the
+//!      cost-weighted mean as the forecast and the members' spread (calibrated at fit time) as
+//!      σ. No member with a good match → `PHASE_MATCH_POOR`, conservative. Steps 7 and 9 below
+//!      belong to the seed's method (the replay is anchored at the observed pose by
+//!      construction, and a member that says "stays" is one of the hypotheses).
+//!    * [`PredictorMethod::Seed`], the seed's method: the match picks the model B_i with the
 //!    cyclically nearest `newest`; for each of the last k window frames `y = x · Bmat` (the
 //!    last k response rows are the future); the back-transform (faithful
 //!    [`skeleton::from_angles`] or [`skeleton::from_angles_normalized`]) with the model's bone
@@ -104,9 +112,36 @@ pub enum Anchor {
     Hip,
 }
 
+/// Which forecaster makes the model forecast (step 6 of the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PredictorMethod {
+    /// The per-cycle replay ensemble ([`crate::ensemble`]): the best held-out SEE measured
+    /// (docs/eval.md), the default. Needs a model with recorded cycles (file format 2).
+    #[default]
+    Ensemble,
+    /// The seed's method: phase match → the nearest regression model B_i → contracted product →
+    /// back-transform (exact with `phase_mode = Exact`, as published).
+    Seed,
+}
+
+impl PredictorMethod {
+    /// The config / command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ensemble => "ensemble",
+            Self::Seed => "seed",
+        }
+    }
+}
+
 /// Settings of the predictor. `Default` gives the values documented per field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PredictorSettings {
+    /// The forecaster (default [`PredictorMethod::Ensemble`]).
+    pub method: PredictorMethod,
+    /// Settings of the ensemble method.
+    pub ensemble: crate::ensemble::EnsembleSettings,
     /// Exact or fast phase matching (default fast).
     pub phase_mode: PhaseMode,
     /// Phase matcher settings; `None` = [`PhaseSettings::for_model`] with `phase_mode`.
@@ -148,6 +183,8 @@ pub struct PredictorSettings {
 impl Default for PredictorSettings {
     fn default() -> Self {
         Self {
+            method: PredictorMethod::Ensemble,
+            ensemble: crate::ensemble::EnsembleSettings::default(),
             phase_mode: PhaseMode::Fast,
             phase: None,
             update_every: 1,
@@ -180,6 +217,9 @@ pub enum PredictorError {
     /// The phase matcher could not be built.
     #[error(transparent)]
     Phase(#[from] PhaseError),
+    /// The ensemble could not be built (e.g. a model without recorded cycles).
+    #[error(transparent)]
+    Ensemble(#[from] crate::ensemble::EnsembleError),
     /// A predictor setting is out of range.
     #[error("predictor setting {name} = {value} is out of range ({why})")]
     Setting {
@@ -256,6 +296,12 @@ pub struct Predictor {
     matcher: PhaseMatcher,
     win: AngleWindow,
     last_match: PhaseMatch,
+    /// Frames of the cycle `last_match` refers to (the model's reference, or an ensemble member).
+    last_match_len: usize,
+    /// The replay ensemble (method ensemble), else `None`.
+    ensemble: Option<crate::ensemble::Ensemble>,
+    /// The grid slot before `slot_pose` (the ensemble's observed velocity).
+    prev_slot_pose: Pose,
     // output
     out: Forecast,
     // model forecast: index 0 = anchor at mf_ns, s = future step s − 1
@@ -579,6 +625,10 @@ impl Predictor {
             }
             None => PhaseSettings::for_model(model, s.phase_mode),
         };
+        let ensemble = match s.method {
+            PredictorMethod::Ensemble => Some(crate::ensemble::Ensemble::new(model, &phase, &s.ensemble)?),
+            PredictorMethod::Seed => None,
+        };
         let matcher = PhaseMatcher::new(model, &phase)?;
         let k = model.horizon;
         let mut bt32 = Vec::with_capacity(model.models.len() * NUM_CHANNELS * BT_STRIDE);
@@ -608,6 +658,9 @@ impl Predictor {
             matcher,
             win: AngleWindow::new(model.window),
             last_match: PhaseMatch::NONE,
+            last_match_len: model.reference_len(),
+            ensemble,
+            prev_slot_pose: NO_POSE,
             out: Forecast::with_capacity(k),
             mf_poses: vec![NO_POSE; k + 1],
             mf_sigma: vec![[0.0; NUM_JOINTS]; k + 1],
@@ -685,6 +738,9 @@ impl Predictor {
     fn reset_window(&mut self) {
         self.win.clear();
         self.matcher.reset();
+        if let Some(e) = self.ensemble.as_mut() {
+            e.reset();
+        }
         self.mf_valid = false;
         self.have_slot = false;
         self.slots_since_pred = 0;
@@ -846,7 +902,8 @@ impl Predictor {
             }
         }
         self.out.phase_index = self.last_match.index;
-        self.out.phase = if self.n > 0 { self.last_match.phase as f64 / self.n as f64 } else { 0.0 };
+        self.out.phase =
+            if self.last_match_len > 0 { self.last_match.phase as f64 / self.last_match_len as f64 } else { 0.0 };
         self.out.match_cost = self.last_match.cost;
         self.out.model_index = self.mf_model;
         self.out.steps = self.horizon;
@@ -1010,9 +1067,13 @@ impl Predictor {
             let alpha = (2.0 * self.dt_s).min(1.0);
             self.speed_ema += alpha * (speed - self.speed_ema);
         }
+        self.prev_slot_pose = if self.have_slot { self.slot_pose } else { *pose };
         self.slot_pose = *pose;
         self.win.push(&skeleton::flat_angles(pose));
-        self.matcher.observe(&self.win);
+        match self.ensemble.as_mut() {
+            Some(e) => e.observe(&self.win),
+            None => self.matcher.observe(&self.win),
+        }
         self.slots_since_pred = self.slots_since_pred.saturating_add(1);
     }
 
@@ -1024,6 +1085,10 @@ impl Predictor {
     /// Phase match → B_i → contracted product → back-transform → `mf_*` (anchored at the
     /// newest slot).
     fn predict_model(&mut self) {
+        if self.ensemble.is_some() {
+            self.predict_ensemble();
+            return;
+        }
         let pm = self.matcher.current();
         self.last_match = pm;
         self.slots_since_pred = 0;
@@ -1090,6 +1155,34 @@ impl Predictor {
         self.mf_valid = true;
         self.mf_model = mi;
         self.counters.predictions += 1;
+    }
+
+    /// The ensemble's forecast → `mf_*` (anchored at the newest slot); its best member's match
+    /// is the reported one.
+    fn predict_ensemble(&mut self) {
+        self.slots_since_pred = 0;
+        self.alt_valid = false;
+        let anchor = self.slot_pose;
+        let prev = self.prev_slot_pose;
+        let Some(e) = self.ensemble.as_mut() else { return };
+        let (bi, best) = e.best_match();
+        self.last_match = best;
+        self.last_match_len = e.cycle_len(bi);
+        if let Some(p0) = self.mf_poses.get_mut(0) {
+            *p0 = anchor;
+        }
+        if let Some(s0) = self.mf_sigma.get_mut(0) {
+            *s0 = [0.0; NUM_JOINTS];
+        }
+        match e.forecast(&anchor, &prev, &mut self.mf_poses, &mut self.mf_sigma) {
+            Some((mi, _)) => {
+                self.mf_ns = self.slot_ns;
+                self.mf_valid = true;
+                self.mf_model = mi;
+                self.counters.predictions += 1;
+            }
+            None => self.mf_valid = false,
+        }
     }
 
     /// The reference cycle's continuation from `phase` at unit speed, anchored at the newest
@@ -1465,6 +1558,8 @@ pub mod testkit {
                 synthetic: true,
                 ..Provenance::default()
             },
+            cycles: Vec::new(),
+            ensemble_sigma_scale: 1.0,
         };
         let n = model.reference_len();
         let d = NUM_CHANNELS;
@@ -1573,7 +1668,10 @@ pub mod testkit {
         let lengths = skeleton::median_lengths(&poses);
         let window = (window_s * rate_hz).round() as usize;
         let horizon = (horizon_s * rate_hz).round() as usize;
-        ridge_model(reference, vec![[[0.02; 3]; NUM_JOINTS]; n], lengths, rate_hz, window, horizon, 2, 1e-3)
+        let mut m = ridge_model(reference, vec![[[0.02; 3]; NUM_JOINTS]; n], lengths, rate_hz, window, horizon, 2, 1e-3);
+        // the replay ensemble's members: the nominal cycle and two of different amplitude
+        m.cycles = [0.95, 1.0, 1.05].iter().map(|&a| (0..n).map(|t| task_pose(t as f64 / n as f64, a)).collect()).collect();
+        m
     }
 }
 
@@ -1675,7 +1773,8 @@ mod tests {
         let mo = motion(30.0, 3.0, 4, 0.0, 0.0, 0.0, 3);
         let fr = frames(&mo.poses, 30.0, 1, 1_000_000_000);
         // Offset: step 0 is continuous with the observed pose.
-        let mut p = Predictor::new(&m, &PredictorSettings { anchor: Anchor::Offset, ..PredictorSettings::default() }).unwrap();
+        let seed = PredictorSettings { method: PredictorMethod::Seed, ..PredictorSettings::default() };
+        let mut p = Predictor::new(&m, &PredictorSettings { anchor: Anchor::Offset, ..seed.clone() }).unwrap();
         for f in &fr {
             let out = p.step(f, f.stamp_ns);
             if out.reasons & reason::CONSERVATIVE_FORECAST == 0 {
@@ -1686,7 +1785,7 @@ mod tests {
         assert!(p.counters().predictions > 100);
         // Hip (the default): every predicted step has its hip at the observed hip.
         assert_eq!(PredictorSettings::default().anchor, Anchor::Hip);
-        let mut p = Predictor::new(&m, &PredictorSettings::default()).unwrap();
+        let mut p = Predictor::new(&m, &seed).unwrap();
         let mut model_forecasts = 0;
         for f in &fr {
             let out = p.step(f, f.stamp_ns);

@@ -537,6 +537,8 @@ pub fn builtin_synthetic_model() -> Result<crate::model::Model, ModelLoadError> 
     let window = (4.0 * rate).round() as usize;
     let horizon = (1.0 * rate).round() as usize;
     let mut model = crate::predict::testkit::ridge_model(mean, spread, lengths, rate, window, horizon, 2, 1e-3);
+    let recorded: Vec<&[crate::skeleton::Pose]> = cycles.iter().filter_map(|&(a, b)| track.frames.get(a..b)).collect();
+    crate::fit::ensemble::attach(&mut model, &recorded, 3.0, 0.995);
     model.provenance.synthetic = true;
     model.provenance.settings = format!(
         "built-in: synthetic default recording ({} cycles at {rate} Hz), ridge collection l = {window}, k = {horizon}, m = 2, lambda = 1e-3",

@@ -157,42 +157,6 @@ fn displacement_replay_does_not_jump_across_the_end_of_a_walking_cycle() {
 }
 
 #[test]
-fn ensemble_replay_follows_the_reference_cycle_that_matches() {
-    // two recorded cycles of a forward reach: one reaches 0.5 m in 40 frames, the other 0.2 m
-    // in 40 frames. The held-out cycle is the long reach: the cost-weighted ensemble must follow
-    // it far better than the replay of the two cycles' mean, and its spread is never below the
-    // floor.
-    use forewarn::eval::forecasters::{EnsembleReplay, ReplayMode};
-    let base = standing_pose();
-    let reach = |amp: f64| -> Vec<Pose> {
-        (0..40)
-            .map(|i| {
-                let a = amp * (i as f64 / 39.0 * std::f64::consts::PI).sin();
-                let mut p = base;
-                p[8][1] += 0.4 * a;
-                p[9][1] += a;
-                p[9][2] += 0.3 * a;
-                p
-            })
-            .collect()
-    };
-    let (long, short) = (reach(0.5), reach(0.2));
-    let mode = ReplayMode::Tempo { tau: 12.0, lag: 9 };
-    let floor = 0.002;
-    let mut ens = EnsembleReplay::new(&[&long, &short], 15, mode, floor).expect("ensemble");
-    let mean = forecasters::build_reference(&[&long, &short]).expect("reference");
-    let mut rp = PhaseReplay::with_mode(mean, 15, mode);
-    let k = 10;
-    let se = metrics::score_cycle(&mut ens, &long, 15, k, &[k]);
-    let sm = metrics::score_cycle(&mut rp, &long, 15, k, &[k]);
-    let (e, m) = (stats::summarize(&se.see[0]).median, stats::summarize(&sm.see[0]).median);
-    assert!(e < 0.5 * m, "ensemble {e} vs mean-reference replay {m}");
-    for s in 0..k {
-        assert!(se.residuals.sigma[s].iter().all(|sg| *sg >= floor * (s + 1) as f64 - 1e-12));
-    }
-}
-
-#[test]
 fn subsequence_dtw_finds_the_matching_segment() {
     let r: Vec<[f64; 30]> = (0..50).map(|i| [i as f64 * 0.1; 30]).collect();
     let w: Vec<[f64; 30]> = (20..30).map(|i| [i as f64 * 0.1; 30]).collect();
@@ -387,7 +351,7 @@ fn end_to_end_on_a_few_hdm05_clips() {
             Method::ConstantVelocity,
             Method::DampedVelocity,
             Method::PhaseReplayTempo,
-            Method::PhaseReplayEnsemble,
+            Method::Forewarn,
             Method::ForewarnSeed,
         ],
         max_sweeps: 100,
@@ -405,7 +369,7 @@ fn end_to_end_on_a_few_hdm05_clips() {
     )
     .expect("robot");
     let o = RunOptions {
-        primary: Method::PhaseReplayEnsemble,
+        primary: Method::Forewarn,
         sweep_rank: vec![],
         sweep_lambda: vec![],
         sweep_method: Method::ForewarnSeed,

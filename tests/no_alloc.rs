@@ -12,7 +12,7 @@ mod common;
 
 use forewarn::alloc_count::{self, CountingAlloc};
 use forewarn::predict::testkit;
-use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorSettings};
+use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorMethod, PredictorSettings};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
 use forewarn::wire::{PoseFrame, reason};
 
@@ -205,7 +205,13 @@ fn run(settings: &PredictorSettings) {
     let (a, d) = (counted.allocations, counted.deallocations);
     let steps = frames.len() - warm;
     assert!(steps >= 10_000, "{steps} steps");
-    assert_eq!((a, d), (0, 0), "{:?}: {a} allocations, {d} deallocations in {steps} steps", settings.phase_mode);
+    assert_eq!(
+        (a, d),
+        (0, 0),
+        "{:?} {:?}: {a} allocations, {d} deallocations in {steps} steps",
+        settings.method,
+        settings.phase_mode
+    );
     // the stream did reach every flag
     for bit in [
         reason::POSE_INVALID,
@@ -224,15 +230,20 @@ fn run(settings: &PredictorSettings) {
 
 #[test]
 fn predictor_steps_allocate_nothing_in_any_mode_over_ten_thousand_frames_with_bad_input() {
-    run(&PredictorSettings { phase_mode: PhaseMode::Fast, ..PredictorSettings::default() });
-    run(&PredictorSettings { phase_mode: PhaseMode::Exact, update_every: 2, ..PredictorSettings::default() });
+    // the sidecar's default (the replay ensemble) and the seed's method in every variant
+    run(&PredictorSettings::default());
+    assert_eq!(PredictorSettings::default().method, PredictorMethod::Ensemble);
+    let seed = PredictorSettings { method: PredictorMethod::Seed, ..PredictorSettings::default() };
+    run(&PredictorSettings { phase_mode: PhaseMode::Fast, ..seed.clone() });
+    run(&PredictorSettings { phase_mode: PhaseMode::Exact, update_every: 2, ..seed.clone() });
     run(&PredictorSettings {
         phase_mode: PhaseMode::Fast,
         back_transform: BackTransform::Normalized,
         anchor: Anchor::Offset,
         update_every: 3,
-        ..PredictorSettings::default()
+        ..seed
     });
+    run(&PredictorSettings { update_every: 3, ..PredictorSettings::default() });
 }
 
 #[test]

@@ -6,7 +6,7 @@ mod common;
 use forewarn::forecast::Forecast;
 use forewarn::model::Model;
 use forewarn::predict::testkit::{self, Motion};
-use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorSettings};
+use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorMethod, PredictorSettings};
 use forewarn::skeleton::{self, NUM_JOINTS};
 use forewarn::wire::{PoseFrame, reason};
 
@@ -396,7 +396,8 @@ fn a_pause_widens_the_reach_back_to_the_current_pose() {
         .into_iter()
         .flat_map(|a| [m.window + 30, m.window + 45, m.window + 60, m.window + 75].map(|s| (a, s)))
     {
-        let s = PredictorSettings { phase_mode: PhaseMode::Fast, anchor, ..PredictorSettings::default() };
+        // the pause rule is the seed method's (module doc, step 9)
+        let s = PredictorSettings { phase_mode: PhaseMode::Fast, anchor, method: PredictorMethod::Seed, ..PredictorSettings::default() };
         let mut p = Predictor::new(&m, &s).unwrap();
         feed(&mut p, &fr[..start]);
         let pose = mo.poses[start];
@@ -442,7 +443,9 @@ fn update_every_u_reuses_the_shifted_forecast_in_between() {
     let m = model();
     let mo = held_out(83, 4);
     let fr = testkit::frames(&mo.poses, RATE, 1, T0);
-    let s = PredictorSettings { update_every: 5, ..PredictorSettings::default() };
+    // the seed's method: its forecasts from neighbouring phases agree closely, so a fresh one
+    // with the same model passes the same check (the shift itself is method-independent)
+    let s = PredictorSettings { update_every: 5, method: PredictorMethod::Seed, ..PredictorSettings::default() };
     let mut p = Predictor::new(&m, &s).unwrap();
     let mut prev: Option<Forecast> = None;
     let mut checked = 0;

@@ -79,9 +79,13 @@ pub struct Args {
     /// Robot phase offsets, fractions of the plan's period.
     #[arg(long, value_delimiter = ',', default_value = "0,0.25,0.5,0.75")]
     pub phases: Vec<f64>,
-    /// Sidecar configuration whose `[hazard]` section every pipeline starts from.
+    /// Sidecar configuration whose `[hazard]` and `[predictor]` sections every pipeline starts
+    /// from.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// The sidecar's forecaster (after `--config`): `ensemble` (default) or `seed`.
+    #[arg(long, value_name = "METHOD")]
+    pub predictor_method: Option<forewarn::predict::PredictorMethod>,
     /// T_r (sensing + sidecar + controller): the hazard settings' `ssm.reaction_time_s` and the
     /// delay after which the robot applies each answer, s.
     #[arg(long)]
@@ -166,6 +170,10 @@ fn settings(a: &Args) -> anyhow::Result<CellSettings> {
     if let Some(c) = &a.config {
         let raw = forewarn::config::RawConfig::from_file(c)?;
         s.hazard = raw.hazard;
+        s.predictor.method = raw.predictor.method;
+    }
+    if let Some(m) = a.predictor_method {
+        s.predictor.method = m;
     }
     if let Some(t) = a.reaction_time {
         s.hazard.ssm.reaction_time_s = t;

@@ -51,12 +51,8 @@ pub struct Args {
     /// λ values to sweep with R fixed (seed Fig. 11), e.g. 0.1,0.6,1,5,10,15,25,50,100.
     #[arg(long, value_delimiter = ',')]
     pub sweep_lambda: Vec<f64>,
-    /// `forewarn_blend`: weight of the replay at the first step and at the horizon (the rest
-    /// is damped constant velocity).
-    #[arg(long, value_delimiter = ',', default_value = "0.5,0.5")]
-    pub blend_weights: Vec<f64>,
     /// Method whose numbers lead the report (the sweeps always use the seed's method).
-    #[arg(long, default_value = "phase_replay_ensemble")]
+    #[arg(long, default_value = "forewarn")]
     pub primary: String,
     /// Only the baselines and the primary (skips the forewarn rrr variants unless primary).
     #[arg(long)]
@@ -87,7 +83,7 @@ pub struct Args {
 }
 
 /// Every method the command knows, by name.
-pub const ALL_METHODS: [Method; 15] = [
+pub const ALL_METHODS: [Method; 14] = [
     Method::ZeroVelocity,
     Method::ConstantVelocity,
     Method::DampedVelocity,
@@ -96,13 +92,12 @@ pub const ALL_METHODS: [Method; 15] = [
     Method::PhaseReplayVelocity,
     Method::PhaseReplayTempo,
     Method::PhaseReplayHeading,
-    Method::PhaseReplayEnsemble,
     Method::Forewarn,
+    Method::ForewarnRegression,
     Method::ForewarnExact,
     Method::ForewarnNormalized,
     Method::ForewarnSeed,
     Method::ForewarnOffset,
-    Method::ForewarnBlend,
 ];
 
 fn method_by_name(n: &str) -> anyhow::Result<Method> {
@@ -161,11 +156,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.rank >= 1, "--rank must be ≥ 1");
     anyhow::ensure!(args.lambda >= 0.0 && args.lambda.is_finite(), "--lambda must be ≥ 0, got {}", args.lambda);
-    anyhow::ensure!(
-        args.blend_weights.len() == 2 && args.blend_weights.iter().all(|w| (0.0..=1.0).contains(w)),
-        "--blend-weights must be two weights in [0, 1], got {:?}",
-        args.blend_weights
-    );
     let primary = method_by_name(&args.primary)?;
     let cycles = load_cycles(&args.recordings, args.asf.as_deref(), args.rate)?;
     tracing::info!(cycles = cycles.len(), "loaded");
@@ -178,7 +168,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rank: args.rank,
         lambda: args.lambda,
         stride: args.stride.max(1),
-        blend_weights: [args.blend_weights[0], args.blend_weights[1]],
         ..EvalSettings::default()
     };
     anyhow::ensure!(

@@ -17,13 +17,13 @@
 //!   displacement modes ([`ReplayMode`]) add the reference's own motion after the match to the
 //!   observed pose instead; they index the cycle clamped to its ends, since positions are not
 //!   periodic (an HDM05 clip walks up to 1.75 m from its first to its last frame).
-//! * [`EnsembleReplay`]: one displacement replay per reference cycle, weighted by inverse
-//!   squared match cost; spread = their weighted standard deviation (forewarn's improved
-//!   forecast in the evaluation, `phase_replay_ensemble`).
-//! * [`Blend`]: a per-step weighted mean of two forecasters.
 //!
-//! Costs: the velocity baselines O(10) per call; the replay O(l · n_ext · 30) per call, the
-//! ensemble that once per reference cycle. These run offline and allocate freely (the matched
+//! The per-cycle replay ensemble that grew out of these baselines is the sidecar's own
+//! forecaster now ([`crate::ensemble`], run inside [`crate::predict::Predictor`]); the
+//! evaluation scores it through the predictor (`forewarn`), not through a copy here.
+//!
+//! Costs: the velocity baselines O(10) per call; the replay O(l · n_ext · 30) per call. These
+//! run offline and allocate freely (the matched
 //! index history grows with the stream).
 
 use crate::skeleton::{self, Angles, Lengths, NUM_CHANNELS, NUM_JOINTS, Pose};
@@ -501,165 +501,5 @@ impl Forecaster for PhaseReplay {
             }
         }
         false
-    }
-}
-
-/// A per-step weighted mean of two forecasters' positions:
-/// `p(t+h) = w_h · a(t+h) + (1 − w_h) · b(t+h)`, with `w_h` interpolated linearly from
-/// `w_first` (step 1) to `w_last` (step K). Both see every frame. The blend has a spread only
-/// when both parts have one (then `w σ_a + (1 − w) σ_b`, the spread of a mean of two fully
-/// correlated errors, an upper bound).
-pub struct Blend {
-    name: String,
-    a: Box<dyn Forecaster + Send>,
-    b: Box<dyn Forecaster + Send>,
-    w_first: f64,
-    w_last: f64,
-    pa: Vec<Pose>,
-    pb: Vec<Pose>,
-    sa: Vec<[f64; NUM_JOINTS]>,
-    sb: Vec<[f64; NUM_JOINTS]>,
-}
-
-impl Blend {
-    /// Blend named `name` of `a` (weight `w_first` at step 1 → `w_last` at the last step) and `b`.
-    pub fn new(name: &str, a: Box<dyn Forecaster + Send>, b: Box<dyn Forecaster + Send>, w_first: f64, w_last: f64) -> Self {
-        Self {
-            name: name.to_string(),
-            a,
-            b,
-            w_first: w_first.clamp(0.0, 1.0),
-            w_last: w_last.clamp(0.0, 1.0),
-            pa: Vec::new(),
-            pb: Vec::new(),
-            sa: Vec::new(),
-            sb: Vec::new(),
-        }
-    }
-    /// Weight of `a` at 0-based step `s` of `k`.
-    pub fn weight(&self, s: usize, k: usize) -> f64 {
-        if k <= 1 {
-            return self.w_first;
-        }
-        self.w_first + (self.w_last - self.w_first) * s as f64 / (k - 1) as f64
-    }
-}
-
-impl Forecaster for Blend {
-    fn name(&self) -> String {
-        self.name.clone()
-    }
-    fn reset(&mut self) {
-        self.a.reset();
-        self.b.reset();
-    }
-    fn push(&mut self, pose: &Pose) {
-        self.a.push(pose);
-        self.b.push(pose);
-    }
-    fn predict(&mut self, out: &mut [Pose], sigma: &mut [[f64; NUM_JOINTS]]) -> bool {
-        let k = out.len();
-        self.pa.resize(k, [[0.0; 3]; NUM_JOINTS]);
-        self.pb.resize(k, [[0.0; 3]; NUM_JOINTS]);
-        self.sa.resize(k, [0.0; NUM_JOINTS]);
-        self.sb.resize(k, [0.0; NUM_JOINTS]);
-        let ha = self.a.predict(&mut self.pa, &mut self.sa);
-        let hb = self.b.predict(&mut self.pb, &mut self.sb);
-        for s in 0..k {
-            let w = self.weight(s, k);
-            for j in 0..NUM_JOINTS {
-                for v in 0..3 {
-                    out[s][j][v] = w * self.pa[s][j][v] + (1.0 - w) * self.pb[s][j][v];
-                }
-                if let Some(sg) = sigma.get_mut(s) {
-                    sg[j] = w * self.sa[s][j] + (1.0 - w) * self.sb[s][j];
-                }
-            }
-        }
-        ha && hb
-    }
-}
-
-/// Phase-matched replay of every reference cycle on its own: one [`PhaseReplay`] per cycle
-/// (each with its own subsequence DTW match and tempo), the forecast their mean, the spread per
-/// joint and step their weighted standard deviation across cycles, floored at
-/// `floor_step_m · (step + 1)` (the person may leave every recorded cycle at that speed). Averaging
-/// cycles after matching each keeps every cycle's own timing, where the mean reference blurs
-/// cycles whose parts have different durations. Cost: one replay per cycle per frame.
-pub struct EnsembleReplay {
-    members: Vec<PhaseReplay>,
-    floor_step_m: f64,
-    buf: Vec<Vec<Pose>>,
-    scratch: Vec<[f64; NUM_JOINTS]>,
-    weights: Vec<f64>,
-}
-
-impl EnsembleReplay {
-    /// One member per cycle of at least two frames, each replayed in `mode`; `None` without one.
-    /// `floor_step_m`: spread floor per step ahead, m.
-    pub fn new(cycles: &[&[Pose]], window: usize, mode: ReplayMode, floor_step_m: f64) -> Option<Self> {
-        let members: Vec<PhaseReplay> =
-            cycles.iter().filter_map(|c| build_reference(&[c])).map(|r| PhaseReplay::with_mode(r, window, mode)).collect();
-        if members.is_empty() {
-            return None;
-        }
-        Some(Self { buf: vec![Vec::new(); members.len()], members, floor_step_m, scratch: Vec::new(), weights: Vec::new() })
-    }
-}
-
-impl Forecaster for EnsembleReplay {
-    fn name(&self) -> String {
-        "phase_replay_ensemble".into()
-    }
-    fn reset(&mut self) {
-        self.members.iter_mut().for_each(|m| m.reset());
-    }
-    fn push(&mut self, pose: &Pose) {
-        self.members.iter_mut().for_each(|m| m.push(pose));
-    }
-    fn predict(&mut self, out: &mut [Pose], sigma: &mut [[f64; NUM_JOINTS]]) -> bool {
-        let k = out.len();
-        self.scratch.resize(k, [0.0; NUM_JOINTS]);
-        for (m, b) in self.members.iter_mut().zip(self.buf.iter_mut()) {
-            b.resize(k, [[0.0; 3]; NUM_JOINTS]);
-            m.predict(b, &mut self.scratch);
-        }
-        // weights: inverse squared match cost (a cycle that matches the window twice as well
-        // counts four times as much); equal when the costs are not finite
-        self.weights.clear();
-        self.weights.extend(self.members.iter().map(|m| {
-            let c = m.last_match.1;
-            if c.is_finite() { 1.0 / (c * c + 1e-6) } else { 1.0 }
-        }));
-        let tot: f64 = self.weights.iter().sum();
-        if !(tot > 0.0 && tot.is_finite()) {
-            self.weights.iter_mut().for_each(|w| *w = 1.0);
-        }
-        let tot: f64 = self.weights.iter().sum();
-        self.weights.iter_mut().for_each(|w| *w /= tot);
-        let c = self.members.len() as f64;
-        for s in 0..k {
-            for j in 0..NUM_JOINTS {
-                let mut mean = [0.0; 3];
-                for (b, w) in self.buf.iter().zip(&self.weights) {
-                    for v in 0..3 {
-                        mean[v] += w * b[s][j][v];
-                    }
-                }
-                let var: f64 = self
-                    .buf
-                    .iter()
-                    .zip(&self.weights)
-                    .map(|(b, w)| w * (0..3).map(|v| (b[s][j][v] - mean[v]).powi(2)).sum::<f64>())
-                    .sum::<f64>()
-                    * c
-                    / (3.0 * (c - 1.0).max(1.0));
-                out[s][j] = mean;
-                if let Some(sg) = sigma.get_mut(s) {
-                    sg[j] = var.sqrt().max(self.floor_step_m * (s + 1) as f64);
-                }
-            }
-        }
-        true
     }
 }

@@ -80,7 +80,9 @@ pub fn fit_fold_model(cycles: &[&[Pose]], s: &CollectionSettings) -> Result<Mode
         forewarn_version: env!("CARGO_PKG_VERSION").to_string(),
         ..Provenance::default()
     };
-    fit::fit_collection(&reference, s.rate_hz, &s.fit_settings(), provenance)
+    let mut model = fit::fit_collection(&reference, s.rate_hz, &s.fit_settings(), provenance)?;
+    fit::ensemble::attach(&mut model, cycles, 3.0, 0.995);
+    Ok(model)
 }
 
 /// A [`Predictor`] driven as an offline [`Forecaster`].

@@ -31,7 +31,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use data::{Cycle, Fold, Split};
-use forecasters::{Blend, ConstantVelocity, EnsembleReplay, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
+use forecasters::{ConstantVelocity, Forecaster, PhaseReplay, ReplayMode, ZeroVelocity};
 use metrics::{Calibration, CoverageCount, Residuals};
 use stats::Summary;
 
@@ -55,12 +55,13 @@ pub enum Method {
     PhaseReplayTempo,
     /// The tempo replay with the reference's displacement turned into the person's heading.
     PhaseReplayHeading,
-    /// The tempo replay of every reference cycle on its own, averaged; spread = their
-    /// standard deviation ([`forecasters::EnsembleReplay`]).
-    PhaseReplayEnsemble,
-    /// forewarn: dense rrr collection + online predictor (fast phase, hip anchoring,
-    /// faithful back-transform: the predictor's defaults).
+    /// forewarn as the sidecar runs it: the online [`crate::predict::Predictor`] with its
+    /// defaults — the per-cycle replay ensemble ([`crate::ensemble`]) with the model's own
+    /// calibrated spread.
     Forewarn,
+    /// The online predictor with the seed's method (dense rrr collection, fast phase, hip
+    /// anchoring, faithful back-transform).
+    ForewarnRegression,
     /// forewarn with the exact (full subsequence DTW) phase matcher.
     ForewarnExact,
     /// forewarn with the normalised direction-cosine back-transform.
@@ -70,10 +71,6 @@ pub enum Method {
     /// The predictor's defaults with offset anchoring instead of hip anchoring (the default
     /// before 2026-12-14).
     ForewarnOffset,
-    /// The per-cycle replay ensemble ([`Method::PhaseReplayEnsemble`]) blended with damped
-    /// constant velocity, the ensemble's weight going from `blend_weights[0]` at the first step
-    /// to `blend_weights[1]` at the horizon.
-    ForewarnBlend,
 }
 
 impl Method {
@@ -88,20 +85,15 @@ impl Method {
             Method::PhaseReplayVelocity => "phase_replay_velocity",
             Method::PhaseReplayTempo => "phase_replay_tempo",
             Method::PhaseReplayHeading => "phase_replay_heading",
-            Method::PhaseReplayEnsemble => "phase_replay_ensemble",
             Method::Forewarn => "forewarn",
+            Method::ForewarnRegression => "forewarn_regression",
             Method::ForewarnExact => "forewarn_exact_phase",
             Method::ForewarnNormalized => "forewarn_normalized",
             Method::ForewarnSeed => "forewarn_seed",
             Method::ForewarnOffset => "forewarn_offset",
-            Method::ForewarnBlend => "forewarn_blend",
         }
     }
 }
-
-/// Spread floor of [`Method::PhaseReplayEnsemble`]: the speed at which a person may leave every
-/// recorded cycle, m/s (its σ at step h ≥ this × h·dt).
-pub const ENSEMBLE_FLOOR_MPS: f64 = 0.2;
 
 /// Settings of an evaluation run.
 #[derive(Debug, Clone, Serialize)]
@@ -134,8 +126,6 @@ pub struct EvalSettings {
     pub calibration_z: f64,
     /// Share of calibration residuals inside z·σ after calibration.
     pub calibration_target: f64,
-    /// [`Method::ForewarnBlend`]: weight of the replay at the first and at the last step.
-    pub blend_weights: [f64; 2],
 }
 
 impl Default for EvalSettings {
@@ -156,13 +146,12 @@ impl Default for EvalSettings {
                 Method::PhaseReplayDisplacement,
                 Method::PhaseReplayVelocity,
                 Method::PhaseReplayTempo,
-                Method::PhaseReplayEnsemble,
                 Method::Forewarn,
+                Method::ForewarnRegression,
                 Method::ForewarnExact,
                 Method::ForewarnNormalized,
                 Method::ForewarnSeed,
                 Method::ForewarnOffset,
-                Method::ForewarnBlend,
             ],
             stride: 2,
             rank: 13,
@@ -170,7 +159,6 @@ impl Default for EvalSettings {
             max_sweeps: 500,
             calibration_z: 3.0,
             calibration_target: 0.995,
-            blend_weights: [0.5, 0.5],
         }
     }
 }
@@ -219,7 +207,12 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
     let needs_model = methods.iter().any(|m| {
         matches!(
             m,
-            Method::Forewarn | Method::ForewarnExact | Method::ForewarnNormalized | Method::ForewarnSeed | Method::ForewarnOffset
+            Method::Forewarn
+                | Method::ForewarnRegression
+                | Method::ForewarnExact
+                | Method::ForewarnNormalized
+                | Method::ForewarnSeed
+                | Method::ForewarnOffset
         )
     });
     let model = if needs_model {
@@ -236,18 +229,9 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
     methods
         .iter()
         .map(|&m| -> Option<Box<dyn Forecaster + Send>> {
-            use crate::predict::{Anchor, BackTransform, PhaseMode, PredictorSettings};
+            use crate::predict::{Anchor, BackTransform, PhaseMode, PredictorMethod, PredictorSettings};
             let tau = s.damped_tau_s * s.rate_hz;
             let tempo_lag = (0.3 * s.rate_hz).round() as usize;
-            let ensemble = || {
-                EnsembleReplay::new(
-                    &frames,
-                    s.window(),
-                    ReplayMode::Tempo { tau, lag: tempo_lag },
-                    ENSEMBLE_FLOOR_MPS / s.rate_hz,
-                )
-                .map(|e| Box::new(e) as Box<dyn Forecaster + Send>)
-            };
             let replay =
                 |mode| r.clone().map(|r| Box::new(PhaseReplay::with_mode(r, s.window(), mode)) as Box<dyn Forecaster + Send>);
             let pred = |ps: PredictorSettings| {
@@ -256,6 +240,7 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
                     .and_then(|md| forewarn::PredictorForecaster::new(m.name(), md, &ps))
                     .map(|f| Box::new(f) as Box<dyn Forecaster + Send>)
             };
+            let seed = PredictorSettings { method: PredictorMethod::Seed, ..Default::default() };
             match m {
                 Method::ZeroVelocity => Some(Box::new(ZeroVelocity::new())),
                 Method::ConstantVelocity => Some(Box::new(ConstantVelocity::new(s.cv_lag))),
@@ -265,22 +250,16 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
                 Method::PhaseReplayVelocity => replay(ReplayMode::DisplacementVelocity { tau }),
                 Method::PhaseReplayTempo => replay(ReplayMode::Tempo { tau, lag: tempo_lag }),
                 Method::PhaseReplayHeading => replay(ReplayMode::TempoHeading { tau, lag: tempo_lag }),
-                Method::PhaseReplayEnsemble => ensemble(),
-                Method::ForewarnBlend => ensemble().map(|a| {
-                    let b = Box::new(ConstantVelocity::damped(s.cv_lag, s.damped_tau_s, s.rate_hz));
-                    Box::new(Blend::new(m.name(), a, b, s.blend_weights[0], s.blend_weights[1])) as Box<dyn Forecaster + Send>
-                }),
                 Method::Forewarn => pred(PredictorSettings::default()),
-                Method::ForewarnExact => pred(PredictorSettings { phase_mode: PhaseMode::Exact, ..Default::default() }),
-                Method::ForewarnNormalized => {
-                    pred(PredictorSettings { back_transform: BackTransform::Normalized, ..Default::default() })
-                }
-                Method::ForewarnOffset => pred(PredictorSettings { anchor: Anchor::Offset, ..Default::default() }),
+                Method::ForewarnRegression => pred(seed.clone()),
+                Method::ForewarnExact => pred(PredictorSettings { phase_mode: PhaseMode::Exact, ..seed.clone() }),
+                Method::ForewarnNormalized => pred(PredictorSettings { back_transform: BackTransform::Normalized, ..seed.clone() }),
+                Method::ForewarnOffset => pred(PredictorSettings { anchor: Anchor::Offset, ..seed.clone() }),
                 Method::ForewarnSeed => pred(PredictorSettings {
                     phase_mode: PhaseMode::Exact,
                     anchor: Anchor::Hip,
                     back_transform: BackTransform::Faithful,
-                    ..Default::default()
+                    ..seed.clone()
                 }),
             }
         })

@@ -287,6 +287,8 @@ pub fn fit_collection_with_stats(
             UncertaintySettings::Posterior { .. } => UncertaintyMethod::PosteriorPredictive,
         },
         provenance,
+        cycles: Vec::new(),
+        ensemble_sigma_scale: 1.0,
     };
     model.validate().map_err(|e| FitError::Settings(e.to_string()))?;
     let stats = CollectionStats {

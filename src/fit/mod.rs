@@ -10,6 +10,7 @@
 
 pub mod bayes;
 pub mod collection;
+pub mod ensemble;
 pub mod recordings;
 pub mod reference;
 pub mod rrr;

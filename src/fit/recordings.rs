@@ -122,5 +122,15 @@ pub fn fit_recordings(recs: &[Recording], o: &RecordingFitOptions) -> Result<(Mo
         forewarn_version: env!("CARGO_PKG_VERSION").to_string(),
         synthetic: recs.iter().all(|r| r.synthetic),
     };
-    fit_collection_with_stats(&reference, rate, &o.collection, provenance)
+    let (mut model, stats) = fit_collection_with_stats(&reference, rate, &o.collection, provenance)?;
+    let cal = super::ensemble::attach(&mut model, &refs, 3.0, 0.995);
+    tracing::info!(
+        cycles = cal.cycles,
+        samples = cal.samples,
+        scale = cal.scale,
+        coverage = cal.coverage,
+        coverage_unscaled = cal.coverage_unscaled,
+        "replay ensemble: recorded cycles stored, spread calibrated (z = 3, leave one cycle out)"
+    );
+    Ok((model, stats))
 }
