@@ -201,8 +201,8 @@ impl Ensemble {
             ps.mode = PhaseMode::Fast;
             ps.band_half_width = ps.band_half_width.min(n.saturating_sub(1) / 2).max(1);
             ps.band_behind = ps.band_behind.min(2 * ps.band_half_width);
-            let matcher =
-                PhaseMatcher::for_reference(&angles, model.window, &ps).map_err(|source| EnsembleError::Phase { cycle: ci, source })?;
+            let matcher = PhaseMatcher::for_reference(&angles, model.window, &ps)
+                .map_err(|source| EnsembleError::Phase { cycle: ci, source })?;
             let mut lap = [[0.0; 3]; NUM_JOINTS];
             if let (Some(first), Some(last)) = (c.first(), c.last()) {
                 for j in 0..NUM_JOINTS {
@@ -309,7 +309,13 @@ impl Ensemble {
     ///
     /// # Allocation
     /// None.
-    pub fn forecast(&mut self, now: &Pose, prev: &Pose, poses: &mut [Pose], sigma: &mut [[f64; NUM_JOINTS]]) -> Option<(usize, PhaseMatch)> {
+    pub fn forecast(
+        &mut self,
+        now: &Pose,
+        prev: &Pose,
+        poses: &mut [Pose],
+        sigma: &mut [[f64; NUM_JOINTS]],
+    ) -> Option<(usize, PhaseMatch)> {
         let (bi, best) = self.best_match();
         if best.quality != MatchQuality::Good {
             return None;

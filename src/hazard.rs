@@ -918,12 +918,17 @@ impl HazardEngine {
             let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
             let predicted = trust.active && d[l] > near;
             let t = if predicted {
-                let s_h = if exact[l] {
+                let (approach, floor) = if exact[l] {
                     self.predicted_approach(f, l, d[l], trust, f_rest)
                 } else {
                     // a pruned link: the bound its pruning used
-                    (d[l] - (g_t[l] - taper)).max(f_up)
+                    ((d[l] - (g_t[l] - taper)).max(f_up), f_up)
                 };
+                // The forecast only relaxes: its approach is used where it is below the ISO
+                // rule's S_h (which already takes the measured speed when larger), never to go
+                // above it; the kinematic floor holds in every case.
+                let iso_s_h = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas).s_h;
+                let s_h = approach.min(iso_s_h).max(floor);
                 self.settings.ssm.protective_distance_with_s_h(s_h, v_r, self.robot.t_s, self.robot.s_s[l])
             } else {
                 self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas)
@@ -966,7 +971,8 @@ impl HazardEngine {
     /// of the forecast's shapes toward the link's current capsule within T (plus the taper
     /// tolerance of the lower-bound distances), never less than the kinematic floor (each
     /// joint's measured speed toward the link × T + ½ a_max T²; `f_rest` = ½ a_max T²).
-    fn predicted_approach(&mut self, f: &Forecast, l: usize, d: f64, trust: &Trust, f_rest: f64) -> f64 {
+    /// Returns (that approach, the floor).
+    fn predicted_approach(&mut self, f: &Forecast, l: usize, d: f64, trust: &Trust, f_rest: f64) -> (f64, f64) {
         let cap = self.robot.caps_now[l];
         let taper = self.settings.taper_tol_m;
         let mut v_toward: f64 = 0.0;
@@ -991,7 +997,8 @@ impl HazardEngine {
         }
         let approach = d - best + taper;
         // NaN → +inf (fail safe)
-        if approach.is_nan() { f64::INFINITY } else { approach.max(floor) }
+        let floor = if floor.is_nan() { f64::INFINITY } else { floor };
+        if approach.is_nan() { (f64::INFINITY, floor) } else { (approach.max(floor), floor) }
     }
 
     /// Contact stage: the earliest slot whose shapes come within `clearance_m` of the robot's

@@ -902,8 +902,7 @@ impl Predictor {
             }
         }
         self.out.phase_index = self.last_match.index;
-        self.out.phase =
-            if self.last_match_len > 0 { self.last_match.phase as f64 / self.last_match_len as f64 } else { 0.0 };
+        self.out.phase = if self.last_match_len > 0 { self.last_match.phase as f64 / self.last_match_len as f64 } else { 0.0 };
         self.out.match_cost = self.last_match.cost;
         self.out.model_index = self.mf_model;
         self.out.steps = self.horizon;

@@ -397,7 +397,12 @@ fn a_pause_widens_the_reach_back_to_the_current_pose() {
         .flat_map(|a| [m.window + 30, m.window + 45, m.window + 60, m.window + 75].map(|s| (a, s)))
     {
         // the pause rule is the seed method's (module doc, step 9)
-        let s = PredictorSettings { phase_mode: PhaseMode::Fast, anchor, method: PredictorMethod::Seed, ..PredictorSettings::default() };
+        let s = PredictorSettings {
+            phase_mode: PhaseMode::Fast,
+            anchor,
+            method: PredictorMethod::Seed,
+            ..PredictorSettings::default()
+        };
         let mut p = Predictor::new(&m, &s).unwrap();
         feed(&mut p, &fr[..start]);
         let pose = mo.poses[start];

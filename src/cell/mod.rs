@@ -87,10 +87,13 @@ pub enum PipelineKind {
     Predicted,
     /// The true future, zero spread, predicted rule.
     Oracle,
+    /// Predicted human speed alone (no predicted-contact search): what the predicted rule
+    /// buys by itself; not in the default set (`--pipelines` adds it).
+    PredictedSsm,
 }
 
 impl PipelineKind {
-    /// All four, in report order.
+    /// The four of the default report, in report order.
     pub const ALL: [PipelineKind; 4] =
         [PipelineKind::Iso, PipelineKind::IsoContact, PipelineKind::Predicted, PipelineKind::Oracle];
 
@@ -101,6 +104,7 @@ impl PipelineKind {
             PipelineKind::IsoContact => "iso_contact",
             PipelineKind::Predicted => "predicted",
             PipelineKind::Oracle => "oracle",
+            PipelineKind::PredictedSsm => "predicted_ssm",
         }
     }
 
@@ -111,6 +115,7 @@ impl PipelineKind {
             PipelineKind::Iso => (HumanSpeedRule::Iso, false),
             PipelineKind::IsoContact => (HumanSpeedRule::Iso, true),
             PipelineKind::Predicted | PipelineKind::Oracle => (HumanSpeedRule::Predicted, true),
+            PipelineKind::PredictedSsm => (HumanSpeedRule::Predicted, false),
         };
         h.ssm.human_speed = rule;
         h.predicted_contact = contact;

@@ -53,8 +53,7 @@ pub struct PhaseAgreementReport {
 
 /// Streams every held-out cycle of every fold through the fast and the exact matcher.
 pub fn phase_agreement(cycles: &[Cycle], s: &EvalSettings) -> PhaseAgreementReport {
-    let groups = data::group_cycles(cycles);
-    let folds: Vec<data::Fold> = groups.iter().flat_map(|g| data::folds(g, s.split)).collect();
+    let folds: Vec<data::Fold> = data::split_folds(cycles, s.split);
     let pad = s.pad();
     let per_fold: Vec<Option<Vec<phase::Agreement>>> = folds
         .par_iter()

@@ -102,6 +102,9 @@ pub enum Split {
     LeaveOneOut,
     /// Reference = first ⌈n/2⌉ cycles in name order; the rest predicted.
     FirstHalf,
+    /// Each person's cycles of a task predicted from a reference of the *other* people's
+    /// cycles of that task (held-out people: the sidecar's situation with a new worker).
+    LeavePersonOut,
 }
 
 impl Split {
@@ -110,6 +113,7 @@ impl Split {
         match self {
             Split::LeaveOneOut => "leave-one-out",
             Split::FirstHalf => "first-half",
+            Split::LeavePersonOut => "leave-person-out",
         }
     }
 }
@@ -140,6 +144,29 @@ pub fn folds(group: &Group, split: Split) -> Vec<Fold> {
             let r = c.len().div_ceil(2);
             vec![Fold { reference: c[..r].to_vec(), held_out: c[r..].to_vec() }]
         }
+        // needs the other people's groups: see [`split_folds`]
+        Split::LeavePersonOut => Vec::new(),
+    }
+}
+
+/// Every fold of `split` over all cycles: per (person, task) group for the within-person
+/// splits; per task and person for [`Split::LeavePersonOut`] (reference = every other person's
+/// cycles of the task; a task done by one person only gives no fold).
+pub fn split_folds(cycles: &[Cycle], split: Split) -> Vec<Fold> {
+    let groups = group_cycles(cycles);
+    match split {
+        Split::LeavePersonOut => groups
+            .iter()
+            .filter_map(|g| {
+                let reference: Vec<usize> = groups
+                    .iter()
+                    .filter(|o| o.task == g.task && o.person != g.person)
+                    .flat_map(|o| o.cycles.iter().copied())
+                    .collect();
+                (!reference.is_empty()).then(|| Fold { reference, held_out: g.cycles.clone() })
+            })
+            .collect(),
+        _ => groups.iter().flat_map(|g| folds(g, split)).collect(),
     }
 }
 

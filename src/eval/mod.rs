@@ -253,7 +253,9 @@ pub fn build_fold(methods: &[Method], s: &EvalSettings, reference: &[&Cycle]) ->
                 Method::Forewarn => pred(PredictorSettings::default()),
                 Method::ForewarnRegression => pred(seed.clone()),
                 Method::ForewarnExact => pred(PredictorSettings { phase_mode: PhaseMode::Exact, ..seed.clone() }),
-                Method::ForewarnNormalized => pred(PredictorSettings { back_transform: BackTransform::Normalized, ..seed.clone() }),
+                Method::ForewarnNormalized => {
+                    pred(PredictorSettings { back_transform: BackTransform::Normalized, ..seed.clone() })
+                }
                 Method::ForewarnOffset => pred(PredictorSettings { anchor: Anchor::Offset, ..seed.clone() }),
                 Method::ForewarnSeed => pred(PredictorSettings {
                     phase_mode: PhaseMode::Exact,

@@ -198,7 +198,7 @@ fn bar(n: usize, on: bool, msg: &str) -> Option<indicatif::ProgressBar> {
 pub fn evaluate(cycles: &[Cycle], s: &EvalSettings, o: &RunOptions) -> EvalReport {
     let t0 = std::time::Instant::now();
     let groups = data::group_cycles(cycles);
-    let folds: Vec<data::Fold> = groups.iter().flat_map(|g| data::folds(g, s.split)).collect();
+    let folds: Vec<data::Fold> = data::split_folds(cycles, s.split);
     let mut methods = s.methods.clone();
     for m in [Method::ZeroVelocity, Method::ConstantVelocity, o.primary] {
         if !methods.contains(&m) {
