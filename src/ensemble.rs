@@ -46,7 +46,12 @@
 
 use crate::model::Model;
 use crate::phase::{AngleWindow, MatchQuality, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings};
-use crate::skeleton::{self, Angles, NUM_JOINTS, Pose};
+use crate::skeleton::{self, Angles, NUM_CHANNELS, NUM_JOINTS, Pose};
+
+/// Coarse rows between two periodic re-localisations of a member's band (the seed predictor's
+/// single matcher searches at every coarse row; a member whose band drifts loses weight to the
+/// members that match, so it can search a third as often — `predict/step_ensemble`).
+pub const RELOCALIZE_ROWS: usize = 3;
 
 /// Settings of the ensemble. `Default` gives the values documented per field.
 #[derive(Debug, Clone, PartialEq)]
@@ -99,10 +104,10 @@ pub enum EnsembleError {
 #[derive(Debug, Clone)]
 struct Member {
     matcher: PhaseMatcher,
-    /// The cycle's joint positions, n frames.
-    positions: Vec<Pose>,
+    /// The cycle's joint positions, n frames, flattened (`3j + v`).
+    positions: Vec<[f64; NUM_CHANNELS]>,
     /// `positions[n − 1] − positions[0]`: the shift of one lap (continuation into the next).
-    lap: Pose,
+    lap: [f64; NUM_CHANNELS],
     /// Ring of the matched phases of the last `tempo_lag + 1` slots.
     phases: Vec<usize>,
     head: usize,
@@ -111,27 +116,23 @@ struct Member {
 }
 
 impl Member {
-    /// Position at fractional cycle frame `x ≥ 0`, continuing past the end into the next lap.
-    fn position_at(&self, x: f64, out: &mut Pose) {
+    /// Position at fractional cycle frame `x ≥ 0`, continuing past the end into the next lap
+    /// (flattened, `3j + v`).
+    #[inline]
+    fn position_at(&self, x: f64, out: &mut [f64; NUM_CHANNELS]) {
         let n = self.positions.len();
         let last = n.saturating_sub(1) as f64;
-        let mut x = if x.is_finite() { x.max(0.0) } else { 0.0 };
-        let mut laps = 0.0;
-        // at most a few laps (the horizon is shorter than a cycle in any sane model)
-        while x > last && last > 0.0 && laps < 8.0 {
-            x -= last;
-            laps += 1.0;
-        }
-        let x = x.min(last);
+        let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
+        // laps past the end (at most a few: the horizon is shorter than a cycle in a sane model)
+        let laps = if last > 0.0 && x > last { ((x / last).ceil() - 1.0).clamp(0.0, 8.0) } else { 0.0 };
+        let x = (x - laps * last).min(last);
         // truncation = floor for x ≥ 0
         let i0 = (x as usize).min(n.saturating_sub(1));
         let i1 = (i0 + 1).min(n.saturating_sub(1));
         let t = x - i0 as f64;
         let (Some(a), Some(b)) = (self.positions.get(i0), self.positions.get(i1)) else { return };
-        for j in 0..NUM_JOINTS {
-            for v in 0..3 {
-                out[j][v] = a[j][v] + t * (b[j][v] - a[j][v]) + laps * self.lap[j][v];
-            }
+        for c in 0..NUM_CHANNELS {
+            out[c] = a[c] + t * (b[c] - a[c]) + laps * self.lap[c];
         }
     }
 
@@ -161,9 +162,22 @@ pub struct Ensemble {
     gain: Vec<f64>,
     floor_step_m: f64,
     sigma_scale: f64,
-    /// Member forecasts, `members × k` poses.
-    buf: Vec<Pose>,
+    /// Weighted first and second moments per step, flattened (`3j + v`).
+    m1: Vec<[f64; NUM_CHANNELS]>,
+    m2: Vec<[f64; NUM_CHANNELS]>,
     weights: Vec<f64>,
+}
+
+/// A pose flattened to `3j + v`.
+#[inline]
+fn flat(p: &Pose) -> [f64; NUM_CHANNELS] {
+    let mut out = [0.0; NUM_CHANNELS];
+    for j in 0..NUM_JOINTS {
+        for v in 0..3 {
+            out[3 * j + v] = p[j][v];
+        }
+    }
+    out
 }
 
 impl Ensemble {
@@ -201,19 +215,22 @@ impl Ensemble {
             ps.mode = PhaseMode::Fast;
             ps.band_half_width = ps.band_half_width.min(n.saturating_sub(1) / 2).max(1);
             ps.band_behind = ps.band_behind.min(2 * ps.band_half_width);
+            // a member re-localises every RELOCALIZE_ROWS coarse rows (every coarse row while its
+            // match is poor), its coarse rows staggered against the other members'
+            ps.relocalize_every = ps.coarse_step * RELOCALIZE_ROWS;
             let matcher = PhaseMatcher::for_reference(&angles, model.window, &ps)
-                .map_err(|source| EnsembleError::Phase { cycle: ci, source })?;
-            let mut lap = [[0.0; 3]; NUM_JOINTS];
-            if let (Some(first), Some(last)) = (c.first(), c.last()) {
-                for j in 0..NUM_JOINTS {
-                    for v in 0..3 {
-                        lap[j][v] = last[j][v] - first[j][v];
-                    }
+                .map_err(|source| EnsembleError::Phase { cycle: ci, source })?
+                .staggered(ci);
+            let positions: Vec<[f64; NUM_CHANNELS]> = c.iter().map(|p| flat(p)).collect();
+            let mut lap = [0.0; NUM_CHANNELS];
+            if let (Some(first), Some(last)) = (positions.first(), positions.last()) {
+                for ch in 0..NUM_CHANNELS {
+                    lap[ch] = last[ch] - first[ch];
                 }
             }
             members.push(Member {
                 matcher,
-                positions: c.clone(),
+                positions,
                 lap,
                 phases: vec![0; tempo_lag + 1],
                 head: 0,
@@ -231,7 +248,8 @@ impl Ensemble {
             gain,
             floor_step_m: s.floor_mps / rate,
             sigma_scale: model.ensemble_sigma_scale,
-            buf: vec![[[0.0; 3]; NUM_JOINTS]; c * k],
+            m1: vec![[0.0; NUM_CHANNELS]; k],
+            m2: vec![[0.0; NUM_CHANNELS]; k],
             weights: vec![0.0; c],
         })
     }
@@ -336,12 +354,22 @@ impl Ensemble {
             return None;
         }
         self.weights.iter_mut().for_each(|w| *w /= total);
-        // member replays
-        let mut base = [[0.0; 3]; NUM_JOINTS];
-        let mut before = [[0.0; 3]; NUM_JOINTS];
-        let mut at = [[0.0; 3]; NUM_JOINTS];
-        for (mi, m) in self.members.iter().enumerate() {
-            if self.weights.get(mi).copied().unwrap_or(0.0) == 0.0 {
+        // member replays, accumulated as weighted first and second moments (one pass; the
+        // positions are metres near the cell origin, so Σw·x² − (Σw·x)² loses nothing that
+        // matters at the millimetre scale of a spread)
+        let now_f = flat(now);
+        let prev_f = flat(prev);
+        for (a, b) in self.m1.iter_mut().zip(self.m2.iter_mut()) {
+            *a = [0.0; NUM_CHANNELS];
+            *b = [0.0; NUM_CHANNELS];
+        }
+        let mut base = [0.0; NUM_CHANNELS];
+        let mut before = [0.0; NUM_CHANNELS];
+        let mut at = [0.0; NUM_CHANNELS];
+        let mut c0 = [0.0; NUM_CHANNELS];
+        let mut dv = [0.0; NUM_CHANNELS];
+        for (m, &w) in self.members.iter().zip(&self.weights) {
+            if w == 0.0 {
                 continue;
             }
             let phi = m.last.phase as f64;
@@ -352,52 +380,37 @@ impl Ensemble {
                 m.position_at(phi - 1.0, &mut before);
             } else {
                 m.position_at(phi + 1.0, &mut at);
-                for j in 0..NUM_JOINTS {
-                    for v in 0..3 {
-                        before[j][v] = 2.0 * base[j][v] - at[j][v];
-                    }
+                for ch in 0..NUM_CHANNELS {
+                    before[ch] = 2.0 * base[ch] - at[ch];
                 }
             }
-            let Some(out) = self.buf.get_mut(mi * k..(mi + 1) * k) else { continue };
-            for (h, (o, g)) in out.iter_mut().zip(&self.gain).enumerate() {
+            // p(t+h) = now − P(φ) + P(φ + r h) + g_h (v_obs − v_ref)
+            for ch in 0..NUM_CHANNELS {
+                c0[ch] = now_f[ch] - base[ch];
+                dv[ch] = (now_f[ch] - prev_f[ch]) - (base[ch] - before[ch]);
+            }
+            for (h, ((a1, a2), g)) in self.m1.iter_mut().zip(self.m2.iter_mut()).zip(&self.gain).enumerate() {
                 m.position_at(phi + rate * (h + 1) as f64, &mut at);
-                for j in 0..NUM_JOINTS {
-                    for v in 0..3 {
-                        let dv = (now[j][v] - prev[j][v]) - (base[j][v] - before[j][v]);
-                        o[j][v] = now[j][v] + (at[j][v] - base[j][v]) + g * dv;
-                    }
+                for ch in 0..NUM_CHANNELS {
+                    let o = c0[ch] + at[ch] + g * dv[ch];
+                    a1[ch] += w * o;
+                    a2[ch] += w * o * o;
                 }
             }
         }
         // weighted mean and pooled per-axis standard deviation
         let c = good as f64;
         let bessel = c / (3.0 * (c - 1.0).max(1.0));
-        for s in 0..k {
+        for (s, (a1, a2)) in self.m1.iter().zip(&self.m2).enumerate().take(k) {
             let (Some(po), Some(so)) = (poses.get_mut(s + 1), sigma.get_mut(s + 1)) else { break };
             let floor = self.floor_step_m * (s + 1) as f64;
             for j in 0..NUM_JOINTS {
-                let mut mean = [0.0; 3];
-                for (mi, w) in self.weights.iter().enumerate() {
-                    if *w == 0.0 {
-                        continue;
-                    }
-                    if let Some(b) = self.buf.get(mi * k + s) {
-                        for v in 0..3 {
-                            mean[v] += w * b[j][v];
-                        }
-                    }
-                }
                 let mut var = 0.0;
-                for (mi, w) in self.weights.iter().enumerate() {
-                    if *w == 0.0 {
-                        continue;
-                    }
-                    if let Some(b) = self.buf.get(mi * k + s) {
-                        let d2: f64 = (0..3).map(|v| (b[j][v] - mean[v]) * (b[j][v] - mean[v])).sum();
-                        var += w * d2;
-                    }
+                for v in 0..3 {
+                    let mean = a1[3 * j + v];
+                    po[j][v] = mean;
+                    var += (a2[3 * j + v] - mean * mean).max(0.0);
                 }
-                po[j] = mean;
                 so[j] = (self.sigma_scale * (var * bessel).sqrt()).max(floor);
             }
         }
@@ -508,10 +521,10 @@ mod tests {
         let c: Vec<Pose> = (0..11).map(|t| [[0.1 * t as f64, 0.0, 1.0]; NUM_JOINTS]).collect();
         let m = model_with_cycles(vec![c]);
         let e = Ensemble::new(&m, &PhaseSettings::for_model(&m, PhaseMode::Fast), &EnsembleSettings::default()).unwrap();
-        let mut p = [[0.0; 3]; NUM_JOINTS];
+        let mut p = [0.0; NUM_CHANNELS];
         for (x, want) in [(0.0, 0.0), (5.5, 0.55), (10.0, 1.0), (12.0, 1.2), (25.0, 2.5)] {
             e.members[0].position_at(x, &mut p);
-            assert!((p[3][0] - want).abs() < 1e-12, "x = {x}: {} vs {want}", p[3][0]);
+            assert!((p[9] - want).abs() < 1e-12, "x = {x}: {} vs {want}", p[9]);
         }
     }
 }

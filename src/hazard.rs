@@ -47,9 +47,13 @@
 //! T     = T_r + T_s + T_det          T_det = surprise_detection_frames × the frame interval
 //! A_l   = d_l − min_{slots k within T} dist(shapes_k, link l now) + taper_tol
 //! F_l   = max_j v_j→l · T + ½ a_max T²      (v_j→l: joint j's measured speed toward link l)
-//! S_h,l = max(A_l, F_l)
+//! I_l   = the ISO rule's S_h for the link (ISO 13855 speed, or the measured one when larger)
+//! S_h,l = max(min(A_l, I_l), F_l)
 //! ```
 //!
+//! The forecast only relaxes: its approach is used where it is below the ISO rule's human term,
+//! never to raise S_h above it (the ISO rule already takes the forecast's measured speed when it
+//! is larger than the standard's), and the kinematic floor holds in every case.
 //! `A_l` is the largest approach of the forecast's spheres (z·σ + reach + body margin) and limb
 //! cones toward the link's current capsule (the robot's own motion stays in `S_r` and `S_s`);
 //! the distances are the same proven lower bounds as everywhere here, so `A_l` is an upper

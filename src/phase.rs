@@ -547,6 +547,9 @@ pub struct PhaseMatcher {
     band_match: PhaseMatch,
     relocalized: bool,
     since_reloc: usize,
+    /// Offset of the coarse rows' cadence (several matchers side by side spread their coarse
+    /// searches over different frames, [`PhaseMatcher::staggered`]).
+    stagger: u64,
     // fast: coarse
     coarse_ext: Vec<f32>,
     coarse_len: usize,
@@ -652,6 +655,7 @@ impl PhaseMatcher {
             band_match: PhaseMatch::NONE,
             relocalized: false,
             since_reloc: 0,
+            stagger: 0,
             coarse_ext,
             coarse_len,
             coarse_cap,
@@ -666,6 +670,14 @@ impl PhaseMatcher {
     /// The settings in use.
     pub fn settings(&self) -> &PhaseSettings {
         &self.settings
+    }
+
+    /// The same matcher with its coarse rows (and searches) `offset` frames later in their
+    /// cadence: matchers run side by side on one stream (the replay ensemble's members) do
+    /// their coarse searches on different frames instead of all on the same one.
+    pub fn staggered(mut self, offset: usize) -> Self {
+        self.stagger = (offset % self.settings.coarse_step.max(1)) as u64;
+        self
     }
 
     /// Number of band re-seeds by the coarse search since construction.
@@ -778,7 +790,7 @@ impl PhaseMatcher {
         }
         // coarse row every coarse_step frames
         let step = self.settings.coarse_step as u64;
-        let coarse_now = (self.observed - 1).is_multiple_of(step);
+        let coarse_now = (self.observed - 1 + self.stagger).is_multiple_of(step);
         if coarse_now {
             let cl = self.coarse_len;
             let x = self.x32;
