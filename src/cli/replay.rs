@@ -6,7 +6,9 @@
 //! counts +1 per frame and person, and person ids are `--person-base + index` in track order
 //! (copy c of track t is index `c · tracks + t`). The first frame waits (up to
 //! `--wait-subscriber`) until a subscriber (the sidecar) is connected, so nothing is lost to a
-//! sidecar that is still starting. A frame the sidecar's queue could not take within the
+//! sidecar that is still starting. `--offset X,Y,Z` moves every joint by that many metres in
+//! the cell frame (to place a recording where the cell's person stands: motion-capture clips
+//! keep the position on the floor they were recorded at). A frame the sidecar's queue could not take within the
 //! backpressure bound is counted as dropped and reported at the end.
 
 use std::path::PathBuf;
@@ -49,6 +51,9 @@ pub struct Args {
     /// Override the recording's frame rate, Hz.
     #[arg(long, value_name = "HZ")]
     pub rate: Option<f64>,
+    /// Move every joint by this vector, m, cell frame (`X,Y,Z`).
+    #[arg(long, value_name = "X,Y,Z", value_delimiter = ',', allow_hyphen_values = true)]
+    pub offset: Option<Vec<f64>>,
     /// Seconds to wait for a subscriber before the first frame.
     #[arg(long, default_value_t = 10.0)]
     pub wait_subscriber: f64,
@@ -64,6 +69,11 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.speed > 0.0 && !args.speed.is_nan(), "--speed {} must be > 0 (or inf)", args.speed);
     anyhow::ensure!((1..=64).contains(&args.clones), "--clones {} must be in 1..=64", args.clones);
+    let offset = match args.offset.as_deref() {
+        None => [0.0; 3],
+        Some([x, y, z]) if [x, y, z].iter().all(|v| v.is_finite() && v.abs() <= 1000.0) => [*x, *y, *z],
+        Some(v) => anyhow::bail!("--offset {v:?} must be three finite numbers within ±1000 m"),
+    };
     let opts = LoadOptions { rate_hz: args.rate, ..LoadOptions::default() };
     let rec =
         recording::load(&args.recording, &opts).with_context(|| format!("loading recording {}", args.recording.display()))?;
@@ -120,7 +130,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             frame.valid = track.valid.get(i).copied().unwrap_or(0);
             if let Some(pose) = track.frames.get(i) {
                 for j in 0..NUM_JOINTS {
-                    frame.joints[j] = [pose[j][0] as f32, pose[j][1] as f32, pose[j][2] as f32];
+                    frame.joints[j] =
+                        [(pose[j][0] + offset[0]) as f32, (pose[j][1] + offset[1]) as f32, (pose[j][2] + offset[2]) as f32];
                 }
             }
             frame.stamp_ns = monotonic_ns();

@@ -14,10 +14,23 @@
 //! waypoints every plan sample, 8 ms by default). `--hold` stands still at the start
 //! configuration (plan = the held pose) and ignores the flags.
 //!
+//! The flags are read with their iceoryx2 publisher id ([`Receiver::receive_with_origin`]):
+//! when it changes (a restarted sidecar, or whatever took the hazard slot after it), the robot
+//! latches STOP until `rearm` is typed on stdin.
+//!
+//! `--trace FILE` writes one CSV row per control cycle (header `TRACE_HEADER`): the robot's
+//! `CLOCK_MONOTONIC` time, path time, rate (1 = the plan's timing), target rate, level obeyed,
+//! cause bits ([`forewarn::robot::follower::cause`]), whether STOP is latched, the executed
+//! joint speed as a fraction of the joint limits, the largest joint speed, and the flags
+//! counters — what the fail-safe tests measure the time to standstill from.
+//! Typing `mute-state` on stdin stops publishing robot states from then on while the robot keeps
+//! obeying the flags (fault injection: a broken robot-state link; the sidecar must then answer
+//! STOP + `ROBOT_STATE_STALE`, and the robot stop).
+//!
 //! At the end it logs `throughput` (plan time executed ÷ time elapsed), the number of STOP
 //! commands and the share of time spent stopped or slowed (the demo reads them).
 
-use std::io::BufRead;
+use std::io::{BufRead, Write};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,11 +38,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use forewarn::clock::monotonic_ns;
-use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
+use forewarn::ipc::{Capacities, Ipc, ServiceNames};
 use forewarn::robot::RobotModel;
-use forewarn::robot::follower::{Follower, FollowerSettings};
+use forewarn::robot::follower::{Follower, FollowerSettings, Receipt};
 use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
-use forewarn::wire::{HazardFlags, Level, MAX_PLAN_STEPS, RobotState};
+use forewarn::wire::{Level, MAX_PLAN_STEPS, RobotState};
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
@@ -76,27 +89,94 @@ pub struct Args {
     /// Hazard service name (overrides the prefix).
     #[arg(long, value_name = "NAME")]
     pub hazard_service: Option<String>,
+    /// Write one CSV row per control cycle to this file (see the module doc).
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
 }
 
-/// The publisher id of the hazard flags just taken from `rx` — the **one place** it is read.
-///
-/// The control loop latches STOP when this changes (a restarted or second sidecar). iceoryx2
-/// keeps a publisher id in each sample's header, but [`Receiver::receive`] hands out the
-/// payload only, so today every sample reads as the same publisher: a restarted sidecar's flags
-/// are then ignored as stale (`seq` restarts) and the watchdog holds STOP until robot-sim is
-/// restarted — fail safe, but not the re-arm path. Read the header's id here once the receiver
-/// gives it out.
-fn hazard_publisher_id(_rx: &Receiver<HazardFlags>) -> u128 {
-    0
+/// Columns of `--trace`.
+pub const TRACE_HEADER: &str =
+    "t_ns,path_s,rate,target,level,causes,latched,speed_fraction,max_joint_speed,accepted,stale_seq,publisher_changes";
+
+/// The `--trace` writer: buffered, flushed every [`TRACE_FLUSH_CYCLES`] cycles and at the end;
+/// a write error ends the trace (logged once), never the control loop.
+struct Trace {
+    out: Option<std::io::BufWriter<std::fs::File>>,
+    rows: u64,
 }
 
-/// Lines `rearm` on stdin set the flag (operator re-arm after a latched STOP).
-fn spawn_rearm_reader(flag: Arc<AtomicBool>) {
-    let spawned = std::thread::Builder::new().name("rearm".into()).spawn(move || {
+/// Cycles between flushes of the trace (0.2 s at 125 Hz: a reader polling the file sees it
+/// that late at most).
+const TRACE_FLUSH_CYCLES: u64 = 25;
+
+impl Trace {
+    fn create(path: Option<&std::path::Path>) -> anyhow::Result<Trace> {
+        let out = match path {
+            None => None,
+            Some(p) => {
+                let f = std::fs::File::create(p).with_context(|| format!("creating the trace {}", p.display()))?;
+                let mut w = std::io::BufWriter::new(f);
+                writeln!(w, "{TRACE_HEADER}").with_context(|| format!("writing the trace {}", p.display()))?;
+                Some(w)
+            }
+        };
+        Ok(Trace { out, rows: 0 })
+    }
+
+    fn row(&mut self, now: u64, f: &Follower) {
+        let Some(w) = self.out.as_mut() else { return };
+        let mut qd = [0.0; forewarn::robot::MAX_JOINTS];
+        f.qd_into(&mut qd);
+        let n = f.model().dof();
+        let frac = f.model().speed_fraction(&qd[..n]);
+        let vmax = qd[..n].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let c = f.command();
+        let k = f.counters();
+        let r = writeln!(
+            w,
+            "{now},{:.6},{:.6},{:.6},{},{},{},{:.6},{:.6},{},{},{}",
+            f.path_time_s(),
+            f.rate(),
+            c.target,
+            c.level as u32,
+            c.causes,
+            u8::from(f.latched()),
+            frac,
+            vmax,
+            k.accepted,
+            k.stale_seq,
+            k.publisher_changes
+        );
+        self.rows += 1;
+        let r = r.and_then(|()| if self.rows.is_multiple_of(TRACE_FLUSH_CYCLES) { w.flush() } else { Ok(()) });
+        if let Err(e) = r {
+            tracing::warn!("trace write failed, trace ended: {e}");
+            self.out = None;
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(w) = self.out.as_mut()
+            && let Err(e) = w.flush()
+        {
+            tracing::warn!("trace flush failed: {e}");
+        }
+    }
+}
+
+/// Lines on stdin: `rearm` sets `rearm` (operator re-arm after a latched STOP), `mute-state`
+/// sets `mute` (fault injection: no more robot states); anything else is logged and ignored.
+fn spawn_stdin_reader(rearm: Arc<AtomicBool>, mute: Arc<AtomicBool>) {
+    let spawned = std::thread::Builder::new().name("stdin".into()).spawn(move || {
         for line in std::io::stdin().lock().lines() {
             let Ok(line) = line else { break };
-            if line.trim().eq_ignore_ascii_case("rearm") {
-                flag.store(true, Ordering::Relaxed);
+            let cmd = line.trim();
+            if cmd.eq_ignore_ascii_case("rearm") {
+                rearm.store(true, Ordering::Relaxed);
+            } else if cmd.eq_ignore_ascii_case("mute-state") {
+                mute.store(true, Ordering::Relaxed);
+            } else if !cmd.is_empty() {
+                tracing::warn!("unknown command on stdin: {cmd:?} (known: rearm, mute-state)");
             }
         }
     });
@@ -142,10 +222,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let closed_loop = !args.open_loop && !args.hold;
     let rx = if closed_loop { Some(ipc.hazard_receiver()?) } else { None };
     let rearm = Arc::new(AtomicBool::new(false));
+    let mute = Arc::new(AtomicBool::new(false));
     if closed_loop {
-        spawn_rearm_reader(rearm.clone());
+        spawn_stdin_reader(rearm.clone(), mute.clone());
     }
+    let mut trace = Trace::create(args.trace.as_deref())?;
     let t0 = monotonic_ns();
+    let mut muted = false;
     let mut follower = Follower::new(model.clone(), plan.clone(), follower_settings, args.start_s, t0)?;
     tracing::info!(
         robot = %model.name,
@@ -174,9 +257,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seq += 1;
         if let Some(rx) = &rx {
             loop {
-                match rx.receive() {
-                    Ok(Some(f)) => {
-                        follower.receive(&f, hazard_publisher_id(rx), now);
+                match rx.receive_with_origin() {
+                    Ok(Some((f, origin))) => {
+                        if follower.receive(&f, origin.value(), now) == Receipt::PublisherChanged {
+                            tracing::warn!(publisher = %origin, "the hazard flags' publisher changed: STOP latched until `rearm`");
+                        }
                     }
                     Ok(None) => break,
                     Err(_) => {
@@ -196,6 +281,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 tracing::debug!(causes = follower.command().causes, reasons = follower.command().reasons, "STOP");
             }
             follower.fill_state(seq, &mut state);
+            trace.row(now, &follower);
         } else {
             let t = if args.hold { args.start_s } else { args.start_s + (now - t0) as f64 * 1e-9 };
             plan.fill_state(t, now, seq, args.plan_steps, &mut state);
@@ -208,7 +294,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         last_ns = now;
-        if tx.send(&state).is_err() {
+        if !muted && mute.load(Ordering::Relaxed) {
+            muted = true;
+            tracing::warn!("fault injection: no more robot states from now on");
+        }
+        if !muted && tx.send(&state).is_err() {
             failures += 1;
         }
         next = next.saturating_add(period_ns);
@@ -217,6 +307,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
     }
+    trace.finish();
     let elapsed_s = (last_ns - t0) as f64 * 1e-9;
     if closed_loop && elapsed_s > 0.0 {
         let c = follower.counters();
@@ -231,6 +322,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             slow_fraction = format!("{:.3}", time_at[Level::Slow as usize] as f64 / total),
             flags_accepted = c.accepted,
             flags_stale_seq = c.stale_seq,
+            publisher_changes = c.publisher_changes,
             watchdog_cycles = c.watchdog_cycles,
             "robot-sim done"
         );
