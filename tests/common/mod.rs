@@ -36,11 +36,29 @@ pub struct Proc {
 impl Proc {
     /// Starts `forewarn <args>` with `FOREWARN_LOG=info`.
     pub fn spawn(name: &str, dir: &std::path::Path, args: &[&str]) -> Proc {
+        Self::spawn_stdin(name, dir, args, std::process::Stdio::inherit())
+    }
+
+    /// As [`Proc::spawn`], with its stdin piped (`child.stdin`: commands such as robot-sim's
+    /// `rearm`).
+    pub fn spawn_piped(name: &str, dir: &std::path::Path, args: &[&str]) -> Proc {
+        Self::spawn_stdin(name, dir, args, std::process::Stdio::piped())
+    }
+
+    /// Writes one line to its piped stdin.
+    pub fn say(&mut self, line: &str) {
+        use std::io::Write;
+        let stdin = self.child.stdin.as_mut().expect("spawned with spawn_piped");
+        writeln!(stdin, "{line}").and_then(|()| stdin.flush()).expect("write to stdin");
+    }
+
+    fn spawn_stdin(name: &str, dir: &std::path::Path, args: &[&str], stdin: std::process::Stdio) -> Proc {
         let log = dir.join(format!("{name}.log"));
         let err = std::fs::File::create(&log).expect("log file");
         let child = std::process::Command::new(env!("CARGO_BIN_EXE_forewarn"))
             .args(args)
             .env("FOREWARN_LOG", "info")
+            .stdin(stdin)
             .stdout(std::process::Stdio::null())
             .stderr(err)
             .spawn()

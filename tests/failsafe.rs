@@ -1,0 +1,691 @@
+//! Fail-safe end to end, measured **at the robot**: `forewarn run` (the built binary) with the
+//! obeying `forewarn robot-sim` as the control loop and a real HDM05 recording replayed by
+//! `forewarn replay` (or, for the hostile frames, published by this test as the tracker), each
+//! its own process over real shared memory. Every fault — SIGKILL of the sidecar, SIGKILL of the
+//! pose publisher, a silent robot-state link, a forged hazard publisher, garbage and hostile pose
+//! frames — must end with the robot standing still, within the bound its settings give.
+//!
+//! The robot's motion is read from robot-sim's `--trace` (one CSV row per 8 ms control cycle,
+//! stamped with `CLOCK_MONOTONIC`, the same clock as this process's `monotonic_ns`), so the time
+//! to standstill is the robot's own: fault (the kill, as this process sent it) → the first cycle
+//! at rate 0. Each test prints it with its bound.
+//!
+//! # The bounds and their margin
+//! Each bound is the sum of the system's own terms: the detection time (robot-sim's watchdog,
+//! or the sidecar's `watchdog.pose_ms` / `watchdog.robot_ms` plus its tick — half a heartbeat
+//! period — that publishes the STOP), one control cycle (the robot reads flags once a cycle),
+//! and the robot's stopping time `T_s(f)` from its stopping table at the speed fraction it was
+//! running (robot::follower decelerates to standstill within it). On top of that sum every
+//! assertion allows [`SLACK_MS`] of scheduling delay: CI is a loaded 2-core machine where the
+//! three processes, this test's siblings and other builds compete for the CPUs, and a process
+//! may wait that long before its next cycle runs. The slack is what the *machine* may add, not
+//! what the system may take: a missing term (no watchdog, a stop at the wrong rate) overshoots
+//! by far more than 200 ms (a whole stopping time is ≥ 300 ms).
+//!
+//! Every test has its own service prefix (test name + pid), so the tests run in parallel.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use common::Proc;
+use forewarn::clock::monotonic_ns;
+use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
+use forewarn::robot::follower::cause;
+use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
+use forewarn::skeleton::{NUM_JOINTS, Pose};
+use forewarn::wire::{ALL_JOINTS_VALID, HazardFlags, Level, PoseFrame, reason};
+
+/// A real recording: HDM05, subject bk, "grab high" (120 Hz, replayed at 60 Hz: the rate the
+/// sidecar's model expects; the motion plays at half speed).
+const CLIP: &str = "hdm05-grab-deposit/train/3/HDM_bk_grabHighR_005_120.amc";
+/// Replay rate, Hz.
+const RATE_HZ: f64 = 60.0;
+/// robot-sim `--watchdog-ms`.
+const WATCHDOG_MS: f64 = 150.0;
+/// Sidecar `--pose-watchdog-ms` and `--robot-watchdog-ms`.
+const POSE_MS: f64 = 200.0;
+const ROBOT_MS: f64 = 200.0;
+/// Sidecar `--heartbeat-hz`: its tick (which publishes a watchdog's STOP) runs at twice this.
+const HEARTBEAT_HZ: f64 = 20.0;
+/// robot-sim's control period at its default 125 Hz, ms.
+const CYCLE_MS: f64 = 8.0;
+/// Scheduling slack on every bound (see the module doc).
+const SLACK_MS: f64 = 200.0;
+
+fn prefix(test: &str) -> String {
+    format!("fwfs-{test}-{}", std::process::id())
+}
+
+fn robot_model() -> RobotModel {
+    RobotModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(forewarn::robot::DEFAULT_ROBOT_FILE)).expect("robot")
+}
+
+/// One row of robot-sim's `--trace`.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    t_ns: u64,
+    rate: f64,
+    level: u32,
+    causes: u32,
+    latched: bool,
+    speed_fraction: f64,
+    max_joint_speed: f64,
+    accepted: u64,
+    publisher_changes: u64,
+}
+
+/// Reads the trace (a row still being written at the end is skipped).
+fn read_trace(path: &Path) -> Vec<Row> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let mut lines = text.lines();
+    if let Some(h) = lines.next() {
+        assert!(h.starts_with("t_ns,path_s,rate,target,level,causes,latched"), "unexpected trace header {h:?}");
+    }
+    lines
+        .filter_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            if v.len() != 12 {
+                return None;
+            }
+            Some(Row {
+                t_ns: v[0].parse().ok()?,
+                rate: v[2].parse().ok()?,
+                level: v[4].parse().ok()?,
+                causes: v[5].parse().ok()?,
+                latched: v[6] == "1",
+                speed_fraction: v[7].parse().ok()?,
+                max_joint_speed: v[8].parse().ok()?,
+                accepted: v[9].parse().ok()?,
+                publisher_changes: v[11].parse().ok()?,
+            })
+        })
+        .collect()
+}
+
+/// First row at or after `from_ns` from which the robot stands still for good (up to `until_ns`).
+fn standstill(rows: &[Row], from_ns: u64, until_ns: u64) -> Option<Row> {
+    let window: Vec<&Row> = rows.iter().filter(|r| r.t_ns >= from_ns && r.t_ns <= until_ns).collect();
+    let last_moving = window.iter().rposition(|r| r.rate != 0.0);
+    match last_moving {
+        None => window.first().map(|r| **r),
+        Some(i) => window.get(i + 1).map(|r| **r),
+    }
+}
+
+/// The stopping time the robot had to respect: `T_s(f)` of its stopping table at the highest
+/// speed fraction it ran at between `from_ns` and `to_ns`, ms.
+fn stopping_time_ms(model: &RobotModel, rows: &[Row], from_ns: u64, to_ns: u64) -> f64 {
+    let f =
+        rows.iter().filter(|r| r.t_ns + 20_000_000 >= from_ns && r.t_ns <= to_ns).map(|r| r.speed_fraction).fold(0.0, f64::max);
+    let mut theta = [0.0; MAX_JOINTS];
+    model.stopping_at(f, &mut theta) * 1e3
+}
+
+fn ms(ns: u64) -> f64 {
+    ns as f64 / 1e6
+}
+
+/// Where the replayed person stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Placement {
+    /// Across the cell, ≈ 2.6 m from the robot's base: the robot runs free.
+    Far,
+    /// Beside the robot's tool, inside the protective distance of even a standing robot.
+    Near,
+}
+
+/// The clip's poses and the `--offset` that places its first frame's centroid.
+fn placed_clip(at: Placement, model: &RobotModel) -> (Vec<Pose>, [f64; 3]) {
+    let rec = forewarn::recording::load(&common::data(CLIP), &Default::default()).expect("load the HDM05 clip");
+    let frames = rec.people[0].frames.clone();
+    let c = {
+        let p = &frames[0];
+        let mut m = [0.0; 3];
+        for j in p {
+            for v in 0..3 {
+                m[v] += j[v] / NUM_JOINTS as f64;
+            }
+        }
+        m
+    };
+    let base = [0.0, 1.75];
+    let target = match at {
+        Placement::Far => [base[0], base[1] - 2.6],
+        Placement::Near => {
+            let plan = pick_and_place(model, &PickPlaceSettings::default()).expect("plan");
+            let mut q = [0.0; MAX_JOINTS];
+            plan.config_at(0.0, &mut q);
+            let tcp = model.tcp_position(&q);
+            [tcp[0], tcp[1] - 0.35]
+        }
+    };
+    let offset = [target[0] - c[0], target[1] - c[1], 0.0];
+    let placed = frames
+        .iter()
+        .map(|p| {
+            let mut o = *p;
+            for j in o.iter_mut() {
+                for v in 0..3 {
+                    j[v] += offset[v];
+                }
+            }
+            o
+        })
+        .collect();
+    (placed, offset)
+}
+
+/// The sidecar, the robot and (optionally) the replay, on one prefix; this process watches the
+/// hazard flags.
+struct Rig {
+    dir: PathBuf,
+    prefix: String,
+    names: ServiceNames,
+    ipc: Ipc,
+    flags: Receiver<HazardFlags>,
+    seen: Vec<HazardFlags>,
+    trace: PathBuf,
+    model: RobotModel,
+    sidecar: Option<Proc>,
+    robot: Option<Proc>,
+    replay: Option<Proc>,
+}
+
+fn sidecar_args(prefix: &str) -> Vec<String> {
+    [
+        "run",
+        "--model",
+        "builtin:synthetic",
+        "--service-prefix",
+        prefix,
+        "--stats-interval-s",
+        "1",
+        "--pose-watchdog-ms",
+        &format!("{POSE_MS}"),
+        "--robot-watchdog-ms",
+        &format!("{ROBOT_MS}"),
+        "--heartbeat-hz",
+        &format!("{HEARTBEAT_HZ}"),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+impl Rig {
+    /// Starts the sidecar (and waits for its first heartbeat), the obeying robot, and with
+    /// `replay` the clip placed at `at`, looped at [`RATE_HZ`].
+    fn start(test: &str, at: Placement, replay: bool) -> Rig {
+        let dir = common::scratch(&format!("failsafe_{test}"));
+        let prefix = prefix(test);
+        let names = ServiceNames::with_prefix(&prefix);
+        let ipc = Ipc::open(&format!("fwfs-{test}-watch"), &names, &Capacities::default()).expect("ipc");
+        let flags = ipc.hazard_receiver().expect("hazard receiver");
+        let model = robot_model();
+        let mut rig = Rig {
+            trace: dir.join("robot-trace.csv"),
+            sidecar: None,
+            robot: None,
+            replay: None,
+            dir,
+            prefix,
+            names,
+            ipc,
+            flags,
+            seen: Vec::new(),
+            model,
+        };
+        rig.start_sidecar("sidecar");
+        let wd = format!("{WATCHDOG_MS}");
+        let trace = rig.trace.to_str().expect("utf-8").to_string();
+        rig.robot = Some(Proc::spawn_piped(
+            "robot-sim",
+            &rig.dir,
+            &["robot-sim", "--service-prefix", &rig.prefix, "--watchdog-ms", &wd, "--trace", &trace],
+        ));
+        if replay {
+            let (_, off) = placed_clip(at, &rig.model);
+            let off = format!("{},{},{}", off[0], off[1], off[2]);
+            let clip = common::data(CLIP);
+            rig.replay = Some(Proc::spawn(
+                "replay",
+                &rig.dir,
+                &[
+                    "replay",
+                    clip.to_str().expect("utf-8"),
+                    "--rate",
+                    &format!("{RATE_HZ}"),
+                    "--loop",
+                    "--offset",
+                    &off,
+                    "--service-prefix",
+                    &rig.prefix,
+                ],
+            ));
+        }
+        rig
+    }
+
+    fn start_sidecar(&mut self, name: &str) {
+        let args = sidecar_args(&self.prefix);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let started = monotonic_ns();
+        self.sidecar = Some(Proc::spawn(name, &self.dir, &args));
+        let up = self.poll_until(Duration::from_secs(60), |f| f.publish_ns > started);
+        assert!(up, "the sidecar published nothing within 60 s:\n{}", self.sidecar.as_ref().map(Proc::log).unwrap_or_default());
+    }
+
+    /// Reads the flags that arrived into `seen`; true once `done` held for one of them.
+    fn poll_until(&mut self, timeout: Duration, mut done: impl FnMut(&HazardFlags) -> bool) -> bool {
+        let t0 = Instant::now();
+        loop {
+            let mut hit = false;
+            while let Some(f) = self.flags.receive().expect("receive flags") {
+                hit |= done(&f);
+                self.seen.push(f);
+            }
+            if hit {
+                return true;
+            }
+            if t0.elapsed() > timeout {
+                return false;
+            }
+            let _ = self.flags.wait_wakeup(Duration::from_millis(5));
+        }
+    }
+
+    /// Keeps reading the flags for `d`.
+    fn watch(&mut self, d: Duration) {
+        self.poll_until(d, |_| false);
+    }
+
+    fn robot(&mut self) -> &mut Proc {
+        self.robot.as_mut().expect("robot-sim")
+    }
+
+    fn rows(&self) -> Vec<Row> {
+        read_trace(&self.trace)
+    }
+
+    /// Waits until the robot runs at ≥ `rate` (the trace is flushed every 0.2 s).
+    fn wait_moving(&mut self, rate: f64, timeout: Duration) -> Row {
+        let t0 = Instant::now();
+        loop {
+            if let Some(r) = self.rows().iter().rev().take(5).find(|r| r.rate >= rate) {
+                return *r;
+            }
+            assert!(
+                t0.elapsed() < timeout,
+                "the robot never ran at rate ≥ {rate} within {timeout:?}; last rows {:?}\nsidecar log:\n{}",
+                self.rows().iter().rev().take(3).collect::<Vec<_>>(),
+                self.sidecar.as_ref().map(Proc::log).unwrap_or_default()
+            );
+            self.watch(Duration::from_millis(50));
+        }
+    }
+
+    /// Stops robot-sim (SIGTERM: it flushes its trace) and returns the whole trace.
+    fn finish(&mut self) -> Vec<Row> {
+        let robot = self.robot();
+        robot.terminate();
+        let exited = robot.wait_exit(Duration::from_secs(10));
+        assert!(exited.is_some_and(|s| s.success()), "robot-sim did not end cleanly:\n{}", robot.log());
+        let rows = self.rows();
+        assert!(rows.len() > 100, "robot-sim traced only {} cycles", rows.len());
+        rows
+    }
+}
+
+/// (a) The sidecar dies (SIGKILL: no goodbye of any kind) while the robot moves: robot-sim's
+/// watchdog sees the silence and stops the robot — within its watchdog + one cycle + its stopping
+/// time.
+#[test]
+fn sigkill_of_the_sidecar_stops_the_moving_robot_within_its_watchdog_and_stopping_time() {
+    let mut rig = Rig::start("kill_sidecar", Placement::Far, true);
+    rig.wait_moving(0.9, Duration::from_secs(40));
+    let kill_ns = monotonic_ns();
+    rig.sidecar.as_mut().expect("sidecar").kill();
+    std::thread::sleep(Duration::from_millis(1500));
+    let rows = rig.finish();
+    let end = rows.last().expect("rows").t_ns;
+    let before = rows.iter().rev().find(|r| r.t_ns < kill_ns).expect("a cycle before the kill");
+    assert!(before.rate > 0.5, "the robot was not moving at the kill: {before:?}");
+    let stand = standstill(&rows, kill_ns, end).expect("the robot stands still after the kill");
+    let took = ms(stand.t_ns - kill_ns);
+    let t_s = stopping_time_ms(&rig.model, &rows, kill_ns, stand.t_ns);
+    let bound = WATCHDOG_MS + CYCLE_MS + t_s;
+    eprintln!(
+        "SIGKILL sidecar → robot standstill {took:.0} ms (bound: watchdog {WATCHDOG_MS} + cycle {CYCLE_MS} + T_s {t_s:.0} = {bound:.0} ms, + {SLACK_MS} ms slack)"
+    );
+    assert!(took <= bound + SLACK_MS, "standstill {took:.0} ms after the kill, bound {bound:.0} + {SLACK_MS} ms");
+    // It was the watchdog: every cycle from the standstill on is a STOP for silence.
+    for r in rows.iter().filter(|r| r.t_ns >= stand.t_ns) {
+        assert_eq!((r.rate, r.level), (0.0, Level::Stop as u32), "{r:?}");
+        assert_ne!(r.causes & cause::WATCHDOG, 0, "stopped, but not by the watchdog: {r:?}");
+    }
+}
+
+/// (b) The tracker dies (SIGKILL of the pose publisher): the sidecar's pose watchdog turns the
+/// person's flags to STOP + `POSE_STALE`, and the robot obeys — within `watchdog.pose_ms` + the
+/// sidecar's tick + one cycle + the stopping time.
+#[test]
+fn sigkill_of_the_pose_publisher_stops_the_robot_within_the_pose_watchdog_and_stopping_time() {
+    let mut rig = Rig::start("kill_tracker", Placement::Far, true);
+    rig.wait_moving(0.9, Duration::from_secs(40));
+    let kill_ns = monotonic_ns();
+    rig.replay.as_mut().expect("replay").kill();
+    let stale = rig.poll_until(Duration::from_secs(5), |f| f.reasons & reason::POSE_STALE != 0 && f.level() == Level::Stop);
+    rig.watch(Duration::from_millis(1200));
+    let rows = rig.finish();
+    assert!(stale, "no STOP + POSE_STALE from the sidecar after the tracker died");
+    let end = rows.last().expect("rows").t_ns;
+    let before = rows.iter().rev().find(|r| r.t_ns < kill_ns).expect("a cycle before the kill");
+    assert!(before.rate > 0.5, "the robot was not moving at the kill: {before:?}");
+    let stand = standstill(&rows, kill_ns, end).expect("the robot stands still");
+    let took = ms(stand.t_ns - kill_ns);
+    let t_s = stopping_time_ms(&rig.model, &rows, kill_ns, stand.t_ns);
+    let tick = 500.0 / HEARTBEAT_HZ;
+    let bound = POSE_MS + tick + CYCLE_MS + t_s;
+    eprintln!(
+        "SIGKILL pose publisher → robot standstill {took:.0} ms (bound: pose watchdog {POSE_MS} + tick {tick} + cycle {CYCLE_MS} + T_s {t_s:.0} = {bound:.0} ms, + {SLACK_MS} ms slack)"
+    );
+    assert!(took <= bound + SLACK_MS, "standstill {took:.0} ms after the kill, bound {bound:.0} + {SLACK_MS} ms");
+    // The flags stopped it (the sidecar kept talking: no watchdog cycle at the robot).
+    for r in rows.iter().filter(|r| r.t_ns >= stand.t_ns) {
+        assert_eq!((r.rate, r.level), (0.0, Level::Stop as u32), "{r:?}");
+        assert_eq!(r.causes & cause::WATCHDOG, 0, "the robot's watchdog fired, the sidecar went silent: {r:?}");
+    }
+}
+
+/// (c) The robot's state no longer reaches the sidecar (robot-sim's `mute-state` fault: it keeps
+/// obeying, it stops publishing): the sidecar answers STOP + `ROBOT_STATE_STALE` after
+/// `watchdog.robot_ms`, and the robot stops — within that + the tick + one cycle (the mute
+/// itself takes effect on robot-sim's next cycle) + the stopping time.
+#[test]
+fn a_stale_robot_state_gives_stop_flags_and_stops_the_robot() {
+    let mut rig = Rig::start("robot_stale", Placement::Far, true);
+    rig.wait_moving(0.9, Duration::from_secs(40));
+    let mute_ns = monotonic_ns();
+    rig.robot().say("mute-state");
+    let stale = rig.poll_until(Duration::from_secs(5), |f| {
+        f.publish_ns > mute_ns && f.reasons & reason::ROBOT_STATE_STALE != 0 && f.level() == Level::Stop
+    });
+    rig.watch(Duration::from_millis(1200));
+    let rows = rig.finish();
+    assert!(stale, "no STOP + ROBOT_STATE_STALE from the sidecar after the robot went quiet");
+    let end = rows.last().expect("rows").t_ns;
+    let stand = standstill(&rows, mute_ns, end).expect("the robot stands still");
+    let took = ms(stand.t_ns - mute_ns);
+    let t_s = stopping_time_ms(&rig.model, &rows, mute_ns, stand.t_ns);
+    let tick = 500.0 / HEARTBEAT_HZ;
+    let bound = CYCLE_MS + ROBOT_MS + tick + CYCLE_MS + t_s;
+    eprintln!(
+        "robot state muted → robot standstill {took:.0} ms (bound: cycle {CYCLE_MS} + robot watchdog {ROBOT_MS} + tick {tick} + cycle {CYCLE_MS} + T_s {t_s:.0} = {bound:.0} ms, + {SLACK_MS} ms slack)"
+    );
+    assert!(took <= bound + SLACK_MS, "standstill {took:.0} ms after the mute, bound {bound:.0} + {SLACK_MS} ms");
+    for r in rows.iter().filter(|r| r.t_ns >= stand.t_ns) {
+        assert_eq!((r.rate, r.level), (0.0, Level::Stop as u32), "{r:?}");
+    }
+    // Every answer the sidecar published after the watchdog ran out says STOP.
+    let after: Vec<&HazardFlags> =
+        rig.seen.iter().filter(|f| f.publish_ns > mute_ns + ((ROBOT_MS + 2.0 * tick + CYCLE_MS) * 1e6) as u64).collect();
+    assert!(!after.is_empty());
+    assert!(after.iter().all(|f| f.level() == Level::Stop && f.reasons & reason::ROBOT_STATE_STALE != 0));
+}
+
+/// A raw iceoryx2 node in this process, as a script with the official package would make one.
+fn stray_node(name: &str) -> iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service> {
+    use iceoryx2::prelude::*;
+    set_log_level_from_env_or(LogLevel::Error);
+    NodeBuilder::new().name(&NodeName::new(name).expect("node name")).create::<ipc::Service>().expect("stray node")
+}
+
+/// (d) A forged second hazard publisher: refused by iceoryx2 while the sidecar serves (one
+/// publisher slot), and the sidecar serves on. Then the sidecar is killed and the forger takes
+/// the freed slot and publishes CLEAR: the robot latches STOP on the publisher change and never
+/// moves on a foreign flag; a new sidecar is a publisher change too, and only the operator's
+/// `rearm` lets the robot move again.
+#[test]
+fn a_forged_hazard_publisher_is_refused_and_the_robot_never_acts_on_a_foreign_flag() {
+    use iceoryx2::prelude::*;
+    let mut rig = Rig::start("forged", Placement::Far, true);
+    rig.wait_moving(0.9, Duration::from_secs(40));
+
+    // While the sidecar serves: the forger may read, not publish.
+    let node = stray_node(&format!("fwfs-forger-{}", std::process::id()));
+    let name = ServiceName::new(&rig.names.hazard).expect("service name");
+    let service = node.service_builder(&name).publish_subscribe::<HazardFlags>().open().expect("the forger opens the service");
+    let _reader = service.subscriber_builder().create().expect("the forger subscribes");
+    let refused = service.publisher_builder().create().map(|_| ()).expect_err("the forger got a publisher");
+    assert_eq!(refused, iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers);
+    let refused_ns = monotonic_ns();
+    rig.watch(Duration::from_millis(1000));
+    let served = rig.rows();
+    let last = served.last().expect("rows");
+    let at_refusal = served.iter().find(|r| r.t_ns >= refused_ns).expect("cycles after the refusal");
+    assert!(last.accepted > at_refusal.accepted, "the robot got no flags after the refusal: the sidecar stopped serving");
+    assert!(served.iter().all(|r| r.publisher_changes == 0 && !r.latched), "a publisher change while the sidecar served");
+    assert!(last.rate > 0.5, "the robot stopped while the sidecar served: {last:?}");
+
+    // The sidecar dies; the forger takes the freed slot (after the dead node's ports are
+    // cleaned up, as any new node does) and publishes CLEAR every 10 ms.
+    rig.sidecar.as_mut().expect("sidecar").kill();
+    let kill_ns = monotonic_ns();
+    let cleaner = Ipc::open(&format!("fwfs-forged-cleaner-{}", std::process::id()), &rig.names, &Capacities::default())
+        .expect("a node that cleans up the dead sidecar");
+    drop(cleaner);
+    let t0 = Instant::now();
+    let forger = loop {
+        match service.publisher_builder().create() {
+            Ok(p) => break p,
+            Err(e) => assert!(t0.elapsed() < Duration::from_secs(10), "the freed slot never came free: {e:?}"),
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut first_foreign_ns = 0;
+    for k in 0..150u64 {
+        let flags = HazardFlags {
+            seq: 1_000_000 + k,
+            person: 1,
+            level: Level::Clear as u32,
+            speed_scale: 1.0,
+            publish_ns: monotonic_ns(),
+            ..Default::default()
+        };
+        forger.send_copy(flags).expect("forged send");
+        if first_foreign_ns == 0 {
+            first_foreign_ns = monotonic_ns();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(forger);
+    let forged_end_ns = monotonic_ns();
+
+    // A new sidecar takes the slot: another publisher change, still latched.
+    rig.start_sidecar("sidecar-2");
+    rig.watch(Duration::from_millis(1500));
+    let rearm_ns = monotonic_ns();
+    rig.robot().say("rearm");
+    rig.wait_moving(0.3, Duration::from_secs(30));
+    let rows = rig.finish();
+
+    let stand = standstill(&rows, kill_ns, rearm_ns).expect("the robot stood still before the re-arm");
+    let t_s = stopping_time_ms(&rig.model, &rows, kill_ns, stand.t_ns);
+    let took = ms(stand.t_ns.saturating_sub(first_foreign_ns));
+    let bound = CYCLE_MS + t_s;
+    eprintln!(
+        "forged CLEAR after the sidecar's death → robot standstill {took:.0} ms after the first forged flag ({:.0} ms after the kill; bound: cycle {CYCLE_MS} + T_s {t_s:.0} = {bound:.0} ms, + {SLACK_MS} ms slack)",
+        ms(stand.t_ns - kill_ns)
+    );
+    assert!(
+        stand.t_ns <= first_foreign_ns + ((bound + SLACK_MS) * 1e6) as u64,
+        "standstill {took:.0} ms after the first forged flag, bound {bound:.0} + {SLACK_MS} ms"
+    );
+    // From the kill to the re-arm the robot only ever slowed down; from the standstill it
+    // stood, latched, through every forged CLEAR and the new sidecar's flags.
+    let span: Vec<&Row> = rows.iter().filter(|r| r.t_ns >= kill_ns && r.t_ns <= rearm_ns).collect();
+    assert!(span.windows(2).all(|w| w[1].rate <= w[0].rate), "the robot sped up between the kill and the re-arm");
+    for r in span.iter().filter(|r| r.t_ns >= stand.t_ns) {
+        assert_eq!(r.rate, 0.0, "moved on a foreign flag: {r:?}");
+    }
+    let latched: Vec<&&Row> = span.iter().filter(|r| r.t_ns > first_foreign_ns + (CYCLE_MS * 3e6) as u64).collect();
+    assert!(!latched.is_empty() && latched.iter().all(|r| r.latched), "STOP was not latched by the forged publisher");
+    let changes = rows.iter().filter(|r| r.t_ns <= rearm_ns).map(|r| r.publisher_changes).max().unwrap_or(0);
+    assert!(changes >= 2, "publisher changes seen: {changes} (the forger and the new sidecar)");
+    let during_forgery = rows.iter().filter(|r| r.t_ns > first_foreign_ns && r.t_ns < forged_end_ns).count();
+    assert!(during_forgery > 50, "only {during_forgery} cycles ran during the forgery");
+    // The re-arm releases the robot on the new sidecar's flags.
+    let after = rows.iter().filter(|r| r.t_ns > rearm_ns).map(|r| r.rate).fold(0.0, f64::max);
+    assert!(after >= 0.3, "the robot did not resume after the re-arm (max rate {after})");
+    assert!(rows.iter().filter(|r| r.t_ns > rearm_ns).any(|r| !r.latched));
+}
+
+fn seg_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if l2 > 0.0 { ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    let q = [a[0] + t * ab[0] - p[0], a[1] + t * ab[1] - p[1], a[2] + t * ab[2] - p[2]];
+    (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt()
+}
+
+/// Separation of a pose from the robot standing at `q`: joint centres (no body margin: the
+/// largest, most permissive reading) to the link capsules' surfaces, m.
+fn separation(model: &RobotModel, q: &[f64; MAX_JOINTS], pose: &Pose) -> f64 {
+    let mut caps = [Capsule::default(); MAX_LINKS];
+    model.capsules_into(q, &mut caps);
+    let mut d = f64::INFINITY;
+    for j in pose {
+        for c in caps.iter().take(model.n_links()) {
+            d = d.min(seg_dist(*j, c.a, c.b) - c.r);
+        }
+    }
+    d.max(0.0)
+}
+
+/// The hostile variant `k` of a good frame (the person's real pose stays where it is).
+/// Each is sent just after a good frame, with the next `seq` and a fresh stamp (a frame whose
+/// stamp does not advance is dropped before its joints are looked at) unless the variant is
+/// about those.
+fn hostile(k: u64, good: &PoseFrame, prev_seq: u64) -> PoseFrame {
+    let mut f = *good;
+    f.seq = prev_seq + 1;
+    f.stamp_ns = monotonic_ns().max(good.stamp_ns + 1);
+    match k % 11 {
+        0 => f.joints[9][0] = f32::NAN,
+        1 => f.joints[6][2] = f32::INFINITY,
+        2 => f.joints[3] = [1e30, -1e30, 1e30],
+        3 => {
+            // Nothing valid, coordinates of someone far away.
+            f.valid = 0;
+            for j in f.joints.iter_mut() {
+                j[1] -= 5.0;
+            }
+        }
+        4 => {
+            // The whole person, bones intact, 3 m away for one frame (would be CLEAR alone).
+            for j in f.joints.iter_mut() {
+                j[1] -= 3.0;
+            }
+        }
+        5 => f.seq = prev_seq,                                          // a repeat
+        6 => f.seq = prev_seq.saturating_sub(5),                        // a step back
+        7 => f.stamp_ns = f.stamp_ns.saturating_add(3_600_000_000_000), // an hour ahead
+        8 => f.stamp_ns = 0,
+        9 => f.joints[8][0] += 1.0, // a forearm one metre longer
+        _ => {
+            // A second "person" far away, plausible and new.
+            f.person = 2;
+            for j in f.joints.iter_mut() {
+                j[1] -= 3.0;
+            }
+        }
+    }
+    f
+}
+
+/// (e) Garbage and hostile frames on the pose service — NaN, infinite and huge coordinates, no
+/// valid joint, a one-frame teleport of the whole body to 3 m, repeated and backward `seq`,
+/// stamps an hour ahead and at 0, a bone one metre longer, a far-away second person — mixed
+/// into the real recording of a person who stands beside the robot's tool. At that separation
+/// the ISO rule ([`forewarn::ssm::SsmSettings::protective_distance`]) permits no motion at all
+/// (even a standing robot's protective distance is larger), so the robot must never move.
+#[test]
+fn garbage_and_hostile_pose_frames_never_let_the_robot_move_faster_than_iso_permits() {
+    let mut rig = Rig::start("hostile", Placement::Near, false);
+    let (poses, _) = placed_clip(Placement::Near, &rig.model);
+    let plan = pick_and_place(&rig.model, &PickPlaceSettings::default()).expect("plan");
+    let mut q = [0.0; MAX_JOINTS];
+    plan.config_at(0.0, &mut q);
+    // The premise: at every true pose even a standing robot is inside the protective distance.
+    let ssm = forewarn::hazard::HazardSettings::default().ssm;
+    let mut theta = [0.0; MAX_JOINTS];
+    let t_s_min = rig.model.stopping_at(0.0, &mut theta);
+    // 8 s: past the predictor's 4 s warm-up (the clip looped; the person stays beside the tool).
+    let n = (8.0 * RATE_HZ) as usize;
+    let d_max = poses.iter().cycle().take(n).map(|p| separation(&rig.model, &q, p)).fold(0.0, f64::max);
+    let s_p_min = ssm.protective_distance(d_max, 0.0, t_s_min, 0.0, 0.0).s_p;
+    assert!(
+        d_max < s_p_min,
+        "test premise: the person ({d_max:.2} m) must stand inside S_p of a standing robot ({s_p_min:.2} m)"
+    );
+
+    let tracker = rig.ipc.pose_sender().expect("this test is the tracker");
+    let period = Duration::from_secs_f64(1.0 / RATE_HZ);
+    let mut seq = 0u64;
+    let mut hostile_sent = 0;
+    let t0 = Instant::now();
+    for (i, p) in poses.iter().cycle().take(n).enumerate() {
+        seq += 1;
+        let mut good = PoseFrame { seq, stamp_ns: monotonic_ns(), person: 1, valid: ALL_JOINTS_VALID, ..Default::default() };
+        for j in 0..NUM_JOINTS {
+            good.joints[j] = [p[j][0] as f32, p[j][1] as f32, p[j][2] as f32];
+        }
+        let _ = tracker.send(&good);
+        if i % 3 == 1 {
+            let h = hostile(i as u64 / 3, &good, seq);
+            seq = seq.max(h.seq);
+            let _ = tracker.send(&h);
+            hostile_sent += 1;
+        }
+        rig.watch(Duration::ZERO);
+        let due = period * (i as u32 + 1);
+        if let Some(w) = due.checked_sub(t0.elapsed()) {
+            std::thread::sleep(w);
+        }
+    }
+    rig.watch(Duration::from_millis(300));
+    let sidecar_alive = rig.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
+    let rows = rig.finish();
+    assert!(sidecar_alive, "the sidecar died on hostile input:\n{}", rig.sidecar.as_ref().map(Proc::log).unwrap_or_default());
+
+    let moving = rows.iter().filter(|r| r.rate > 0.0 || r.max_joint_speed > 0.0).count();
+    let fastest = rows.iter().map(|r| r.speed_fraction).fold(0.0, f64::max);
+    let levels = |l: Level| rig.seen.iter().filter(|f| f.person == 1 && f.level() == l).count();
+    eprintln!(
+        "hostile frames: {hostile_sent} of {} frames; person at ≤ {d_max:.2} m, S_p of a standing robot {s_p_min:.2} m; \
+         {} robot cycles, {moving} moving, fastest speed fraction {fastest}; flags CLEAR {} SLOW {} STOP {}",
+        n + hostile_sent,
+        rows.len(),
+        levels(Level::Clear),
+        levels(Level::Slow),
+        levels(Level::Stop)
+    );
+    assert_eq!(moving, 0, "the robot moved at a separation where ISO permits no motion (fastest speed fraction {fastest})");
+    // The hostile frames reached the sidecar and were named, and it kept answering (no cycle
+    // of the robot ran on its watchdog once the flags flowed).
+    let all = rig.seen.iter().fold(0u32, |a, f| a | f.reasons);
+    let names: Vec<&str> = reason::NAMES.iter().enumerate().filter(|(i, _)| all & (1 << i) != 0).map(|(_, n)| *n).collect();
+    let answers = rig.seen.iter().filter(|f| f.person == 1 && f.reasons & reason::HEARTBEAT == 0).count();
+    eprintln!("{answers} answers for the person; reasons seen: {names:?}");
+    for bit in [reason::POSE_INVALID, reason::SEQUENCE_ANOMALY] {
+        assert_ne!(all & bit, 0, "no flag carried reason bit {bit:#x}");
+    }
+    let first_flags = rows.iter().position(|r| r.accepted > 0).expect("the robot got flags");
+    let watchdog_cycles = rows[first_flags..].iter().filter(|r| r.causes & cause::WATCHDOG != 0).count();
+    assert!(watchdog_cycles < 10, "{watchdog_cycles} cycles on the robot's watchdog: the sidecar went silent");
+    assert_eq!(levels(Level::Clear), 0, "a CLEAR for the person who stands beside the robot");
+}
