@@ -39,6 +39,11 @@
 //!
 //! [log]
 //! stats_interval_s = 10.0
+//!
+//! [run]
+//! wake = "spin-before-frame"   # or "event"
+//! wake_lead_us = 300
+//! spin_us = 700
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -164,6 +169,48 @@ impl Default for RawLog {
     }
 }
 
+/// `[run]`: how the sidecar loop waits for the next pose frame ([`crate::run`], "How it waits").
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawRun {
+    /// `"spin-before-frame"` (default) or `"event"`.
+    pub wake: WakeMode,
+    /// With `spin-before-frame`: wake this long before the next frame is due, µs.
+    pub wake_lead_us: u64,
+    /// With `spin-before-frame`: spin at most this long for the frame before falling back to
+    /// the blocking wait, µs.
+    pub spin_us: u64,
+}
+
+impl Default for RawRun {
+    fn default() -> Self {
+        Self { wake: WakeMode::SpinBeforeFrame, wake_lead_us: 300, spin_us: 700 }
+    }
+}
+
+/// How the sidecar waits for pose frames (`run.wake`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum WakeMode {
+    /// Block on the pose wake-up event only (the CPU may halt between frames).
+    Event,
+    /// Sleep until shortly before the next frame is due (from the measured frame interval),
+    /// then poll the pose queue without blocking for a short window; block on the event when
+    /// the frame does not come or the rate is not steady.
+    SpinBeforeFrame,
+}
+
+/// Checked `[run]` settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WakeSettings {
+    /// The strategy.
+    pub mode: WakeMode,
+    /// Wake this long before the frame is due.
+    pub lead: Duration,
+    /// Spin at most this long.
+    pub spin: Duration,
+}
+
 /// The configuration file as read, before checking.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -187,6 +234,8 @@ pub struct RawConfig {
     pub watchdog: RawWatchdog,
     /// Logging.
     pub log: RawLog,
+    /// How the loop waits.
+    pub run: RawRun,
     /// Hazard stage (`[hazard]`, `[hazard.shapes]`, `[hazard.ssm]`; see
     /// [`crate::hazard::HazardSettings`]).
     pub hazard: HazardSettings,
@@ -204,6 +253,7 @@ impl Default for RawConfig {
             ipc: RawIpc::default(),
             watchdog: RawWatchdog::default(),
             log: RawLog::default(),
+            run: RawRun::default(),
             hazard: HazardSettings::default(),
         }
     }
@@ -279,6 +329,15 @@ pub struct Overrides {
     /// `predicted` (the monitored person's predicted reach, with an ISO fallback).
     #[arg(long, value_name = "RULE")]
     pub human_speed: Option<crate::ssm::HumanSpeedRule>,
+    /// `run.wake`: how the loop waits for pose frames.
+    #[arg(long, value_enum, value_name = "MODE")]
+    pub wake: Option<WakeMode>,
+    /// `run.wake_lead_us`.
+    #[arg(long, value_name = "US")]
+    pub wake_lead_us: Option<u64>,
+    /// `run.spin_us`.
+    #[arg(long, value_name = "US")]
+    pub spin_us: Option<u64>,
 }
 
 /// Checked settings of the sidecar.
@@ -312,6 +371,8 @@ pub struct Settings {
     pub stats_interval: Duration,
     /// Hazard-stage settings (checked).
     pub hazard: HazardSettings,
+    /// How the loop waits for pose frames.
+    pub wake: WakeSettings,
 }
 
 fn invalid(key: &'static str, value: impl ToString, expected: impl ToString) -> ConfigError {
@@ -419,6 +480,15 @@ impl RawConfig {
         if let Some(v) = o.human_speed {
             self.hazard.ssm.human_speed = v;
         }
+        if let Some(v) = o.wake {
+            self.run.wake = v;
+        }
+        if let Some(v) = o.wake_lead_us {
+            self.run.wake_lead_us = v;
+        }
+        if let Some(v) = o.spin_us {
+            self.run.spin_us = v;
+        }
     }
 
     /// Checks every value and builds [`Settings`].
@@ -483,6 +553,9 @@ impl RawConfig {
         let forget_min = pose_ms as f64 / 1000.0;
         let forget = float_in("watchdog.person_forget_s", w.person_forget_s, forget_min, 86_400.0)?;
         let stats = float_in("log.stats_interval_s", self.log.stats_interval_s, 0.1, 86_400.0)?;
+        let lead = int_in("run.wake_lead_us", self.run.wake_lead_us, 0, 10_000)?;
+        let spin = int_in("run.spin_us", self.run.spin_us, 0, 10_000)?;
+        let wake = WakeSettings { mode: self.run.wake, lead: Duration::from_micros(lead), spin: Duration::from_micros(spin) };
         if let Err(e) = self.hazard.validate() {
             return Err(invalid("hazard", e.to_string(), "see the [hazard] keys in the README"));
         }
@@ -502,6 +575,7 @@ impl RawConfig {
             person_forget: Duration::from_secs_f64(forget),
             stats_interval: Duration::from_secs_f64(stats),
             hazard: self.hazard.clone(),
+            wake,
         })
     }
 }

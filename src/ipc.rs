@@ -1014,6 +1014,18 @@ impl<T: fmt::Debug + ZeroCopySend + Copy + 'static> Receiver<T> {
         }
     }
 
+    /// True when a sample is queued (a look without taking it: the sidecar's spin before a
+    /// frame is due polls this).
+    ///
+    /// # Errors
+    /// [`IpcReceiveError::Connection`].
+    ///
+    /// # Allocation
+    /// None.
+    pub fn has_samples(&self) -> Result<bool, IpcReceiveError> {
+        self.subscriber.has_samples().map_err(|_| IpcReceiveError::Connection)
+    }
+
     /// Consumes pending wake-up notifications (call after a wake-up, before draining the
     /// queue with [`Receiver::receive`]). Returns how many there were.
     ///

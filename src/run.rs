@@ -17,6 +17,27 @@
 //! writes the slow counter log. There is no sleep loop; an idle sidecar sleeps in the kernel
 //! until a frame or the tick is due.
 //!
+//! ## Waking before the frame (`run.wake = "spin-before-frame"`, the default)
+//! A CPU that halts between 60 Hz frames pays for waking up on the next frame: measured in
+//! `forewarn run` itself, its per-frame compute was ≈ 2.5 × the same pipeline warm
+//! (docs/latency.md, "The cold frame"). So the loop measures the interval between frame
+//! bursts ([`FrameClock`]; frames of several people within a quarter period, or within
+//! 0.5 ms, are one burst; two agreeing intervals re-seed the period after a rate change) and,
+//! while the stream is steady (the last interval within ±25 % of the smoothed one, period
+//! 2 ms … 1 s), wakes `run.wake_lead_us` before the next burst is due, then polls the pose
+//! queue without blocking ([`Receiver::has_samples`]) for at most `run.spin_us`. The wake-up
+//! itself must be precise, and the event wait's timeout is not (it is the event socket's
+//! receive timeout, counted in kernel ticks of 1–4 ms: measured, a wait meant to end 300 µs
+//! before the frame was still asleep when the frame's own wake-up came): so the event wait ends
+//! [`NAP_WINDOW_NS`] before the wake-up, and that last stretch is slept in naps of [`NAP_NS`]
+//! (`nanosleep`, precise to the timer slack) with a look at the queue between them — a frame
+//! that comes early waits at most one nap. A frame found is answered at once; none found (late, or the stream
+//! stopped) falls back to the blocking wait, and the next spin waits for the next due time.
+//! Faster or irregular streams use the blocking wait only (a busy stream keeps the CPU awake by
+//! itself). Cost per frame: at most `spin_us` of spinning (≈ the lead plus the arrival jitter
+//! in practice) and ≈ 50 naps; measured at 60 Hz in docs/latency.md; `run.wake = "event"` is the plain
+//! blocking wait. PM QoS (`cpu_latency_us`) stays a separate, opt-in, system-wide choice.
+//!
 //! Robot state is read on pose wake-ups and ticks, so its receive time is taken as the time of
 //! the previous drain (it arrived after that): the robot watchdog can only err towards STOP,
 //! by at most one tick.
@@ -63,10 +84,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use crate::clock::monotonic_ns;
-use crate::config::Settings;
+use crate::config::{Settings, WakeMode};
 use crate::ipc::{Ipc, IpcSetupError, Receiver, Sender};
 use crate::pipeline::{ForecastStage, HazardStage, Pipeline};
 use crate::wire::{HazardFlags, PoseFrame, Prediction, RobotState};
+
+/// With `spin-before-frame`: the last stretch before the wake-up is slept in naps of
+/// [`NAP_NS`] instead of the event wait, whose timeout is too coarse (module doc).
+pub const NAP_WINDOW_NS: u64 = 5_000_000;
+/// One nap: a frame that comes early waits at most this long (plus the timer's slack).
+pub const NAP_NS: u64 = 100_000;
 
 /// Consecutive IPC failures after which the loop gives up.
 pub const MAX_CONSECUTIVE_IPC_ERRORS: u32 = 1000;
@@ -113,6 +140,68 @@ pub struct RunCounters {
     pub wakeups: u64,
     /// Frames answered while the robot state was missing or stale.
     pub robot_stale_frames: u64,
+    /// Spins before a due frame that found it (`spin-before-frame`).
+    pub spin_hits: u64,
+    /// Spins that ended without a frame (it came late, or not at all).
+    pub spin_misses: u64,
+}
+
+/// When the next pose frame is due: the smoothed interval between frame bursts, as this loop
+/// noticed them (its own clock; the frames' stamps are not trusted for this).
+///
+/// # Allocation
+/// None.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameClock {
+    /// Smoothed interval between bursts, ns (0 until two bursts were seen).
+    period_ns: u64,
+    /// When the last burst's first frame was noticed, ns (0: none yet).
+    last_ns: u64,
+    /// The last interval, ns.
+    last_interval_ns: u64,
+}
+
+impl FrameClock {
+    /// Shortest period the spin is used for: a faster stream keeps the CPU awake by itself.
+    pub const MIN_PERIOD_NS: u64 = 2_000_000;
+    /// Longest period the spin is used for.
+    pub const MAX_PERIOD_NS: u64 = 1_000_000_000;
+
+    /// A frame was noticed at `t_ns` (the first of a drain).
+    pub fn on_frame(&mut self, t_ns: u64) {
+        if self.last_ns == 0 {
+            self.last_ns = t_ns;
+            return;
+        }
+        let dt = t_ns.saturating_sub(self.last_ns);
+        if dt < Self::MIN_PERIOD_NS / 4 || (self.period_ns != 0 && dt < self.period_ns / 4) {
+            return; // the same burst (another person's frame of the same instant)
+        }
+        let previous = self.last_interval_ns;
+        self.last_ns = t_ns;
+        self.last_interval_ns = dt;
+        let dt = dt.min(Self::MAX_PERIOD_NS.saturating_mul(4));
+        // Two intervals in a row that agree with each other but not with the smoothed period
+        // (a new rate): start again from them; otherwise smooth.
+        let agree = previous.abs_diff(dt) <= dt / 8;
+        self.period_ns = if self.period_ns == 0 || (agree && self.period_ns.abs_diff(dt) > dt / 4) {
+            dt
+        } else {
+            (7 * self.period_ns + dt) / 8
+        };
+    }
+
+    /// The smoothed period, ns (0: not known yet).
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// When the next burst is due, while the stream is steady (see the module doc).
+    pub fn next_due(&self) -> Option<u64> {
+        let p = self.period_ns;
+        let steady = (Self::MIN_PERIOD_NS..=Self::MAX_PERIOD_NS).contains(&p) && self.last_interval_ns.abs_diff(p) <= p / 4;
+        steady.then(|| self.last_ns.saturating_add(p))
+    }
 }
 
 /// How a run ended.
@@ -150,6 +239,7 @@ struct Loop<'a, F, H> {
     counters: RunCounters,
     consecutive_errors: u32,
     last_error: &'static str,
+    clock: FrameClock,
 }
 
 impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
@@ -225,6 +315,7 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
         if consume && self.pose_rx.consume_wakeups().is_err() {
             self.counters.receive_errors += 1;
         }
+        let mut first = true;
         loop {
             let frame = match self.pose_rx.receive() {
                 Ok(Some(f)) => f,
@@ -237,6 +328,10 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
             };
             self.counters.pose_frames += 1;
             let now = monotonic_ns();
+            if first {
+                first = false;
+                self.clock.on_frame(now);
+            }
             let robot = self.fresh_robot(now).copied();
             if robot.is_none() {
                 self.counters.robot_stale_frames += 1;
@@ -320,7 +415,13 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
         counters: RunCounters::default(),
         consecutive_errors: 0,
         last_error: "",
+        clock: FrameClock::default(),
     };
+    let spin_mode = settings.wake.mode == WakeMode::SpinBeforeFrame;
+    let lead_ns = u64::try_from(settings.wake.lead.as_nanos()).unwrap_or(u64::MAX);
+    let spin_ns = u64::try_from(settings.wake.spin.as_nanos()).unwrap_or(u64::MAX);
+    // The due time the last spin was for: one spin per due frame.
+    let mut spun_for = 0u64;
     // iceoryx2 installs its SIGINT/SIGTERM handler on the first check; do it before announcing
     // readiness so that a termination request right after start ends the loop cleanly instead
     // of killing the process with the default action.
@@ -333,6 +434,9 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
         hazard = %ipc.names().hazard,
         prediction = %ipc.names().prediction,
         max_people = settings.max_people,
+        wake = ?settings.wake.mode,
+        wake_lead_us = settings.wake.lead.as_micros() as u64,
+        spin_us = settings.wake.spin.as_micros() as u64,
         "sidecar ready"
     );
     // The first tick publishes the nobody-tracked STOP at once, so readers see the sidecar.
@@ -382,9 +486,76 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
             }
             continue;
         }
-        // Sleep on the pose event until a frame is notified or the tick is due. The
-        // notifications are consumed by the wait itself.
-        match pose_rx.listener().timed_wait(|_| {}, Duration::from_nanos(next_tick - now)) {
+        // Spin before a due frame, or sleep until it is time to (see the module doc).
+        let mut until = next_tick;
+        if spin_mode && let Some(due) = lp.clock.next_due().filter(|d| *d != spun_for) {
+            let wake_at = due.saturating_sub(lead_ns);
+            if now >= wake_at {
+                spun_for = due;
+                let spin_end = now.saturating_add(spin_ns).min(next_tick);
+                let mut found = false;
+                loop {
+                    match pose_rx.has_samples() {
+                        Ok(true) => {
+                            found = true;
+                            break;
+                        }
+                        Ok(false) => {}
+                        Err(_) => {
+                            lp.counters.receive_errors += 1;
+                            lp.error("pose queue poll failed");
+                            break;
+                        }
+                    }
+                    if monotonic_ns() >= spin_end {
+                        break;
+                    }
+                    std::hint::spin_loop();
+                }
+                if found {
+                    lp.counters.spin_hits += 1;
+                    // Answer first; the wake-up of this frame is consumed afterwards, and a
+                    // frame whose wake-up that consumed too is drained right away.
+                    lp.on_pose(false);
+                    if pose_rx.consume_wakeups().is_err() {
+                        lp.counters.receive_errors += 1;
+                    }
+                    if pose_rx.has_samples().unwrap_or(true) {
+                        lp.on_pose(false);
+                    }
+                } else {
+                    lp.counters.spin_misses += 1;
+                }
+                continue;
+            }
+            if now.saturating_add(NAP_WINDOW_NS) >= wake_at {
+                // Close to the wake-up: the event wait's timeout is too coarse for it (the
+                // socket's receive timeout runs in kernel ticks of 1–4 ms), so nap in short,
+                // precise sleeps, looking at the queue between them.
+                match pose_rx.has_samples() {
+                    Ok(true) => {
+                        lp.on_pose(false);
+                        if pose_rx.consume_wakeups().is_err() {
+                            lp.counters.receive_errors += 1;
+                        }
+                        if pose_rx.has_samples().unwrap_or(true) {
+                            lp.on_pose(false);
+                        }
+                    }
+                    Ok(false) => std::thread::sleep(Duration::from_nanos(NAP_NS.min(wake_at - now))),
+                    Err(_) => {
+                        lp.counters.receive_errors += 1;
+                        lp.error("pose queue poll failed");
+                    }
+                }
+                continue;
+            }
+            // Far from it: the event wait, ending a nap window before the wake-up.
+            until = until.min(wake_at - NAP_WINDOW_NS);
+        }
+        // Sleep on the pose event until a frame is notified, the tick is due or it is time to
+        // spin. The notifications are consumed by the wait itself.
+        match pose_rx.listener().timed_wait(|_| {}, Duration::from_nanos(until - now)) {
             Ok(0) => {}
             Ok(_) => lp.on_pose(false),
             Err(_) => {
@@ -418,6 +589,8 @@ where
         people = p.people(),
         capacity_refusals = pc.capacity_refusals,
         robot_stale_frames = c.robot_stale_frames,
+        spin_hits = c.spin_hits,
+        spin_misses = c.spin_misses,
         overruns = pc.overruns,
         max_compute_us = pc.max_compute_ns / 1000,
         send_errors = c.send_errors,
@@ -578,6 +751,45 @@ mod tests {
             s + r
         }
         fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn the_frame_clock_predicts_a_steady_stream_and_nothing_else() {
+        const MS: u64 = 1_000_000;
+        let mut c = FrameClock::default();
+        assert_eq!(c.next_due(), None);
+        // 60 Hz, two people 40 µs apart: one burst per period.
+        let p = 16_667_000u64;
+        for k in 1..=20u64 {
+            c.on_frame(k * p);
+            c.on_frame(k * p + 40_000);
+        }
+        assert!(c.period_ns().abs_diff(p) < 100_000, "period {}", c.period_ns());
+        let due = c.next_due().expect("steady");
+        assert!(due.abs_diff(21 * p) < 100_000);
+        // A missed frame (2 periods) is not steady: no prediction until the rhythm is back.
+        c.on_frame(22 * p);
+        assert_eq!(c.next_due(), None);
+        c.on_frame(23 * p);
+        assert!(c.next_due().is_some());
+        // A new rate (30 Hz): two agreeing intervals re-seed the period.
+        for k in 1..=3u64 {
+            c.on_frame(23 * p + 2 * k * p);
+        }
+        assert!(c.period_ns().abs_diff(2 * p) < 100_000, "period {}", c.period_ns());
+        assert!(c.next_due().is_some_and(|d| d.abs_diff(31 * p) < 100_000));
+        // 1 kHz keeps the CPU awake by itself: no spin.
+        let mut fast = FrameClock::default();
+        for k in 1..=100u64 {
+            fast.on_frame(k * MS);
+        }
+        assert_eq!(fast.next_due(), None);
+        // A huge gap never overflows.
+        let mut g = FrameClock::default();
+        g.on_frame(1);
+        g.on_frame(u64::MAX);
+        g.on_frame(u64::MAX);
+        assert_eq!(g.next_due(), None);
     }
 
     #[test]
