@@ -100,6 +100,13 @@ pub struct Args {
     /// many times and report the recovery time (kill → first answer of the new process).
     #[arg(long, value_name = "N")]
     pub restart: Option<usize>,
+    /// With `--restart`: the wake strategy of `forewarn run` (`run.wake`; default: its config
+    /// default, `spin-before-frame`).
+    #[arg(long, value_enum, value_name = "MODE")]
+    pub sidecar_wake: Option<forewarn::config::WakeMode>,
+    /// With `--restart`: skip the transport-floor run that follows the product run.
+    #[arg(long)]
+    pub no_floor: bool,
     /// Background CPU load: this many busy threads in the parent process during the run.
     #[arg(long, default_value_t = 0)]
     pub load: usize,
@@ -249,6 +256,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// The header's note on a PM QoS request held during the run.
 fn cpu_latency_note(us: Option<u32>) -> String {
     us.map(|us| format!("; PM QoS CPU wake-up latency ≤ {us} µs held")).unwrap_or_default()
+}
+
+/// The first three fields of `/proc/loadavg` (`?` where it cannot be read).
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".into())
 }
 
 fn machine() -> String {
@@ -413,7 +427,12 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
         restarts,
         settle_frames: (args.rate as u64).max(10),
         robot: args.robot.clone(),
+        model: args.model.clone(),
     };
+    let wake = args.sidecar_wake.map(|w| match w {
+        forewarn::config::WakeMode::Event => "event",
+        forewarn::config::WakeMode::SpinBeforeFrame => "spin-before-frame",
+    });
     let mut start = |i: usize| -> Result<Child, latency::LatencyError> {
         let err = std::fs::File::create(log_path(i)).map_err(|e| latency::LatencyError::Transfer(format!("sidecar log: {e}")))?;
         Command::new(&exe)
@@ -423,6 +442,7 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
             .arg("--robot-model")
             .arg(&args.robot)
             .args(["--service-prefix", &prefix, "--stats-interval-s", "5"])
+            .args(wake.iter().flat_map(|w| ["--wake", w]))
             .env("FOREWARN_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
@@ -433,8 +453,28 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
     };
     let log = |i: usize| std::fs::read_to_string(log_path(i)).unwrap_or_default();
     eprintln!("driving `forewarn run` ({} frames at {} Hz, then {restarts} kill-and-restart cycles) …", args.frames, args.rate);
+    let load_before = loadavg();
     let r = product::run(&spec, &mut start, &log)?;
     let us = |ns: u64| ns as f64 / 1000.0;
+    // The transport floor of the same run: the latency helpers ping-ponging the same payloads
+    // over iceoryx2 with event wake-ups and no compute, paced at the same rate.
+    let floor = if args.no_floor {
+        None
+    } else {
+        eprintln!("measuring the transport floor (iceoryx2/event/paced, {} frames) …", args.frames);
+        let fspec = RunSpec {
+            transport: Transport::Iceoryx2,
+            wake: Wake::Event,
+            rate_hz: Some(args.rate),
+            frames: args.frames,
+            warmup: args.warmup,
+            channel: channel_for(Transport::Iceoryx2, 0)?,
+            compute: ComputeKind::Pipeline,
+            pin: false,
+        };
+        Some(measure(&fspec, 0, &(args.model.clone(), args.robot.clone()))?)
+    };
+    let load_after = loadavg();
     println!(
         "forewarn latency --restart — {} (`forewarn run` as the sidecar, this process publishing poses and robot state{})",
         machine(),
@@ -458,6 +498,31 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
         r.allocations_per_frame
             .map_or("n/a (no counter line)".to_string(), |a| format!("{a:.2} over {} frames", r.allocation_frames)),
     );
+    let cold = us(r.compute.p50_ns) / us(r.warm_compute.p50_ns).max(1e-3);
+    println!(
+        "cold frame: compute p50 {:.1} µs in the running sidecar, warm_compute_p50_us {:.1} (same pipeline, same frames, back to back in one process) → ×{cold:.2}; sidecar CPU {} (wake: {}, spins hit/missed {}); load average {load_before} → {load_after}",
+        us(r.compute.p50_ns),
+        us(r.warm_compute.p50_ns),
+        r.sidecar_cpu_fraction.map_or("n/a".to_string(), |c| format!("{:.1} % of a core", 100.0 * c)),
+        wake.unwrap_or("config default"),
+        r.spins.map_or("n/a".to_string(), |(h, m)| format!("{h}/{m}")),
+    );
+    if let Some(f) = &floor {
+        let ratio = us(r.e2e.p50_ns) / f.floor_p50_us.max(1e-3);
+        println!(
+            "transport floor (iceoryx2/event/{:.0}Hz, same run): p50 {:.1} p99 {:.1} µs → e2e p50 ÷ floor p50 = ×{ratio:.2}",
+            args.rate, f.floor_p50_us, f.floor_p99_us
+        );
+        let met = |ok: bool| if ok { "met" } else { "NOT met" };
+        println!(
+            "targets: compute p50 ≤ 1.5× warm: {}; e2e p50 ≤ 2× floor: {}; e2e p99 ≤ 1 ms: {}; 0 lost: {}; CPU ≤ 10 % of a core: {}",
+            met(cold <= 1.5),
+            met(ratio <= 2.0),
+            met(r.e2e.p99_ns <= 1_000_000),
+            met(r.lost == 0),
+            met(r.sidecar_cpu_fraction.is_some_and(|c| c <= 0.10)),
+        );
+    }
     for (i, s) in r.restarts.iter().enumerate() {
         println!(
             "restart {}: SIGKILL → first flags {:.0} ms, → first answer {:.0} ms ({} frames unanswered meanwhile)",
@@ -483,6 +548,12 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
             "scenario": "forewarn-run",
             "rate_hz": args.rate,
             "cpu_latency_us": args.cpu_latency_us,
+            "sidecar_wake": wake,
+            "load_average_before": load_before,
+            "load_average_after": load_after,
+            "warm_compute_p50_us": us(r.warm_compute.p50_ns),
+            "floor_p50_us": floor.as_ref().map(|f| f.floor_p50_us),
+            "floor_p99_us": floor.as_ref().map(|f| f.floor_p99_us),
             "result": r
         });
         if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

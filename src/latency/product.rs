@@ -9,10 +9,18 @@
 //! process, whatever the dead one left in shared memory (its node, ports and queues are
 //! removed by the new process's dead-node cleanup in [`crate::ipc::Ipc::open`]).
 //!
-//! This process is the pose publisher (the synthetic task's recording at `rate_hz`), the robot
+//! This process is the pose publisher (the synthetic task's recording at `rate_hz`, each frame
+//! sent on its due time to within a nap of 100 µs — before 2026-12-20 it was sent when a wait
+//! with a tick-granular timeout ended, 0–4 ms late), the robot
 //! publisher (the bundled cobot's plan, one state per frame) and the flags subscriber. Called
 //! by `forewarn latency --restart N`; costs `(frames + restarts × (settle + recovery)) / rate`
 //! seconds plus one sidecar start-up per restart.
+//!
+//! In the same run it measures the same pipeline **warm** ([`warm_compute`]: the frames of the
+//! steady phase run back to back in this process, no waiting between them, so nothing halts or
+//! goes cold) and the sidecar's CPU use over the steady phase (utime + stime of its process from
+//! `/proc/<pid>/stat` ÷ wall time): the cold-frame penalty is the running sidecar's compute p50
+//! ÷ the warm p50.
 //!
 //! No figure here is asserted by a test; `tests/faults.rs` checks the same restart for
 //! correctness (it recovers, no frame is answered twice).
@@ -49,8 +57,10 @@ pub struct ProductSpec {
     pub restarts: usize,
     /// Frames answered by each sidecar before it is killed.
     pub settle_frames: u64,
-    /// Robot model file (for the robot states this process publishes).
+    /// Robot model file (for the robot states this process publishes, and the warm pipeline).
     pub robot: std::path::PathBuf,
+    /// Model file of the sidecar (for the warm pipeline).
+    pub model: std::path::PathBuf,
 }
 
 /// One kill-and-restart cycle.
@@ -71,6 +81,11 @@ pub struct ProductResult {
     pub e2e: Summary,
     /// `HazardFlags::compute_ns` of those answers.
     pub compute: Summary,
+    /// The same pipeline on the same frames back to back in this process ([`warm_compute`]).
+    pub warm_compute: Summary,
+    /// CPU time of the sidecar process ÷ wall time over the steady phase (1 = one core busy);
+    /// `None` where `/proc/<pid>/stat` cannot be read.
+    pub sidecar_cpu_fraction: Option<f64>,
     /// Frames sent in the steady phase.
     pub sent: u64,
     /// Of which never answered.
@@ -83,8 +98,22 @@ pub struct ProductResult {
     pub allocations_per_frame: Option<f64>,
     /// Frames behind that figure.
     pub allocation_frames: u64,
+    /// `(spin_hits, spin_misses)` of the sidecar's last counter line over the steady phase
+    /// (`run.wake = "spin-before-frame"`); `None` when no such line was found.
+    pub spins: Option<(u64, u64)>,
     /// The restarts.
     pub restarts: Vec<RestartSample>,
+}
+
+/// `(spin_hits, spin_misses)` of the last `sidecar counters` line of `log`.
+pub fn parse_spins(log: &str) -> Option<(u64, u64)> {
+    let field = |line: &str, key: &str| -> Option<u64> {
+        let i = line.find(key)? + key.len();
+        let digits: String = line.get(i..)?.chars().take_while(char::is_ascii_digit).collect();
+        digits.parse().ok()
+    };
+    let line = log.lines().rev().find(|l| l.contains("sidecar counters") && l.contains("spin_hits="))?;
+    Some((field(line, "spin_hits=")?, field(line, "spin_misses=")?))
 }
 
 /// Parses the sidecar's allocation log lines (`allocations=N frames=M …`, one per stats
@@ -105,6 +134,48 @@ pub fn parse_allocation_log(log: &str, skip: usize) -> Option<(u64, u64)> {
         return None;
     }
     Some(rows.iter().fold((0, 0), |(a, f), r| (a + r.0, f + r.1)))
+}
+
+/// CPU time (utime + stime) of process `pid` so far, s, from `/proc/<pid>/stat` (clock ticks
+/// of 1/100 s, Linux's `USER_HZ`); `None` if it cannot be read.
+pub fn process_cpu_s(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may contain spaces and parentheses): state is the
+    // first, utime the 12th, stime the 13th.
+    let rest = stat.get(stat.rfind(')')? + 1..)?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: u64 = f.get(11)?.parse().ok()?;
+    let stime: u64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) as f64 / 100.0)
+}
+
+/// The warm reference: the sidecar's pipeline ([`super::PipelineCompute`], built from the same
+/// model and robot files) on the frames `1..=last_seq` of [`Motion::synthetic`] back to back in
+/// this process, stamped as if they came at `rate_hz` (the pipeline's clock is the frames'
+/// stamps, so its timing checks see the real rate); the compute time (`compute_ns`, as the
+/// pipeline measures it in `forewarn run`) of frames `first..=last_seq` is summarised.
+///
+/// # Errors
+/// [`LatencyError::Compute`] when the files do not build a pipeline.
+pub fn warm_compute(spec: &ProductSpec, first: u64, last_seq: u64) -> Result<Summary, LatencyError> {
+    use super::FrameCompute;
+    let mut c = super::PipelineCompute::from_files(&spec.model, &spec.robot)?;
+    let motion = Motion::synthetic()?;
+    let period = (1e9 / spec.rate_hz.max(0.001)) as u64;
+    let t0 = monotonic_ns();
+    let mut h = new_hist()?;
+    let mut out = HazardFlags::default();
+    for seq in 1..=last_seq {
+        let stamp = t0 + seq * period;
+        let mut f = motion.frame(seq);
+        f.stamp_ns = stamp;
+        c.prepare(stamp);
+        c.compute(&f, stamp + 50_000, &mut out);
+        if seq >= first {
+            record(&mut h, out.compute_ns);
+        }
+    }
+    Ok(Summary::of(&h))
 }
 
 struct Driver {
@@ -165,7 +236,15 @@ impl Driver {
             if now >= self.next_ns {
                 break;
             }
-            let _ = rx.wait_wakeup(Duration::from_nanos(self.next_ns - now));
+            // Send on time, as a hardware-timed tracker would: the wake-up wait's timeout runs
+            // in kernel ticks (1–4 ms late), so the last stretch before a send is slept in
+            // short, precise naps (answers are back long before it).
+            let left = self.next_ns - now;
+            if left > crate::run::NAP_WINDOW_NS {
+                let _ = rx.wait_wakeup(Duration::from_nanos(left - crate::run::NAP_WINDOW_NS));
+            } else {
+                std::thread::sleep(Duration::from_nanos(left.min(crate::run::NAP_NS)));
+            }
         }
         Ok(f.seq)
     }
@@ -230,6 +309,7 @@ pub fn run(
     let mut compute = new_hist()?;
     let first = d.seq + 1;
     let answered0 = d.answered;
+    let cpu0 = (process_cpu_s(child.id()), monotonic_ns());
     for _ in 0..spec.frames {
         d.tick(&tx, &rx, |s, fresh| {
             if fresh && s.flags.pose_seq >= first + spec.warmup {
@@ -242,10 +322,16 @@ pub fn run(
     for _ in 0..3 {
         d.tick(&tx, &rx, |_, _| {})?;
     }
+    let cpu1 = (process_cpu_s(child.id()), monotonic_ns());
+    if let ((Some(a), t0), (Some(b), t1)) = (cpu0, cpu1) {
+        res.sidecar_cpu_fraction = Some((b - a).max(0.0) / ((t1.saturating_sub(t0)) as f64 * 1e-9).max(1e-9));
+    }
     res.sent = spec.frames;
     res.lost = spec.frames.saturating_sub(d.answered - answered0);
     res.e2e = Summary::of(&e2e);
     res.compute = Summary::of(&compute);
+    res.warm_compute = warm_compute(spec, first + spec.warmup, first + spec.frames - 1)?;
+    res.spins = parse_spins(&log(0));
     if let Some((a, f)) = parse_allocation_log(&log(0), 1) {
         res.allocations_per_frame = (f > 0).then(|| a as f64 / f as f64);
         res.allocation_frames = f;
@@ -328,6 +414,20 @@ mod tests {
         assert_eq!(parse_allocation_log(log, 0), Some((745, 181)));
         assert_eq!(parse_allocation_log(log, 3), None);
         assert_eq!(parse_allocation_log("nothing here", 0), None);
+    }
+
+    #[test]
+    fn cpu_time_of_this_process_is_read_and_grows() {
+        let pid = std::process::id();
+        let a = process_cpu_s(pid).expect("/proc/self/stat");
+        let t = std::time::Instant::now();
+        let mut x = 0u64;
+        while t.elapsed() < Duration::from_millis(60) {
+            x = std::hint::black_box(x.wrapping_add(1));
+        }
+        let b = process_cpu_s(pid).expect("/proc/self/stat");
+        assert!(b >= a && b - a >= 0.01, "{a} → {b}");
+        assert_eq!(process_cpu_s(u32::MAX), None);
     }
 
     #[test]
