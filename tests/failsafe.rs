@@ -22,6 +22,8 @@
 //! what the system may take: a missing term (no watchdog, a stop at the wrong rate) overshoots
 //! by far more than 200 ms (a whole stopping time is ≥ 300 ms).
 //!
+//! The last test is the closed-loop soak, shortened to 15 s.
+//!
 //! Every test has its own service prefix (test name + pid), so the tests run in parallel.
 
 mod common;
@@ -67,6 +69,7 @@ fn robot_model() -> RobotModel {
 #[derive(Debug, Clone, Copy)]
 struct Row {
     t_ns: u64,
+    path_s: f64,
     rate: f64,
     level: u32,
     causes: u32,
@@ -92,6 +95,7 @@ fn read_trace(path: &Path) -> Vec<Row> {
             }
             Some(Row {
                 t_ns: v[0].parse().ok()?,
+                path_s: v[1].parse().ok()?,
                 rate: v[2].parse().ok()?,
                 level: v[4].parse().ok()?,
                 causes: v[5].parse().ok()?,
@@ -135,6 +139,9 @@ enum Placement {
     Far,
     /// Beside the robot's tool, inside the protective distance of even a standing robot.
     Near,
+    /// In front of the robot's start pose, 1.4 m from its tool: the robot slows and stops as
+    /// the person reaches.
+    Bench,
 }
 
 /// The clip's poses and the `--offset` that places its first frame's centroid.
@@ -154,12 +161,12 @@ fn placed_clip(at: Placement, model: &RobotModel) -> (Vec<Pose>, [f64; 3]) {
     let base = [0.0, 1.75];
     let target = match at {
         Placement::Far => [base[0], base[1] - 2.6],
-        Placement::Near => {
+        Placement::Near | Placement::Bench => {
             let plan = pick_and_place(model, &PickPlaceSettings::default()).expect("plan");
             let mut q = [0.0; MAX_JOINTS];
             plan.config_at(0.0, &mut q);
             let tcp = model.tcp_position(&q);
-            [tcp[0], tcp[1] - 0.35]
+            [tcp[0], tcp[1] - if at == Placement::Near { 0.35 } else { 1.4 }]
         }
     };
     let offset = [target[0] - c[0], target[1] - c[1], 0.0];
@@ -219,6 +226,11 @@ impl Rig {
     /// Starts the sidecar (and waits for its first heartbeat), the obeying robot, and with
     /// `replay` the clip placed at `at`, looped at [`RATE_HZ`].
     fn start(test: &str, at: Placement, replay: bool) -> Rig {
+        Self::start_with(test, at, replay, None)
+    }
+
+    /// As [`Rig::start`]; `frames`: the replay ends after that many frames.
+    fn start_with(test: &str, at: Placement, replay: bool, frames: Option<u64>) -> Rig {
         let dir = common::scratch(&format!("failsafe_{test}"));
         let prefix = prefix(test);
         let names = ServiceNames::with_prefix(&prefix);
@@ -250,21 +262,23 @@ impl Rig {
             let (_, off) = placed_clip(at, &rig.model);
             let off = format!("{},{},{}", off[0], off[1], off[2]);
             let clip = common::data(CLIP);
-            rig.replay = Some(Proc::spawn(
+            let rate = format!("{RATE_HZ}");
+            let mut args = vec![
                 "replay",
-                &rig.dir,
-                &[
-                    "replay",
-                    clip.to_str().expect("utf-8"),
-                    "--rate",
-                    &format!("{RATE_HZ}"),
-                    "--loop",
-                    "--offset",
-                    &off,
-                    "--service-prefix",
-                    &rig.prefix,
-                ],
-            ));
+                clip.to_str().expect("utf-8"),
+                "--rate",
+                &rate,
+                "--loop",
+                "--offset",
+                &off,
+                "--service-prefix",
+                &rig.prefix,
+            ];
+            let n = frames.map(|n| n.to_string());
+            if let Some(n) = &n {
+                args.extend(["--frames", n]);
+            }
+            rig.replay = Some(Proc::spawn("replay", &rig.dir, &args));
         }
         rig
     }
@@ -688,4 +702,87 @@ fn garbage_and_hostile_pose_frames_never_let_the_robot_move_faster_than_iso_perm
     let watchdog_cycles = rows[first_flags..].iter().filter(|r| r.causes & cause::WATCHDOG != 0).count();
     assert!(watchdog_cycles < 10, "{watchdog_cycles} cycles on the robot's watchdog: the sidecar went silent");
     assert_eq!(levels(Level::Clear), 0, "a CLEAR for the person who stands beside the robot");
+}
+
+/// `text` without its terminal colour codes (`ESC [ … m`).
+fn strip_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut in_code = false;
+    for c in text.chars() {
+        match (in_code, c) {
+            (false, '\u{1b}') => in_code = true,
+            (false, c) => out.push(c),
+            (true, 'm') => in_code = false,
+            (true, _) => {}
+        }
+    }
+    out
+}
+
+/// The closed-loop soak, shortened (the 10-minute command is in docs/latency.md): the sidecar,
+/// the obeying robot and the HDM05 clip looped in front of the robot for 15 s. Every frame is
+/// answered exactly once, none is lost, and by the eval's own truth
+/// ([`forewarn::eval::hazard_score`]: the body's capsules against the robot's link capsules)
+/// the robot never touches the person while it moves. The person is the pose replayed at the
+/// robot's time (the newest frame stamped before it: at most one 16.7 ms frame old).
+#[test]
+fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_person_while_moving() {
+    use forewarn::eval::hazard_score::{TruthCapsule, body_capsules, truth_capsule_distance};
+    const SOAK_S: f64 = 15.0;
+    let frames = (SOAK_S * RATE_HZ) as u64;
+    let mut rig = Rig::start_with("soak", Placement::Bench, true, Some(frames));
+    let (poses, _) = placed_clip(Placement::Bench, &rig.model);
+    let answered_all =
+        rig.poll_until(Duration::from_secs(90), |f| f.person == 1 && f.reasons & reason::HEARTBEAT == 0 && f.pose_seq == frames);
+    let replay = rig.replay.as_mut().expect("replay");
+    let status = replay.wait_exit(Duration::from_secs(30));
+    let replay_log = strip_ansi(&replay.log());
+    rig.watch(Duration::from_millis(300));
+    let rows = rig.finish();
+    assert!(answered_all, "the last frame was never answered");
+    assert!(status.is_some_and(|s| s.success()), "replay failed:\n{replay_log}");
+    assert!(replay_log.contains("dropped=0"), "the replay dropped frames:\n{replay_log}");
+
+    let answers: Vec<&HazardFlags> = rig.seen.iter().filter(|f| f.person == 1 && f.reasons & reason::HEARTBEAT == 0).collect();
+    let mut count = vec![0u32; frames as usize + 1];
+    for a in &answers {
+        assert!((1..=frames).contains(&a.pose_seq), "an answer to frame {} that was never sent", a.pose_seq);
+        count[a.pose_seq as usize] += 1;
+    }
+    let lost = count[1..].iter().filter(|c| **c == 0).count();
+    let twice = count[1..].iter().filter(|c| **c > 1).count();
+
+    // Contact while moving, by the truth's shapes.
+    let plan = pick_and_place(&rig.model, &PickPlaceSettings::default()).expect("plan");
+    let mut by_stamp: Vec<(u64, u64)> = answers.iter().map(|a| (a.pose_stamp_ns, a.pose_seq)).collect();
+    by_stamp.sort_unstable();
+    let (mut body, mut caps, mut q) = (Vec::new(), [Capsule::default(); MAX_LINKS], [0.0; MAX_JOINTS]);
+    let (mut moving, mut contacts, mut min_moving) = (0usize, 0usize, f64::INFINITY);
+    for r in rows.iter().filter(|r| r.rate > 0.0) {
+        let i = by_stamp.partition_point(|(t, _)| *t <= r.t_ns);
+        let Some(&(_, seq)) = i.checked_sub(1).and_then(|i| by_stamp.get(i)) else { continue };
+        moving += 1;
+        body_capsules(&poses[((seq - 1) % poses.len() as u64) as usize], &mut body);
+        plan.config_at(r.path_s, &mut q);
+        rig.model.capsules_into(&q, &mut caps);
+        for c in caps.iter().take(rig.model.n_links()) {
+            let link = TruthCapsule { a: c.a, b: c.b, r: c.r };
+            for b in &body {
+                let d = truth_capsule_distance(b, &link);
+                min_moving = min_moving.min(d);
+                contacts += usize::from(d <= 0.0);
+            }
+        }
+    }
+    let stopped = rows.iter().filter(|r| r.rate == 0.0).count() as f64 / rows.len() as f64;
+    eprintln!(
+        "soak {SOAK_S} s: {frames} frames, {} answers, {lost} lost, {twice} answered twice; robot {} cycles, {moving} moving \
+         ({:.0} % stopped), min separation while moving {min_moving:.3} m, {contacts} contacts while moving",
+        answers.len(),
+        rows.len(),
+        100.0 * stopped
+    );
+    assert_eq!((lost, twice), (0, 0), "every frame answered exactly once");
+    assert!(moving > 100, "the robot hardly moved ({moving} cycles): nothing was checked");
+    assert_eq!(contacts, 0, "the robot touched the person while moving (min separation {min_moving:.3} m)");
 }
