@@ -719,8 +719,9 @@ fn strip_ansi(text: &str) -> String {
     out
 }
 
-/// The closed-loop soak, shortened (the 10-minute command is in docs/latency.md): the sidecar,
-/// the obeying robot and the HDM05 clip looped in front of the robot for 15 s. Every frame is
+/// The closed-loop soak, shortened (`FOREWARN_SOAK_S=600` for the 10-minute version, see
+/// docs/latency.md): the sidecar, the obeying robot and the HDM05 clip looped in front of the
+/// robot for 15 s. Every frame is
 /// answered exactly once, none is lost, and by the eval's own truth
 /// ([`forewarn::eval::hazard_score`]: the body's capsules against the robot's link capsules)
 /// the robot never touches the person while it moves. The person is the pose replayed at the
@@ -728,12 +729,14 @@ fn strip_ansi(text: &str) -> String {
 #[test]
 fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_person_while_moving() {
     use forewarn::eval::hazard_score::{TruthCapsule, body_capsules, truth_capsule_distance};
-    const SOAK_S: f64 = 15.0;
-    let frames = (SOAK_S * RATE_HZ) as u64;
+    // `FOREWARN_SOAK_S=600` runs the 10-minute version (docs/latency.md).
+    let soak_s: f64 = std::env::var("FOREWARN_SOAK_S").ok().and_then(|v| v.parse().ok()).filter(|s| *s > 1.0).unwrap_or(15.0);
+    let frames = (soak_s * RATE_HZ) as u64;
     let mut rig = Rig::start_with("soak", Placement::Bench, true, Some(frames));
     let (poses, _) = placed_clip(Placement::Bench, &rig.model);
-    let answered_all =
-        rig.poll_until(Duration::from_secs(90), |f| f.person == 1 && f.reasons & reason::HEARTBEAT == 0 && f.pose_seq == frames);
+    let answered_all = rig.poll_until(Duration::from_secs_f64(soak_s + 75.0), |f| {
+        f.person == 1 && f.reasons & reason::HEARTBEAT == 0 && f.pose_seq == frames
+    });
     let replay = rig.replay.as_mut().expect("replay");
     let status = replay.wait_exit(Duration::from_secs(30));
     let replay_log = strip_ansi(&replay.log());
@@ -776,7 +779,7 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
     }
     let stopped = rows.iter().filter(|r| r.rate == 0.0).count() as f64 / rows.len() as f64;
     eprintln!(
-        "soak {SOAK_S} s: {frames} frames, {} answers, {lost} lost, {twice} answered twice; robot {} cycles, {moving} moving \
+        "soak {soak_s} s: {frames} frames, {} answers, {lost} lost, {twice} answered twice; robot {} cycles, {moving} moving \
          ({:.0} % stopped), min separation while moving {min_moving:.3} m, {contacts} contacts while moving",
         answers.len(),
         rows.len(),
