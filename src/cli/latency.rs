@@ -104,6 +104,12 @@ pub struct Args {
     /// default, `spin-before-frame`).
     #[arg(long, value_enum, value_name = "MODE")]
     pub sidecar_wake: Option<forewarn::config::WakeMode>,
+    /// With `--restart`: `run.wake_lead_us` of `forewarn run`.
+    #[arg(long, value_name = "US")]
+    pub sidecar_wake_lead_us: Option<u64>,
+    /// With `--restart`: `run.spin_us` of `forewarn run`.
+    #[arg(long, value_name = "US")]
+    pub sidecar_spin_us: Option<u64>,
     /// With `--restart`: skip the transport-floor run that follows the product run.
     #[arg(long)]
     pub no_floor: bool,
@@ -443,6 +449,8 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
             .arg(&args.robot)
             .args(["--service-prefix", &prefix, "--stats-interval-s", "5"])
             .args(wake.iter().flat_map(|w| ["--wake", w]))
+            .args(args.sidecar_wake_lead_us.iter().flat_map(|v| ["--wake-lead-us".to_string(), v.to_string()]))
+            .args(args.sidecar_spin_us.iter().flat_map(|v| ["--spin-us".to_string(), v.to_string()]))
             .env("FOREWARN_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
@@ -504,7 +512,15 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
         us(r.compute.p50_ns),
         us(r.warm_compute.p50_ns),
         r.sidecar_cpu_fraction.map_or("n/a".to_string(), |c| format!("{:.1} % of a core", 100.0 * c)),
-        wake.unwrap_or("config default"),
+        match (args.sidecar_wake_lead_us, args.sidecar_spin_us) {
+            (None, None) => wake.unwrap_or("config default").to_string(),
+            (l, sp) => format!(
+                "{}, lead {} µs, spin {} µs",
+                wake.unwrap_or("config default"),
+                l.map_or("default".into(), |v| v.to_string()),
+                sp.map_or("default".into(), |v| v.to_string())
+            ),
+        },
         r.spins.map_or("n/a".to_string(), |(h, m)| format!("{h}/{m}")),
     );
     if let Some(f) = &floor {
