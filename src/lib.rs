@@ -10,34 +10,77 @@
 //!   recording ─► joint angles ─► cycles ─► reference ─► dense collection (Lock rrr) ─► model file
 //! ```
 //!
-//! Modules are listed in data-path order.
+//! Modules are listed in data-path order: wire and input, the per-frame path (predict →
+//! hazard → pipeline → run loop), then the offline side. The modules marked *tools* exist only
+//! with the default-on cargo feature `tools`; without it (`cargo build --no-default-features`)
+//! the library is the sidecar alone (see docs/architecture.md).
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
 
-pub mod alloc_count;
-pub mod cell;
-pub mod clock;
-pub mod collision;
-pub mod config;
-pub mod eval;
-pub mod fit;
-pub mod forecast;
-pub mod geom;
-pub mod hazard;
-pub mod ipc;
-pub mod latency;
-pub mod model;
-pub mod model_file;
-pub mod phase;
-pub mod pipeline;
-pub mod pmqos;
-pub mod predict;
-pub mod recording;
-pub mod robot;
-pub mod run;
-pub mod shapes;
-pub mod skeleton;
-pub mod ssm;
-pub mod surprise;
-pub mod synth;
+// Wire and input
+// Wire contracts: the plain-data payloads exchanged over iceoryx2 shared memory.
 pub mod wire;
+// Host time: CLOCK_MONOTONIC nanoseconds, the time base of every wire stamp.
+pub mod clock;
+// iceoryx2 services for the wire payloads: senders, receivers, service names, capacities.
+pub mod ipc;
+// The sidecar's configuration: TOML + flags → checked settings.
+pub mod config;
+
+// Prediction
+// The 10-joint skeleton and the joint-angle space.
+pub mod skeleton;
+// The model: everything the online predictor needs, as fitted by `forewarn fit`.
+pub mod model;
+// The model file: versioned, checksummed binary form of a model.
+pub mod model_file;
+// Phase matching: where in the reference cycle is the person now?
+pub mod phase;
+// The online predictor: one person's pose frames in, a forecast out, every frame.
+pub mod predict;
+// The forecast the predictor hands to the hazard stage.
+pub mod forecast;
+
+// Hazard
+// Geometry kernel: vectors, boxes, capsules, closed-form distances.
+pub mod geom;
+// Human shapes per time slot: a sphere per joint and a limb cone per bone.
+pub mod shapes;
+// Robot model: description file, kinematics, link capsules, swept-volume bounds, plan, follower.
+pub mod robot;
+// Shape-against-robot checks per time slot.
+pub mod collision;
+// Speed and separation monitoring (ISO/TS 15066): the protective separation distance.
+pub mod ssm;
+// The surprise monitor: do past forecasts agree with what is observed now?
+pub mod surprise;
+// The hazard decision: forecast + robot state → the decision fields of the hazard flags.
+pub mod hazard;
+
+// Per frame, per person, over IPC
+// The per-frame pipeline: predict + hazard for several people, the only writer of the flags' identity.
+pub mod pipeline;
+// The sidecar loop behind `forewarn run`: pose frames in, hazard flags out.
+pub mod run;
+// A Linux PM QoS CPU wake-up latency request, held while the sidecar runs.
+pub mod pmqos;
+// The heap-allocation counter behind the binary's global allocator.
+pub mod alloc_count;
+
+// Data and the offline side
+// Recordings in: motion-capture files → the 10-joint skeleton in the cell frame.
+pub mod recording;
+// The bundled synthetic task and surprise motions (generated, not captured).
+pub mod synth;
+// *tools*: offline fitting — cycles, reference, Lock rrr, the dense collection, uncertainty.
+#[cfg(feature = "tools")]
+pub mod fit;
+// *tools*: evaluation — prediction error, baselines, coverage, hazard detection.
+#[cfg(feature = "tools")]
+pub mod eval;
+// *tools*: the closed loop (person, sidecar, obeying robot) simulated in one process.
+#[cfg(feature = "tools")]
+pub mod cell;
+// *tools*: end-to-end latency measurement over real shared memory.
+#[cfg(feature = "tools")]
+pub mod latency;

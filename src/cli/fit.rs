@@ -164,7 +164,6 @@ impl Args {
             "posterior" => UncertaintySettings::Posterior { samples: self.posterior_samples, seed: self.seed },
             _ => UncertaintySettings::ClosedForm,
         };
-        c.progress = !self.no_progress;
         Ok(RecordingFitOptions {
             person: self.person,
             cycles: if !self.cycle_starts.is_empty() {
@@ -250,9 +249,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     let rate = recs[0].rate_hz / a.downsample.max(1) as f64;
-    let o = a.options(rate, names)?;
+    let mut o = a.options(rate, names)?;
+    let bar = progress_bar(!a.no_progress);
+    if let Some(b) = &bar {
+        let b = b.clone();
+        o.collection.progress = forewarn::fit::Progress::new(move |done, total| {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        });
+    }
     let t_fit = Instant::now();
-    let (model, stats) = fit_recordings(&recs, &o)?;
+    let fitted = fit_recordings(&recs, &o);
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let (model, stats) = fitted?;
     let fit_s = t_fit.elapsed().as_secs_f64();
     save_with(&a.out, &model, a.precision()).with_context(|| format!("writing {}", a.out.display()))?;
     let bytes = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
@@ -304,4 +315,17 @@ fn write_json(path: &Path, v: &serde_json::Value) -> anyhow::Result<()> {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
     std::fs::write(path, serde_json::to_string_pretty(v)? + "\n").with_context(|| format!("writing {}", path.display()))
+}
+
+/// The fit's progress bar on stderr (`None` with `--no-progress`).
+fn progress_bar(on: bool) -> Option<indicatif::ProgressBar> {
+    if !on {
+        return None;
+    }
+    let b = indicatif::ProgressBar::new(0);
+    b.set_style(
+        indicatif::ProgressStyle::with_template("fit {bar:40} {pos}/{len} models  {elapsed} (eta {eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    Some(b)
 }

@@ -1,12 +1,25 @@
-//! One file per subcommand.
+//! One file per subcommand. The tool subcommands (demo, eval, fit, cell, latency,
+//! inspect-recording) need the cargo feature `tools` (default on); without it each is a stub
+//! that says so ([`no_tools`]).
+#[cfg(feature = "tools")]
 pub mod cell;
+#[cfg(feature = "tools")]
 pub mod demo;
+#[cfg(feature = "tools")]
 pub mod eval;
+#[cfg(feature = "tools")]
 pub mod fit;
 pub mod inspect;
+#[cfg(feature = "tools")]
 pub mod inspect_recording;
+#[cfg(feature = "tools")]
 pub mod latency;
 pub mod replay;
 pub mod robot_sim;
 pub mod run;
 pub mod synth;
+
+#[cfg(not(feature = "tools"))]
+pub mod no_tools;
+#[cfg(not(feature = "tools"))]
+pub use no_tools::{cell, demo, eval, fit, inspect_recording, latency};

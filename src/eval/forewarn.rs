@@ -54,7 +54,7 @@ impl CollectionSettings {
             rrr: RrrSettings { rank: self.rank, lambda: self.lambda, max_sweeps: self.max_sweeps, ..RrrSettings::default() },
             start: StartMode::default(),
             uncertainty: UncertaintySettings::ClosedForm,
-            progress: false,
+            progress: fit::Progress::default(),
         }
     }
 }

@@ -22,7 +22,8 @@
 //!   relative stopping rule then fires after a few sweeps of slow progress, at objectives up to
 //!   ~10 % above the seeded fits' — a faster, less faithful option, hence not the default.
 //!
-//! Models (or chunks) run in parallel with rayon; an indicatif bar shows progress when asked.
+//! Models (or chunks) run in parallel with rayon; progress goes to a callback ([`Progress`]; the
+//! library draws nothing, `forewarn fit` turns it into a bar).
 //! Cost: one `rrr` fit per model (≈ 2–20 ms for R = 13 at 60 Hz), plus O(k·30³) for the
 //! closed-form uncertainty.
 
@@ -63,6 +64,41 @@ impl Default for StartMode {
     }
 }
 
+/// Where a fit reports its progress: a callback with (models done, models in all), called from
+/// the fitting threads as each model finishes; none by default.
+#[derive(Clone, Default)]
+pub struct Progress(Option<std::sync::Arc<dyn Fn(usize, usize) + Send + Sync>>);
+
+impl Progress {
+    /// Reports through `f(done, total)`.
+    pub fn new(f: impl Fn(usize, usize) + Send + Sync + 'static) -> Self {
+        Self(Some(std::sync::Arc::new(f)))
+    }
+
+    fn report(&self, done: usize, total: usize) {
+        if let Some(f) = &self.0 {
+            f(done, total);
+        }
+    }
+}
+
+impl std::fmt::Debug for Progress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() { "Progress(callback)" } else { "Progress(none)" })
+    }
+}
+
+impl PartialEq for Progress {
+    /// Equal when both report nowhere or to the same callback.
+    fn eq(&self, other: &Self) -> bool {
+        match (&self.0, &other.0) {
+            (None, None) => true,
+            (Some(a), Some(b)) => std::sync::Arc::ptr_eq(a, b),
+            _ => false,
+        }
+    }
+}
+
 /// Settings of the collection (frames; see [`CollectionSettings::from_seconds`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CollectionSettings {
@@ -78,8 +114,8 @@ pub struct CollectionSettings {
     pub start: StartMode,
     /// How uncertainty is computed.
     pub uncertainty: UncertaintySettings,
-    /// Show a progress bar on stderr.
-    pub progress: bool,
+    /// Progress callback (models done, models in all).
+    pub progress: Progress,
 }
 
 impl CollectionSettings {
@@ -103,7 +139,7 @@ impl CollectionSettings {
             rrr: RrrSettings::default(),
             start: StartMode::default(),
             uncertainty: UncertaintySettings::default(),
-            progress: false,
+            progress: Progress::default(),
         };
         s.check()?;
         Ok(s)
@@ -216,16 +252,8 @@ pub fn fit_collection_with_stats(
     let sh = Shared { ext, ext_spread, reference, s: settings };
     let newest: Vec<usize> = (0..).map(|j| w - 1 + j * settings.stride).take_while(|&e| e < w - 1 + n).collect();
 
-    let bar = if settings.progress {
-        let b = indicatif::ProgressBar::new(newest.len() as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template("fit {bar:40} {pos}/{len} models  {elapsed} (eta {eta})")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let done = AtomicUsize::new(0);
+    settings.progress.report(0, newest.len());
     let sweeps = AtomicUsize::new(0);
     let not_conv = AtomicUsize::new(0);
 
@@ -236,7 +264,7 @@ pub fn fit_collection_with_stats(
         if !conv {
             not_conv.fetch_add(1, Ordering::Relaxed);
         }
-        bar.inc(1);
+        settings.progress.report(done.fetch_add(1, Ordering::Relaxed) + 1, newest.len());
         Ok((rm, f))
     };
 
@@ -266,7 +294,6 @@ pub fn fit_collection_with_stats(
             chunks.into_iter().flatten().collect()
         }
     };
-    bar.finish_and_clear();
 
     let model = Model {
         skeleton: SKELETON_ID.to_string(),
@@ -422,7 +449,7 @@ pub(crate) mod tests {
             rrr: RrrSettings { rank: 13, lambda: 0.5, max_sweeps: 200, ..Default::default() },
             start: StartMode::Seeded { seed: 1 },
             uncertainty: UncertaintySettings::ClosedForm,
-            progress: false,
+            progress: Progress::default(),
         }
     }
 

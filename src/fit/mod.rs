@@ -16,7 +16,7 @@ pub mod rrr;
 pub mod segment;
 pub mod uncertainty;
 
-pub use collection::{CollectionSettings, CollectionStats, StartMode, fit_collection, fit_collection_with_stats};
+pub use collection::{CollectionSettings, CollectionStats, Progress, StartMode, fit_collection, fit_collection_with_stats};
 pub use reference::{Reference, ReferenceSettings, build_reference};
 pub use uncertainty::UncertaintySettings;
 

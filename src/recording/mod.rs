@@ -42,6 +42,7 @@ pub struct Recording {
 pub mod asf;
 pub mod bvh;
 pub mod csv;
+#[cfg(feature = "tools")]
 pub mod inspect;
 pub mod kth;
 mod text;
