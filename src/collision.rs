@@ -22,8 +22,8 @@
 //!   GJK in f32; it is not used here.
 //!
 //! Every routine is tested against dense brute-force sampling (never above it by more than
-//! 1e-5 m) here, against parry's `query::distance` in `tests/geometry.rs`, and with random
-//! scenes in `tests/hazard.rs`.
+//! 1e-5 m) here, against parry's `query::distance` in `tests/it/geometry.rs`, and with random
+//! scenes in `tests/it/hazard.rs`.
 
 // `!(a > b)` is deliberate throughout: a NaN must take the fail-safe branch. Joint and
 // link loops index several parallel arrays at once.

@@ -47,13 +47,13 @@
 //!   exact up to rounding. A ball–capsule distance is `dist_point_segment − r_ball − r_capsule`.
 //! * Capsule–capsule: `dist_segment_segment − r₁ − r₂`, exact. parry3d 0.31's
 //!   `query::distance` for two `Capsule`s goes through generic GJK in f32 and over-estimates
-//!   (up to 11 mm measured on random pairs before; 8.7 mm on the pairs of `tests/geometry.rs`,
+//!   (up to 11 mm measured on random pairs before; 8.7 mm on the pairs of `tests/it/geometry.rs`,
 //!   which prints the figure); the decision does not use it.
 //! * [`Aabb::gap`]: a lower bound of the distance between anything inside two boxes.
 //!
 //! Limb cone–capsule (a lower bound with a stated error) is in [`crate::collision`]. Each
 //! routine is checked against parry's `query::distance` and against brute-force sampling in
-//! `tests/geometry.rs`.
+//! `tests/it/geometry.rs`.
 //!
 //! # Not here, on purpose
 //! The contact truth of the evaluation ([`crate::eval::hazard_score`]) keeps its own capsule

@@ -59,7 +59,7 @@
 //! segment ⊕ a ball of radius r, and a ball is invariant under rotation, so the swept capsule is
 //! the swept segment ⊕ ball(r). So: **the swept volume over an interval lies inside the link's
 //! capsule at `c_m` with radius `r + max(L_before, L_after)`** ([`RobotModel::path_bound`]).
-//! Tested by dense sampling of intermediate configurations in `tests/hazard.rs` and below.
+//! Tested by dense sampling of intermediate configurations in `tests/it/hazard.rs` and below.
 //!
 //! The stopping volume uses the same bound with a joint box: if each joint can still move at
 //! most `e_j` (reaction travel `|q̇_j|·T_r` plus its stopping angle) in either direction, every

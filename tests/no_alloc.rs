@@ -1,16 +1,26 @@
-//! Proof that `Predictor::step` allocates nothing: a counting global allocator, a warm-up, then
-//! more than 10,000 frames per predictor configuration — a generated recording of the task with
-//! every bad-input case the predictor handles mixed in — with zero allocations, reallocations
-//! and deallocations asserted.
+//! Proof that the per-frame path allocates nothing, under a counting global allocator:
+//! * `Predictor::step` over more than 10,000 frames per predictor configuration — a generated
+//!   recording of the task with every bad-input case the predictor handles mixed in;
+//! * `HazardEngine::evaluate` on the scripted hand-over scene, through all three levels;
+//! * the whole `Pipeline::step` (predict + hazard + flags) with heartbeats and the
+//!   `Prediction` payload, on the same bad-input stream with the robot state missing at times.
+//!
+//! Zero allocations (and deallocations) are asserted after a warm-up.
 //!
 //! Its own test binary because it installs the counting `#[global_allocator]`
-//! ([`forewarn::alloc_count`], the one the `forewarn` binary installs). The test reads the
-//! per-thread counts (only the test's own thread) so the harness's other threads cannot
-//! disturb it.
+//! ([`forewarn::alloc_count`], the one the `forewarn` binary installs); every allocation test
+//! of the project lives here. The tests read the per-thread counts (only the test's own
+//! thread) so the harness's other threads cannot disturb them.
 
 mod common;
 
+use common::scene::{DT, HANDOVER, HANDOVER_STAND_Y, STEPS, Script, ur5e};
 use forewarn::alloc_count::{self, CountingAlloc};
+use forewarn::forecast::Forecast;
+use forewarn::hazard::{HazardEngine, HazardSettings};
+use forewarn::pipeline::{PipelineBuilder, PipelineSettings};
+use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::wire::{HazardFlags, Level, Prediction, RobotState};
 use forewarn::predict::testkit;
 use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorSettings};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
@@ -246,4 +256,90 @@ fn the_counter_sees_an_allocation() {
     let (t, p) = (alloc_count::thread().since(&t0), alloc_count::process().since(&p0));
     assert!(t.allocations >= 1 && t.deallocations >= 1 && t.bytes >= 128, "{t:?}");
     assert!(p.allocations >= t.allocations && p.deallocations >= t.deallocations, "{p:?} vs {t:?}");
+}
+
+#[test]
+fn evaluate_allocates_nothing_in_steady_state() {
+    let model = ur5e();
+    let plan = pick_and_place(&model, &PickPlaceSettings::default()).unwrap();
+    let mut engine = HazardEngine::new(model, HazardSettings::default()).unwrap();
+    let script = Script {
+        far_y: -2.2,
+        stand_y: HANDOVER_STAND_Y,
+        t_arrive: 0.0,
+        t_reach: 1.0,
+        t_back: 2.0,
+        t_leave: 3.0,
+        reach: HANDOVER,
+    };
+    let mut f = Forecast::with_capacity(STEPS);
+    let mut st = RobotState::default();
+    let mut out = HazardFlags::default();
+    let mut levels = [0u32; 3];
+    let before = alloc_count::thread();
+    for i in 0..300 {
+        let t = i as f64 * DT;
+        let stamp = 1_000_000_000 + (t * 1e9) as u64;
+        script.forecast(t, stamp, &mut f);
+        plan.fill_state(t, stamp, i + 1, 128, &mut st);
+        let robot = if i % 50 == 7 { None } else { Some(&st) };
+        engine.evaluate(&f, robot, stamp + 1_000_000, &mut out);
+        levels[out.level as usize] += 1;
+    }
+    let counted = alloc_count::thread().since(&before);
+    assert_eq!((counted.allocations, counted.deallocations), (0, 0), "evaluate allocated: {counted:?}");
+    // The run went through all three levels, so every code path of the decision ran.
+    assert!(levels.iter().all(|&n| n > 0), "{levels:?}");
+}
+
+#[test]
+fn pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot() {
+    let robot = ur5e();
+    let plan = pick_and_place(&robot, &PickPlaceSettings::default()).unwrap();
+    let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
+    let mo = testkit::motion(RATE, 3.0, 40, 0.1, 0.05, 0.002, 31);
+    // the task's person (hip at y = -0.30) moved to the hand-over stand point, so the hazard
+    // stage has work
+    let poses: Vec<Pose> = mo
+        .poses
+        .iter()
+        .map(|p| {
+            let mut q = *p;
+            for j in q.iter_mut() {
+                j[1] += HANDOVER_STAND_Y + 0.30;
+            }
+            q
+        })
+        .collect();
+    let (frames, _) = stream(&poses);
+    let settings = PipelineSettings { max_people: 2, ..PipelineSettings::default() };
+    let mut pipeline = PipelineBuilder::new(&model).pipeline_settings(settings).robot(robot).build().unwrap();
+    let mut st = RobotState::default();
+    let mut pred = Prediction::default();
+    let mut levels = [0u32; 3];
+    let mut heartbeats = 0u32;
+    let mut drive = |pipeline: &mut forewarn::pipeline::SidecarPipeline, range: std::ops::Range<usize>, count: bool| {
+        for (i, (f, now)) in frames[range].iter().enumerate() {
+            plan.fill_state(i as f64 / RATE, *now, i as u64 + 1, 128, &mut st);
+            let robot = if i % 97 == 13 { None } else { Some(&st) };
+            let flags = *pipeline.step(f, robot, *now);
+            pipeline.fill_prediction(&flags, &mut pred);
+            if count {
+                levels[Level::from_u32(flags.level) as usize] += 1;
+            }
+            // a heartbeat round every frame, as the run loop's timer would
+            pipeline.heartbeats(robot, *now + 60_000_000, |_| heartbeats += 1);
+        }
+    };
+    let warm = 400;
+    drive(&mut pipeline, 0..warm, false);
+    let before = alloc_count::thread();
+    drive(&mut pipeline, warm..frames.len(), true);
+    let counted = alloc_count::thread().since(&before);
+    let steps = frames.len() - warm;
+    assert!(steps >= 3_000, "{steps} steps");
+    assert_eq!((counted.allocations, counted.deallocations), (0, 0), "{counted:?} in {steps} pipeline steps");
+    assert_eq!(pipeline.counters().frames as usize, frames.len());
+    assert!(levels[Level::Stop as usize] > 0 && levels[Level::Clear as usize] + levels[Level::Slow as usize] > 0, "{levels:?}");
+    assert!(heartbeats > 0);
 }

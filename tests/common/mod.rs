@@ -1,5 +1,8 @@
-//! Helpers shared by the integration-test binaries (`mod common;` in each).
+//! Helpers shared by the integration-test targets (`mod common;` in tests/tests.rs and
+//! tests/no_alloc.rs).
 #![allow(dead_code)]
+
+pub mod scene;
 
 use std::path::PathBuf;
 

@@ -2,7 +2,7 @@
 //! and `forewarn robot-sim` (the built binary), with this test process as the flags subscriber.
 //! Every test uses its own service prefix (test name + pid), so they run in parallel.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,7 +20,7 @@ use forewarn::wire::{HazardFlags, Level, reason};
 
 const BIN: &str = env!("CARGO_BIN_EXE_forewarn");
 
-use common::Proc;
+use crate::common::Proc;
 
 fn prefix(test: &str) -> String {
     format!("fwtest-{test}-{}", std::process::id())

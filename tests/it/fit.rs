@@ -6,7 +6,7 @@
 //! * `fit` on the HDM05 clips of one person writes a model that `inspect` reads;
 //! * `inspect` names what is wrong with a damaged file.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -5,7 +5,7 @@
 //!
 //! Real clips are read from `../shared/data` (`FOREWARN_SHARED` overrides the folder).
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

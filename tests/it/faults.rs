@@ -6,7 +6,7 @@
 //! compare CLOCK_MONOTONIC stamps carried in the flags against a generous bound (several
 //! watchdog periods), never a benchmark figure.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -18,7 +18,7 @@ use forewarn::wire::{HazardFlags, Level, reason};
 const BIN: &str = env!("CARGO_BIN_EXE_forewarn");
 const WATCHDOG_MS: u64 = 200;
 
-use common::Proc;
+use crate::common::Proc;
 
 fn prefix(test: &str) -> String {
     format!("fwfault-{test}-{}", std::process::id())

@@ -1,7 +1,6 @@
 //! Behaviour of the online predictor on generated recordings: every bad-input case, accuracy
 //! against holding the pose, fast vs exact phase agreement.
 
-mod common;
 
 use forewarn::forecast::Forecast;
 use forewarn::model::Model;

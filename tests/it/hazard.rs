@@ -2,7 +2,6 @@
 //! tests against brute-force sampling, and dense-sampling checks of the swept and stopping
 //! volumes.
 
-use std::path::Path;
 
 use forewarn::collision::{dist_point_segment, dist_segment_segment};
 use forewarn::forecast::Forecast;
@@ -15,99 +14,7 @@ use forewarn::wire::{HazardFlags, Level, RobotState, reason};
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
 
-// Counting allocator (the binary's, `forewarn::alloc_count`); read per thread, so that parallel
-// tests do not disturb each other.
-#[global_allocator]
-static GLOBAL: forewarn::alloc_count::CountingAlloc = forewarn::alloc_count::CountingAlloc;
-fn allocations() -> u64 {
-    forewarn::alloc_count::thread().allocations
-}
-
-fn ur5e() -> RobotModel {
-    RobotModel::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/robots/ur5e.toml")).expect("ur5e")
-}
-
-const DT: f64 = 1.0 / 60.0;
-
-/// Where the scripted hand reaches: the robot's hand-over point (the plan's place point,
-/// (0.10, 1.00, 0.98)), 7 cm above it.
-const HANDOVER: Vec3 = [0.10, 1.00, 1.05];
-/// Hip y of a person standing at the robot's side of the bench, in arm's reach of the
-/// hand-over point.
-const HANDOVER_STAND_Y: f64 = 0.40;
-const STEPS: usize = 60;
-
-/// Joint offsets from the hip of a person facing +y, hands resting forward.
-const TEMPLATE: [Vec3; NUM_JOINTS] = [
-    [0.0, 0.0, 0.0],
-    [0.0, 0.02, 0.25],
-    [0.0, 0.04, 0.50],
-    [0.0, 0.05, 0.65],
-    [-0.18, 0.04, 0.45],
-    [-0.22, 0.10, 0.20],
-    [-0.20, 0.25, 0.02],
-    [0.18, 0.04, 0.45],
-    [0.22, 0.10, 0.20],
-    [0.20, 0.25, 0.02],
-];
-
-fn smooth(x: f64) -> f64 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
-}
-fn lerp(a: &Vec3, b: &Vec3, t: f64) -> Vec3 {
-    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
-}
-
-/// A scripted person: walks in from `far_y`, stands with the hip at `stand_y`, reaches the
-/// right hand to `reach` during [t_reach, t_reach + 0.7], holds until `t_back`, retracts, and
-/// walks away from `t_leave`.
-#[derive(Clone, Copy)]
-struct Script {
-    far_y: f64,
-    stand_y: f64,
-    t_arrive: f64,
-    t_reach: f64,
-    t_back: f64,
-    t_leave: f64,
-    reach: Vec3,
-}
-
-impl Script {
-    fn pose(&self, t: f64) -> Pose {
-        let walk_in = smooth((t - self.t_arrive) / 1.5);
-        let walk_out = smooth((t - self.t_leave) / 1.5);
-        let y = self.far_y + (self.stand_y - self.far_y) * walk_in + (self.far_y - self.stand_y) * walk_out;
-        let hip = [0.0, y, 1.0];
-        let mut p = [[0.0; 3]; NUM_JOINTS];
-        for j in 0..NUM_JOINTS {
-            p[j] = [hip[0] + TEMPLATE[j][0], hip[1] + TEMPLATE[j][1], hip[2] + TEMPLATE[j][2]];
-        }
-        let a = smooth((t - self.t_reach) / 0.7) - smooth((t - self.t_back) / 0.7);
-        let hand = p[9];
-        let elbow = p[8];
-        p[9] = lerp(&hand, &self.reach, a);
-        let elbow_to = lerp(&p[7], &self.reach, 0.45);
-        p[8] = lerp(&elbow, &elbow_to, a);
-        p
-    }
-
-    /// A perfect forecast at time t with spreads growing 3 cm per second of horizon.
-    fn forecast(&self, t: f64, stamp_ns: u64, f: &mut Forecast) {
-        f.pose_stamp_ns = stamp_ns;
-        f.pose_seq += 1;
-        f.dt_s = DT;
-        f.steps = STEPS;
-        f.current = self.pose(t);
-        f.current_sigma = [0.01; NUM_JOINTS];
-        for k in 0..STEPS {
-            let tk = t + (k + 1) as f64 * DT;
-            f.positions[k] = self.pose(tk);
-            f.sigma[k] = [0.01 + 0.03 * (k + 1) as f64 * DT; NUM_JOINTS];
-        }
-        f.reasons = 0;
-    }
-}
+use crate::common::scene::{DT, HANDOVER, HANDOVER_STAND_Y, STEPS, Script, TEMPLATE, lerp, ur5e};
 
 fn truth_min_distance(model: &RobotModel, plan: &Plan, plan_t: f64, pose: &Pose) -> f64 {
     let mut q = [0.0; MAX_JOINTS];
@@ -122,44 +29,6 @@ fn truth_min_distance(model: &RobotModel, plan: &Plan, plan_t: f64, pose: &Pose)
         }
     }
     best
-}
-
-#[test]
-fn evaluate_allocates_nothing_in_steady_state() {
-    let model = ur5e();
-    let plan = pick_and_place(&model, &PickPlaceSettings::default()).unwrap();
-    let mut engine = HazardEngine::new(model, HazardSettings::default()).unwrap();
-    let script = Script {
-        far_y: -2.2,
-        stand_y: HANDOVER_STAND_Y,
-        t_arrive: 0.0,
-        t_reach: 1.0,
-        t_back: 2.0,
-        t_leave: 3.0,
-        reach: HANDOVER,
-    };
-    let mut f = Forecast::with_capacity(STEPS);
-    let mut st = RobotState::default();
-    let mut out = HazardFlags::default();
-    let mut levels = [0u32; 3];
-    let before = allocations();
-    for i in 0..300 {
-        let t = i as f64 * DT;
-        let stamp = 1_000_000_000 + (t * 1e9) as u64;
-        script.forecast(t, stamp, &mut f);
-        plan.fill_state(t, stamp, i + 1, 128, &mut st);
-        let robot = if i % 50 == 7 { None } else { Some(&st) };
-        engine.evaluate(&f, robot, stamp + 1_000_000, &mut out);
-        levels[out.level as usize] += 1;
-    }
-    assert_eq!(allocations() - before, 0, "evaluate allocated");
-    // The counter does count.
-    let b = allocations();
-    let v = std::hint::black_box(vec![1u8; 64]);
-    assert!(allocations() > b);
-    drop(v);
-    // The run went through all three levels, so every code path of the decision ran.
-    assert!(levels.iter().all(|&n| n > 0), "{levels:?}");
 }
 
 struct Run {
@@ -652,3 +521,4 @@ fn a_bad_late_step_is_reported_even_when_an_early_slot_touches() {
         assert_eq!(out.level(), Level::Stop, "{name}: {out:?}");
     }
 }
+

@@ -1,8 +1,7 @@
 //! Recording readers on the real data in ../shared/data, the CSV round trip, synth →
 //! inspect-recording, and parser robustness.
-#![allow(clippy::needless_range_loop)]
 
-mod common;
+use crate::common;
 
 use std::path::PathBuf;
 

@@ -1,6 +1,6 @@
 //! `forewarn::eval`: statistics, baselines, coverage, hazard scoring, and a small end-to-end run.
 
-mod common;
+use crate::common;
 
 use forewarn::eval::data::{self, Cycle, Split};
 use forewarn::eval::forecasters::{self, ConstantVelocity, PhaseReplay, ZeroVelocity};

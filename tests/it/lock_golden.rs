@@ -10,7 +10,7 @@
 //! * `rrrBayes` posterior-predictive summaries match `bayes_<case>_seed*.csv` within the README's
 //!   statistical tolerances.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

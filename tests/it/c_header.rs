@@ -3,7 +3,7 @@
 //! values, and they are compared with `size_of` / `align_of` / `offset_of!` and the Rust
 //! constants.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::mem::{align_of, offset_of, size_of};
