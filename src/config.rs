@@ -212,10 +212,12 @@ impl Default for RawConfig {
 /// Command-line overrides, one flag per configuration key (flattened into `forewarn run`).
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Overrides {
-    /// `model`: model file.
+    /// `model`: model file, or `builtin:synthetic-default` (built into the binary; also used
+    /// when the default models/synthetic-default.fwm is not in the working directory).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
-    /// `robot`: robot model file.
+    /// `robot`: robot model file, or `builtin:ur5e` (built into the binary; also used when the
+    /// default models/robots/ur5e.toml is not in the working directory).
     #[arg(long = "robot-model", value_name = "FILE")]
     pub robot: Option<PathBuf>,
     /// `max_people`: most people tracked at once.

@@ -26,6 +26,8 @@ pub mod clock;
 pub mod ipc;
 // The sidecar's configuration: TOML + flags → checked settings.
 pub mod config;
+// The files built into the binary (robot, default model, default config) and `builtin:` specs.
+pub mod assets;
 
 // Prediction
 // The 10-joint skeleton and the joint-angle space.

@@ -11,9 +11,15 @@ mod cli;
 #[global_allocator]
 static GLOBAL: forewarn::alloc_count::CountingAlloc = forewarn::alloc_count::CountingAlloc;
 
+/// The bundled files, for `--help`.
+const BUNDLED_HELP: &str = "Bundled files: the binary carries the UR5e robot file (builtin:ur5e), the default model \
+(builtin:synthetic-default) and the default configuration (builtin:config). The default paths models/robots/ur5e.toml \
+and models/synthetic-default.fwm are read from the working directory when they are there, else the built-in copies \
+are used, so `forewarn demo` runs from any folder.";
+
 /// forewarn — predictive safety sidecar for human-robot collaboration.
 #[derive(Parser, Debug)]
-#[command(name = "forewarn", version, about, long_about = None, propagate_version = true)]
+#[command(name = "forewarn", version, about, long_about = None, propagate_version = true, after_help = BUNDLED_HELP)]
 struct Cli {
     /// Log filter (tracing env-filter syntax), e.g. `info`, `forewarn=debug`.
     #[arg(long, global = true, default_value = "info", env = "FOREWARN_LOG")]
@@ -68,8 +74,47 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes joined by ": ", each cause once: a cause whose text the message
+/// so far already contains (an error that prints its source and also returns it from
+/// `source()`) is left out.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_chain;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("robot file x.toml: {source}")]
+    struct Shows {
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn each_cause_is_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file or directory");
+        let e = anyhow::Error::new(Shows { source: io }).context("building the pipeline");
+        assert_eq!(format!("{e:#}").matches("No such file").count(), 2, "the case this guards against");
+        assert_eq!(error_chain(&e), "building the pipeline: robot file x.toml: No such file or directory");
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_chain(&plain), "outer: inner");
     }
 }

@@ -315,7 +315,18 @@ impl RobotModel {
     ///
     /// # Errors
     /// [`RobotFileError`] naming the file, key and value on any read, syntax or range error.
+    ///
+    /// `path` may also be [`crate::assets::BUILTIN_ROBOT`] (the UR5e file built into the
+    /// binary); [`DEFAULT_ROBOT_FILE`] falls back to it when absent from the working directory
+    /// ([`crate::assets`]).
     pub fn load(path: &Path) -> Result<Self, RobotFileError> {
+        match crate::assets::robot(path) {
+            Ok(crate::assets::Source::Builtin { spec, data }) => return Self::from_toml_str(data, spec),
+            Ok(crate::assets::Source::File) => {}
+            Err(e) => {
+                return Err(RobotFileError::Parse { path: e.spec, message: format!("no such built-in file (known: {})", e.known) });
+            }
+        }
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| RobotFileError::Io { path: p.clone(), source })?;
         Self::from_toml_str(&text, &p)
@@ -565,8 +576,10 @@ impl RobotModel {
     }
 }
 
-/// The default robot file of the project, relative to the project root.
-pub const DEFAULT_ROBOT_FILE: &str = "models/robots/ur5e.toml";
+/// The default robot file of the project, relative to the project root (embedded in the
+/// binary as [`crate::assets::BUILTIN_ROBOT`], used when the file is not in the working
+/// directory).
+pub const DEFAULT_ROBOT_FILE: &str = crate::assets::DEFAULT_ROBOT_FILE;
 
 #[cfg(test)]
 pub(crate) mod tests {

@@ -446,8 +446,9 @@ pub enum ModelLoadError {
     Builtin(String),
 }
 
-/// The model named by `spec`: a model file written by `forewarn fit`, or
-/// [`BUILTIN_SYNTHETIC_MODEL`] ([`builtin_synthetic_model`]).
+/// The model named by `spec`: a model file written by `forewarn fit`, the embedded default
+/// model ([`crate::assets::BUILTIN_MODEL`], also the fallback for an absent
+/// [`crate::assets::DEFAULT_MODEL_FILE`]), or [`BUILTIN_SYNTHETIC_MODEL`] ([`builtin_synthetic_model`]).
 ///
 /// # Errors
 /// [`ModelLoadError`] naming the file and the cause.
@@ -455,7 +456,12 @@ pub fn load_model(spec: &std::path::Path) -> Result<crate::model::Model, ModelLo
     if spec.as_os_str() == BUILTIN_SYNTHETIC_MODEL {
         return builtin_synthetic_model();
     }
-    model_file_load(spec)
+    match crate::assets::model(spec) {
+        Ok(crate::assets::Source::File) => model_file_load(spec),
+        Ok(crate::assets::Source::Builtin { spec, data }) => crate::model_file::from_bytes(data)
+            .map_err(|e| ModelLoadError::File { path: spec.to_string(), cause: e.to_string() }),
+        Err(e) => Err(ModelLoadError::File { path: e.spec, cause: format!("no such built-in model (known: {BUILTIN_SYNTHETIC_MODEL}, {})", e.known) }),
+    }
 }
 
 fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {

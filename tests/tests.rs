@@ -21,6 +21,7 @@ mod it {
     mod faults;
     #[cfg(feature = "tools")]
     mod fit;
+    mod fresh_start;
     #[cfg(feature = "tools")]
     mod fuzz_smoke;
     mod geometry;

@@ -8,9 +8,9 @@
 //!    search; `predicted` = `ssm.human_speed = predicted` + the predicted contact; the config
 //!    files are written next to the logs). Each round runs three child processes of this binary
 //!    over real iceoryx2 shared memory under a private service prefix: `forewarn run` (the
-//!    default model `models/synthetic-default.fwm` when present, else the built-in synthetic
-//!    model), `forewarn robot-sim` (the UR5e's pick-and-place plan, **closed loop**: it obeys the
-//!    flags) and `forewarn replay` (the synthetic recording from its first frame).
+//!    default model `models/synthetic-default.fwm` when it is in the working directory, else its
+//!    copy built into the binary, `builtin:synthetic-default`), `forewarn robot-sim` (the UR5e's
+//!    pick-and-place plan, **closed loop**: it obeys the flags) and `forewarn replay` (the synthetic recording from its first frame).
 //! 3. This process subscribes to the hazard, prediction and robot services, shows a live
 //!    one-line status (level, separation, S_p, time to contact, per-frame compute and end-to-end
 //!    latency) and, per round: frames, flags per level, latency percentiles (HdrHistogram), the
@@ -145,13 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .status()
         .context("running `forewarn synth`")?;
     anyhow::ensure!(status.success(), "`forewarn synth` failed");
-    let model = if Path::new("models/synthetic-default.fwm").exists()
-        && forewarn::run::load_model(Path::new("models/synthetic-default.fwm")).is_ok()
-    {
-        "models/synthetic-default.fwm".to_string()
-    } else {
-        forewarn::run::BUILTIN_SYNTHETIC_MODEL.to_string()
-    };
+    let model = demo_model();
     let robot_model = RobotModel::load(Path::new(forewarn::robot::DEFAULT_ROBOT_FILE))?;
     println!(
         "forewarn demo: synthetic screwing task (generated, not real capture), model {model}, UR5e pick-and-place, closed loop"
@@ -454,6 +448,20 @@ fn run_round(
         slow_fraction: log_value(&rlog, "slow_fraction"),
         min_moving_separation: min_moving,
     })
+}
+
+/// The model the demo's sidecar loads: the default model file when it is in the working
+/// directory and loads, else the copy built into the binary, else (a build whose embedded
+/// model does not load) the synthetic model built at start-up.
+fn demo_model() -> String {
+    let candidates = [forewarn::assets::DEFAULT_MODEL_FILE, forewarn::assets::BUILTIN_MODEL];
+    for spec in candidates {
+        let path = Path::new(spec);
+        if (spec.starts_with(forewarn::assets::BUILTIN_PREFIX) || path.exists()) && forewarn::run::load_model(path).is_ok() {
+            return spec.to_string();
+        }
+    }
+    forewarn::run::BUILTIN_SYNTHETIC_MODEL.to_string()
 }
 
 /// The last `key=` number a log holds (ANSI colour sequences and quotes dropped).

@@ -14,6 +14,7 @@ use forewarn::pipeline::PipelineBuilder;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// TOML configuration (see config/forewarn.toml); without it, the defaults.
+    /// `builtin:config` is the default configuration built into the binary.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Only validate the configuration (and load the model and robot), then exit.
@@ -30,7 +31,10 @@ pub struct Args {
 /// Entry point.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut raw = match &args.config {
-        Some(path) => RawConfig::from_file(path)?,
+        Some(path) => match forewarn::assets::config(path)? {
+            forewarn::assets::Source::Builtin { spec, data } => RawConfig::from_toml_str(data, spec)?,
+            forewarn::assets::Source::File => RawConfig::from_file(path)?,
+        },
         None => RawConfig::default(),
     };
     raw.apply(&args.overrides);
