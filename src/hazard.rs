@@ -674,11 +674,12 @@ impl HazardEngine {
         }
     }
 
-    /// Evaluates one forecast against the robot state and writes the decision to `out`.
-    /// Fills every field of `out` this stage owns (level, reasons, joints, limbs, links,
-    /// min_separation_m, protective_distance_m, time_to_contact_s, speed_scale, pose_seq,
-    /// pose_stamp_ns, person, robot_seq, phase_index, model_index, match_cost, phase); leaves
-    /// `seq`, `publish_ns` and `compute_ns` to the caller.
+    /// Evaluates one forecast against the robot state and writes the decision to `out`:
+    /// the fields this stage owns (level, reasons, joints, limbs, links, min_separation_m,
+    /// protective_distance_m, time_to_contact_s, speed_scale). The identity fields (pose_seq,
+    /// pose_stamp_ns, person, robot_seq, phase_index, model_index, match_cost, phase) are left
+    /// as they are: [`crate::pipeline::Pipeline`] is their only writer, as it is of `seq`,
+    /// `publish_ns` and `compute_ns`.
     ///
     /// Stages: input flags and shapes now → robot volume ([`HazardEngine::update_robot`]) →
     /// trust of the forecast ([`HazardEngine::trust_stage`]) → separation and SSM per link
@@ -711,15 +712,6 @@ impl HazardEngine {
         if robot_reasons & reason::ROBOT_STATE_STALE != 0 {
             self.counters.robot_stale += 1;
         }
-        out.pose_seq = f.pose_seq;
-        out.pose_stamp_ns = f.pose_stamp_ns;
-        out.person = f.person;
-        out.robot_seq = robot.map(|r| r.seq).unwrap_or(0);
-        out.phase_index = f.phase_index.min(u32::MAX as usize) as u32;
-        out.model_index = f.model_index.min(u32::MAX as usize) as u32;
-        out.match_cost = f.match_cost as f32;
-        out.phase = f.phase as f32;
-
         if robot_reasons == 0 {
             let trust = self.trust_stage(f, steps, dt, now_ns, v.reasons);
             let sep = self.separation_stage(f, steps, dt, &trust, v.reasons);

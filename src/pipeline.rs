@@ -369,10 +369,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             self.counters.per_level[Level::Stop as usize] += 1;
             let r = &mut self.refusal;
             *r = HazardFlags::default();
-            r.person = frame.person;
-            r.pose_seq = frame.seq;
-            r.pose_stamp_ns = frame.stamp_ns;
-            r.robot_seq = robot.map_or(0, |s| s.seq);
+            identify(r, frame.person, frame.seq, frame.stamp_ns, robot);
             r.level = Level::Stop as u32;
             r.reasons = reason::PERSON_CAPACITY;
             r.speed_scale = 0.0;
@@ -446,10 +443,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 *out = HazardFlags::default();
                 out.level = Level::Stop as u32;
                 out.reasons = reason::POSE_STALE | reason::HEARTBEAT;
-                out.person = slot.person;
-                out.pose_seq = slot.last_pose_seq;
-                out.pose_stamp_ns = slot.last_pose_stamp_ns;
-                out.robot_seq = robot.map_or(0, |r| r.seq);
+                identify(out, slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns, robot);
                 if robot.is_none() {
                     out.reasons |= reason::ROBOT_STATE_STALE;
                 }
@@ -472,8 +466,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             *out = HazardFlags::default();
             out.level = Level::Stop as u32;
             out.reasons = reason::POSE_STALE | reason::HEARTBEAT;
-            out.person = NO_PERSON;
-            out.robot_seq = robot.map_or(0, |r| r.seq);
+            identify(out, NO_PERSON, 0, 0, robot);
             if robot.is_none() {
                 out.reasons |= reason::ROBOT_STATE_STALE;
             }
@@ -521,8 +514,19 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     }
 }
 
-/// Common post-processing of an answer: identity fields, and the fail-safe rules the
-/// pipeline guarantees whatever the hazard stage did.
+/// Which answer this is: person, pose frame and robot state answered. The pipeline is the only
+/// writer of these fields (the hazard stage writes the decision only), and writes them once
+/// per answer, here.
+fn identify(out: &mut HazardFlags, person: u32, pose_seq: u64, pose_stamp_ns: u64, robot: Option<&RobotState>) {
+    out.person = person;
+    out.pose_seq = pose_seq;
+    out.pose_stamp_ns = pose_stamp_ns;
+    out.robot_seq = robot.map_or(0, |r| r.seq);
+}
+
+/// Common post-processing of an evaluated answer: identity fields ([`identify`]), the
+/// forecast's phase match, and the fail-safe rules the pipeline guarantees whatever the hazard
+/// stage did.
 fn finish(
     out: &mut HazardFlags,
     person: u32,
@@ -531,10 +535,7 @@ fn finish(
     forecast: &Forecast,
     robot: Option<&RobotState>,
 ) {
-    out.person = person;
-    out.pose_seq = pose_seq;
-    out.pose_stamp_ns = pose_stamp_ns;
-    out.robot_seq = robot.map_or(0, |r| r.seq);
+    identify(out, person, pose_seq, pose_stamp_ns, robot);
     out.reasons |= forecast.reasons;
     out.phase_index = u32::try_from(forecast.phase_index).unwrap_or(u32::MAX);
     out.model_index = u32::try_from(forecast.model_index).unwrap_or(u32::MAX);

@@ -522,3 +522,52 @@ fn a_bad_late_step_is_reported_even_when_an_early_slot_touches() {
     }
 }
 
+#[test]
+fn evaluate_writes_the_decision_and_leaves_the_identity_to_the_pipeline() {
+    let model = ur5e();
+    let plan = pick_and_place(&model, &PickPlaceSettings::default()).unwrap();
+    let mut engine = HazardEngine::new(model, HazardSettings::default()).unwrap();
+    let script = Script {
+        far_y: -2.2,
+        stand_y: HANDOVER_STAND_Y,
+        t_arrive: 0.0,
+        t_reach: 1.0,
+        t_back: 2.0,
+        t_leave: 3.0,
+        reach: HANDOVER,
+    };
+    let sentinel = HazardFlags {
+        seq: 11,
+        pose_seq: 12,
+        pose_stamp_ns: 13,
+        publish_ns: 14,
+        compute_ns: 15,
+        robot_seq: 16,
+        person: 17,
+        phase_index: 18,
+        model_index: 19,
+        match_cost: 2.5,
+        phase: 0.25,
+        ..HazardFlags::default()
+    };
+    let mut f = Forecast::with_capacity(STEPS);
+    let mut st = RobotState::default();
+    let mut levels = [0u32; 3];
+    for i in 0..240 {
+        let t = i as f64 * DT;
+        let stamp = 1_000_000_000 + (t * 1e9) as u64;
+        script.forecast(t, stamp, &mut f);
+        (f.person, f.phase_index, f.model_index, f.phase, f.match_cost) = (3, 40, 20, 0.5, 0.1);
+        plan.fill_state(t, stamp, i + 1, 128, &mut st);
+        let mut out = sentinel;
+        engine.evaluate(&f, Some(&st), stamp + 1_000_000, &mut out);
+        let id = |h: &HazardFlags| {
+            (h.seq, h.pose_seq, h.pose_stamp_ns, h.publish_ns, h.compute_ns, h.robot_seq, h.person, h.phase_index, h.model_index)
+        };
+        assert_eq!(id(&out), id(&sentinel), "frame {i}");
+        assert_eq!((out.match_cost, out.phase), (sentinel.match_cost, sentinel.phase), "frame {i}");
+        assert!(out.min_separation_m.is_finite(), "frame {i}: the decision is written");
+        levels[out.level as usize] += 1;
+    }
+    assert!(levels[Level::Clear as usize] > 0 && levels[Level::Stop as usize] > 0, "{levels:?}");
+}
