@@ -434,7 +434,7 @@ impl RawConfig {
         if self.robot.as_os_str().is_empty() {
             return Err(invalid("robot", "\"\"", "expected a robot model file path"));
         }
-        let max_people = int_in("max_people", self.max_people, 1, 64)? as usize;
+        let max_people = int_in("max_people", self.max_people, 1, crate::pipeline::MAX_PEOPLE as u64)? as usize;
         let frame_budget_us = int_in("frame_budget_us", self.frame_budget_us, 10, 1_000_000)?;
         let cpu_latency_us = match self.cpu_latency_us {
             None => None,

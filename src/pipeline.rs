@@ -23,7 +23,10 @@
 //!
 //! # Cost and allocation
 //! [`PipelineBuilder::build`] allocates every buffer (slots, forecasts, predictor and hazard
-//! state). [`Pipeline::step`], [`Pipeline::heartbeats`] and [`Pipeline::fill_prediction`]
+//! state). The slots are a `Vec` of exactly `max_people` (≤ [`MAX_PEOPLE`]) entries made once
+//! there and never grown, not a `heapless::Vec<_, MAX_PEOPLE>`: that would hold `MAX_PEOPLE`
+//! predictor + hazard states inline whatever `max_people` is configured to (4 by default). The
+//! run loop's per-tick heartbeat table, whose bound is the constant, is a `heapless::Vec`. [`Pipeline::step`], [`Pipeline::heartbeats`] and [`Pipeline::fill_prediction`]
 //! allocate nothing and cannot fail; cost = one predictor step + one hazard evaluation
 //! (see the `predict` and `hazard` modules) + a scan over at most `max_people` slots.
 
@@ -41,6 +44,12 @@ use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotS
 
 /// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
 pub const NO_PERSON: u32 = u32::MAX;
+
+/// Most people one pipeline tracks at once: the upper bound of the `max_people` setting
+/// (checked by [`crate::config`]), the pipeline's slot count at most, and the capacity of the
+/// run loop's per-tick heartbeat table ([`crate::run`], `MAX_PEOPLE + 1` with the nobody
+/// heartbeat).
+pub const MAX_PEOPLE: usize = 64;
 
 impl ForecastStage for crate::predict::Predictor {
     fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
@@ -154,7 +163,7 @@ impl<'m> PipelineBuilder<'m> {
                 RobotModel::load(&path)?
             }
         };
-        let n = self.pipeline.max_people.max(1);
+        let n = self.pipeline.max_people.clamp(1, MAX_PEOPLE);
         let mut stages = Vec::with_capacity(n);
         for _ in 0..n {
             stages.push((Predictor::new(self.model, &self.predictor)?, HazardEngine::new(robot.clone(), self.hazard.clone())?));
@@ -287,19 +296,20 @@ fn dur_ns(d: Duration) -> u64 {
 }
 
 impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
-    /// A pipeline whose slots get their stages from `make` (called `max_people` times).
-    /// Allocates; call once at start-up.
+    /// A pipeline whose slots get their stages from `make` (called `max_people` times, at
+    /// most [`MAX_PEOPLE`]). Allocates; call once at start-up.
     pub fn from_stages(settings: PipelineSettings, mut make: impl FnMut() -> (F, H)) -> Self {
-        let n = settings.max_people.max(1);
+        let n = settings.max_people.clamp(1, MAX_PEOPLE);
         Self::from_pairs(settings, (0..n).map(|_| make()).collect())
     }
 
     /// A pipeline with one slot per stage pair (`max_people` = `pairs.len()`, at least one
-    /// pair expected; with none, every frame is a capacity refusal).
+    /// pair expected; with none, every frame is a capacity refusal; pairs beyond
+    /// [`MAX_PEOPLE`] are dropped).
     pub fn from_pairs(settings: PipelineSettings, pairs: Vec<(F, H)>) -> Self {
-        let n = pairs.len();
+        let n = pairs.len().min(MAX_PEOPLE);
         let mut slots = Vec::with_capacity(n);
-        for (predictor, hazard) in pairs {
+        for (predictor, hazard) in pairs.into_iter().take(n) {
             slots.push(Slot {
                 active: false,
                 person: 0,
@@ -700,6 +710,16 @@ mod tests {
         assert_eq!(got.len(), 1);
         assert_eq!(got[0].person, NO_PERSON);
         assert_eq!(p.counters().people_forgotten, 1);
+    }
+
+    #[test]
+    fn max_people_bounds_the_config_and_the_slots() {
+        use crate::config::RawConfig;
+        let ok = RawConfig { max_people: MAX_PEOPLE as u64, ..RawConfig::default() }.validate().expect("MAX_PEOPLE is valid");
+        assert_eq!(ok.max_people, MAX_PEOPLE);
+        let e = RawConfig { max_people: MAX_PEOPLE as u64 + 1, ..RawConfig::default() }.validate().unwrap_err().to_string();
+        assert!(e.contains("max_people") && e.contains(&format!("1..={MAX_PEOPLE}")), "{e}");
+        assert_eq!(pipeline(MAX_PEOPLE + 5).settings().max_people, MAX_PEOPLE);
     }
 
     #[test]

@@ -255,16 +255,12 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
         let now = monotonic_ns();
         let robot = self.fresh_robot(now).copied();
         // Heartbeats are collected first (the pipeline is borrowed while it emits them);
-        // at most max_people + 1 per tick, kept in a fixed array.
-        let mut due = [HazardFlags::default(); 65];
-        let mut n = 0usize;
+        // at most MAX_PEOPLE + 1 per tick (one per person, or the nobody heartbeat).
+        let mut due = heapless::Vec::<HazardFlags, { crate::pipeline::MAX_PEOPLE + 1 }>::new();
         self.pipeline.heartbeats(robot.as_ref(), now, |f| {
-            if let Some(slot) = due.get_mut(n) {
-                *slot = *f;
-                n += 1;
-            }
+            let _ = due.push(*f);
         });
-        for f in due.iter().take(n) {
+        for f in &due {
             self.counters.heartbeats += 1;
             self.publish(f, false);
         }
