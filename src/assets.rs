@@ -85,9 +85,7 @@ fn resolve<T: ?Sized>(
         return Err(UnknownBuiltin { spec: s.to_string(), known: builtin });
     }
     if s == default_file && !spec.exists() {
-        tracing::info!(
-            "{default_file} not found in the working directory; using the copy built into the binary ({builtin})"
-        );
+        tracing::info!("{default_file} not found in the working directory; using the copy built into the binary ({builtin})");
         return Ok(Source::Builtin { spec: builtin, data });
     }
     Ok(Source::File)

@@ -324,7 +324,10 @@ impl RobotModel {
             Ok(crate::assets::Source::Builtin { spec, data }) => return Self::from_toml_str(data, spec),
             Ok(crate::assets::Source::File) => {}
             Err(e) => {
-                return Err(RobotFileError::Parse { path: e.spec, message: format!("no such built-in file (known: {})", e.known) });
+                return Err(RobotFileError::Parse {
+                    path: e.spec,
+                    message: format!("no such built-in file (known: {})", e.known),
+                });
             }
         }
         let p = path.display().to_string();

@@ -454,9 +454,13 @@ pub fn load_model(spec: &std::path::Path) -> Result<crate::model::Model, ModelLo
     }
     match crate::assets::model(spec) {
         Ok(crate::assets::Source::File) => model_file_load(spec),
-        Ok(crate::assets::Source::Builtin { spec, data }) => crate::model_file::from_bytes(data)
-            .map_err(|e| ModelLoadError::File { path: spec.to_string(), cause: e.to_string() }),
-        Err(e) => Err(ModelLoadError::File { path: e.spec, cause: format!("no such built-in model (known: {BUILTIN_SYNTHETIC_MODEL}, {})", e.known) }),
+        Ok(crate::assets::Source::Builtin { spec, data }) => {
+            crate::model_file::from_bytes(data).map_err(|e| ModelLoadError::File { path: spec.to_string(), cause: e.to_string() })
+        }
+        Err(e) => Err(ModelLoadError::File {
+            path: e.spec,
+            cause: format!("no such built-in model (known: {BUILTIN_SYNTHETIC_MODEL}, {})", e.known),
+        }),
     }
 }
 

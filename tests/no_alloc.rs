@@ -19,11 +19,11 @@ use forewarn::alloc_count::{self, CountingAlloc};
 use forewarn::forecast::Forecast;
 use forewarn::hazard::{HazardEngine, HazardSettings};
 use forewarn::pipeline::{PipelineBuilder, PipelineSettings};
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
-use forewarn::wire::{HazardFlags, Level, Prediction, RobotState};
 use forewarn::predict::testkit;
 use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorSettings};
+use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
+use forewarn::wire::{HazardFlags, Level, Prediction, RobotState};
 use forewarn::wire::{PoseFrame, reason};
 
 #[global_allocator]

@@ -94,4 +94,3 @@ impl Script {
         f.reasons = 0;
     }
 }
-

@@ -32,7 +32,16 @@ fn run_finds_the_built_in_robot_and_model_from_an_empty_folder() {
     // the same by name, with the built-in configuration
     let o = forewarn_in(
         &dir,
-        &["run", "--check-config", "--config", "builtin:config", "--model", "builtin:synthetic-default", "--robot-model", "builtin:ur5e"],
+        &[
+            "run",
+            "--check-config",
+            "--config",
+            "builtin:config",
+            "--model",
+            "builtin:synthetic-default",
+            "--robot-model",
+            "builtin:ur5e",
+        ],
     );
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "nothing written");

@@ -2,7 +2,6 @@
 //! tests against brute-force sampling, and dense-sampling checks of the swept and stopping
 //! volumes.
 
-
 use forewarn::collision::{dist_point_segment, dist_segment_segment};
 use forewarn::forecast::Forecast;
 use forewarn::hazard::{HazardEngine, HazardSettings};

@@ -3,7 +3,6 @@
 //! data; each test warms a predictor on the synthetic task first so that the bad frame meets a
 //! running state, not an empty one.
 
-
 use forewarn::config::RawConfig;
 use forewarn::model::{Model, SKELETON_ID};
 use forewarn::predict::testkit::{frames, motion, task_model};

@@ -1,7 +1,6 @@
 //! Behaviour of the online predictor on generated recordings: every bad-input case, accuracy
 //! against holding the pose, fast vs exact phase agreement.
 
-
 use forewarn::forecast::Forecast;
 use forewarn::model::Model;
 use forewarn::predict::testkit::{self, Motion};
