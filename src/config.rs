@@ -274,10 +274,12 @@ impl Default for RawConfig {
 /// Command-line overrides, one flag per configuration key (flattened into `forewarn run`).
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Overrides {
-    /// `model`: model file.
+    /// `model`: model file, or `builtin:synthetic-default` (built into the binary; also used
+    /// when the default models/synthetic-default.fwm is not in the working directory).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
-    /// `robot`: robot model file.
+    /// `robot`: robot model file, or `builtin:ur5e` (built into the binary; also used when the
+    /// default models/robots/ur5e.toml is not in the working directory).
     #[arg(long = "robot-model", value_name = "FILE")]
     pub robot: Option<PathBuf>,
     /// `max_people`: most people tracked at once.
@@ -523,7 +525,7 @@ impl RawConfig {
         if self.robot.as_os_str().is_empty() {
             return Err(invalid("robot", "\"\"", "expected a robot model file path"));
         }
-        let max_people = int_in("max_people", self.max_people, 1, 64)? as usize;
+        let max_people = int_in("max_people", self.max_people, 1, crate::pipeline::MAX_PEOPLE as u64)? as usize;
         let frame_budget_us = int_in("frame_budget_us", self.frame_budget_us, 10, 1_000_000)?;
         let cpu_latency_us = match self.cpu_latency_us {
             None => None,

@@ -221,7 +221,7 @@ impl Ensemble {
             let matcher = PhaseMatcher::for_reference(&angles, model.window, &ps)
                 .map_err(|source| EnsembleError::Phase { cycle: ci, source })?
                 .staggered(ci);
-            let positions: Vec<[f64; NUM_CHANNELS]> = c.iter().map(|p| flat(p)).collect();
+            let positions: Vec<[f64; NUM_CHANNELS]> = c.iter().map(flat).collect();
             let mut lap = [0.0; NUM_CHANNELS];
             if let (Some(first), Some(last)) = (positions.first(), positions.last()) {
                 for ch in 0..NUM_CHANNELS {

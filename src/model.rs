@@ -101,7 +101,7 @@ pub struct Model {
     /// ([`crate::ensemble`]). Empty for a format-1 file (the seed's method only).
     pub cycles: Vec<Vec<Pose>>,
     /// Scale of the ensemble's spread, calibrated at fit time by leave-one-cycle-out
-    /// ([`crate::fit::ensemble::calibrate`]) so that z = 3 balls hold the target share of
+    /// (`fit::ensemble::attach`) so that z = 3 balls hold the target share of
     /// held-out joints; 1 when not calibrated.
     pub ensemble_sigma_scale: f64,
 }

@@ -23,7 +23,10 @@
 //!
 //! # Cost and allocation
 //! [`PipelineBuilder::build`] allocates every buffer (slots, forecasts, predictor and hazard
-//! state). [`Pipeline::step`], [`Pipeline::heartbeats`] and [`Pipeline::fill_prediction`]
+//! state). The slots are a `Vec` of exactly `max_people` (≤ [`MAX_PEOPLE`]) entries made once
+//! there and never grown, not a `heapless::Vec<_, MAX_PEOPLE>`: that would hold `MAX_PEOPLE`
+//! predictor + hazard states inline whatever `max_people` is configured to (4 by default). The
+//! run loop's per-tick heartbeat table, whose bound is the constant, is a `heapless::Vec`. [`Pipeline::step`], [`Pipeline::heartbeats`] and [`Pipeline::fill_prediction`]
 //! allocate nothing and cannot fail; cost = one predictor step + one hazard evaluation
 //! (see the `predict` and `hazard` modules) + a scan over at most `max_people` slots.
 
@@ -41,6 +44,12 @@ use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotS
 
 /// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
 pub const NO_PERSON: u32 = u32::MAX;
+
+/// Most people one pipeline tracks at once: the upper bound of the `max_people` setting
+/// (checked by [`crate::config`]), the pipeline's slot count at most, and the capacity of the
+/// run loop's per-tick heartbeat table ([`crate::run`], `MAX_PEOPLE + 1` with the nobody
+/// heartbeat).
+pub const MAX_PEOPLE: usize = 64;
 
 impl ForecastStage for crate::predict::Predictor {
     fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
@@ -155,7 +164,7 @@ impl<'m> PipelineBuilder<'m> {
                 RobotModel::load(&path)?
             }
         };
-        let n = self.pipeline.max_people.max(1);
+        let n = self.pipeline.max_people.clamp(1, MAX_PEOPLE);
         let mut stages = Vec::with_capacity(n);
         for _ in 0..n {
             stages.push((Predictor::new(self.model, &self.predictor)?, HazardEngine::new(robot.clone(), self.hazard.clone())?));
@@ -288,19 +297,20 @@ fn dur_ns(d: Duration) -> u64 {
 }
 
 impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
-    /// A pipeline whose slots get their stages from `make` (called `max_people` times).
-    /// Allocates; call once at start-up.
+    /// A pipeline whose slots get their stages from `make` (called `max_people` times, at
+    /// most [`MAX_PEOPLE`]). Allocates; call once at start-up.
     pub fn from_stages(settings: PipelineSettings, mut make: impl FnMut() -> (F, H)) -> Self {
-        let n = settings.max_people.max(1);
+        let n = settings.max_people.clamp(1, MAX_PEOPLE);
         Self::from_pairs(settings, (0..n).map(|_| make()).collect())
     }
 
     /// A pipeline with one slot per stage pair (`max_people` = `pairs.len()`, at least one
-    /// pair expected; with none, every frame is a capacity refusal).
+    /// pair expected; with none, every frame is a capacity refusal; pairs beyond
+    /// [`MAX_PEOPLE`] are dropped).
     pub fn from_pairs(settings: PipelineSettings, pairs: Vec<(F, H)>) -> Self {
-        let n = pairs.len();
+        let n = pairs.len().min(MAX_PEOPLE);
         let mut slots = Vec::with_capacity(n);
-        for (predictor, hazard) in pairs {
+        for (predictor, hazard) in pairs.into_iter().take(n) {
             slots.push(Slot {
                 active: false,
                 person: 0,
@@ -370,10 +380,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             self.counters.per_level[Level::Stop as usize] += 1;
             let r = &mut self.refusal;
             *r = HazardFlags::default();
-            r.person = frame.person;
-            r.pose_seq = frame.seq;
-            r.pose_stamp_ns = frame.stamp_ns;
-            r.robot_seq = robot.map_or(0, |s| s.seq);
+            identify(r, frame.person, frame.seq, frame.stamp_ns, robot);
             r.level = Level::Stop as u32;
             r.reasons = reason::PERSON_CAPACITY;
             r.speed_scale = 0.0;
@@ -447,10 +454,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 *out = HazardFlags::default();
                 out.level = Level::Stop as u32;
                 out.reasons = reason::POSE_STALE | reason::HEARTBEAT;
-                out.person = slot.person;
-                out.pose_seq = slot.last_pose_seq;
-                out.pose_stamp_ns = slot.last_pose_stamp_ns;
-                out.robot_seq = robot.map_or(0, |r| r.seq);
+                identify(out, slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns, robot);
                 if robot.is_none() {
                     out.reasons |= reason::ROBOT_STATE_STALE;
                 }
@@ -473,8 +477,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             *out = HazardFlags::default();
             out.level = Level::Stop as u32;
             out.reasons = reason::POSE_STALE | reason::HEARTBEAT;
-            out.person = NO_PERSON;
-            out.robot_seq = robot.map_or(0, |r| r.seq);
+            identify(out, NO_PERSON, 0, 0, robot);
             if robot.is_none() {
                 out.reasons |= reason::ROBOT_STATE_STALE;
             }
@@ -522,8 +525,19 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     }
 }
 
-/// Common post-processing of an answer: identity fields, and the fail-safe rules the
-/// pipeline guarantees whatever the hazard stage did.
+/// Which answer this is: person, pose frame and robot state answered. The pipeline is the only
+/// writer of these fields (the hazard stage writes the decision only), and writes them once
+/// per answer, here.
+fn identify(out: &mut HazardFlags, person: u32, pose_seq: u64, pose_stamp_ns: u64, robot: Option<&RobotState>) {
+    out.person = person;
+    out.pose_seq = pose_seq;
+    out.pose_stamp_ns = pose_stamp_ns;
+    out.robot_seq = robot.map_or(0, |r| r.seq);
+}
+
+/// Common post-processing of an evaluated answer: identity fields ([`identify`]), the
+/// forecast's phase match, and the fail-safe rules the pipeline guarantees whatever the hazard
+/// stage did.
 fn finish(
     out: &mut HazardFlags,
     person: u32,
@@ -532,10 +546,7 @@ fn finish(
     forecast: &Forecast,
     robot: Option<&RobotState>,
 ) {
-    out.person = person;
-    out.pose_seq = pose_seq;
-    out.pose_stamp_ns = pose_stamp_ns;
-    out.robot_seq = robot.map_or(0, |r| r.seq);
+    identify(out, person, pose_seq, pose_stamp_ns, robot);
     out.reasons |= forecast.reasons;
     out.phase_index = u32::try_from(forecast.phase_index).unwrap_or(u32::MAX);
     out.model_index = u32::try_from(forecast.model_index).unwrap_or(u32::MAX);
@@ -700,6 +711,16 @@ mod tests {
         assert_eq!(got.len(), 1);
         assert_eq!(got[0].person, NO_PERSON);
         assert_eq!(p.counters().people_forgotten, 1);
+    }
+
+    #[test]
+    fn max_people_bounds_the_config_and_the_slots() {
+        use crate::config::RawConfig;
+        let ok = RawConfig { max_people: MAX_PEOPLE as u64, ..RawConfig::default() }.validate().expect("MAX_PEOPLE is valid");
+        assert_eq!(ok.max_people, MAX_PEOPLE);
+        let e = RawConfig { max_people: MAX_PEOPLE as u64 + 1, ..RawConfig::default() }.validate().unwrap_err().to_string();
+        assert!(e.contains("max_people") && e.contains(&format!("1..={MAX_PEOPLE}")), "{e}");
+        assert_eq!(pipeline(MAX_PEOPLE + 5).settings().max_people, MAX_PEOPLE);
     }
 
     #[test]

@@ -38,10 +38,10 @@
 //!      belong to the seed's method (the replay is anchored at the observed pose by
 //!      construction, and a member that says "stays" is one of the hypotheses).
 //!    * [`PredictorMethod::Seed`], the seed's method: the match picks the model B_i with the
-//!    cyclically nearest `newest`; for each of the last k window frames `y = x · Bmat` (the
-//!    last k response rows are the future); the back-transform (faithful
-//!    [`skeleton::from_angles`] or [`skeleton::from_angles_normalized`]) with the model's bone
-//!    lengths gives positions. A poor match (`PHASE_MATCH_POOR`) gives a conservative forecast.
+//!      cyclically nearest `newest`; for each of the last k window frames `y = x · Bmat` (the
+//!      last k response rows are the future); the back-transform (faithful
+//!      [`skeleton::from_angles`] or [`skeleton::from_angles_normalized`]) with the model's bone
+//!      lengths gives positions. A poor match (`PHASE_MATCH_POOR`) gives a conservative forecast.
 //! 7. **Anchoring** (seed §4.2.3, "appended to the last observed position"), selectable:
 //!    [`Anchor::Hip`] (default) puts the predicted hip at the observed hip and builds the limbs
 //!    from the predicted angles (the paper's literal reading); [`Anchor::Offset`] also

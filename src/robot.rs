@@ -59,7 +59,7 @@
 //! segment ⊕ a ball of radius r, and a ball is invariant under rotation, so the swept capsule is
 //! the swept segment ⊕ ball(r). So: **the swept volume over an interval lies inside the link's
 //! capsule at `c_m` with radius `r + max(L_before, L_after)`** ([`RobotModel::path_bound`]).
-//! Tested by dense sampling of intermediate configurations in `tests/hazard.rs` and below.
+//! Tested by dense sampling of intermediate configurations in `tests/it/hazard.rs` and below.
 //!
 //! The stopping volume uses the same bound with a joint box: if each joint can still move at
 //! most `e_j` (reaction travel `|q̇_j|·T_r` plus its stopping angle) in either direction, every
@@ -315,7 +315,21 @@ impl RobotModel {
     ///
     /// # Errors
     /// [`RobotFileError`] naming the file, key and value on any read, syntax or range error.
+    ///
+    /// `path` may also be [`crate::assets::BUILTIN_ROBOT`] (the UR5e file built into the
+    /// binary); [`DEFAULT_ROBOT_FILE`] falls back to it when absent from the working directory
+    /// ([`crate::assets`]).
     pub fn load(path: &Path) -> Result<Self, RobotFileError> {
+        match crate::assets::robot(path) {
+            Ok(crate::assets::Source::Builtin { spec, data }) => return Self::from_toml_str(data, spec),
+            Ok(crate::assets::Source::File) => {}
+            Err(e) => {
+                return Err(RobotFileError::Parse {
+                    path: e.spec,
+                    message: format!("no such built-in file (known: {})", e.known),
+                });
+            }
+        }
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| RobotFileError::Io { path: p.clone(), source })?;
         Self::from_toml_str(&text, &p)
@@ -565,8 +579,10 @@ impl RobotModel {
     }
 }
 
-/// The default robot file of the project, relative to the project root.
-pub const DEFAULT_ROBOT_FILE: &str = "models/robots/ur5e.toml";
+/// The default robot file of the project, relative to the project root (embedded in the
+/// binary as [`crate::assets::BUILTIN_ROBOT`], used when the file is not in the working
+/// directory).
+pub const DEFAULT_ROBOT_FILE: &str = crate::assets::DEFAULT_ROBOT_FILE;
 
 #[cfg(test)]
 pub(crate) mod tests {

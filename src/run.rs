@@ -350,16 +350,12 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
         let now = monotonic_ns();
         let robot = self.fresh_robot(now).copied();
         // Heartbeats are collected first (the pipeline is borrowed while it emits them);
-        // at most max_people + 1 per tick, kept in a fixed array.
-        let mut due = [HazardFlags::default(); 65];
-        let mut n = 0usize;
+        // at most MAX_PEOPLE + 1 per tick (one per person, or the nobody heartbeat).
+        let mut due = heapless::Vec::<HazardFlags, { crate::pipeline::MAX_PEOPLE + 1 }>::new();
         self.pipeline.heartbeats(robot.as_ref(), now, |f| {
-            if let Some(slot) = due.get_mut(n) {
-                *slot = *f;
-                n += 1;
-            }
+            let _ = due.push(*f);
         });
-        for f in due.iter().take(n) {
+        for f in &due {
             self.counters.heartbeats += 1;
             self.publish(f, false);
         }
@@ -599,7 +595,10 @@ where
     );
 }
 
-/// Model spec that builds the synthetic-task model at start-up instead of reading a file.
+/// Short model spec for the bundled synthetic-task model: the same embedded, pre-fitted file as
+/// [`crate::assets::BUILTIN_MODEL`] (`models/synthetic-default.fwm`, fitted by `forewarn fit`
+/// with the command in models/README.md). Until 2026-12-20 this spec built a ridge model at
+/// start-up; the sidecar needs no fitting code at run time now.
 pub const BUILTIN_SYNTHETIC_MODEL: &str = "builtin:synthetic";
 
 /// Getting the model failed.
@@ -614,21 +613,27 @@ pub enum ModelLoadError {
         /// What went wrong.
         cause: String,
     },
-    /// The built-in synthetic model could not be built.
-    #[error("built-in synthetic model: {0}")]
-    Builtin(String),
 }
 
-/// The model named by `spec`: a model file written by `forewarn fit`, or
-/// [`BUILTIN_SYNTHETIC_MODEL`] ([`builtin_synthetic_model`]).
+/// The model named by `spec`: a model file written by `forewarn fit`, the embedded default
+/// model ([`crate::assets::BUILTIN_MODEL`], also the fallback for an absent
+/// [`crate::assets::DEFAULT_MODEL_FILE`]; [`BUILTIN_SYNTHETIC_MODEL`] names it too).
 ///
 /// # Errors
 /// [`ModelLoadError`] naming the file and the cause.
 pub fn load_model(spec: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
-    if spec.as_os_str() == BUILTIN_SYNTHETIC_MODEL {
-        return builtin_synthetic_model();
+    let spec =
+        if spec.as_os_str() == BUILTIN_SYNTHETIC_MODEL { std::path::Path::new(crate::assets::BUILTIN_MODEL) } else { spec };
+    match crate::assets::model(spec) {
+        Ok(crate::assets::Source::File) => model_file_load(spec),
+        Ok(crate::assets::Source::Builtin { spec, data }) => {
+            crate::model_file::from_bytes(data).map_err(|e| ModelLoadError::File { path: spec.to_string(), cause: e.to_string() })
+        }
+        Err(e) => Err(ModelLoadError::File {
+            path: e.spec,
+            cause: format!("no such built-in model (known: {BUILTIN_SYNTHETIC_MODEL}, {})", e.known),
+        }),
     }
-    model_file_load(spec)
 }
 
 fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
@@ -639,85 +644,6 @@ fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelL
         });
     }
     crate::model_file::load(path).map_err(|e| ModelLoadError::File { path: path.display().to_string(), cause: e.to_string() })
-}
-
-/// A model of the bundled synthetic task built at start-up (≈ 1 s): the default synthetic
-/// recording ([`crate::synth::SynthSettings::default`], 60 Hz, 9 cycles) → joint angles →
-/// cycles at the generator's true boundaries, each resampled to the median cycle length →
-/// reference = per-step mean, spread = per-step standard deviation across cycles → a dense
-/// collection (l = 4 s, k = 1 s, m = 2) of closed-form ridge regressions
-/// ([`crate::predict::testkit::ridge_model`], λ = 1e-3). Used by `demo` and the tests when no
-/// fitted model file is at hand; it is not the paper's CP-rank-constrained `rrr` fit.
-///
-/// # Errors
-/// [`ModelLoadError::Builtin`] if the generator fails (cannot happen with its defaults).
-pub fn builtin_synthetic_model() -> Result<crate::model::Model, ModelLoadError> {
-    use crate::skeleton::{Angles, NUM_JOINTS, median_lengths, to_angles};
-    let settings = crate::synth::SynthSettings::default();
-    let rec = crate::synth::generate(&settings).map_err(|e| ModelLoadError::Builtin(e.to_string()))?;
-    let track = rec.people.first().ok_or_else(|| ModelLoadError::Builtin("no track".into()))?;
-    let starts = rec.cycle_starts.clone().unwrap_or_default();
-    let angles: Vec<Angles> = track
-        .frames
-        .iter()
-        .map(|p| {
-            let mut a = [[0.0; 3]; NUM_JOINTS];
-            let mut l = [0.0; NUM_JOINTS];
-            to_angles(p, &mut a, &mut l);
-            a
-        })
-        .collect();
-    let mut cycles: Vec<(usize, usize)> =
-        starts.windows(2).map(|w| (w[0], w[1])).filter(|(a, b)| b > a && *b <= angles.len()).collect();
-    if cycles.is_empty() {
-        cycles.push((0, angles.len()));
-    }
-    let mut lens: Vec<usize> = cycles.iter().map(|(a, b)| b - a).collect();
-    lens.sort_unstable();
-    let n = lens[lens.len() / 2].max(2);
-    let mut mean = vec![[[0.0; 3]; NUM_JOINTS]; n];
-    let mut sq = vec![[[0.0; 3]; NUM_JOINTS]; n];
-    for &(a, b) in &cycles {
-        let len = b - a;
-        for t in 0..n {
-            let u = t as f64 * len as f64 / n as f64;
-            let i0 = a + (u.floor() as usize).min(len - 1);
-            let i1 = (i0 + 1).min(angles.len() - 1);
-            let f = u - u.floor();
-            for j in 0..NUM_JOINTS {
-                for v in 0..3 {
-                    let x = angles[i0][j][v] * (1.0 - f) + angles[i1][j][v] * f;
-                    mean[t][j][v] += x;
-                    sq[t][j][v] += x * x;
-                }
-            }
-        }
-    }
-    let k = cycles.len() as f64;
-    let mut spread = vec![[[0.0; 3]; NUM_JOINTS]; n];
-    for t in 0..n {
-        for j in 0..NUM_JOINTS {
-            for v in 0..3 {
-                let m = mean[t][j][v] / k;
-                let var = (sq[t][j][v] / k - m * m).max(0.0);
-                mean[t][j][v] = m;
-                spread[t][j][v] = var.sqrt().max(0.01);
-            }
-        }
-    }
-    let lengths = median_lengths(&track.frames);
-    let rate = rec.rate_hz;
-    let window = (4.0 * rate).round() as usize;
-    let horizon = (1.0 * rate).round() as usize;
-    let mut model = crate::predict::testkit::ridge_model(mean, spread, lengths, rate, window, horizon, 2, 1e-3);
-    let recorded: Vec<&[crate::skeleton::Pose]> = cycles.iter().filter_map(|&(a, b)| track.frames.get(a..b)).collect();
-    crate::fit::ensemble::attach(&mut model, &recorded, 3.0, 0.995);
-    model.provenance.synthetic = true;
-    model.provenance.settings = format!(
-        "built-in: synthetic default recording ({} cycles at {rate} Hz), ridge collection l = {window}, k = {horizon}, m = 2, lambda = 1e-3",
-        cycles.len()
-    );
-    Ok(model)
 }
 
 #[cfg(test)]
@@ -795,10 +721,15 @@ mod tests {
     }
 
     #[test]
-    fn model_spec_loads_a_model_file_or_builds_the_builtin_one() {
+    fn model_spec_loads_a_model_file_or_the_embedded_one() {
         let builtin = load_model(std::path::Path::new(BUILTIN_SYNTHETIC_MODEL)).expect("builtin");
         assert!(builtin.provenance.synthetic);
         assert_eq!((builtin.window, builtin.horizon), (240, 60));
+        // the embedded fitted file, with the recorded cycles the default forecaster replays
+        let embedded = load_model(std::path::Path::new(crate::assets::BUILTIN_MODEL)).expect("embedded");
+        assert_eq!(builtin, embedded);
+        assert_eq!(builtin.cycles.len(), 9);
+        crate::predict::Predictor::new(&builtin, &crate::predict::PredictorSettings::default()).expect("ensemble predictor");
         let dir = std::env::temp_dir().join(format!("forewarn-run-model-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let path = dir.join("m.fwm");

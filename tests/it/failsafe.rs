@@ -26,12 +26,10 @@
 //!
 //! Every test has its own service prefix (test name + pid), so the tests run in parallel.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::Proc;
+use crate::common::{self, Proc};
 use forewarn::clock::monotonic_ns;
 use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
 use forewarn::robot::follower::cause;
