@@ -47,13 +47,8 @@
 //! T     = T_r + T_s + T_det          T_det = surprise_detection_frames × the frame interval
 //! A_l   = d_l − min_{slots k within T} dist(shapes_k, link l now) + taper_tol
 //! F_l   = max_j v_j→l · T + ½ a_max T²      (v_j→l: joint j's measured speed toward link l)
-//! I_l   = the ISO rule's S_h for the link (ISO 13855 speed, or the measured one when larger)
-//! S_h,l = max(min(A_l, I_l), F_l)
+//! S_h,l = max(A_l, F_l)
 //! ```
-//!
-//! The forecast only relaxes: its approach is used where it is below the ISO rule's human term,
-//! never to raise S_h above it (the ISO rule already takes the forecast's measured speed when it
-//! is larger than the standard's), and the kinematic floor holds in every case.
 //! `A_l` is the largest approach of the forecast's spheres (z·σ + reach + body margin) and limb
 //! cones toward the link's current capsule (the robot's own motion stays in `S_r` and `S_s`);
 //! the distances are the same proven lower bounds as everywhere here, so `A_l` is an upper
@@ -920,11 +915,11 @@ impl HazardEngine {
                     // a pruned link: the bound its pruning used
                     ((d[l] - (g_t[l] - taper)).max(f_up), f_up)
                 };
-                // The forecast only relaxes: its approach is used where it is below the ISO
-                // rule's S_h (which already takes the measured speed when larger), never to go
-                // above it; the kinematic floor holds in every case.
-                let iso_s_h = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas).s_h;
-                let s_h = approach.min(iso_s_h).max(floor);
+                // S_h = max(approach, floor). Capping the approach at the ISO rule's S_h was
+                // tried (2026-12-20) and let a sudden 2 m/s reach from rest touch a slowly
+                // moving link in `forewarn cell --sudden-reach` on HDM05: the forecast's spread
+                // is part of the margin, not only a reason to slow early.
+                let s_h = approach.max(floor);
                 self.settings.ssm.protective_distance_with_s_h(s_h, v_r, self.robot.t_s, self.robot.s_s[l])
             } else {
                 self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas)
