@@ -844,7 +844,13 @@ impl HazardEngine {
             (0.0, 0.0)
         };
         let ssm = &self.settings.ssm;
-        let near = ssm.near_distance_m;
+        // The ISO rule applies unchanged within near_distance_m and, while the predicted rule is
+        // in force, within the distance a hand launched at the ISO 13855 hand speed
+        // (human_speed_near_mps) covers in T: a reach from rest violates the floor's bounded
+        // acceleration, and there the forecast may not shrink the margin (`forewarn cell
+        // --sudden-reach` on HDM05: a 2 m/s reach from 0.67 m touched a link at 12 % speed).
+        let near =
+            if trust.active { ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s) } else { ssm.near_distance_m };
         // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
         // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d) for the ISO rule; for the
         // predicted rule the margin d − S_p ≥ min(g_T − taper, g − F_up) − rest (g_T: gap of
@@ -1636,6 +1642,22 @@ mod predicted_tests {
             assert!(b.protective_distance_m >= a.protective_distance_m - 1e-4, "frame {i}:\niso {a:?}\npredicted {b:?}");
         }
         assert!(checked > 0, "the predicted rule was in force on some frame");
+    }
+
+    #[test]
+    fn within_a_launched_hands_reach_over_t_the_iso_rule_applies() {
+        // a still, trusted person between 0.5 m and v_near·T of the robot: a hand launched at
+        // 2 m/s from rest would get there before the robot stops, so the ISO rule, unchanged
+        let frames: Vec<Forecast> = (0..WARM + 5).map(|i| frame(i, 0.0, -0.25, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        let out = run(&frames);
+        let (a, b) = out[WARM + 4];
+        let ssm = settings(HumanSpeedRule::Predicted).ssm;
+        assert!(a.min_separation_m > 0.5, "{a:?}");
+        let t_min = ssm.reaction_time_s; // T ≥ T_r
+        assert!(f64::from(a.min_separation_m) < ssm.human_speed_near_mps * t_min + 0.5, "{a:?}");
+        assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "{b:?}");
+        assert_eq!(a.protective_distance_m, b.protective_distance_m);
+        assert_eq!(a.level, b.level);
     }
 
     #[test]
