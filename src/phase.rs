@@ -5,7 +5,7 @@
 //! index matched by the newest frame, its phase in the cycle, the match cost (mean per-cell
 //! distance along the warping path, radians) and a quality flag. Called by
 //! [`crate::predict::Predictor`] once per resampled frame, and by the evaluation
-//! ([`agreement`]).
+//! (`eval::agreement`, which runs the fast and the exact matcher side by side).
 //!
 //! Frames are compared by the Euclidean distance of their 30 angle channels,
 //! `d(x, r) = ‖x − r‖₂` (radians).
@@ -72,8 +72,8 @@
 //! **What agreement means.** On real clips the exact matcher has near ties: a grab-and-deposit
 //! cycle starts and ends in the same standing pose, and a static hold matches every frame of a
 //! static stretch of the reference equally well, so the exact optimum can jump by a third of
-//! a cycle from one frame to the next. [`agreement`] therefore reports, next to "same model
-//! within ±1", how often the fast match is within [`NEAR_OPTIMAL_REGRET`] of the exact optimum
+//! a cycle from one frame to the next. The evaluation's agreement count (`eval::agreement`) therefore reports, next to "same model
+//! within ±1", how often the fast match is within `NEAR_OPTIMAL_REGRET` of the exact optimum
 //! *by the exact criterion* (the exact DTW's cost of the best window path ending at the fast
 //! matcher's phase).
 //!
@@ -1021,111 +1021,6 @@ pub fn nearest_model_table(model: &Model) -> Vec<usize> {
         out.push(best.1);
     }
     out
-}
-
-/// Fast vs exact phase agreement over a stream of angle frames.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
-pub struct Agreement {
-    /// Frames compared (window full in both matchers, both with a match).
-    pub frames: usize,
-    /// Frames where the two picked models differ by at most one (cyclically).
-    pub within_one_model: usize,
-    /// Frames with the same model.
-    pub same_model: usize,
-    /// `within_one_model / frames`.
-    pub fraction_within_one: f64,
-    /// Mean cyclic distance between the matched phases, reference frames.
-    pub mean_phase_diff: f64,
-    /// Largest cyclic distance between matched phases.
-    pub max_phase_diff: usize,
-    /// Re-seeds of the fast band.
-    pub relocalizations: u64,
-    /// Frames where the exact match ended on the last frame of the extended reference. The
-    /// extended reference has no continuation past the cycle's end, so a person who has already
-    /// started the next cycle is pinned there until the window has moved on; the cyclic fast
-    /// matcher is not. Disagreements on these frames are the exact mode's.
-    pub exact_at_reference_end: usize,
-    /// `within_one_model / frames` over the frames not pinned at the reference end.
-    pub fraction_within_one_excluding_end: f64,
-    /// Frames where the fast match is as good as the exact one *by the exact criterion*: the
-    /// exact DTW's best window path ending at the fast matcher's phase costs at most
-    /// [`NEAR_OPTIMAL_REGRET`] more than its optimum. A disagreement on such a frame is a near
-    /// tie of the exact matcher between two places in the cycle, not a miss of the fast one.
-    pub near_optimal: usize,
-    /// `near_optimal / frames`.
-    pub fraction_near_optimal: f64,
-}
-
-/// Relative excess cost under which the fast match counts as near-optimal (see
-/// [`Agreement::near_optimal`]).
-pub const NEAR_OPTIMAL_REGRET: f64 = 0.02;
-
-/// Runs the fast and the exact matcher side by side over `frames` (flattened angles at the
-/// model's rate, one stream; call once per stream) and counts how often they pick the same
-/// model within ±1. Offline evaluation: allocates, costs one exact DTW per frame.
-///
-/// # Errors
-/// [`PhaseError`] from building the matchers.
-pub fn agreement(model: &Model, fast: &PhaseSettings, frames: &[[f64; NUM_CHANNELS]]) -> Result<Agreement, PhaseError> {
-    let mut exact_s = fast.clone();
-    exact_s.mode = PhaseMode::Exact;
-    let mut fast_s = fast.clone();
-    fast_s.mode = PhaseMode::Fast;
-    let mut mf = PhaseMatcher::new(model, &fast_s)?;
-    let mut me = PhaseMatcher::new(model, &exact_s)?;
-    let table = nearest_model_table(model);
-    let count = model.models.len();
-    let mut win = AngleWindow::new(model.window);
-    let mut out = Agreement::default();
-    let mut phase_sum = 0usize;
-    let mut within_free = 0usize;
-    for f in frames {
-        win.push(f);
-        mf.observe(&win);
-        me.observe(&win);
-        if !win.is_full() {
-            continue;
-        }
-        let a = mf.current();
-        let b = me.current();
-        if a.quality == MatchQuality::None || b.quality == MatchQuality::None {
-            continue;
-        }
-        let ia = table.get(a.phase).copied().unwrap_or(0);
-        let ib = table.get(b.phase).copied().unwrap_or(0);
-        let dm = cyclic_distance(ia, ib, count);
-        out.frames += 1;
-        let pinned = b.phase + 1 == model.reference_len();
-        if pinned {
-            out.exact_at_reference_end += 1;
-        }
-        if dm <= 1 {
-            out.within_one_model += 1;
-            if !pinned {
-                within_free += 1;
-            }
-        }
-        if dm == 0 {
-            out.same_model += 1;
-        }
-        if let (Some(ca), Some(cb)) = (me.exact_end_cost(a.phase), me.exact_end_cost(b.phase))
-            && ca <= cb * (1.0 + NEAR_OPTIMAL_REGRET)
-        {
-            out.near_optimal += 1;
-        }
-        let dp = cyclic_distance(a.phase, b.phase, model.reference_len());
-        phase_sum += dp;
-        out.max_phase_diff = out.max_phase_diff.max(dp);
-    }
-    if out.frames > 0 {
-        out.fraction_within_one = out.within_one_model as f64 / out.frames as f64;
-        out.mean_phase_diff = phase_sum as f64 / out.frames as f64;
-        out.fraction_near_optimal = out.near_optimal as f64 / out.frames as f64;
-        let free = out.frames - out.exact_at_reference_end;
-        out.fraction_within_one_excluding_end = if free > 0 { within_free as f64 / free as f64 } else { 0.0 };
-    }
-    out.relocalizations = mf.relocalizations();
-    Ok(out)
 }
 
 #[cfg(test)]

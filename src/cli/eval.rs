@@ -205,7 +205,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             100.0 * a.same_model as f64 / a.frames.max(1) as f64,
             100.0 * a.fraction_within_one,
             100.0 * a.fraction_within_one_excluding_end,
-            100.0 * forewarn::phase::NEAR_OPTIMAL_REGRET,
+            100.0 * forewarn::eval::agreement::NEAR_OPTIMAL_REGRET,
             100.0 * a.fraction_near_optimal,
             a.mean_phase_diff,
             a.max_phase_diff

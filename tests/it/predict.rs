@@ -105,12 +105,13 @@ fn forecast_beats_holding_the_pose_on_held_out_cycles_in_every_variant() {
 }
 
 #[test]
+#[cfg(feature = "tools")] // the agreement count is evaluation code (eval::agreement)
 fn fast_and_exact_phase_pick_the_same_model_on_a_generated_recording() {
     let m = model();
     let mo = held_out(31, 8);
     let frames: Vec<_> = mo.poses.iter().map(forewarn::skeleton::flat_angles).collect();
     let s = forewarn::phase::PhaseSettings::for_model(&m, PhaseMode::Fast);
-    let a = forewarn::phase::agreement(&m, &s, &frames).unwrap();
+    let a = forewarn::eval::agreement::agreement(&m, &s, &frames).unwrap();
     assert!(a.frames > 500, "{a:?}");
     assert!(a.fraction_within_one >= 0.975, "{a:?}");
     // where the two differ, the fast match is (nearly) as good by the exact matcher's own cost
@@ -118,6 +119,7 @@ fn fast_and_exact_phase_pick_the_same_model_on_a_generated_recording() {
 }
 
 #[test]
+#[cfg(feature = "tools")] // the agreement count is evaluation code (eval::agreement)
 fn fast_and_exact_phase_agree_at_the_paper_rate_and_window() {
     // 60 Hz, l = 4 s, k = 1 s, a 6 s cycle with a 0.9 s static hold; ±15 % speed between
     // cycles; three streams (seeds)
@@ -126,7 +128,7 @@ fn fast_and_exact_phase_agree_at_the_paper_rate_and_window() {
     for seed in [3u64, 4, 5] {
         let mo = testkit::motion(60.0, 6.0, 6, 0.15, 0.05, 0.002, seed);
         let frames: Vec<_> = mo.poses.iter().map(forewarn::skeleton::flat_angles).collect();
-        let a = forewarn::phase::agreement(&m, &s, &frames).unwrap();
+        let a = forewarn::eval::agreement::agreement(&m, &s, &frames).unwrap();
         assert!(a.frames > 1500, "{a:?}");
         // the 0.9 s static hold matches a whole stretch of the reference equally well, so the
         // ±1-model count is loose there; the exact criterion is not
