@@ -30,15 +30,18 @@
 //! Averaging after matching each cycle on its own keeps every cycle's timing, where one mean
 //! reference blurs cycles whose parts have different durations.
 //!
-//! Measured (`forewarn eval`, docs/eval.md): on the shared HDM05 set and the synthetic task it
-//! is the only forecaster below both zero and constant velocity at 0.5 s; the seed's method
-//! stays selectable (`predictor.method = "seed"`) and is reported next to it.
+//! Measured (`forewarn eval`, docs/eval.md, 2026-12-20): on the shared HDM05 set, median SEE at
+//! 0.5 s 1.327 m leave-one-out and 1.377 m on held-out people, against 2.060 m for constant
+//! velocity, 2.285 m for zero velocity and 2.25–2.28 m for the seed's method, which stays
+//! selectable (`predictor.method = "seed"`) and is reported next to it.
 //!
 //! # Cost
-//! Per slot and member: one banded DTW step (`2B + 1` distances of 30 channels) and the coarse
-//! search every `coarse_step` slots; per forecast and member `k` interpolated poses. With C
-//! members about C/10 of the seed predictor's 61 matrix products per member step —
-//! `benches/predict.rs`, `predict/step_ensemble` against `predict/step`.
+//! Per slot and member: one banded DTW step (`2B + 1` distances of 30 channels), a coarse row
+//! every `coarse_step` slots and a coarse search every [`RELOCALIZE_ROWS`] rows (staggered across
+//! members); per forecast and member `k` interpolated poses folded into weighted moments.
+//! `benches/predict.rs`: with nine members at the paper's settings `predict/step_ensemble` is
+//! 45.8 µs thread CPU against 8.7 µs for the seed's `predict/step` (2026-12-20; the target of
+//! ≤ 2× is not met, benches/README.md).
 //!
 //! # Allocation
 //! Everything in [`Ensemble::new`]; `observe`, `forecast` and `reset` allocate nothing and
