@@ -107,8 +107,8 @@ pub enum EnsembleError {
 #[derive(Debug, Clone)]
 struct Member {
     matcher: PhaseMatcher,
-    /// The cycle's joint positions, n frames, flattened (`3j + v`).
-    positions: Vec<[f64; NUM_CHANNELS]>,
+    /// The cycle's joint positions, n frames.
+    positions: Vec<Pose>,
     /// `positions[n − 1] − positions[0]`: the shift of one lap (continuation into the next).
     lap: [f64; NUM_CHANNELS],
     /// Ring of the matched phases of the last `tempo_lag + 1` slots.
@@ -134,6 +134,7 @@ impl Member {
         let i1 = (i0 + 1).min(n.saturating_sub(1));
         let t = x - i0 as f64;
         let (Some(a), Some(b)) = (self.positions.get(i0), self.positions.get(i1)) else { return };
+        let (a, b) = (a.as_flattened(), b.as_flattened());
         for c in 0..NUM_CHANNELS {
             out[c] = a[c] + t * (b[c] - a[c]) + laps * self.lap[c];
         }
@@ -171,18 +172,6 @@ pub struct Ensemble {
     weights: Vec<f64>,
 }
 
-/// A pose flattened to `3j + v`.
-#[inline]
-fn flat(p: &Pose) -> [f64; NUM_CHANNELS] {
-    let mut out = [0.0; NUM_CHANNELS];
-    for j in 0..NUM_JOINTS {
-        for v in 0..3 {
-            out[3 * j + v] = p[j][v];
-        }
-    }
-    out
-}
-
 impl Ensemble {
     /// One member per recorded cycle of `model`, each with the fast phase matcher (`phase`'s
     /// settings, the band narrowed to fit a short cycle), and every buffer sized.
@@ -204,15 +193,7 @@ impl Ensemble {
         let tempo_lag = ((s.tempo_s * rate).round() as usize).max(1);
         let mut members = Vec::with_capacity(model.cycles.len());
         for (ci, c) in model.cycles.iter().enumerate() {
-            let angles: Vec<Angles> = c
-                .iter()
-                .map(|p| {
-                    let mut a = [[0.0; 3]; NUM_JOINTS];
-                    let mut l = [0.0; NUM_JOINTS];
-                    skeleton::to_angles(p, &mut a, &mut l);
-                    a
-                })
-                .collect();
+            let angles: Vec<Angles> = c.iter().map(skeleton::angles).collect();
             let n = angles.len();
             let mut ps = phase.clone();
             ps.mode = PhaseMode::Fast;
@@ -224,16 +205,15 @@ impl Ensemble {
             let matcher = PhaseMatcher::for_reference(&angles, model.window, &ps)
                 .map_err(|source| EnsembleError::Phase { cycle: ci, source })?
                 .staggered(ci);
-            let positions: Vec<[f64; NUM_CHANNELS]> = c.iter().map(flat).collect();
             let mut lap = [0.0; NUM_CHANNELS];
-            if let (Some(first), Some(last)) = (positions.first(), positions.last()) {
-                for ch in 0..NUM_CHANNELS {
-                    lap[ch] = last[ch] - first[ch];
+            if let (Some(first), Some(last)) = (c.first(), c.last()) {
+                for (l, (b, a)) in lap.iter_mut().zip(last.as_flattened().iter().zip(first.as_flattened())) {
+                    *l = b - a;
                 }
             }
             members.push(Member {
                 matcher,
-                positions,
+                positions: c.clone(),
                 lap,
                 phases: vec![0; tempo_lag + 1],
                 head: 0,
@@ -325,8 +305,8 @@ impl Ensemble {
 
     /// Writes the forecast for the next `k` slots after the slot pose `now` (`prev`: the slot
     /// before it) into `poses[1..=k]` and the spreads into `sigma[1..=k]` (index 0 is left to
-    /// the caller: the anchor). Returns the best member and its match, or `None` when no member
-    /// matches well (the caller then answers conservatively).
+    /// the caller: the anchor). Returns the best member, its match, and whether a forecast was
+    /// written (false when no member matches well: the caller then answers conservatively).
     ///
     /// # Allocation
     /// None.
@@ -336,10 +316,10 @@ impl Ensemble {
         prev: &Pose,
         poses: &mut [Pose],
         sigma: &mut [[f64; NUM_JOINTS]],
-    ) -> Option<(usize, PhaseMatch)> {
+    ) -> (usize, PhaseMatch, bool) {
         let (bi, best) = self.best_match();
         if best.quality != MatchQuality::Good {
-            return None;
+            return (bi, best, false);
         }
         let k = self.horizon;
         let mut total = 0.0;
@@ -354,14 +334,13 @@ impl Ensemble {
             total += *w;
         }
         if !(total > 0.0 && total.is_finite()) {
-            return None;
+            return (bi, best, false);
         }
         self.weights.iter_mut().for_each(|w| *w /= total);
         // member replays, accumulated as weighted first and second moments (one pass; the
         // positions are metres near the cell origin, so Σw·x² − (Σw·x)² loses nothing that
         // matters at the millimetre scale of a spread)
-        let now_f = flat(now);
-        let prev_f = flat(prev);
+        let (now_f, prev_f) = (now.as_flattened(), prev.as_flattened());
         for (a, b) in self.m1.iter_mut().zip(self.m2.iter_mut()) {
             *a = [0.0; NUM_CHANNELS];
             *b = [0.0; NUM_CHANNELS];
@@ -417,7 +396,7 @@ impl Ensemble {
                 so[j] = (self.sigma_scale * (var * bessel).sqrt()).max(floor);
             }
         }
-        Some((bi, best))
+        (bi, best, true)
     }
 }
 
@@ -457,7 +436,7 @@ mod tests {
                 continue;
             }
             let prev = padded[t - 1];
-            if e.forecast(&padded[t], &prev, &mut poses, &mut sigma).is_some() {
+            if e.forecast(&padded[t], &prev, &mut poses, &mut sigma).2 {
                 errs.push(skeleton::see(&poses[k], &padded[t + k]));
                 for s in 1..=k {
                     let floor = e.floor_step_m * s as f64;

@@ -915,17 +915,16 @@ impl HazardEngine {
             let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
             let predicted = trust.active && d[l] > near;
             let t = if predicted {
-                let (approach, floor) = if exact[l] {
+                // S_h = max(approach, floor) (capping the approach at the ISO rule's S_h was
+                // tried on 2026-12-20 and let a sudden 2 m/s reach from rest touch a slowly
+                // moving link in `forewarn cell --sudden-reach` on HDM05: the forecast's spread
+                // is part of the margin, not only a reason to slow early)
+                let s_h = if exact[l] {
                     self.predicted_approach(f, l, d[l], trust, f_rest)
                 } else {
                     // a pruned link: the bound its pruning used
-                    ((d[l] - (g_t[l] - taper)).max(f_up), f_up)
+                    (d[l] - (g_t[l] - taper)).max(f_up)
                 };
-                // S_h = max(approach, floor). Capping the approach at the ISO rule's S_h was
-                // tried (2026-12-20) and let a sudden 2 m/s reach from rest touch a slowly
-                // moving link in `forewarn cell --sudden-reach` on HDM05: the forecast's spread
-                // is part of the margin, not only a reason to slow early.
-                let s_h = approach.max(floor);
                 self.settings.ssm.protective_distance_with_s_h(s_h, v_r, self.robot.t_s, self.robot.s_s[l])
             } else {
                 self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas)
@@ -968,8 +967,7 @@ impl HazardEngine {
     /// of the forecast's shapes toward the link's current capsule within T (plus the taper
     /// tolerance of the lower-bound distances), never less than the kinematic floor (each
     /// joint's measured speed toward the link × T + ½ a_max T²; `f_rest` = ½ a_max T²).
-    /// Returns (that approach, the floor).
-    fn predicted_approach(&mut self, f: &Forecast, l: usize, d: f64, trust: &Trust, f_rest: f64) -> (f64, f64) {
+    fn predicted_approach(&mut self, f: &Forecast, l: usize, d: f64, trust: &Trust, f_rest: f64) -> f64 {
         let cap = self.robot.caps_now[l];
         let taper = self.settings.taper_tol_m;
         let mut v_toward: f64 = 0.0;
@@ -994,8 +992,7 @@ impl HazardEngine {
         }
         let approach = d - best + taper;
         // NaN → +inf (fail safe)
-        let floor = if floor.is_nan() { f64::INFINITY } else { floor };
-        if approach.is_nan() { (f64::INFINITY, floor) } else { (approach.max(floor), floor) }
+        if approach.is_nan() { f64::INFINITY } else { approach.max(floor) }
     }
 
     /// Contact stage: the earliest slot whose shapes come within `clearance_m` of the robot's

@@ -1164,23 +1164,20 @@ impl Predictor {
         let anchor = self.slot_pose;
         let prev = self.prev_slot_pose;
         let Some(e) = self.ensemble.as_mut() else { return };
-        let (bi, best) = e.best_match();
-        self.last_match = best;
-        self.last_match_len = e.cycle_len(bi);
         if let Some(p0) = self.mf_poses.get_mut(0) {
             *p0 = anchor;
         }
         if let Some(s0) = self.mf_sigma.get_mut(0) {
             *s0 = [0.0; NUM_JOINTS];
         }
-        match e.forecast(&anchor, &prev, &mut self.mf_poses, &mut self.mf_sigma) {
-            Some((mi, _)) => {
-                self.mf_ns = self.slot_ns;
-                self.mf_valid = true;
-                self.mf_model = mi;
-                self.counters.predictions += 1;
-            }
-            None => self.mf_valid = false,
+        let (bi, best, made) = e.forecast(&anchor, &prev, &mut self.mf_poses, &mut self.mf_sigma);
+        self.last_match = best;
+        self.last_match_len = e.cycle_len(bi);
+        self.mf_valid = made;
+        if made {
+            self.mf_ns = self.slot_ns;
+            self.mf_model = bi;
+            self.counters.predictions += 1;
         }
     }
 
@@ -1655,15 +1652,7 @@ pub mod testkit {
     pub fn task_model(rate_hz: f64, period_s: f64, window_s: f64, horizon_s: f64) -> Model {
         let n = (period_s * rate_hz).round() as usize;
         let poses: Vec<Pose> = (0..n).map(|t| task_pose(t as f64 / n as f64, 1.0)).collect();
-        let reference: Vec<Angles> = poses
-            .iter()
-            .map(|p| {
-                let mut a = [[0.0; 3]; NUM_JOINTS];
-                let mut l = [0.0; NUM_JOINTS];
-                skeleton::to_angles(p, &mut a, &mut l);
-                a
-            })
-            .collect();
+        let reference: Vec<Angles> = poses.iter().map(skeleton::angles).collect();
         let lengths = skeleton::median_lengths(&poses);
         let window = (window_s * rate_hz).round() as usize;
         let horizon = (horizon_s * rate_hz).round() as usize;

@@ -220,11 +220,17 @@ pub fn see(a: &Pose, b: &Pose) -> f64 {
     s
 }
 
-/// A pose's joint angles (Eq. 4), flattened to the 30 channels (`joint + 10 · axis`).
-pub fn flat_angles(pose: &Pose) -> [f64; NUM_CHANNELS] {
+/// A pose's joint angles (Eq. 4) ([`to_angles`] without the lengths).
+pub fn angles(pose: &Pose) -> Angles {
     let mut a = [[0.0; 3]; NUM_JOINTS];
     let mut l = [0.0; NUM_JOINTS];
     to_angles(pose, &mut a, &mut l);
+    a
+}
+
+/// A pose's joint angles (Eq. 4), flattened to the 30 channels (`joint + 10 · axis`).
+pub fn flat_angles(pose: &Pose) -> [f64; NUM_CHANNELS] {
+    let a = angles(pose);
     let mut x = [0.0; NUM_CHANNELS];
     flatten_angles(&a, &mut x);
     x
