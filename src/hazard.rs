@@ -41,21 +41,28 @@
 //! # Predictive separation (`ssm.human_speed = "predicted"`)
 //! ISO/TS 15066 §5.5.4 defines the human term as `S_h = ∫ v_h dt` over `T_r + T_s` and
 //! prescribes the ISO 13855 speeds only when the person's speed is not monitored. With the
-//! predicted rule, per link l with current separation `d_l` above `near_distance_m` (0.5 m):
+//! predicted rule, per link l with current separation `d_l` above
+//! `max(near_distance_m, human_speed_near_mps · T)` (0.5 m; ≈ 0.87 m, the reach of a hand
+//! launched at 2 m/s within T):
 //!
 //! ```text
 //! T     = T_r + T_s + T_det          T_det = surprise_detection_frames × the frame interval
 //! A_l   = d_l − min_{slots k within T} dist(shapes_k, link l now) + taper_tol
 //! F_l   = max_j v_j→l · T + ½ a_max T²      (v_j→l: joint j's measured speed toward link l)
-//! S_h,l = max(A_l, F_l)
+//! S_h,l = min(S_h,ISO, max(A_l, F_l))      (S_h,ISO: the ISO rule's, measured speed included)
 //! ```
+//! With this rule selected, the ISO rule it caps at and falls back to takes as its measured speed
+//! the larger of the forecast's and the surprise monitor's (the fastest joint over the last frame
+//! and the last three), so a launch counts from the first frame that shows it.
 //! `A_l` is the largest approach of the forecast's spheres (z·σ + reach + body margin) and limb
 //! cones toward the link's current capsule (the robot's own motion stays in `S_r` and `S_s`);
 //! the distances are the same proven lower bounds as everywhere here, so `A_l` is an upper
 //! bound of the forecast's approach. `F_l` is the kinematic floor: however confident the
 //! forecast, `S_h` is never less than what a joint already moving toward the link at its
 //! measured speed ([`crate::surprise::Check::velocity_toward`]) covers in T while accelerating
-//! at `max_human_accel_mps2`.
+//! at `max_human_accel_mps2`. The forecast may relax the ISO rule (a narrow forecast and a
+//! small floor), never tighten it: a wide spread yields the ISO rule's S_h, which is what the
+//! loop falls back to when the forecast is not trusted.
 //!
 //! The rule is in force only while the forecast is **trusted**: no input reason bit but
 //! `HEARTBEAT` (tracked, warm, phase match good, no anomaly), every joint observed, the
@@ -830,6 +837,17 @@ impl HazardEngine {
         } else {
             0.0
         };
+        // With the predicted rule the monitor also measures the person's speed from the last
+        // frames; the ISO rule it falls back to (and caps at) takes that too when larger, so that
+        // a hand launched since the last forecast counts from the first frame that shows it, not
+        // from the first forecast that extrapolates it (`forewarn cell --sudden-reach` on the
+        // synthetic task, scenario 93: a robot released from standstill while a hand launched
+        // at 0.9 m stopped one frame later and touched in the last 0.03 s of its stop).
+        // Per link, that is the speed toward the link (ISO/TS 15066's directed speed); links not
+        // evaluated exactly, and the pruning below, use its upper bound, the fastest joint.
+        let monitored = ssm.human_speed == HumanSpeedRule::Predicted;
+        let v_fc = v_meas;
+        let v_meas = if monitored { v_fc.max(trust.check.max_speed()) } else { v_fc };
         // Predicted rule: the slots within the horizon T and their union box.
         let mut union_t = Aabb::EMPTY;
         let (f_rest, f_up) = if trust.active {
@@ -913,22 +931,29 @@ impl HazardEngine {
         let mut reach_needed = f64::INFINITY;
         for l in 0..nl {
             let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
-            let predicted = trust.active && d[l] > near;
-            let t = if predicted {
-                // S_h = max(approach, floor) (capping the approach at the ISO rule's S_h was
-                // tried on 2026-12-20 and let a sudden 2 m/s reach from rest touch a slowly
-                // moving link in `forewarn cell --sudden-reach` on HDM05: the forecast's spread
-                // is part of the margin, not only a reason to slow early)
+            let v_toward = if monitored && exact[l] { self.measured_toward(f, l, &trust.check) } else { v_meas };
+            let v_h = if monitored && exact[l] { v_fc.max(v_toward) } else { v_meas };
+            let iso = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_h);
+            // S_h = min(ISO, max(approach, floor)): the forecast may shrink the margin below the
+            // ISO rule's only by its approach and the kinematic floor; its spread never asks for
+            // more than the ISO rule, which is what the loop falls back to anyway. (Without the
+            // hand-launch zone above, this cap let a sudden 2 m/s reach from rest touch a slowly
+            // moving link in `forewarn cell --sudden-reach` on HDM05; with it, no pipeline
+            // touches on any set: docs/predictive-separation.md.)
+            let pred = if trust.active && d[l] > near {
                 let s_h = if exact[l] {
-                    self.predicted_approach(f, l, d[l], trust, f_rest)
+                    self.predicted_approach(l, d[l], trust, v_toward * trust.horizon_s + f_rest, iso.s_h)
                 } else {
                     // a pruned link: the bound its pruning used
                     (d[l] - (g_t[l] - taper)).max(f_up)
                 };
-                self.settings.ssm.protective_distance_with_s_h(s_h, v_r, self.robot.t_s, self.robot.s_s[l])
+                let t = self.settings.ssm.protective_distance_with_s_h(s_h, v_r, self.robot.t_s, self.robot.s_s[l]);
+                (t.s_p < iso.s_p).then_some(t)
             } else {
-                self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_meas)
+                None
             };
+            let predicted = pred.is_some();
+            let t = pred.unwrap_or(iso);
             let margin = d[l] - t.s_p;
             if !(margin >= worst_margin) {
                 worst_margin = margin;
@@ -966,19 +991,19 @@ impl HazardEngine {
     /// S_h of the predicted rule for link `l` at current separation `d`: the largest approach
     /// of the forecast's shapes toward the link's current capsule within T (plus the taper
     /// tolerance of the lower-bound distances), never less than the kinematic floor (each
-    /// joint's measured speed toward the link × T + ½ a_max T²; `f_rest` = ½ a_max T²).
-    fn predicted_approach(&mut self, f: &Forecast, l: usize, d: f64, trust: &Trust, f_rest: f64) -> f64 {
+    /// joint's measured speed toward the link × T + ½ a_max T²: `floor`). Only values below
+    /// `s_h_iso` (the ISO rule's S_h) are used: once the answer is known to be at least that,
+    /// the search stops and returns a value ≥ `s_h_iso`.
+    fn predicted_approach(&mut self, l: usize, d: f64, trust: &Trust, floor: f64, s_h_iso: f64) -> f64 {
         let cap = self.robot.caps_now[l];
         let taper = self.settings.taper_tol_m;
-        let mut v_toward: f64 = 0.0;
-        for j in 0..NUM_JOINTS {
-            let p = &f.current[j];
-            let target = geom::closest_point_segment(p, &cap.a, &cap.b);
-            v_toward = v_toward.max(trust.check.velocity_toward(j, p, &target));
+        if !(floor < s_h_iso) {
+            return floor;
         }
-        let floor = v_toward * trust.horizon_s + f_rest;
-        // Only distances below d − floor + taper can make the approach exceed the floor.
+        // Only distances below d − floor + taper can make the approach exceed the floor, and
+        // one below d − cap + taper already makes it exceed the cap.
         let mut best = d - floor + taper;
+        let enough = d - s_h_iso + taper;
         let lb = Aabb::of_capsule(&cap);
         for s in self.shapes.slots().iter().take(trust.slots + 1).skip(1) {
             if !(s.aabb.gap(&lb) < best) {
@@ -988,6 +1013,9 @@ impl HazardEngine {
             self.counters.exact_queries += 1;
             if !(dk >= best) {
                 best = dk;
+            }
+            if !(best >= enough) {
+                break;
             }
         }
         let approach = d - best + taper;
@@ -1095,6 +1123,19 @@ impl HazardEngine {
             let ra = if k == 0 { t0 } else { tk - 0.5 * dt };
             ((ra - now_rel).max(0.0), hit)
         })
+    }
+
+    /// The fastest measured speed of any joint toward link `l`'s current capsule (each joint
+    /// toward its closest point on the link's axis), m/s; +inf for a non-finite pose.
+    fn measured_toward(&self, f: &Forecast, l: usize, check: &crate::surprise::Check) -> f64 {
+        let cap = self.robot.caps_now[l];
+        let mut v: f64 = 0.0;
+        for j in 0..NUM_JOINTS {
+            let p = &f.current[j];
+            let target = geom::closest_point_segment(p, &cap.a, &cap.b);
+            v = v.max(check.velocity_toward(j, p, &target));
+        }
+        v
     }
 
     /// Speed scale on the SLOW ramp for urgency `x` ∈ [0, 1] (0 = most urgent).
@@ -1580,7 +1621,9 @@ mod predicted_tests {
         assert!(out[jump - 1].1.reasons & reason::PREDICTED_SEPARATION != 0);
         let (a, b) = out[jump];
         assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "{b:?}");
-        assert_eq!(a.protective_distance_m, b.protective_distance_m);
+        // the ISO rule, with the jump's measured speed (6 m/s) where the ISO engine has only
+        // the forecast's: at least the ISO engine's S_p
+        assert!(b.protective_distance_m >= a.protective_distance_m, "iso {a:?}\npredicted {b:?}");
         // latched for at least T_r + T_s (0.1 s + the stopping time ≥ 0.3 s: ≥ 24 frames)
         let hold = (0.1 + 0.3) / DT;
         for (i, (a, b)) in out.iter().enumerate().skip(jump).take(hold.floor() as usize) {
@@ -1631,14 +1674,59 @@ mod predicted_tests {
         let out = run(&frames);
         let mut checked = 0;
         for (i, (a, b)) in out.iter().enumerate().skip(WARM) {
-            if b.reasons & reason::PREDICTED_SEPARATION == 0 {
-                continue;
-            }
-            checked += 1;
-            // floor = 2 m/s × T + ½ a T² with T ≥ T_r + T_s: at least the ISO near speed's S_h
+            // floor = 2 m/s × T + ½ a T² with T ≥ T_r + T_s is above the ISO rule's S_h (which
+            // uses the measured 2 m/s too), so the predicted rule answers with the ISO rule's
+            // margin: never a smaller one, and not marked as the forecast's
             assert!(b.protective_distance_m >= a.protective_distance_m - 1e-4, "frame {i}:\niso {a:?}\npredicted {b:?}");
+            assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "frame {i}: {b:?}");
+            checked += 1;
         }
-        assert!(checked > 0, "the predicted rule was in force on some frame");
+        assert!(checked > 0);
+        // a person who does stay, with a forecast narrow enough to be used: the predicted rule
+        // is in force there, so the engine can answer with it at this distance
+        let still: Vec<Forecast> = (0..WARM + 10).map(|i| frame(i, 0.0, -2.4, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        let (a, b) = run(&still)[WARM + 9];
+        assert!(b.reasons & reason::PREDICTED_SEPARATION != 0 && b.protective_distance_m < a.protective_distance_m, "{b:?}");
+    }
+
+    #[test]
+    fn a_wide_forecast_never_asks_for_more_than_the_iso_rule() {
+        // trusted (the person stays, inside the spheres), but the spread grows so fast that the
+        // spheres' approach within T is far beyond the ISO rule's 1.6 m/s × (T_r + T_s)
+        let frames: Vec<Forecast> = (0..WARM + 8).map(|i| frame(i, 0.0, -0.9, 0.0, |k| 0.05 * (k + 1) as f64)).collect();
+        let out = run(&frames);
+        let mut compared = 0;
+        for (i, (a, b)) in out.iter().enumerate().skip(WARM) {
+            assert!(a.min_separation_m > 0.9, "frame {i}: {a:?}");
+            assert_eq!(a.protective_distance_m, b.protective_distance_m, "frame {i}:\niso {a:?}\npredicted {b:?}");
+            assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "frame {i}: the ISO term was used");
+            assert_eq!(a.level, b.level, "frame {i}");
+            compared += 1;
+        }
+        assert!(compared > 0);
+        // the same person with a narrow spread gets the predicted rule's smaller S_p: the cap is
+        // what made the wide one equal to the ISO rule
+        let narrow: Vec<Forecast> = (0..WARM + 8).map(|i| frame(i, 0.0, -0.9, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        let (a, b) = run(&narrow)[WARM + 7];
+        assert!(b.reasons & reason::PREDICTED_SEPARATION != 0 && b.protective_distance_m < a.protective_distance_m, "{b:?}");
+    }
+
+    #[test]
+    fn the_fallback_counts_a_launch_from_the_first_frame_that_shows_it() {
+        // a still, trusted person 1.3 m away; then the whole body moves 2 m/s × dt toward the
+        // robot in one frame while the forecast still says "stays" (it has not seen the launch)
+        let mut frames: Vec<Forecast> = (0..WARM + 6).map(|i| frame(i, 0.0, -1.3, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
+        let i = frames.len();
+        frames.push(frame(i, 0.0, -1.3 + 2.0 * DT, 0.0, |k| 0.002 * (k + 1) as f64));
+        let out = run(&frames);
+        let (a_before, b_before) = out[i - 1];
+        assert!(b_before.reasons & reason::PREDICTED_SEPARATION != 0, "trusted before the launch: {b_before:?}");
+        assert!(b_before.protective_distance_m < a_before.protective_distance_m);
+        let (a, b) = out[i];
+        // the ISO engine only knows the forecast's speed (0): 1.6 m/s; the predicted rule's
+        // fallback has measured 2 m/s and answers with a larger S_p than that, not a smaller one
+        assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "{b:?}");
+        assert!(b.protective_distance_m > a.protective_distance_m + 0.1, "iso {a:?}\npredicted {b:?}");
     }
 
     #[test]
