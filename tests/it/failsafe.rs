@@ -3,7 +3,9 @@
 //! `forewarn replay` (or, for the hostile frames, published by this test as the tracker), each
 //! its own process over real shared memory. Every fault — SIGKILL of the sidecar, SIGKILL of the
 //! pose publisher, a silent robot-state link, a forged hazard publisher, garbage and hostile pose
-//! frames — must end with the robot standing still, within the bound its settings give.
+//! frames beside the robot — must end with the robot standing still, within the bound its
+//! settings give; hostile frames while motion is allowed must never let the robot run faster
+//! than the ISO rule permits at the person's true separation.
 //!
 //! The robot's motion is read from robot-sim's `--trace` (one CSV row per 8 ms control cycle,
 //! stamped with `CLOCK_MONOTONIC`, the same clock as this process's `monotonic_ns`), so the time
@@ -69,6 +71,7 @@ struct Row {
     t_ns: u64,
     path_s: f64,
     rate: f64,
+    target: f64,
     level: u32,
     causes: u32,
     latched: bool,
@@ -95,6 +98,7 @@ fn read_trace(path: &Path) -> Vec<Row> {
                 t_ns: v[0].parse().ok()?,
                 path_s: v[1].parse().ok()?,
                 rate: v[2].parse().ok()?,
+                target: v[3].parse().ok()?,
                 level: v[4].parse().ok()?,
                 causes: v[5].parse().ok()?,
                 latched: v[6] == "1",
@@ -700,6 +704,173 @@ fn garbage_and_hostile_pose_frames_never_let_the_robot_move_faster_than_iso_perm
     let watchdog_cycles = rows[first_flags..].iter().filter(|r| r.causes & cause::WATCHDOG != 0).count();
     assert!(watchdog_cycles < 10, "{watchdog_cycles} cycles on the robot's watchdog: the sidecar went silent");
     assert_eq!(levels(Level::Clear), 0, "a CLEAR for the person who stands beside the robot");
+}
+
+/// The hostile variant `k` of a good frame, moved 3 m further from the robot than the person
+/// really is: every hostile frame, whatever else is wrong with it (NaN, a repeated or backward
+/// `seq`, a stamp an hour ahead, a stretched forearm, …), claims that the person is elsewhere,
+/// where the robot could run free.
+fn hostile_elsewhere(k: u64, good: &PoseFrame, prev_seq: u64) -> PoseFrame {
+    let mut f = hostile(k, good, prev_seq);
+    // Variants 3, 4 and 10 are moved away already.
+    if !matches!(k % 11, 3 | 4 | 10) {
+        for j in f.joints.iter_mut() {
+            j[1] -= 3.0;
+        }
+    }
+    f
+}
+
+/// The highest speed fraction the ISO rule permits at separation `d`, taken permissively: the
+/// largest fraction `f` of a fine grid with `S_p(f) ≤ d`, where `S_p(f)` is
+/// [`forewarn::ssm::SsmSettings::protective_distance`] with the ISO human speed at `d`, the
+/// stopping time `T_s(f)` of the robot's stopping table, and no robot travel (`v_r = 0`,
+/// `S_s = 0`): a lower bound of the S_p the sidecar checks, so a robot faster than this is
+/// faster than the ISO rule permits by any reading.
+fn iso_permitted_fraction(model: &RobotModel, ssm: &forewarn::ssm::SsmSettings, d: f64) -> f64 {
+    let mut theta = [0.0; MAX_JOINTS];
+    let mut best = 0.0;
+    for i in 1..=1000 {
+        let f = i as f64 / 1000.0;
+        let t_s = model.stopping_at(f, &mut theta);
+        if ssm.protective_distance(d, 0.0, t_s, 0.0, 0.0).s_p <= d {
+            best = f;
+        } else {
+            break;
+        }
+    }
+    best
+}
+
+/// (f) Hostile frames while motion **is** allowed: the real recording of a person at the bench,
+/// 1.4 m in front of the robot's start pose (the robot runs, slows and stops as the person
+/// reaches, as in the soak), with a hostile frame after every 20th good one — each of them
+/// claiming the person 3 m further away on top of its own defect (NaN, ±inf, 1e30, no valid
+/// joint, a teleport, a second person, repeated and backward `seq`, stamps an hour ahead and 0,
+/// a forearm 1 m longer). Frame by frame of the robot (every 8 ms control cycle), its executed
+/// speed fraction is compared with what the ISO rule ([`iso_permitted_fraction`]) permits at
+/// the **true** separation of the true person (the newest good frame sent before that cycle,
+/// joint centres to the link capsules). Cycles of a protective stop in progress (the robot
+/// braking toward a lower target, for at most one cycle + `T_s` of the speed it braked from)
+/// are the ISO stop itself and are not held to it; every other moving cycle is.
+#[test]
+fn hostile_frames_claiming_the_person_elsewhere_never_let_a_moving_robot_run_faster_than_iso_permits() {
+    let mut rig = Rig::start("hostile_moving", Placement::Bench, false);
+    let (poses, _) = placed_clip(Placement::Bench, &rig.model);
+    let plan = pick_and_place(&rig.model, &PickPlaceSettings::default()).expect("plan");
+    let ssm = forewarn::hazard::HazardSettings::default().ssm;
+
+    let tracker = rig.ipc.pose_sender().expect("this test is the tracker");
+    let period = Duration::from_secs_f64(1.0 / RATE_HZ);
+    // 20 s: the predictor's 4 s warm-up, then 16 s of the robot moving among hostile frames.
+    let n = (20.0 * RATE_HZ) as usize;
+    let mut seq = 0u64;
+    let mut sent_good: Vec<(u64, usize)> = Vec::with_capacity(n);
+    let mut hostile_at: Vec<u64> = Vec::new();
+    let t0 = Instant::now();
+    for i in 0..n {
+        let k = i % poses.len();
+        let p = &poses[k];
+        seq += 1;
+        let mut good = PoseFrame { seq, stamp_ns: monotonic_ns(), person: 1, valid: ALL_JOINTS_VALID, ..Default::default() };
+        for j in 0..NUM_JOINTS {
+            good.joints[j] = [p[j][0] as f32, p[j][1] as f32, p[j][2] as f32];
+        }
+        let _ = tracker.send(&good);
+        sent_good.push((good.stamp_ns, k));
+        if i % 20 == 10 {
+            let h = hostile_elsewhere(hostile_at.len() as u64, &good, seq);
+            seq = seq.max(h.seq);
+            let _ = tracker.send(&h);
+            hostile_at.push(monotonic_ns());
+        }
+        rig.watch(Duration::ZERO);
+        let due = period * (i as u32 + 1);
+        if let Some(w) = due.checked_sub(t0.elapsed()) {
+            std::thread::sleep(w);
+        }
+    }
+    rig.watch(Duration::from_millis(300));
+    let sidecar_alive = rig.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
+    let rows = rig.finish();
+    assert!(sidecar_alive, "the sidecar died on hostile input:\n{}", rig.sidecar.as_ref().map(Proc::log).unwrap_or_default());
+
+    let mut theta = [0.0; MAX_JOINTS];
+    let mut q = [0.0; MAX_JOINTS];
+    let (mut checked, mut braking, mut after_hostile, mut violations) = (0usize, 0usize, 0usize, 0usize);
+    // Worst case: the smallest margin f_perm − f over the checked cycles, with its d and f.
+    let mut worst = (f64::INFINITY, 0.0, 0.0, 0.0);
+    let mut closest_moving = f64::INFINITY;
+    let mut brake: Option<(u64, f64)> = None; // (start, its bound in ns)
+    for r in &rows {
+        // A protective stop in progress: braking toward a lower target than the rate.
+        if r.target < r.rate {
+            if brake.is_none() {
+                let t_s = rig.model.stopping_at(r.speed_fraction, &mut theta);
+                brake = Some((r.t_ns, CYCLE_MS * 1e6 + t_s * 1e9));
+            }
+        } else {
+            brake = None;
+        }
+        let moving = r.rate > 0.0 || r.max_joint_speed > 0.0;
+        if !moving {
+            continue;
+        }
+        let i = sent_good.partition_point(|(t, _)| *t <= r.t_ns);
+        let Some(&(_, k)) = i.checked_sub(1).and_then(|i| sent_good.get(i)) else { continue };
+        plan.config_at(r.path_s, &mut q);
+        let d = separation(&rig.model, &q, &poses[k]);
+        closest_moving = closest_moving.min(d);
+        if brake.is_some_and(|(t, b)| (r.t_ns - t) as f64 <= b) {
+            braking += 1;
+            continue;
+        }
+        checked += 1;
+        let last_hostile = hostile_at.partition_point(|t| *t <= r.t_ns);
+        if last_hostile > 0 && r.t_ns - hostile_at[last_hostile - 1] < 200_000_000 {
+            after_hostile += 1;
+        }
+        let f_perm = iso_permitted_fraction(&rig.model, &ssm, d);
+        if f_perm - r.speed_fraction < worst.0 {
+            worst = (f_perm - r.speed_fraction, d, r.speed_fraction, f_perm);
+        }
+        if r.speed_fraction > f_perm {
+            violations += 1;
+        }
+    }
+    let levels = |l: Level| rig.seen.iter().filter(|f| f.person == 1 && f.level() == l).count();
+    let fastest = rows.iter().map(|r| r.speed_fraction).fold(0.0, f64::max);
+    eprintln!(
+        "hostile frames while moving: {} hostile among {n} good frames; {} robot cycles, {checked} moving cycles held to ISO \
+         ({after_hostile} within 200 ms of a hostile frame), {braking} braking; fastest speed fraction {fastest:.3}; \
+         closest true separation while moving {closest_moving:.3} m; worst case: speed fraction {:.3} at {:.3} m where ISO \
+         permits {:.3} (margin {:.3}); {violations} cycles faster than ISO permits; flags CLEAR {} SLOW {} STOP {}",
+        hostile_at.len(),
+        rows.len(),
+        worst.2,
+        worst.1,
+        worst.3,
+        worst.0,
+        levels(Level::Clear),
+        levels(Level::Slow),
+        levels(Level::Stop)
+    );
+    // The premise: the robot did move, among the hostile frames, close enough for ISO to matter.
+    assert!(checked > 200, "the robot hardly moved ({checked} cycles): nothing was checked");
+    assert!(after_hostile > 20, "only {after_hostile} moving cycles within 200 ms of a hostile frame");
+    assert_eq!(
+        violations, 0,
+        "the robot ran faster than ISO permits at the true separation (worst: fraction {:.3} at {:.3} m, permitted {:.3})",
+        worst.2, worst.1, worst.3
+    );
+    // The hostile frames reached the sidecar and were named; it kept answering.
+    let all = rig.seen.iter().fold(0u32, |a, f| a | f.reasons);
+    for bit in [reason::POSE_INVALID, reason::SEQUENCE_ANOMALY] {
+        assert_ne!(all & bit, 0, "no flag carried reason bit {bit:#x}");
+    }
+    let first_flags = rows.iter().position(|r| r.accepted > 0).expect("the robot got flags");
+    let watchdog_cycles = rows[first_flags..].iter().filter(|r| r.causes & cause::WATCHDOG != 0).count();
+    assert!(watchdog_cycles < 10, "{watchdog_cycles} cycles on the robot's watchdog: the sidecar went silent");
 }
 
 /// `text` without its terminal colour codes (`ESC [ … m`).
