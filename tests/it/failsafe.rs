@@ -888,10 +888,28 @@ fn strip_ansi(text: &str) -> String {
     out
 }
 
+/// The bound on the sidecar's RSS growth in the soak, KiB, from the end of its warm-up to the
+/// end. 1 MiB = 256 pages: well above what a non-leaking sidecar shows (the allocator keeps
+/// freed chunks; the 10-minute `forewarn latency --duration 600` soak moved by 0 KiB over 601
+/// samples), and below what the smallest per-frame leak would add over the 10-minute run's nine
+/// minutes after warm-up: the sidecar's smallest allocation per frame is iceoryx2's 48-byte
+/// sample state (≈ 64 B with the allocator's header), 32,400 frames × 64 B ≈ 2 MiB. The
+/// 15-second run watches only 10 s (600 frames): there the bound catches a leak of ≥ 1.7 KiB
+/// per frame — a lost pose window or forecast, not a lost sample header.
+const RSS_GROWTH_KIB: i64 = 1024;
+
+/// `VmRSS` of process `pid` from `/proc/PID/status`, KiB; `None` once it is gone.
+fn vm_rss_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 /// The closed-loop soak, shortened (`FOREWARN_SOAK_S=600` for the 10-minute version, see
 /// docs/latency.md): the sidecar, the obeying robot and the HDM05 clip looped in front of the
-/// robot for 15 s. Every frame is
-/// answered exactly once, none is lost, and by the eval's own truth
+/// robot for 15 s. Every frame is answered exactly once, none is lost, the sidecar's RSS
+/// (`VmRSS`, sampled every second) stays flat after its warm-up ([`RSS_GROWTH_KIB`]), and by
+/// the eval's own truth
 /// ([`forewarn::eval::hazard_score`]: the body's capsules against the robot's link capsules)
 /// the robot never touches the person while it moves. The person is the pose replayed at the
 /// robot's time (the newest frame stamped before it: at most one 16.7 ms frame old).
@@ -903,9 +921,18 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
     let frames = (soak_s * RATE_HZ) as u64;
     let mut rig = Rig::start_with("soak", Placement::Bench, true, Some(frames));
     let (poses, _) = placed_clip(Placement::Bench, &rig.model);
-    let answered_all = rig.poll_until(Duration::from_secs_f64(soak_s + 75.0), |f| {
-        f.person == 1 && f.reasons & reason::HEARTBEAT == 0 && f.pose_seq == frames
-    });
+    // The sidecar's resident set, sampled about once a second while the flags are read.
+    let pid = rig.sidecar.as_ref().expect("sidecar").child.id();
+    let started = Instant::now();
+    let mut rss: Vec<(f64, u64)> = Vec::new();
+    let mut answered_all = false;
+    while !answered_all && started.elapsed() < Duration::from_secs_f64(soak_s + 75.0) {
+        answered_all = rig
+            .poll_until(Duration::from_secs(1), |f| f.person == 1 && f.reasons & reason::HEARTBEAT == 0 && f.pose_seq == frames);
+        if let Some(kib) = vm_rss_kib(pid) {
+            rss.push((started.elapsed().as_secs_f64(), kib));
+        }
+    }
     let replay = rig.replay.as_mut().expect("replay");
     let status = replay.wait_exit(Duration::from_secs(30));
     let replay_log = strip_ansi(&replay.log());
@@ -947,6 +974,9 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
         }
     }
     let stopped = rows.iter().filter(|r| r.rate == 0.0).count() as f64 / rows.len() as f64;
+    if let Some(done) = replay_log.lines().find(|l| l.contains("replay done")) {
+        eprintln!("soak replay: {}", done.trim());
+    }
     eprintln!(
         "soak {soak_s} s: {frames} frames, {} answers, {lost} lost, {twice} answered twice; robot {} cycles, {moving} moving \
          ({:.0} % stopped), min separation while moving {min_moving:.3} m, {contacts} contacts while moving",
@@ -954,6 +984,31 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
         rows.len(),
         100.0 * stopped
     );
+    // Flat RSS: the growth from the end of the warm-up (the first minute; the first third of a
+    // shorter run) to the end stays below RSS_GROWTH_KIB.
+    let warm_s = (soak_s / 3.0).min(60.0);
+    let (first, last) = (rss.first().copied().unwrap_or_default(), rss.last().copied().unwrap_or_default());
+    let at_warm = rss.iter().find(|(t, _)| *t >= warm_s).copied().unwrap_or(first);
+    let mut sorted: Vec<u64> = rss.iter().map(|(_, k)| *k).collect();
+    sorted.sort_unstable();
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0);
+    let growth = last.1 as i64 - at_warm.1 as i64;
+    eprintln!(
+        "soak RSS of the sidecar ({} samples, KiB): start {} at {:.0} s, after warm-up {} at {:.0} s, end {} at {:.0} s; \
+         min {} median {median} max {}; growth after warm-up {growth:+} KiB over {:.0} s (bound {RSS_GROWTH_KIB} KiB)",
+        rss.len(),
+        first.1,
+        first.0,
+        at_warm.1,
+        at_warm.0,
+        last.1,
+        last.0,
+        sorted.first().copied().unwrap_or(0),
+        sorted.last().copied().unwrap_or(0),
+        last.0 - at_warm.0
+    );
+    assert!(rss.len() as f64 >= soak_s * 0.5, "only {} RSS samples of the sidecar", rss.len());
+    assert!(growth < RSS_GROWTH_KIB, "the sidecar's RSS grew by {growth} KiB after the warm-up (bound {RSS_GROWTH_KIB} KiB)");
     assert_eq!((lost, twice), (0, 0), "every frame answered exactly once");
     assert!(moving > 100, "the robot hardly moved ({moving} cycles): nothing was checked");
     assert_eq!(contacts, 0, "the robot touched the person while moving (min separation {min_moving:.3} m)");
