@@ -10,7 +10,18 @@
 //! the cell frame (to place a recording where the cell's person stands: motion-capture clips
 //! keep the position on the floor they were recorded at). A frame the sidecar's queue could not take within the
 //! backpressure bound is counted as dropped and reported at the end.
+//!
+//! Pacing: tick n (one frame of every person) is due at `t0 + n · period` on CLOCK_MONOTONIC,
+//! `t0` being the moment the first frame went out (after the wait for a subscriber), so a late
+//! tick does not shift the ones after it. The replay sleeps (`clock_nanosleep`, absolute, timer
+//! slack 1 ns) until `--spin-us` before a tick is due and spins through the rest: a relative
+//! sleep per tick wakes a wake-up latency plus the timer slack late, and that lateness is what
+//! the sidecar's wake before the frame is timed against. The log line at the end reports how
+//! late the ticks left (`late_p50_us`, `late_p99_us`, `late_max_us`: the stamp of a tick's
+//! first frame minus its due time, every tick after the first; the quantiles need the `tools`
+//! feature, which brings the histogram crate — the lean build logs them as NaN).
 
+use std::num::NonZeroU64;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -63,6 +74,78 @@ pub struct Args {
     /// Pose service name (overrides the prefix).
     #[arg(long, value_name = "NAME")]
     pub pose_service: Option<String>,
+    /// Spin (instead of sleeping) for the last this many µs before a tick is due.
+    #[arg(long, default_value_t = SPIN_US_DEFAULT, value_name = "US")]
+    pub spin_us: u64,
+}
+
+/// `--spin-us` default: measured in docs/latency.md ("forewarn replay pacing").
+const SPIN_US_DEFAULT: u64 = 200;
+
+/// How late the ticks left against their schedule, ns: every value recorded (3 significant
+/// digits, saturating at 100 s; the histogram is allocated once, at the start).
+struct Lateness {
+    #[cfg(feature = "tools")]
+    hist: hdrhistogram::Histogram<u64>,
+    max_ns: u64,
+}
+
+impl Lateness {
+    fn new() -> anyhow::Result<Self> {
+        Ok(Self {
+            #[cfg(feature = "tools")]
+            hist: hdrhistogram::Histogram::new_with_bounds(1, 100_000_000_000, 3)
+                .map_err(|e| anyhow::anyhow!("lateness histogram: {e}"))?,
+            max_ns: 0,
+        })
+    }
+
+    fn record(&mut self, late_ns: u64) {
+        #[cfg(feature = "tools")]
+        self.hist.saturating_record(late_ns.max(1));
+        self.max_ns = self.max_ns.max(late_ns);
+    }
+
+    /// Quantile `q` of the lateness, µs (NaN with nothing recorded, or without `tools`).
+    fn quantile_us(&self, q: f64) -> f64 {
+        #[cfg(feature = "tools")]
+        if !self.hist.is_empty() {
+            return self.hist.value_at_quantile(q) as f64 / 1e3;
+        }
+        #[cfg(not(feature = "tools"))]
+        let _ = q;
+        f64::NAN
+    }
+}
+
+/// Waits until `due_ns` on CLOCK_MONOTONIC: sleeps until `spin_ns` before it, spins the rest.
+/// False when SIGINT/SIGTERM arrived. Termination is checked first (iceoryx2's check sleeps for
+/// 0 ns, which gives up the CPU: here, a period before the tick, that costs nothing) and after
+/// a signal cut the sleep short, never between the wake-up and the tick.
+fn wait_until(ipc: &Ipc, due_ns: u64, spin_ns: u64) -> bool {
+    if ipc.termination_requested(Duration::ZERO) {
+        return false;
+    }
+    loop {
+        let now = monotonic_ns();
+        if now >= due_ns {
+            return true;
+        }
+        if due_ns - now > spin_ns {
+            let wake = due_ns - spin_ns;
+            let at = rustix::thread::Timespec { tv_sec: (wake / 1_000_000_000) as i64, tv_nsec: (wake % 1_000_000_000) as i64 };
+            if rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &at).is_err()
+                && ipc.termination_requested(Duration::ZERO)
+            {
+                return false;
+            }
+            continue;
+        }
+        while monotonic_ns() < due_ns {
+            std::hint::spin_loop();
+        }
+        return true;
+    }
 }
 
 /// Entry point.
@@ -88,6 +171,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         names.pose = n.clone();
     }
     let ipc = Ipc::open("forewarn-replay", &names, &Capacities::default())?;
+    // The wake-ups are timed by the schedule, not by the kernel's default 50 µs slack.
+    if let Err(e) = rustix::thread::set_current_timer_slack(NonZeroU64::new(1)) {
+        tracing::debug!("timer slack stays at the default: {e}");
+    }
     let tx = ipc.pose_sender()?;
     let n_people = tracks.len() * args.clones;
     tracing::info!(
@@ -109,7 +196,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut frame = PoseFrame::default();
     let mut tick = 0u64;
     let mut waited_for_subscriber = false;
-    let t0 = monotonic_ns();
+    let mut lateness = Lateness::new()?;
+    let spin_ns = args.spin_us.saturating_mul(1000);
+    let mut t0 = monotonic_ns();
     let end_ns = args.duration.map(|d| t0.saturating_add((d.max(0.0) * 1e9) as u64));
     'outer: loop {
         if args.frames.is_some_and(|n| tick >= n) {
@@ -135,6 +224,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             }
             frame.stamp_ns = monotonic_ns();
+            if p == 0 && tick > 0 {
+                lateness.record(frame.stamp_ns.saturating_sub(t0 + (tick as f64 * period_ns) as u64));
+            }
             if !waited_for_subscriber {
                 waited_for_subscriber = true;
                 let deadline = monotonic_ns().saturating_add((args.wait_subscriber.max(0.0) * 1e9) as u64);
@@ -168,6 +260,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     }
                 }
                 sent += 1;
+                // The schedule starts when the first frame has gone out.
+                t0 = monotonic_ns();
                 continue;
             }
             match tx.send(&frame) {
@@ -183,8 +277,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
         let due = t0 + (tick as f64 * period_ns) as u64;
-        let wait = due.saturating_sub(now);
-        if (wait > 0 || tick.is_multiple_of(256)) && ipc.termination_requested(Duration::from_nanos(wait)) {
+        if (due > now || tick.is_multiple_of(256)) && !wait_until(&ipc, due, spin_ns) {
             break;
         }
     }
@@ -196,6 +289,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rate_hz = sent as f64 / secs.max(1e-9),
         dropped,
         unreached,
+        late_p50_us = lateness.quantile_us(0.5),
+        late_p99_us = lateness.quantile_us(0.99),
+        late_max_us = lateness.max_ns as f64 / 1e3,
         "replay done"
     );
     if dropped > 0 {
