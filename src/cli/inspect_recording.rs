@@ -8,8 +8,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use forewarn::fit::segment::{SegmentSettings, parse_channel};
 use forewarn::recording::inspect::{InspectSettings, inspect};
+use forewarn::recording::segment::{SegmentSettings, parse_channel};
 use forewarn::recording::{self, LoadOptions};
 
 /// How to read a recording: the flags every command that reads recordings shares

@@ -1,9 +1,10 @@
-//! Offline fitting: cycles, reference, Lock rrr, the dense collection, uncertainty.
+//! Offline fitting: reference, Lock rrr, the dense collection, uncertainty.
 //!
-//! Data path (seed §4.2): recordings → joint angles → cycles → [`reference`](mod@reference) (mean and spread
-//! of the resampled cycles; bone lengths) → [`collection`] (one Lock [`rrr`] model every m frames
-//! along the extended reference) → [`uncertainty`] per model → [`crate::model::Model`] →
-//! [`crate::model_file`]. [`bayes`] is Lock's Gibbs sampler for the posterior predictive.
+//! Data path (seed §4.2): recordings → joint angles → cycles ([`crate::recording::segment`])
+//! → [`reference`](mod@reference) (mean and spread of the resampled cycles; bone lengths) →
+//! [`collection`] (one Lock [`rrr`] model every m frames along the extended reference) →
+//! [`uncertainty`] per model → [`crate::model::Model`] → [`crate::model_file`]. [`bayes`] is
+//! Lock's Gibbs sampler for the posterior predictive.
 //!
 //! Called by `forewarn fit`, the evaluation commands and the benches. The cost is dominated by
 //! the collection: one `rrr` fit per model (≈ 1–10 ms each), parallel over models.
@@ -14,7 +15,6 @@ pub mod ensemble;
 pub mod recordings;
 pub mod reference;
 pub mod rrr;
-pub mod segment;
 pub mod uncertainty;
 
 pub use collection::{CollectionSettings, CollectionStats, Progress, StartMode, fit_collection, fit_collection_with_stats};

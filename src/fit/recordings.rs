@@ -29,8 +29,8 @@ pub enum CycleSource {
     /// These start frames (for every recording given).
     Starts(Vec<usize>),
     /// Detected in each recording: FFT low-pass and peak grouping on an angle channel (seed
-    /// §4.2.1, [`super::segment::detect`]); only complete cycles are kept.
-    Detect(super::segment::SegmentSettings),
+    /// §4.2.1, [`crate::recording::segment::detect`]); only complete cycles are kept.
+    Detect(crate::recording::segment::SegmentSettings),
 }
 
 /// Options of [`fit_recordings`].
@@ -87,13 +87,13 @@ pub fn fit_recordings(recs: &[Recording], o: &RecordingFitOptions) -> Result<(Mo
         let ranges = match (&o.cycles, &r.cycle_starts) {
             (CycleSource::Starts(s), _) => cycles_from_starts(s, frames.len())?,
             (CycleSource::Detect(seg), _) => {
-                let how = super::segment::CycleSource::Detect(seg.clone());
-                let found = super::segment::cycles(r, o.person, &how)
+                let how = crate::recording::segment::CycleSource::Detect(seg.clone());
+                let found = crate::recording::segment::cycles(r, o.person, &how)
                     .map_err(|e| FitError::Cycles(format!("{name}: cycle detection: {e}")))?;
                 if found.is_empty() {
                     return Err(FitError::Cycles(format!(
                         "{name}: cycle detection found no complete cycle on channel {} (try another --channel, --peaks-per-cycle or --min-distance-s)",
-                        super::segment::channel_name(seg.channel)
+                        crate::recording::segment::channel_name(seg.channel)
                     )));
                 }
                 found.into_iter().map(|c| c.start..c.end).collect()

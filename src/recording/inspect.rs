@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use super::Recording;
-use crate::fit::segment::{self, CycleSource, SegmentSettings};
+use crate::recording::segment::{self, CycleSource, SegmentSettings};
 use crate::skeleton::{BONE_NAMES, BONES, JOINT_NAMES, NUM_BONES, NUM_JOINTS, dist3, median};
 
 /// Thresholds for the warnings.

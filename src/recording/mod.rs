@@ -4,6 +4,10 @@
 //! Formats: Acclaim ASF/AMC (HDM05), BVH (CMU-style), the forewarn CSV layout, the KTH handover
 //! CSV folders (two people). Every reader returns a [`Recording`]; a malformed file gives a
 //! [`RecordingError`] naming the file, the line and what was expected. No input may panic.
+//!
+//! With the `tools` feature also the cycles in a recording ([`segment`], what `fit` builds its
+//! reference from) and the report of `forewarn inspect-recording` ([`inspect`]). This module
+//! imports nothing of [`crate::fit`]: the dependency goes one way, fit → recording.
 
 use std::path::PathBuf;
 
@@ -45,6 +49,8 @@ pub mod csv;
 #[cfg(feature = "tools")]
 pub mod inspect;
 pub mod kth;
+#[cfg(feature = "tools")]
+pub mod segment;
 mod text;
 
 use std::path::Path;
