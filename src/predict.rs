@@ -87,8 +87,17 @@
 use crate::forecast::Forecast;
 use crate::model::Model;
 use crate::phase::{AngleWindow, MatchQuality, PhaseError, PhaseMatch, PhaseMatcher, PhaseSettings};
-use crate::skeleton::{self, Angles, Lengths, NUM_CHANNELS, NUM_JOINTS, PARENT, Pose};
+use crate::skeleton::{self, Lengths, NUM_CHANNELS, NUM_JOINTS, Pose};
 use crate::wire::{PoseFrame, reason};
+
+mod gate;
+mod kernels;
+mod resample;
+
+use gate::{Admitted, Checked, Gate, Gated, Joints};
+pub use kernels::{BT_STRIDE, back_transform_flat, contract, contract_t32, cos_lanes, fast_cos, to_lanes, transpose_pad};
+use kernels::{lerp_pose, rollout};
+use resample::Resampler;
 
 pub use crate::phase::PhaseMode;
 
@@ -277,12 +286,33 @@ pub struct PredictorCounters {
     pub empty_frames: u64,
 }
 
-/// The online predictor for one person (see the module doc).
+/// The online predictor for one person (see the module doc). Its state is one value per stage
+/// of [`Predictor::step`], in data-path order.
 #[derive(Debug, Clone)]
 pub struct Predictor {
     settings: PredictorSettings,
-    // model
+    /// The model: coefficients and sizes, fixed after construction.
+    coef: Coefficients,
+    /// Gate: sequence and timing (steps 1–2).
+    gate: Gate,
+    /// Gate: the held pose (step 3).
+    joints: Joints,
+    /// Grid slots (step 4).
+    resampler: Resampler,
+    /// Window and phase (step 5).
+    phase: Phase,
+    /// The last model forecast (steps 6–9).
+    mf: ModelForecast,
+    // output
+    out: Forecast,
+    counters: PredictorCounters,
+}
+
+/// The model as the forecast stage reads it.
+#[derive(Debug, Clone)]
+struct Coefficients {
     horizon: usize,
+    /// Frames of the extended reference.
     n: usize,
     dt_s: f64,
     dt_ns: f64,
@@ -292,296 +322,59 @@ pub struct Predictor {
     sigma_m: Vec<f64>,
     table: Vec<usize>,
     model_count: usize,
-    // phase
+    /// Cyclic reference, n × 30, model channel order.
+    reference: Vec<f64>,
+}
+
+/// The phase stage (step 5): the window of joint angles and the matcher (the seed's) or the
+/// replay ensemble, with the last match used.
+#[derive(Debug, Clone)]
+pub(crate) struct Phase {
     matcher: PhaseMatcher,
     win: AngleWindow,
+    /// The replay ensemble (method ensemble), else `None`.
+    ensemble: Option<crate::ensemble::Ensemble>,
     last_match: PhaseMatch,
     /// Frames of the cycle `last_match` refers to (the model's reference, or an ensemble member).
     last_match_len: usize,
-    /// The replay ensemble (method ensemble), else `None`.
-    ensemble: Option<crate::ensemble::Ensemble>,
-    /// The grid slot before `slot_pose` (the ensemble's observed velocity).
-    prev_slot_pose: Pose,
-    // output
-    out: Forecast,
-    // model forecast: index 0 = anchor at mf_ns, s = future step s − 1
-    mf_poses: Vec<Pose>,
-    mf_sigma: Vec<[f64; NUM_JOINTS]>,
-    mf_ns: u64,
-    mf_valid: bool,
-    mf_model: usize,
-    /// The reference's own continuation from the matched phase, anchored like `mf_poses`
+}
+
+impl Phase {
+    /// One grid slot's joint angles into the window and the matcher (or the ensemble).
+    fn observe(&mut self, pose: &Pose) {
+        self.win.push(&skeleton::flat_angles(pose));
+        match self.ensemble.as_mut() {
+            Some(e) => e.observe(&self.win),
+            None => self.matcher.observe(&self.win),
+        }
+    }
+
+    /// An empty window, no match.
+    fn reset(&mut self) {
+        self.win.clear();
+        self.matcher.reset();
+        if let Some(e) = self.ensemble.as_mut() {
+            e.reset();
+        }
+        self.last_match = PhaseMatch::NONE;
+    }
+}
+
+/// The model forecast: index 0 = anchor at `ns`, index s = future step s − 1.
+#[derive(Debug, Clone)]
+struct ModelForecast {
+    poses: Vec<Pose>,
+    sigma: Vec<[f64; NUM_JOINTS]>,
+    ns: u64,
+    valid: bool,
+    model: usize,
+    /// The reference's own continuation from the matched phase, anchored like `poses`
     /// (computed while the person is paused).
     alt_poses: Vec<Pose>,
     alt_valid: bool,
-    /// Cyclic reference, n × 30, model channel order.
-    reference: Vec<f64>,
-    // sequence / timing
-    have_last: bool,
-    last_seq: u64,
-    last_stamp_raw: u64,
-    last_stamp: u64,
-    person: u32,
-    // joints
-    held: Pose,
-    seen_ns: [u64; NUM_JOINTS],
-    ever_seen: u32,
-    // resampler
-    have_slot: bool,
-    slot_ns: u64,
-    slot_pose: Pose,
-    prev_in: Pose,
-    prev_in_ns: u64,
-    slots_since_pred: usize,
-    max_fill_slots: usize,
-    interval_ema_s: f64,
-    intervals: u32,
-    speed_ema: f64,
-    counters: PredictorCounters,
 }
 
 const NO_POSE: Pose = [[0.0; 3]; NUM_JOINTS];
-
-#[inline]
-fn lerp_pose(a: &Pose, b: &Pose, t: f64, out: &mut Pose) {
-    for ((o, pa), pb) in out.iter_mut().zip(a).zip(b) {
-        for v in 0..3 {
-            o[v] = pa[v] + t * (pb[v] - pa[v]);
-        }
-    }
-}
-
-/// `y[q] = Σ_p x[p] · b[p + 30 q]` (Lock's `ctprod(X, B, 2)` for one frame). `b` must hold
-/// 900 values; missing columns leave `y` entries at 0.
-///
-/// # Allocation
-/// None; 900 multiply-adds.
-#[inline]
-pub fn contract(x: &[f64], b: &[f64], y: &mut [f64; NUM_CHANNELS]) {
-    *y = [0.0; NUM_CHANNELS];
-    for (yq, col) in y.iter_mut().zip(b.chunks_exact(NUM_CHANNELS)) {
-        let mut s = 0.0;
-        for (xp, bp) in x.iter().zip(col) {
-            s += xp * bp;
-        }
-        *yq = s;
-    }
-}
-
-/// Row stride of [`transpose_pad`]'s layout.
-pub const BT_STRIDE: usize = 32;
-
-/// `Bmat` (column-major f64, `b[p + 30 q]`) → row-major f32 with rows padded to 32:
-/// `bt[p · 32 + q] = b[p + 30 q]`, the layout [`contract_t32`] streams through. Allocates.
-pub fn transpose_pad(b: &[f64]) -> Vec<f32> {
-    let mut bt = vec![0.0f32; NUM_CHANNELS * BT_STRIDE];
-    for p in 0..NUM_CHANNELS {
-        for q in 0..NUM_CHANNELS {
-            if let (Some(d), Some(v)) = (bt.get_mut(p * BT_STRIDE + q), b.get(p + NUM_CHANNELS * q)) {
-                *d = *v as f32;
-            }
-        }
-    }
-    bt
-}
-
-/// The contracted product of the hot path: `y = x · Bmat` with `Bmat` in the
-/// [`transpose_pad`] layout, accumulated in f32 as 30 axpy's over 32-wide rows (no dependency
-/// chain, vectorised). The inputs are f32 on the wire already; against the f64 [`contract`]
-/// the result differs by < 1e-5 rad (tested).
-///
-/// `y` is padded to 32 lanes (the last two are 0).
-///
-/// # Allocation
-/// None; 960 multiply-adds.
-/// Compiled twice: for AVX2 + FMA (chosen at run time when the CPU has them: 8-lane fused
-/// multiply-adds) and for the baseline target.
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-pub fn contract_t32(x: &[f64], bt: &[f32], y: &mut [f32; BT_STRIDE]) {
-    // Fused multiply-adds only where the CPU has them (elsewhere `mul_add` is a library call).
-    contract_t32_body(x, bt, y, multiversion::target::target_cfg_f!(target_feature = "fma"));
-}
-
-/// The body of [`contract_t32`], inlined into each compiled version of its callers.
-#[inline(always)]
-fn contract_t32_body(x: &[f64], bt: &[f32], y: &mut [f32; BT_STRIDE], fused: bool) {
-    // Two accumulator sets (even and odd rows): eight independent multiply-add chains, so
-    // the loop is bound by throughput rather than by the multiply-add latency.
-    let mut acc = [0.0f32; BT_STRIDE];
-    let mut acc2 = [0.0f32; BT_STRIDE];
-    let mut rows = x.iter().zip(bt.chunks_exact(BT_STRIDE));
-    while let Some((xp, row)) = rows.next() {
-        let xp = *xp as f32;
-        for (a, b) in acc.iter_mut().zip(row) {
-            *a = if fused { xp.mul_add(*b, *a) } else { *a + xp * b };
-        }
-        if let Some((xq, row)) = rows.next() {
-            let xq = *xq as f32;
-            for (a, b) in acc2.iter_mut().zip(row) {
-                *a = if fused { xq.mul_add(*b, *a) } else { *a + xq * b };
-            }
-        }
-    }
-    for ((o, a), b) in y.iter_mut().zip(&acc).zip(&acc2) {
-        *o = a + b;
-    }
-}
-
-/// Cosines of 32 f32 lanes at once: the same reduction and polynomial as [`fast_cos`] in f32,
-/// written branch- and call-free (rounding by the 1.5·2²³ trick) so it vectorises;
-/// |error| < 1e-6 for |x| < 100 (tested).
-#[inline]
-pub fn cos_lanes(y: &[f32; BT_STRIDE], out: &mut [f32; BT_STRIDE]) {
-    use std::f32::consts::{FRAC_PI_2, TAU};
-    const MAGIC: f32 = 12_582_912.0;
-    for (o, &x) in out.iter_mut().zip(y) {
-        let k = (x * (1.0 / TAU) + MAGIC) - MAGIC;
-        let r = x - k * TAU;
-        let u = r.abs() - FRAC_PI_2;
-        let u2 = u * u;
-        let p = 1.0 / 6_227_020_800.0;
-        let p = -1.0 / 39_916_800.0 + u2 * p;
-        let p = 1.0 / 362_880.0 + u2 * p;
-        let p = -1.0 / 5_040.0 + u2 * p;
-        let p = 1.0 / 120.0 + u2 * p;
-        let p = -1.0 / 6.0 + u2 * p;
-        let p = 1.0 + u2 * p;
-        *o = -(u * p);
-    }
-}
-
-/// Flattened f64 angles → the padded f32 lanes [`back_transform_flat`] takes.
-#[inline]
-pub fn to_lanes(x: &[f64], out: &mut [f32; BT_STRIDE]) {
-    *out = [0.0; BT_STRIDE];
-    for (d, s) in out.iter_mut().zip(x) {
-        *d = *s as f32;
-    }
-}
-
-/// cos(x) by range reduction to [−π, π] and the degree-15 Taylor polynomial of sin around
-/// π/2 (`cos t = −sin(|t| − π/2)`); |error| < 1e-11 (tested against `f64::cos`). About four
-/// times cheaper than the library call, which dominated the back-transform (30 cosines per
-/// predicted step).
-#[inline]
-pub fn fast_cos(x: f64) -> f64 {
-    use std::f64::consts::{FRAC_PI_2, TAU};
-    // round half away from zero by truncation (a cast, not a library call)
-    let k = x * (1.0 / TAU);
-    let k = (k + if k >= 0.0 { 0.5 } else { -0.5 }) as i64 as f64;
-    let r = x - TAU * k;
-    let u = r.abs() - FRAC_PI_2;
-    let u2 = u * u;
-    let p = -1.0 / 1_307_674_368_000.0;
-    let p = 1.0 / 6_227_020_800.0 + u2 * p;
-    let p = -1.0 / 39_916_800.0 + u2 * p;
-    let p = 1.0 / 362_880.0 + u2 * p;
-    let p = -1.0 / 5_040.0 + u2 * p;
-    let p = 1.0 / 120.0 + u2 * p;
-    let p = -1.0 / 6.0 + u2 * p;
-    let p = 1.0 + u2 * p;
-    -(u * p)
-}
-
-/// [`skeleton::from_angles`] / [`skeleton::from_angles_normalized`] on flattened angles in
-/// f32 lanes (`p = joint + 10 · axis`) with [`cos_lanes`]; the chain itself runs in f64. Same
-/// results within a few µm per joint (tested).
-///
-/// # Allocation
-/// None; 32 lane cosines. Compiled for AVX2 + FMA as well as the baseline, like
-/// [`contract_t32`].
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-pub fn back_transform_flat(y: &[f32; BT_STRIDE], lengths: &Lengths, root: Option<[f64; 3]>, normalize: bool, out: &mut Pose) {
-    back_transform_body(y, lengths, root, normalize, out);
-}
-
-/// The model's rollout, `k` steps: for step `i`, the contracted product of the window frame
-/// `k − 1 − i` steps back with `Bmat` ([`contract_t32`]), back-transformed
-/// ([`back_transform_flat`]) and shifted by `off`, into `poses[i + 1]`. One function so that
-/// the run-time dispatch to AVX2 + FMA happens once per update, not twice per step, and the
-/// two kernels inline into one loop. Returns false when the window is shorter than `k`.
-///
-/// # Allocation
-/// None.
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-#[allow(clippy::too_many_arguments)]
-fn rollout(
-    win: &AngleWindow,
-    k: usize,
-    bt: &[f32],
-    lengths: &Lengths,
-    root: Option<[f64; 3]>,
-    normalize: bool,
-    off: &[[f64; 3]; NUM_JOINTS],
-    poses: &mut [Pose],
-) -> bool {
-    let fused = multiversion::target::target_cfg_f!(target_feature = "fma");
-    let mut y = [0.0f32; BT_STRIDE];
-    let mut pose = NO_POSE;
-    for i in 0..k {
-        let Some(x) = win.get(k - 1 - i) else { return false };
-        contract_t32_body(x, bt, &mut y, fused);
-        back_transform_body(&y, lengths, root, normalize, &mut pose);
-        if let Some(p) = poses.get_mut(i + 1) {
-            for ((pj, bj), oj) in p.iter_mut().zip(&pose).zip(off) {
-                for v in 0..3 {
-                    pj[v] = bj[v] + oj[v];
-                }
-            }
-        }
-    }
-    true
-}
-
-/// The body of [`back_transform_flat`], inlined into each compiled version of its callers.
-#[inline(always)]
-fn back_transform_body(y: &[f32; BT_STRIDE], lengths: &Lengths, root: Option<[f64; 3]>, normalize: bool, out: &mut Pose) {
-    let mut cs = [0.0f32; BT_STRIDE];
-    cos_lanes(y, &mut cs);
-    // Direction cosines per joint and axis (lane p = joint + 10 · axis), scaled by the segment
-    // length — and by 1/|c| when normalising — in per-axis arrays (fixed sizes, constant
-    // parents: the compiler unrolls both loops and drops every index check); only the chain
-    // itself is sequential.
-    const J: usize = NUM_JOINTS;
-    const _: () = assert!(3 * J <= BT_STRIDE);
-    let (mut px, mut py, mut pz) = ([0.0f64; J], [0.0f64; J], [0.0f64; J]);
-    for j in 0..J {
-        let c = [f64::from(cs[j]), f64::from(cs[j + J]), f64::from(cs[j + 2 * J])];
-        let len = lengths[j];
-        let scale = if normalize {
-            let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-            if n > 1e-12 && n.is_finite() { len / n } else { 0.0 }
-        } else {
-            len
-        };
-        px[j] = scale * c[0];
-        py[j] = scale * c[1];
-        pz[j] = scale * c[2];
-    }
-    if let Some(r) = root {
-        [px[0], py[0], pz[0]] = r;
-    }
-    // parents come before their children (checked at compile time)
-    const _: () = {
-        let mut j = 0;
-        while j < J {
-            if let Some(p) = PARENT[j] {
-                assert!(p < j);
-            }
-            j += 1;
-        }
-    };
-    for j in 1..J {
-        if let Some(p) = PARENT[j] {
-            px[j] += px[p];
-            py[j] += py[p];
-            pz[j] += pz[p];
-        }
-    }
-    for (j, o) in out.iter_mut().enumerate().take(J) {
-        *o = [px[j], py[j], pz[j]];
-    }
-}
 
 impl Predictor {
     /// Builds a predictor for `model`: validates it, copies its coefficients and sizes every
@@ -592,31 +385,7 @@ impl Predictor {
     pub fn new(model: &Model, settings: &PredictorSettings) -> Result<Predictor, PredictorError> {
         model.validate()?;
         let s = settings;
-        let check = |name: &'static str, v: f64, ok: bool, why: &'static str| {
-            if ok { Ok(()) } else { Err(PredictorError::Setting { name, value: v, why }) }
-        };
-        check("update_every", s.update_every as f64, s.update_every >= 1, "≥ 1")?;
-        for (name, v) in [
-            ("max_human_speed_mps", s.max_human_speed_mps),
-            ("max_joint_speed_mps", s.max_joint_speed_mps),
-            ("coordinate_limit_m", s.coordinate_limit_m),
-            ("max_age_s", s.max_age_s),
-        ] {
-            check(name, v, v.is_finite() && v > 0.0, "finite and > 0")?;
-        }
-        for (name, v) in [
-            ("jump_margin_m", s.jump_margin_m),
-            ("bone_tolerance_rel", s.bone_tolerance_rel),
-            ("bone_tolerance_abs_m", s.bone_tolerance_abs_m),
-            ("max_hold_s", s.max_hold_s),
-            ("max_fill_s", s.max_fill_s),
-            ("max_future_s", s.max_future_s),
-            ("rate_tolerance", s.rate_tolerance),
-            ("tracking_sigma_m", s.tracking_sigma_m),
-            ("pause_speed_mps", s.pause_speed_mps),
-        ] {
-            check(name, v, v.is_finite() && v >= 0.0, "finite and ≥ 0")?;
-        }
+        check_settings(s)?;
         let phase = match &s.phase {
             Some(p) => {
                 let mut p = p.clone();
@@ -646,48 +415,38 @@ impl Predictor {
         }
         Ok(Predictor {
             settings: s.clone(),
-            horizon: k,
-            n: model.reference_len(),
-            dt_s,
-            dt_ns: dt_s * 1e9,
-            lengths: model.bone_lengths,
-            bt32,
-            sigma_m,
-            table: crate::phase::nearest_model_table(model),
-            model_count: model.models.len(),
-            matcher,
-            win: AngleWindow::new(model.window),
-            last_match: PhaseMatch::NONE,
-            last_match_len: model.reference_len(),
-            ensemble,
-            prev_slot_pose: NO_POSE,
+            coef: Coefficients {
+                horizon: k,
+                n: model.reference_len(),
+                dt_s,
+                dt_ns: dt_s * 1e9,
+                lengths: model.bone_lengths,
+                bt32,
+                sigma_m,
+                table: crate::phase::nearest_model_table(model),
+                model_count: model.models.len(),
+                reference,
+            },
+            gate: Gate::default(),
+            joints: Joints::new(),
+            resampler: Resampler::new(dt_s, (s.max_fill_s * model.rate_hz).floor() as usize),
+            phase: Phase {
+                matcher,
+                win: AngleWindow::new(model.window),
+                ensemble,
+                last_match: PhaseMatch::NONE,
+                last_match_len: model.reference_len(),
+            },
+            mf: ModelForecast {
+                poses: vec![NO_POSE; k + 1],
+                sigma: vec![[0.0; NUM_JOINTS]; k + 1],
+                ns: 0,
+                valid: false,
+                model: 0,
+                alt_poses: vec![NO_POSE; k + 1],
+                alt_valid: false,
+            },
             out: Forecast::with_capacity(k),
-            mf_poses: vec![NO_POSE; k + 1],
-            mf_sigma: vec![[0.0; NUM_JOINTS]; k + 1],
-            mf_ns: 0,
-            mf_valid: false,
-            mf_model: 0,
-            alt_poses: vec![NO_POSE; k + 1],
-            alt_valid: false,
-            reference,
-            have_last: false,
-            last_seq: 0,
-            last_stamp_raw: 0,
-            last_stamp: 0,
-            person: 0,
-            held: NO_POSE,
-            seen_ns: [0; NUM_JOINTS],
-            ever_seen: 0,
-            have_slot: false,
-            slot_ns: 0,
-            slot_pose: NO_POSE,
-            prev_in: NO_POSE,
-            prev_in_ns: 0,
-            slots_since_pred: 0,
-            max_fill_slots: (s.max_fill_s * model.rate_hz).floor() as usize,
-            interval_ema_s: dt_s,
-            intervals: 0,
-            speed_ema: 1.0,
             counters: PredictorCounters::default(),
         })
     }
@@ -709,17 +468,17 @@ impl Predictor {
 
     /// Re-seeds of the fast phase band.
     pub fn relocalizations(&self) -> u64 {
-        self.matcher.relocalizations()
+        self.phase.matcher.relocalizations()
     }
 
     /// Number of regression models.
     pub fn model_count(&self) -> usize {
-        self.model_count
+        self.coef.model_count
     }
 
     /// The last phase match used.
     pub fn last_match(&self) -> &PhaseMatch {
-        &self.last_match
+        &self.phase.last_match
     }
 
     /// Forgets everything about the stream (window, phase, held joints, sequence state);
@@ -728,26 +487,22 @@ impl Predictor {
     /// # Allocation
     /// None.
     pub fn reset(&mut self) {
-        self.have_last = false;
-        self.ever_seen = 0;
+        self.gate.forget();
+        self.forget_stream();
+    }
+
+    /// [`Predictor::reset`] but for the gate's sequence state.
+    fn forget_stream(&mut self) {
+        self.joints.forget();
         self.reset_window();
         self.out.steps = 0;
         self.out.reasons = reason::WARMING_UP;
     }
 
     fn reset_window(&mut self) {
-        self.win.clear();
-        self.matcher.reset();
-        if let Some(e) = self.ensemble.as_mut() {
-            e.reset();
-        }
-        self.mf_valid = false;
-        self.have_slot = false;
-        self.slots_since_pred = 0;
-        self.intervals = 0;
-        self.interval_ema_s = self.dt_s;
-        self.speed_ema = 1.0;
-        self.last_match = PhaseMatch::NONE;
+        self.phase.reset();
+        self.mf.valid = false;
+        self.resampler.reset();
     }
 
     /// Hand out the previous forecast again with extra reason bits.
@@ -761,422 +516,229 @@ impl Predictor {
     ///
     /// `now_ns`: the host's CLOCK_MONOTONIC time when the frame is processed.
     ///
+    /// The stages, in order (module doc steps): gate ([`Gate`]: sequence and timing; [`Joints`]:
+    /// pose validation) → resample ([`Resampler`]) → phase ([`Phase`]) → forecast
+    /// ([`Predictor::forecast_stage`], on the kernels of [`kernels`]) → output.
+    ///
     /// # Allocation
     /// None.
     pub fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
         self.counters.frames += 1;
-        let mut reasons = 0u32;
-        let mut conservative = false;
-        let mut extra_age_s = 0.0f64;
-
-        // 1. sequence
-        if self.have_last && frame.person != self.person {
-            self.counters.resyncs += 1;
-            reasons |= reason::SEQUENCE_ANOMALY;
-            self.reset();
+        // 1.–2. gate: sequence and timing
+        let mut g = match self.gate.admit(frame, now_ns, &self.settings, &mut self.counters) {
+            Gated::Reissue(extra) => return self.reissue(extra),
+            Gated::Pass(g) => g,
+        };
+        if g.resync {
+            self.forget_stream();
         }
-        if self.have_last {
-            if frame.seq <= self.last_seq {
-                if frame.stamp_ns > self.last_stamp_raw {
-                    // publisher restart: start over with this frame
-                    self.counters.resyncs += 1;
-                    reasons |= reason::SEQUENCE_ANOMALY;
-                    self.reset();
-                } else {
-                    if frame.seq == self.last_seq {
-                        self.counters.seq_repeats += 1;
-                    } else {
-                        self.counters.seq_back += 1;
-                    }
-                    return self.reissue(reason::SEQUENCE_ANOMALY);
-                }
-            } else if frame.seq > self.last_seq.saturating_add(1) {
-                self.counters.seq_jumps += 1;
-                reasons |= reason::SEQUENCE_ANOMALY;
-            }
-        }
-
-        // 2. timing
-        let mut stamp = frame.stamp_ns;
-        let future_ns = (self.settings.max_future_s * 1e9) as u64;
-        if stamp > now_ns.saturating_add(future_ns) {
-            self.counters.future_stamps += 1;
-            reasons |= reason::TIMING_ANOMALY;
-            conservative = true;
-            stamp = now_ns;
-        }
-        let age_s = now_ns.saturating_sub(stamp) as f64 * 1e-9;
-        if age_s > self.settings.max_age_s {
-            self.counters.stale_stamps += 1;
-            reasons |= reason::TIMING_ANOMALY;
-            conservative = true;
-            extra_age_s = age_s;
-        }
-        if self.have_last && stamp <= self.last_stamp {
-            self.counters.time_back += 1;
-            self.last_seq = frame.seq;
-            return self.reissue(reasons | reason::TIMING_ANOMALY);
-        }
-        self.have_last = true;
-        self.last_seq = frame.seq;
-        self.last_stamp_raw = frame.stamp_ns;
-        self.last_stamp = stamp;
-        self.person = frame.person;
-
-        // 3. pose validation
-        let (accepted, invalid, implausible) = self.validate_joints(frame, stamp);
-        if invalid != 0 {
-            self.counters.invalid_frames += 1;
-            reasons |= reason::POSE_INVALID;
-        }
-        if implausible != 0 {
-            self.counters.implausible_joints += u64::from(implausible.count_ones());
-            reasons |= reason::IMPLAUSIBLE_MOTION;
-        }
-        let all = crate::wire::ALL_JOINTS_VALID;
-        let held_mask = all & !accepted;
-        let mut max_held_s = 0.0f64;
-        let mut held_age = [0.0f64; NUM_JOINTS];
-        for (j, a) in held_age.iter_mut().enumerate() {
-            if held_mask & (1 << j) != 0 {
-                let seen = self.seen_ns.get(j).copied().unwrap_or(0);
-                *a = stamp.saturating_sub(seen) as f64 * 1e-9;
-                max_held_s = max_held_s.max(*a);
-            }
-        }
-
+        // 3. gate: pose validation
+        let checked = self.joints.check(frame, &mut g, &self.settings, &self.coef.lengths, &mut self.counters);
         self.out.person = frame.person;
         self.out.pose_seq = frame.seq;
-        self.out.pose_stamp_ns = stamp;
-        self.out.dt_s = self.dt_s;
-        self.out.valid_joints = accepted;
-
-        if self.ever_seen != all {
+        self.out.pose_stamp_ns = g.stamp;
+        self.out.dt_s = self.coef.dt_s;
+        self.out.valid_joints = checked.accepted;
+        if self.joints.ever_seen != crate::wire::ALL_JOINTS_VALID {
             // no complete pose yet: nothing to forecast from
             self.out.steps = 0;
-            self.out.reasons = reasons | reason::WARMING_UP | reason::CONSERVATIVE_FORECAST;
-            self.out.current = self.held;
+            self.out.reasons = g.reasons | reason::WARMING_UP | reason::CONSERVATIVE_FORECAST;
+            self.out.current = self.joints.held;
             self.counters.warming_up += 1;
             return &self.out;
         }
-        if accepted == 0 {
+        if checked.accepted == 0 {
             self.counters.empty_frames += 1;
-            conservative = true;
+            g.conservative = true;
         } else {
             // 4. resample onto the model grid, 5. window and phase
-            reasons |= self.resample(stamp);
+            g.reasons |= self.resample(g.stamp);
         }
-        if max_held_s > self.settings.max_hold_s {
-            conservative = true;
+        if checked.max_held_s > self.settings.max_hold_s {
+            g.conservative = true;
         }
+        self.write_current(&checked.held_age, g.extra_age_s);
+        // 6.–9. forecast
+        self.forecast_stage(&mut g);
+        self.write_output(&g, &checked)
+    }
 
-        // current pose and its spread
+    /// Steps 4–5: the resampler's new slots through the phase stage. Returns reason bits.
+    fn resample(&mut self, stamp: u64) -> u32 {
+        let cur = self.joints.held;
+        let (reasons, window_reset) = self.resampler.resample(stamp, &cur, &mut self.phase, &self.settings, &mut self.counters);
+        if window_reset {
+            self.mf.valid = false;
+        }
+        reasons
+    }
+
+    /// The current pose and its spread and reach (held joints reach further with their age).
+    fn write_current(&mut self, held_age: &[f64; NUM_JOINTS], extra_age_s: f64) {
         let v = self.settings.max_human_speed_mps;
-        self.out.current = self.held;
+        self.out.current = self.joints.held;
         for (j, (cs, cr)) in self.out.current_sigma.iter_mut().zip(self.out.current_reach.iter_mut()).enumerate() {
             let age = held_age.get(j).copied().unwrap_or(0.0);
             *cs = self.settings.tracking_sigma_m;
             *cr = v * (age + extra_age_s);
         }
+    }
 
-        if !self.win.is_full() {
-            reasons |= reason::WARMING_UP;
+    /// Steps 6–9 up to the model forecast: warm-up, a new model forecast when one is due, the
+    /// match quality; sets `g.conservative` where the model forecast cannot be used.
+    fn forecast_stage(&mut self, g: &mut Admitted) {
+        if !self.phase.win.is_full() {
+            g.reasons |= reason::WARMING_UP;
             self.counters.warming_up += 1;
-            conservative = true;
-        } else {
-            // 6. model forecast every u slots
-            let due = !self.mf_valid || self.slots_since_pred >= self.settings.update_every;
-            if due && self.have_slot {
-                self.predict_model();
-            }
-            match self.last_match.quality {
-                MatchQuality::Good => {}
-                _ => {
-                    reasons |= reason::PHASE_MATCH_POOR;
-                    self.counters.phase_poor += 1;
-                    conservative = true;
-                }
-            }
-            if !self.mf_valid {
-                conservative = true;
+            g.conservative = true;
+            return;
+        }
+        // 6. model forecast every u slots
+        let due = !self.mf.valid || self.resampler.slots_since_pred >= self.settings.update_every;
+        if due && self.resampler.have_slot {
+            self.predict_model();
+        }
+        match self.phase.last_match.quality {
+            MatchQuality::Good => {}
+            _ => {
+                g.reasons |= reason::PHASE_MATCH_POOR;
+                self.counters.phase_poor += 1;
+                g.conservative = true;
             }
         }
-        self.out.phase_index = self.last_match.index;
-        self.out.phase = if self.last_match_len > 0 { self.last_match.phase as f64 / self.last_match_len as f64 } else { 0.0 };
-        self.out.match_cost = self.last_match.cost;
-        self.out.model_index = self.mf_model;
-        self.out.steps = self.horizon;
+        if !self.mf.valid {
+            g.conservative = true;
+        }
+    }
 
-        if conservative {
+    /// The output: phase and model fields, then the steps — conservative, or the model forecast
+    /// shifted to the frame's time and re-anchored at the current pose.
+    fn write_output(&mut self, g: &Admitted, checked: &Checked) -> &Forecast {
+        let pm = &self.phase.last_match;
+        self.out.phase_index = pm.index;
+        self.out.phase = if self.phase.last_match_len > 0 { pm.phase as f64 / self.phase.last_match_len as f64 } else { 0.0 };
+        self.out.match_cost = pm.cost;
+        self.out.model_index = self.mf.model;
+        self.out.steps = self.coef.horizon;
+        let mut reasons = g.reasons;
+        if g.conservative {
             self.counters.conservative += 1;
             self.write_conservative();
             reasons |= reason::CONSERVATIVE_FORECAST;
         } else {
-            self.write_from_model(stamp, held_mask, &held_age);
+            self.write_from_model(g.stamp, checked.held_mask, &checked.held_age);
         }
         self.out.reasons = reasons;
         &self.out
     }
 
-    /// Per-joint checks; updates the held pose. Returns (accepted, invalid, implausible) masks.
-    fn validate_joints(&mut self, frame: &PoseFrame, stamp: u64) -> (u32, u32, u32) {
-        let lim = self.settings.coordinate_limit_m;
-        let mut obs = NO_POSE;
-        let mut cand = 0u32;
-        let mut invalid = 0u32;
-        for (j, (o, p)) in obs.iter_mut().zip(frame.joints.iter()).enumerate() {
-            let q = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
-            let ok = frame.valid & (1 << j) != 0 && q.iter().all(|c| c.is_finite() && c.abs() <= lim);
-            if ok {
-                *o = q;
-                cand |= 1 << j;
-            } else {
-                invalid |= 1 << j;
-            }
-        }
-        // jumps
-        let mut implausible = 0u32;
-        for j in 0..NUM_JOINTS {
-            let bit = 1u32 << j;
-            if cand & bit == 0 || self.ever_seen & bit == 0 {
-                continue;
-            }
-            let (Some(o), Some(h), Some(seen)) = (obs.get(j), self.held.get(j), self.seen_ns.get(j)) else {
-                continue;
-            };
-            let dt = stamp.saturating_sub(*seen) as f64 * 1e-9;
-            let limit = self.settings.max_joint_speed_mps * dt + self.settings.jump_margin_m;
-            if skeleton::dist3(o, h) > limit {
-                implausible |= bit;
-            }
-        }
-        // bone lengths, root first (parents precede children in joint order)
-        let tol_r = self.settings.bone_tolerance_rel;
-        let tol_a = self.settings.bone_tolerance_abs_m;
-        let mut accepted = cand & !implausible;
-        for j in 1..NUM_JOINTS {
-            let bit = 1u32 << j;
-            if accepted & bit == 0 {
-                continue;
-            }
-            let Some(Some(p)) = PARENT.get(j).copied() else { continue };
-            let parent_pos = if accepted & (1 << p) != 0 {
-                obs.get(p)
-            } else if self.ever_seen & (1 << p) != 0 {
-                self.held.get(p)
-            } else {
-                None
-            };
-            let (Some(pp), Some(o)) = (parent_pos, obs.get(j)) else { continue };
-            let want = self.lengths.get(j).copied().unwrap_or(0.0);
-            if want <= 0.0 {
-                continue;
-            }
-            let len = skeleton::dist3(o, pp);
-            if (len - want).abs() > tol_r * want + tol_a {
-                implausible |= bit;
-                accepted &= !bit;
-            }
-        }
-        for j in 0..NUM_JOINTS {
-            if accepted & (1 << j) != 0
-                && let (Some(h), Some(o), Some(s)) = (self.held.get_mut(j), obs.get(j), self.seen_ns.get_mut(j))
-            {
-                *h = *o;
-                *s = stamp;
-            }
-        }
-        self.ever_seen |= accepted;
-        (accepted, invalid, implausible)
-    }
-
-    /// Resampler: turns the held pose at `stamp` into grid slots. Returns reason bits.
-    fn resample(&mut self, stamp: u64) -> u32 {
-        let mut reasons = 0u32;
-        let cur = self.held;
-        if !self.have_slot {
-            self.push_slot(&cur);
-            self.slot_ns = stamp;
-            self.have_slot = true;
-            self.prev_in = cur;
-            self.prev_in_ns = stamp;
-            return 0;
-        }
-        let dt = self.dt_ns;
-        // rate estimate from input intervals (gaps excluded)
-        let interval = stamp.saturating_sub(self.prev_in_ns) as f64;
-        if interval > 0.0 && interval < 3.0 * dt {
-            self.interval_ema_s += 0.05 * (interval * 1e-9 - self.interval_ema_s);
-            self.intervals = self.intervals.saturating_add(1);
-        }
-        if self.intervals >= 30 {
-            let rate_ratio = self.dt_s / self.interval_ema_s.max(1e-9);
-            if (rate_ratio - 1.0).abs() > self.settings.rate_tolerance {
-                self.counters.rate_anomalies += 1;
-                reasons |= reason::TIMING_ANOMALY;
-            }
-        }
-        let gap = stamp.saturating_sub(self.slot_ns) as f64;
-        let g = ((gap + 0.25 * dt) / dt).floor() as usize;
-        if g >= 1 {
-            if g - 1 > self.max_fill_slots {
-                self.counters.gap_resets += 1;
-                reasons |= reason::TIMING_ANOMALY;
-                self.reset_window();
-                self.push_slot(&cur);
-                self.slot_ns = stamp;
-                self.have_slot = true;
-            } else {
-                if g > 1 && interval > 1.5 * dt {
-                    self.counters.gaps_filled += 1;
-                    reasons |= reason::TIMING_ANOMALY;
-                }
-                let prev = self.prev_in;
-                let span = (stamp.saturating_sub(self.prev_in_ns) as f64).max(1.0);
-                let base = self.slot_ns as f64;
-                for s in 1..=g {
-                    let t = base + s as f64 * dt;
-                    if s == g && (t - stamp as f64).abs() <= 0.25 * dt {
-                        self.push_slot(&cur);
-                        self.slot_ns = stamp;
-                    } else {
-                        let a = ((t - self.prev_in_ns as f64) / span).clamp(0.0, 1.0);
-                        let mut p = NO_POSE;
-                        lerp_pose(&prev, &cur, a, &mut p);
-                        self.push_slot(&p);
-                        self.slot_ns = t.max(0.0) as u64;
-                        self.counters.slots_interpolated += 1;
-                    }
-                }
-            }
-        }
-        self.prev_in = cur;
-        self.prev_in_ns = stamp;
-        reasons
-    }
-
-    fn push_slot(&mut self, pose: &Pose) {
-        // pause detector: EMA (≈ 0.5 s) of the mean joint speed between slots
-        if self.have_slot {
-            let mut s = 0.0;
-            for (a, b) in pose.iter().zip(&self.slot_pose) {
-                s += skeleton::dist3(a, b);
-            }
-            let speed = s / NUM_JOINTS as f64 / self.dt_s;
-            let alpha = (2.0 * self.dt_s).min(1.0);
-            self.speed_ema += alpha * (speed - self.speed_ema);
-        }
-        self.prev_slot_pose = if self.have_slot { self.slot_pose } else { *pose };
-        self.slot_pose = *pose;
-        self.win.push(&skeleton::flat_angles(pose));
-        match self.ensemble.as_mut() {
-            Some(e) => e.observe(&self.win),
-            None => self.matcher.observe(&self.win),
-        }
-        self.slots_since_pred = self.slots_since_pred.saturating_add(1);
-    }
-
     fn back_transform(&self, y: &[f32; BT_STRIDE], root: Option<[f64; 3]>, out: &mut Pose) {
         let normalize = self.settings.back_transform == BackTransform::Normalized;
-        back_transform_flat(y, &self.lengths, root, normalize, out);
+        back_transform_flat(y, &self.coef.lengths, root, normalize, out);
     }
 
-    /// Phase match → B_i → contracted product → back-transform → `mf_*` (anchored at the
+    /// Phase match → B_i → contracted product → back-transform → `mf` (anchored at the
     /// newest slot).
     fn predict_model(&mut self) {
-        if self.ensemble.is_some() {
+        if self.phase.ensemble.is_some() {
             self.predict_ensemble();
             return;
         }
-        let pm = self.matcher.current();
-        self.last_match = pm;
-        self.slots_since_pred = 0;
+        let pm = self.phase.matcher.current();
+        self.phase.last_match = pm;
+        self.resampler.slots_since_pred = 0;
         if pm.quality != MatchQuality::Good {
-            self.mf_valid = false;
+            self.mf.valid = false;
             return;
         }
-        let mi = self.table.get(pm.phase).copied().unwrap_or(0);
+        let mi = self.coef.table.get(pm.phase).copied().unwrap_or(0);
         let nn = NUM_CHANNELS * BT_STRIDE;
-        let k = self.horizon;
+        let k = self.coef.horizon;
         let (Some(b), Some(sig)) =
-            (self.bt32.get(mi * nn..(mi + 1) * nn), self.sigma_m.get(mi * k * NUM_JOINTS..(mi + 1) * k * NUM_JOINTS))
+            (self.coef.bt32.get(mi * nn..(mi + 1) * nn), self.coef.sigma_m.get(mi * k * NUM_JOINTS..(mi + 1) * k * NUM_JOINTS))
         else {
-            self.mf_valid = false;
+            self.mf.valid = false;
             return;
         };
-        let anchor = self.slot_pose;
-        let mut y = [0.0f32; BT_STRIDE];
-        let mut bt = NO_POSE;
-        let mut off = [[0.0; 3]; NUM_JOINTS];
+        let anchor = self.resampler.slot_pose;
         let root = match self.settings.anchor {
             Anchor::Offset => None,
             Anchor::Hip => Some(anchor[0]),
         };
+        let off = self.anchor_offset(b, &anchor);
+        if let Some(p0) = self.mf.poses.get_mut(0) {
+            *p0 = anchor;
+        }
+        if let Some(s0) = self.mf.sigma.get_mut(0) {
+            *s0 = [0.0; NUM_JOINTS];
+        }
+        let normalize = self.settings.back_transform == BackTransform::Normalized;
+        if !rollout(&self.phase.win, k, b, &self.coef.lengths, root, normalize, &off, &mut self.mf.poses) {
+            self.mf.valid = false;
+            return;
+        }
+        for i in 0..k {
+            if let (Some(s), Some(src)) = (self.mf.sigma.get_mut(i + 1), sig.get(i * NUM_JOINTS..(i + 1) * NUM_JOINTS)) {
+                s.copy_from_slice(src);
+            }
+        }
+        self.mf.alt_valid = false;
+        if self.resampler.speed_ema < self.settings.pause_speed_mps {
+            self.reference_continuation(pm.phase, root);
+        }
+        self.mf.ns = self.resampler.slot_ns;
+        self.mf.valid = true;
+        self.mf.model = mi;
+        self.counters.predictions += 1;
+    }
+
+    /// Step 7, [`Anchor::Offset`]: per joint, the observed `anchor` minus the model's
+    /// reconstruction of "now" (`y = x_{t−k} · B`, or the observed angles when the window is no
+    /// longer than the horizon); zero with [`Anchor::Hip`].
+    fn anchor_offset(&self, b: &[f32], anchor: &Pose) -> [[f64; 3]; NUM_JOINTS] {
+        let mut off = [[0.0; 3]; NUM_JOINTS];
         if self.settings.anchor == Anchor::Offset {
-            // the model's reconstruction of "now": y = x_{t−k} · B (or the observed angles
-            // when the window is no longer than the horizon)
-            match self.win.get(k) {
+            let mut y = [0.0f32; BT_STRIDE];
+            let mut bt = NO_POSE;
+            match self.phase.win.get(self.coef.horizon) {
                 Some(x) => contract_t32(x, b, &mut y),
                 None => {
-                    if let Some(x) = self.win.get(0) {
+                    if let Some(x) = self.phase.win.get(0) {
                         to_lanes(x, &mut y);
                     }
                 }
             }
             self.back_transform(&y, None, &mut bt);
-            for ((o, a), r) in off.iter_mut().zip(&anchor).zip(&bt) {
+            for ((o, a), r) in off.iter_mut().zip(anchor).zip(&bt) {
                 for v in 0..3 {
                     o[v] = a[v] - r[v];
                 }
             }
         }
-        if let Some(p0) = self.mf_poses.get_mut(0) {
-            *p0 = anchor;
-        }
-        if let Some(s0) = self.mf_sigma.get_mut(0) {
-            *s0 = [0.0; NUM_JOINTS];
-        }
-        let normalize = self.settings.back_transform == BackTransform::Normalized;
-        if !rollout(&self.win, k, b, &self.lengths, root, normalize, &off, &mut self.mf_poses) {
-            self.mf_valid = false;
-            return;
-        }
-        for i in 0..k {
-            if let (Some(s), Some(src)) = (self.mf_sigma.get_mut(i + 1), sig.get(i * NUM_JOINTS..(i + 1) * NUM_JOINTS)) {
-                s.copy_from_slice(src);
-            }
-        }
-        self.alt_valid = false;
-        if self.speed_ema < self.settings.pause_speed_mps {
-            self.reference_continuation(pm.phase, root);
-        }
-        self.mf_ns = self.slot_ns;
-        self.mf_valid = true;
-        self.mf_model = mi;
-        self.counters.predictions += 1;
+        off
     }
 
-    /// The ensemble's forecast → `mf_*` (anchored at the newest slot); its best member's match
+    /// The ensemble's forecast → `mf` (anchored at the newest slot); its best member's match
     /// is the reported one.
     fn predict_ensemble(&mut self) {
-        self.slots_since_pred = 0;
-        self.alt_valid = false;
-        let anchor = self.slot_pose;
-        let prev = self.prev_slot_pose;
-        let Some(e) = self.ensemble.as_mut() else { return };
-        if let Some(p0) = self.mf_poses.get_mut(0) {
+        self.resampler.slots_since_pred = 0;
+        self.mf.alt_valid = false;
+        let anchor = self.resampler.slot_pose;
+        let prev = self.resampler.prev_slot_pose;
+        let Some(e) = self.phase.ensemble.as_mut() else { return };
+        if let Some(p0) = self.mf.poses.get_mut(0) {
             *p0 = anchor;
         }
-        if let Some(s0) = self.mf_sigma.get_mut(0) {
+        if let Some(s0) = self.mf.sigma.get_mut(0) {
             *s0 = [0.0; NUM_JOINTS];
         }
-        let (bi, best, made) = e.forecast(&anchor, &prev, &mut self.mf_poses, &mut self.mf_sigma);
-        self.last_match = best;
-        self.last_match_len = e.cycle_len(bi);
-        self.mf_valid = made;
+        let (bi, best, made) = e.forecast(&anchor, &prev, &mut self.mf.poses, &mut self.mf.sigma);
+        self.phase.last_match = best;
+        self.phase.last_match_len = e.cycle_len(bi);
+        self.mf.valid = made;
         if made {
-            self.mf_ns = self.slot_ns;
-            self.mf_model = bi;
+            self.mf.ns = self.resampler.slot_ns;
+            self.mf.model = bi;
             self.counters.predictions += 1;
         }
     }
@@ -1184,15 +746,15 @@ impl Predictor {
     /// The reference cycle's continuation from `phase` at unit speed, anchored at the newest
     /// slot like the model forecast (offset: observed − back-transformed reference frame).
     fn reference_continuation(&mut self, phase: usize, root: Option<[f64; 3]>) {
-        let n = self.n;
+        let n = self.coef.n;
         if n == 0 {
             return;
         }
-        let anchor = self.slot_pose;
+        let anchor = self.resampler.slot_pose;
         let mut y = [0.0f32; BT_STRIDE];
         let mut bt = NO_POSE;
         let mut off = [[0.0; 3]; NUM_JOINTS];
-        let frame = |p: usize| self.reference.get((p % n) * NUM_CHANNELS..(p % n + 1) * NUM_CHANNELS);
+        let frame = |p: usize| self.coef.reference.get((p % n) * NUM_CHANNELS..(p % n + 1) * NUM_CHANNELS);
         if self.settings.anchor == Anchor::Offset {
             if let Some(r) = frame(phase) {
                 to_lanes(r, &mut y);
@@ -1204,15 +766,15 @@ impl Predictor {
                 }
             }
         }
-        if let Some(p0) = self.alt_poses.get_mut(0) {
+        if let Some(p0) = self.mf.alt_poses.get_mut(0) {
             *p0 = anchor;
         }
-        for s in 1..=self.horizon {
+        for s in 1..=self.coef.horizon {
             if let Some(r) = frame(phase + s) {
                 to_lanes(r, &mut y);
             }
             self.back_transform(&y, root, &mut bt);
-            if let Some(p) = self.alt_poses.get_mut(s) {
+            if let Some(p) = self.mf.alt_poses.get_mut(s) {
                 for ((pj, bj), oj) in p.iter_mut().zip(&bt).zip(&off) {
                     for v in 0..3 {
                         pj[v] = bj[v] + oj[v];
@@ -1220,19 +782,20 @@ impl Predictor {
                 }
             }
         }
-        self.alt_valid = true;
+        self.mf.alt_valid = true;
     }
 
     /// Model forecast at fractional model-step coordinate `m` (0 = anchor), tail held.
     fn mf_at(&self, m: f64, pose: &mut Pose, sigma: &mut [f64; NUM_JOINTS]) -> f64 {
-        let k = self.horizon as f64;
+        let horizon = self.coef.horizon;
+        let k = horizon as f64;
         let mc = m.clamp(0.0, k);
         // truncation = floor for mc ≥ 0 (a cast, not a library call)
         let i0 = mc as usize;
-        let i1 = (i0 + 1).min(self.horizon);
+        let i1 = (i0 + 1).min(horizon);
         let t = mc - i0 as f64;
         let (Some(p0), Some(p1), Some(s0), Some(s1)) =
-            (self.mf_poses.get(i0), self.mf_poses.get(i1), self.mf_sigma.get(i0), self.mf_sigma.get(i1))
+            (self.mf.poses.get(i0), self.mf.poses.get(i1), self.mf.sigma.get(i0), self.mf.sigma.get(i1))
         else {
             return 0.0;
         };
@@ -1241,7 +804,17 @@ impl Predictor {
             *o = a + t * (b - a);
         }
         // time beyond the model's horizon, s
-        (m - k).max(0.0) * self.dt_s
+        (m - k).max(0.0) * self.coef.dt_s
+    }
+
+    /// The reference continuation (`mf.alt_poses`) at fractional model step `m`.
+    fn alt_at(&self, m: f64, alt: &mut Pose) {
+        let mc = m.clamp(0.0, self.coef.horizon as f64);
+        let i0 = mc as usize;
+        let i1 = (i0 + 1).min(self.coef.horizon);
+        if let (Some(a0), Some(a1)) = (self.mf.alt_poses.get(i0), self.mf.alt_poses.get(i1)) {
+            lerp_pose(a0, a1, mc - i0 as f64, alt);
+        }
     }
 
     fn write_conservative(&mut self) {
@@ -1253,7 +826,7 @@ impl Predictor {
         for (i, ((p, s), r)) in slots.enumerate() {
             *p = cur;
             *s = cs;
-            let t = (i + 1) as f64 * self.dt_s;
+            let t = (i + 1) as f64 * self.coef.dt_s;
             for (rj, c) in r.iter_mut().zip(&cr) {
                 *rj = c + v * t;
             }
@@ -1262,7 +835,7 @@ impl Predictor {
 
     fn write_from_model(&mut self, stamp: u64, held_mask: u32, held_age: &[f64; NUM_JOINTS]) {
         let v = self.settings.max_human_speed_mps;
-        let f = (stamp.saturating_sub(self.mf_ns) as f64 / self.dt_ns).max(0.0);
+        let f = (stamp.saturating_sub(self.mf.ns) as f64 / self.coef.dt_ns).max(0.0);
         if f > 0.0 {
             self.counters.reused += 1;
         }
@@ -1277,21 +850,16 @@ impl Predictor {
                 o[a] = c[a] - m[a];
             }
         }
-        let paused = self.alt_valid;
+        let paused = self.mf.alt_valid;
         let mut pose = NO_POSE;
         let mut alt = NO_POSE;
         let mut sig = [0.0; NUM_JOINTS];
-        for i in 0..self.horizon {
+        for i in 0..self.coef.horizon {
             let beyond = self.mf_at(f + (i + 1) as f64, &mut pose, &mut sig);
             if paused {
-                let mc = (f + (i + 1) as f64).clamp(0.0, self.horizon as f64);
-                let i0 = mc as usize;
-                let i1 = (i0 + 1).min(self.horizon);
-                if let (Some(a0), Some(a1)) = (self.alt_poses.get(i0), self.alt_poses.get(i1)) {
-                    lerp_pose(a0, a1, mc - i0 as f64, &mut alt);
-                }
+                self.alt_at(f + (i + 1) as f64, &mut alt);
             }
-            let t = (i + 1) as f64 * self.dt_s;
+            let t = (i + 1) as f64 * self.coef.dt_s;
             let (Some(po), Some(so), Some(ro)) =
                 (self.out.positions.get_mut(i), self.out.sigma.get_mut(i), self.out.reach.get_mut(i))
             else {
@@ -1331,6 +899,36 @@ impl Predictor {
     }
 }
 
+/// The range checks of [`Predictor::new`].
+fn check_settings(s: &PredictorSettings) -> Result<(), PredictorError> {
+    let check = |name: &'static str, v: f64, ok: bool, why: &'static str| {
+        if ok { Ok(()) } else { Err(PredictorError::Setting { name, value: v, why }) }
+    };
+    check("update_every", s.update_every as f64, s.update_every >= 1, "≥ 1")?;
+    for (name, v) in [
+        ("max_human_speed_mps", s.max_human_speed_mps),
+        ("max_joint_speed_mps", s.max_joint_speed_mps),
+        ("coordinate_limit_m", s.coordinate_limit_m),
+        ("max_age_s", s.max_age_s),
+    ] {
+        check(name, v, v.is_finite() && v > 0.0, "finite and > 0")?;
+    }
+    for (name, v) in [
+        ("jump_margin_m", s.jump_margin_m),
+        ("bone_tolerance_rel", s.bone_tolerance_rel),
+        ("bone_tolerance_abs_m", s.bone_tolerance_abs_m),
+        ("max_hold_s", s.max_hold_s),
+        ("max_fill_s", s.max_fill_s),
+        ("max_future_s", s.max_future_s),
+        ("rate_tolerance", s.rate_tolerance),
+        ("tracking_sigma_m", s.tracking_sigma_m),
+        ("pause_speed_mps", s.pause_speed_mps),
+    ] {
+        check(name, v, v.is_finite() && v >= 0.0, "finite and ≥ 0")?;
+    }
+    Ok(())
+}
+
 /// Test and benchmark fixtures: a synthetic periodic reach-and-place motion and a model fitted
 /// to it by plain ridge least squares (one 30 × 30 `Bmat` per window, no CP rank constraint).
 ///
@@ -1339,6 +937,7 @@ impl Predictor {
 pub mod testkit {
     use super::*;
     use crate::model::{Provenance, RegressionModel, SKELETON_ID, UncertaintyMethod};
+    use crate::skeleton::{Angles, PARENT};
     use std::f64::consts::{PI, TAU};
 
     /// Pose of the synthetic task at cycle phase `phase` (0..1, wraps), with amplitude scale
