@@ -640,11 +640,8 @@ pub(crate) mod tests {
     fn rho_bounds_actual_distances_to_axes() {
         let m = ur5e();
         let mut frames = [Frame::identity(); MAX_JOINTS + 1];
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(12345);
+        let mut rnd = || rand::Rng::random::<f64>(&mut rng) * 2.0 - 1.0;
         for _ in 0..500 {
             let q: Vec<f64> = (0..6).map(|_| rnd() * 3.2).collect();
             m.frames_into(&q, &mut frames);

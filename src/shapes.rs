@@ -542,17 +542,19 @@ fn r_finite(b: &Aabb) -> bool {
 mod tests {
     use super::*;
 
-    struct Rng(u64);
+    struct Rng(rand_chacha::ChaCha8Rng);
     impl Rng {
+        fn new(seed: u64) -> Self {
+            Rng(rand::SeedableRng::seed_from_u64(seed))
+        }
         fn f(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+            rand::Rng::random(&mut self.0)
         }
     }
 
     #[test]
     fn support_matches_sampling_of_the_hull() {
-        let mut r = Rng(5);
+        let mut r = Rng::new(5);
         for _ in 0..300 {
             let cone =
                 LimbCone { a: [r.f(), r.f(), r.f()], b: [r.f(), r.f(), r.f()], ra: 0.01 + 0.2 * r.f(), rb: 0.01 + 0.2 * r.f() };

@@ -183,7 +183,9 @@ pub fn generate(s: &SynthSettings) -> Result<Recording, SynthError> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// random numbers: xoshiro256** seeded by splitmix64, Box–Muller normals
+// random numbers: xoshiro256** seeded by splitmix64, Box–Muller normals. Not rand_chacha like
+// the fitter and the test fixtures: the synthetic recordings (and the figures measured on them)
+// are this stream's, seed for seed.
 
 struct Rng {
     s: [u64; 4],

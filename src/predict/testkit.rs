@@ -62,7 +62,9 @@ pub struct Motion {
     pub rate_hz: f64,
 }
 
-/// Small deterministic generator (xorshift64*).
+/// Small deterministic generator (xorshift64*). Kept (not ChaCha8 like the fitter and the other
+/// tests): the thresholds of the predictor's tests and the benches' motion rest on this stream
+/// (with a ChaCha8 stream three tests fail their tuned bounds).
 #[derive(Debug, Clone)]
 pub struct Rng(u64);
 impl Rng {

@@ -414,7 +414,7 @@ mod tests {
     fn bumpy(cycle_lengths: &[usize], p: usize, noise: f64) -> (Vec<f64>, Vec<usize>) {
         let mut x = Vec::new();
         let mut starts = Vec::new();
-        let mut seed = 12345u64;
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(12345);
         for &len in cycle_lengths {
             starts.push(x.len());
             for i in 0..len {
@@ -423,8 +423,7 @@ mod tests {
                 let inner = ((ph - 0.1) / 0.8).clamp(0.0, 1.0);
                 let env = (std::f64::consts::PI * inner).sin();
                 let bump = (std::f64::consts::PI * p as f64 * inner).sin().abs();
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let r = ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5;
+                let r = rand::Rng::random::<f64>(&mut rng) - 0.5;
                 x.push(env.powf(0.3) * (0.4 + 0.6 * bump) + noise * r);
             }
         }

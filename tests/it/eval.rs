@@ -197,11 +197,8 @@ fn calibration_widens_spreads_to_the_target_share() {
 
 #[test]
 fn segment_distance_matches_brute_force_sampling() {
-    let mut seed = 12345u64;
-    let mut rnd = || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    };
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(12345);
+    let mut rnd = || rand::Rng::random::<f64>(&mut rng) * 2.0 - 1.0;
     for _ in 0..200 {
         let p1 = [rnd(), rnd(), rnd()];
         let q1 = [rnd(), rnd(), rnd()];

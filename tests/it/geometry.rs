@@ -27,11 +27,13 @@ use parry3d::shape::{Ball, Cuboid, Segment, Shape, SupportMap};
 
 const TOL_F32: f64 = 1e-5;
 
-struct Rng(u64);
+struct Rng(rand_chacha::ChaCha8Rng);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Rng(rand::SeedableRng::seed_from_u64(seed))
+    }
     fn f(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        rand::Rng::random(&mut self.0)
     }
     /// A point in the cube [−s/2, s/2]³.
     fn v(&mut self, s: f64) -> Vec3 {
@@ -73,7 +75,7 @@ fn sampled_seg_seg(p1: &Vec3, q1: &Vec3, p2: &Vec3, q2: &Vec3, n: usize) -> (f64
 
 #[test]
 fn ball_capsule_matches_parry_and_sampling() {
-    let mut r = Rng(21);
+    let mut r = Rng::new(21);
     let mut worst = 0.0f64;
     for i in 0..2000 {
         let c = r.v(2.0);
@@ -98,7 +100,7 @@ fn ball_capsule_matches_parry_and_sampling() {
 
 #[test]
 fn segment_segment_matches_parry_and_sampling() {
-    let mut r = Rng(22);
+    let mut r = Rng::new(22);
     let mut worst = 0.0f64;
     for i in 0..1500 {
         let p1 = r.v(2.0);
@@ -119,7 +121,7 @@ fn segment_segment_matches_parry_and_sampling() {
 
 #[test]
 fn capsule_capsule_is_exact_where_parrys_gjk_over_estimates() {
-    let mut r = Rng(23);
+    let mut r = Rng::new(23);
     let mut over = 0.0f64;
     for i in 0..1500 {
         let x = Capsule { a: r.v(2.0), b: r.v(2.0), r: 0.02 + 0.1 * r.f() };
@@ -143,7 +145,7 @@ fn capsule_capsule_is_exact_where_parrys_gjk_over_estimates() {
 
 #[test]
 fn cone_capsule_is_a_lower_bound_below_parry_and_sampling_within_the_taper_tolerance() {
-    let mut r = Rng(24);
+    let mut r = Rng::new(24);
     let taper = 0.005;
     let (mut over, mut gjk_over) = (0.0f64, 0.0f64);
     for i in 0..800 {
@@ -186,7 +188,7 @@ fn cone_capsule_is_a_lower_bound_below_parry_and_sampling_within_the_taper_toler
 
 #[test]
 fn limb_cone_point_query_matches_parry_and_sampling() {
-    let mut r = Rng(25);
+    let mut r = Rng::new(25);
     let mut gjk_over = 0.0f64;
     for i in 0..1500 {
         let a = r.v(2.0);
@@ -234,7 +236,7 @@ fn limb_cone_point_query_matches_parry_and_sampling() {
 
 #[test]
 fn limb_cone_boxes_and_bounding_spheres_contain_the_cone() {
-    let mut r = Rng(26);
+    let mut r = Rng::new(26);
     for i in 0..300 {
         let a = r.v(2.0);
         let b = if i % 5 == 0 { geom::add(a, [0.0, 0.0, 0.02]) } else { r.v(2.0) };
@@ -285,7 +287,7 @@ fn ur5e() -> RobotModel {
 fn robot_link_shapes_at_their_poses_are_the_decisions_capsules() {
     let model = ur5e();
     assert_eq!(model.link_shapes().len(), model.n_links());
-    let mut r = Rng(27);
+    let mut r = Rng::new(27);
     let mut frames = [Frame::identity(); MAX_JOINTS + 1];
     let mut caps = [Capsule::default(); MAX_LINKS];
     for _ in 0..200 {
@@ -308,7 +310,7 @@ fn robot_link_shapes_at_their_poses_are_the_decisions_capsules() {
 
 #[test]
 fn box_gap_matches_parrys_cuboid_distance() {
-    let mut r = Rng(28);
+    let mut r = Rng::new(28);
     for i in 0..1000 {
         let (c1, c2) = (r.v(2.0), r.v(2.0));
         let (h1, h2) = ([0.3 * r.f(), 0.3 * r.f(), 0.3 * r.f()], [0.3 * r.f(), 0.3 * r.f(), 0.3 * r.f()]);
