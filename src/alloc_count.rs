@@ -2,7 +2,7 @@
 //! report or assert allocations per frame. One type, installed only where something counts:
 //! the `forewarn` binary (`forewarn run` logs its whole process's allocations per frame,
 //! `forewarn latency` reports them, `--restart N` reads them from `forewarn run`'s log) and the
-//! allocation tests (`tests/no_alloc.rs`, `tests/hazard.rs`) each declare
+//! allocation tests (`tests/no_alloc.rs`, the one test binary that holds them all) each declare
 //!
 //! ```ignore
 //! #[global_allocator]

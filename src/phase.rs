@@ -136,7 +136,7 @@ impl PhaseSettings {
     /// 1.5 l, poor cost from the reference spread (see [`default_poor_cost`]).
     ///
     /// How these were chosen (fast vs exact, `forewarn eval --phase-agreement` on HDM05 at 30 Hz,
-    /// l = 1 s, and the synthetic task of `tests/predict.rs`): trusting the coarse search (ratio
+    /// l = 1 s, and the synthetic task of `tests/it/predict.rs`): trusting the coarse search (ratio
     /// 1 instead of 0.7) and searching at every coarse row lifted ±1-model agreement on HDM05 from
     /// 91 % to 97 %, the warm start to 98.9 %; memory 1.5 l instead of l added ≈ 0.5 point; a
     /// re-seed distance of one coarse step (instead of half) keeps static holds of the synthetic

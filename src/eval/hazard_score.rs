@@ -29,7 +29,7 @@
 //! Ericson's closed form written out again) and its own vector helpers, and uses nothing of
 //! [`crate::geom`], [`crate::collision`] or [`crate::shapes`]. A bug there then shows up as
 //! a disagreement here instead of hiding in both. Do not replace these with the kernel's
-//! (`tests/eval.rs` checks this one against brute-force sampling on its own).
+//! (`tests/it/eval.rs` checks this one against brute-force sampling on its own).
 
 use serde::Serialize;
 

@@ -22,7 +22,7 @@
 //! `/proc/<pid>/stat` ÷ wall time): the cold-frame penalty is the running sidecar's compute p50
 //! ÷ the warm p50.
 //!
-//! No figure here is asserted by a test; `tests/faults.rs` checks the same restart for
+//! No figure here is asserted by a test; `tests/it/faults.rs` checks the same restart for
 //! correctness (it recovers, no frame is answered twice).
 //!
 //! # Allocation
