@@ -3,12 +3,16 @@
 //! iceoryx2 until SIGINT/SIGTERM (see [`forewarn::run`] for the loop and the fail-safe rules).
 //! `--check-config` stops after validating (config, model, robot, pipeline) and prints a summary.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use forewarn::assets::{
+    BUILTIN_CONFIG, BUILTIN_MODEL, BUILTIN_ROBOT, DEFAULT_CONFIG_FILE, DEFAULT_MODEL_FILE, DEFAULT_ROBOT_FILE,
+};
 use forewarn::config::{Overrides, RawConfig};
 use forewarn::ipc::Ipc;
 use forewarn::pipeline::PipelineBuilder;
+use forewarn::run::BUILTIN_SYNTHETIC_MODEL;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
@@ -45,15 +49,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .build()
         .with_context(|| format!("building the pipeline (robot {})", settings.robot_path.display()))?;
     if args.check_config {
+        println!("config: {}", config_origin(args.config.as_deref()));
         println!(
             "configuration OK: model {} ({} models, {} Hz, window {}, horizon {}), robot {}, \
              {} people, services {} / {} / {} / {}, pose watchdog {:?}, robot watchdog {:?}, heartbeat every {:?}",
-            settings.model_path.display(),
+            file_origin(&settings.model_path, &[BUILTIN_MODEL, BUILTIN_SYNTHETIC_MODEL], DEFAULT_MODEL_FILE),
             model.models.len(),
             model.rate_hz,
             model.window,
             model.horizon,
-            settings.robot_path.display(),
+            file_origin(&settings.robot_path, &[BUILTIN_ROBOT], DEFAULT_ROBOT_FILE),
             settings.max_people,
             settings.services.pose,
             settings.services.robot,
@@ -75,4 +80,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = forewarn::run::serve_counting(&ipc, &mut pipeline, &settings, None, Some(&count))?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
     Ok(())
+}
+
+/// `--check-config`: where the configuration came from.
+fn config_origin(spec: Option<&Path>) -> String {
+    match spec {
+        None => format!("none given: every key at its default (the values of {BUILTIN_CONFIG}, {DEFAULT_CONFIG_FILE})"),
+        Some(p) if p.as_os_str() == BUILTIN_CONFIG => {
+            format!("{BUILTIN_CONFIG} ({DEFAULT_CONFIG_FILE} as built into the binary)")
+        }
+        Some(p) => p.display().to_string(),
+    }
+}
+
+/// `--check-config`: a model or robot path as given, and whether the copy built into the binary
+/// stands in for it (a `builtin:` spec, or the default path absent from the working directory).
+fn file_origin(path: &Path, builtins: &[&str], default_file: &str) -> String {
+    let shown = path.display();
+    if builtins.iter().any(|b| path.as_os_str() == *b) {
+        format!("{shown} ({default_file} as built into the binary)")
+    } else if path.as_os_str() == default_file && !path.exists() {
+        let builtin = builtins.first().copied().unwrap_or("");
+        format!("{shown} (not in the working directory: {builtin}, the copy built into the binary)")
+    } else {
+        shown.to_string()
+    }
 }

@@ -29,6 +29,9 @@ fn run_finds_the_built_in_robot_and_model_from_an_empty_folder() {
     assert!(o.status.success(), "{t}");
     assert!(t.contains("configuration OK"), "{t}");
     assert!(t.contains("builtin:ur5e") && t.contains("builtin:synthetic-default"), "the fallback is logged: {t}");
+    // --check-config says where the configuration and the model came from
+    assert!(t.contains("config: none given"), "{t}");
+    assert!(t.contains("model models/synthetic-default.fwm (not in the working directory: builtin:synthetic-default"), "{t}");
     // the same by name, with the built-in configuration
     let o = forewarn_in(
         &dir,
@@ -43,7 +46,10 @@ fn run_finds_the_built_in_robot_and_model_from_an_empty_folder() {
             "builtin:ur5e",
         ],
     );
-    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("config: builtin:config (config/forewarn.toml as built into the binary)"), "{t}");
+    assert!(t.contains("model builtin:synthetic-default (models/synthetic-default.fwm as built into the binary)"), "{t}");
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "nothing written");
 }
 
