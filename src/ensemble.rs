@@ -11,8 +11,14 @@
 //! warping, the continuation after the matched phase as the forecast — carried one step
 //! further: instead of one mean reference and a regression per phase, **every recorded cycle
 //! is a reference of its own**. Each member
-//! 1. runs the fast banded phase matcher ([`PhaseMatcher`], the same streaming subsequence DTW
-//!    the seed predictor uses) against its cycle's joint angles;
+//! 1. finds its phase in its cycle with the fast matcher's banded streaming DTW step (the
+//!    recurrence and band of [`PhaseMatcher`], the matcher the seed predictor uses). Only the
+//!    re-localisation is shared: one full fast matcher runs on the medoid cycle (least summed
+//!    DTW cost to the others), and every cycle is aligned to it once at construction (global
+//!    DTW on at most 256 samples per cycle); a member's band follows its own match and is
+//!    re-anchored at the shared match mapped into its cycle when the shared matcher
+//!    re-localises, when the member's match drifts more than B frames from that mapped phase,
+//!    or before its first match;
 //! 2. replays its cycle's own motion after the matched phase as a displacement of the observed
 //!    pose: `p(t+h) = p(t) + P(φ + r·h) − P(φ) + g_h·(v_obs − v_ref)`, with `P` the cycle's
 //!    joint positions (linear between frames; past the cycle's end it continues into its start,
@@ -30,31 +36,34 @@
 //! Averaging after matching each cycle on its own keeps every cycle's timing, where one mean
 //! reference blurs cycles whose parts have different durations.
 //!
-//! Measured (`forewarn eval`, docs/eval.md, 2026-12-20): on the shared HDM05 set, median SEE at
-//! 0.5 s 1.327 m leave-one-out and 1.377 m on held-out people, against 2.060 m for constant
-//! velocity, 2.285 m for zero velocity and 2.25–2.28 m for the seed's method, which stays
-//! selectable (`predictor.method = "seed"`) and is reported next to it.
+//! Measured (`forewarn eval`, docs/eval.md, 2026-12-23, this design): on the shared HDM05 set,
+//! median SEE at 0.5 s 1.328 m leave-one-out and 1.384 m on held-out people (1.327 and 1.377 m
+//! with one full matcher per member, 2026-12-20), against 2.060 m for constant velocity,
+//! 2.285 m for zero velocity and 2.25–2.28 m for the seed's method, which stays selectable
+//! (`predictor.method = "seed"`) and is reported next to it. Held-out coverage of the spread
+//! z1/z2/z3 0.857/0.976/0.996 (0.858/0.976/0.996 before).
 //!
 //! # Cost
-//! Per slot and member: one banded DTW step (`2B + 1` distances of 30 channels), a coarse row
-//! every `coarse_step` slots and a coarse search every [`RELOCALIZE_ROWS`] rows (staggered across
-//! members); per forecast and member `k` interpolated poses folded into weighted moments.
-//! `benches/predict.rs`: with nine members at the paper's settings `predict/step_ensemble` is
-//! 45.8 µs thread CPU against 8.7 µs for the seed's `predict/step` (2026-12-20; the target of
-//! ≤ 2× is not met, benches/README.md).
+//! Per slot: the shared matcher's step (one band of `2B + 1` distances, a coarse row every
+//! `coarse_step` slots, its coarse search), then per member one banded step (`2B + 1`
+//! distances of 30 channels; no coarse rows or searches of its own); per forecast and member
+//! with at least [`MIN_WEIGHT_SHARE`] of the weight, `k` interpolated poses from a
+//! precomputed position table folded into weighted moments (AVX2 when available).
+//! `benches/predict.rs` (nine members at the paper's settings, 2026-12-23, benches/README.md):
+//! `predict/step_ensemble` is 4.4× the seed's `predict/step` in thread CPU (50.6 against
+//! 11.6 µs on a loaded 2-core machine; main's nine full matchers 64.8 against 12.1 µs, 5.35×,
+//! in the same session). The target
+//! of ≤ 2× is not met: the members' bands are two fifths of the step, the replays a quarter.
 //!
 //! # Allocation
 //! Everything in [`Ensemble::new`]; `observe`, `forecast` and `reset` allocate nothing and
 //! cannot panic.
 
 use crate::model::Model;
-use crate::phase::{AngleWindow, MatchQuality, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings};
+use crate::phase::{
+    AngleWindow, MatchQuality, PAD, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings, dist, to_padded,
+};
 use crate::skeleton::{self, Angles, NUM_CHANNELS, NUM_JOINTS, Pose};
-
-/// Coarse rows between two periodic re-localisations of a member's band (the seed predictor's
-/// single matcher searches at every coarse row; a member whose band drifts loses weight to the
-/// members that match, so it can search a third as often — `predict/step_ensemble`).
-pub const RELOCALIZE_ROWS: usize = 3;
 
 /// Settings of the ensemble. `Default` gives the values documented per field.
 #[derive(Debug, Clone, PartialEq)]
@@ -106,11 +115,31 @@ pub enum EnsembleError {
 /// One recorded cycle replayed on its own.
 #[derive(Debug, Clone)]
 struct Member {
-    matcher: PhaseMatcher,
-    /// The cycle's joint positions, n frames.
-    positions: Vec<Pose>,
-    /// `positions[n − 1] − positions[0]`: the shift of one lap (continuation into the next).
-    lap: [f64; NUM_CHANNELS],
+    /// The cycle's joint angles, padded f32 frames (`n × PAD`, the phase matcher's layout).
+    frames: Vec<f32>,
+    /// Frames of the cycle.
+    n: usize,
+    /// Shared-reference phase → this cycle's frame (the construction-time alignment).
+    map: Vec<u32>,
+    /// Joint positions at integer cycle frames `0 .. n + 2k + 2`, padded to [`PAD`] channels
+    /// (`3j + v`): the cycle, then its continuation into the next laps (see
+    /// [`Member::position_at`]), so that a replay step is one linear interpolation.
+    table: Vec<f64>,
+    /// Rows of `table`.
+    table_rows: usize,
+    /// Refinement band: start (cycle frame of cell 0), accumulated discounted cost and path
+    /// length per cell, whether it holds a path.
+    band_start: usize,
+    band_d: Vec<f32>,
+    band_p: Vec<f32>,
+    /// The row being computed (swapped with `band_*` after each step).
+    cur_d: Vec<f32>,
+    cur_p: Vec<f32>,
+    /// B of this member's band (the fast matcher's half-width, narrowed to fit its cycle) and
+    /// the cells behind the expected position.
+    half: usize,
+    behind: usize,
+    seeded: bool,
     /// Ring of the matched phases of the last `tempo_lag + 1` slots.
     phases: Vec<usize>,
     head: usize,
@@ -120,23 +149,24 @@ struct Member {
 
 impl Member {
     /// Position at fractional cycle frame `x ≥ 0`, continuing past the end into the next lap
-    /// (flattened, `3j + v`).
+    /// (flattened, `3j + v`): within the cycle linear between frames; past its end the next
+    /// repetition, shifted by the lap `P(n − 1) − P(0)` so that the path stays continuous (at
+    /// most eight laps, then held). Reads the precomputed table; beyond it, held at its end.
     #[inline]
     fn position_at(&self, x: f64, out: &mut [f64; NUM_CHANNELS]) {
-        let n = self.positions.len();
-        let last = n.saturating_sub(1) as f64;
-        let x = if x.is_finite() { x.max(0.0) } else { 0.0 };
-        // laps past the end (at most a few: the horizon is shorter than a cycle in a sane model)
-        let laps = if last > 0.0 && x > last { ((x / last).ceil() - 1.0).clamp(0.0, 8.0) } else { 0.0 };
-        let x = (x - laps * last).min(last);
+        let last = self.table_rows.saturating_sub(1);
+        let x = if x.is_finite() { x.clamp(0.0, last as f64) } else { 0.0 };
         // truncation = floor for x ≥ 0
-        let i0 = (x as usize).min(n.saturating_sub(1));
-        let i1 = (i0 + 1).min(n.saturating_sub(1));
+        let i0 = (x as usize).min(last);
+        let i1 = (i0 + 1).min(last);
         let t = x - i0 as f64;
-        let (Some(a), Some(b)) = (self.positions.get(i0), self.positions.get(i1)) else { return };
-        let (a, b) = (a.as_flattened(), b.as_flattened());
+        let (Some(a), Some(b)) =
+            (self.table.get(i0 * PAD..i0 * PAD + NUM_CHANNELS), self.table.get(i1 * PAD..i1 * PAD + NUM_CHANNELS))
+        else {
+            return;
+        };
         for c in 0..NUM_CHANNELS {
-            out[c] = a[c] + t * (b[c] - a[c]) + laps * self.lap[c];
+            out[c] = a[c] + t * (b[c] - a[c]);
         }
     }
 
@@ -148,36 +178,268 @@ impl Member {
         let len = self.phases.len();
         let now = self.phases.get(self.head).copied().unwrap_or(0);
         let old = self.phases.get((self.head + len - lag) % len).copied().unwrap_or(0);
-        let n = self.positions.len().max(1);
+        let n = self.n.max(1);
         let fwd = (now + n - old % n) % n;
         // a backward step (or a re-localisation more than half a cycle ahead) counts as slow
         let adv = if fwd > n / 2 { 0.0 } else { fwd as f64 };
         (adv / lag as f64).clamp(0.5, 2.0)
+    }
+
+    fn reset(&mut self) {
+        self.seeded = false;
+        self.head = 0;
+        self.count = 0;
+        self.last = PhaseMatch::NONE;
+    }
+
+    /// One step of the member's band (the fast matcher's discounted recurrence and band
+    /// geometry, see [`crate::phase`]). The band follows the member's own match (expected
+    /// position: match + 1) as the fast matcher's does; it is re-anchored on `mapped`, the
+    /// shared match mapped into this cycle, when the shared matcher re-localised, when the own
+    /// match has drifted more than B frames from it, or when the member has no match yet — the
+    /// shared matcher's coarse search stands in for the member's own. A band that no longer
+    /// overlaps the previous one continues the previous best path: every cell starts from its
+    /// discounted state.
+    fn refine(&mut self, x: &[f32; PAD], mapped: usize, ctx: &RefineCtx) {
+        let RefineCtx { gamma, window, poor, reloc } = *ctx;
+        let n = self.n.max(1);
+        let w = self.band_d.len().min(self.cur_d.len()).min(self.cur_p.len());
+        let follow = self.seeded && !reloc && crate::phase::cyclic_distance(self.last.phase, mapped, n) <= self.half;
+        let centre = if follow { (self.last.phase + 1) % n } else { mapped % n };
+        let start = (centre + n - self.behind % n) % n;
+        let delta = cyc_diff(start, self.band_start, n);
+        // at least one cell keeps a predecessor: δ in [1 − w, w]
+        let overlap = self.seeded && (1 - w as isize..=w as isize).contains(&delta);
+        // state carried into a jump (or a first row: nothing accumulated)
+        let carry = if self.seeded {
+            let mut b = (f32::INFINITY, 0.0f32);
+            for (d, p) in self.band_d.iter().zip(&self.band_p) {
+                if *d < b.0 {
+                    b = (*d, *p);
+                }
+            }
+            if b.0.is_finite() { (gamma * b.0, gamma * b.1) } else { (0.0, 0.0) }
+        } else {
+            (0.0, 0.0)
+        };
+        let (prev_d, prev_p) = (&self.band_d, &self.band_p);
+        // previous row in this band's frame: cell q's diagonal predecessor is prev[q + δ − 1],
+        // its vertical one prev[q + δ]
+        let prev = |k: isize| -> (f32, f32) {
+            if !overlap {
+                return carry;
+            }
+            match usize::try_from(k).ok().and_then(|k| Some((*prev_d.get(k)?, *prev_p.get(k)?))) {
+                Some((dd, pp)) => (gamma * dd, gamma * pp),
+                None => (f32::INFINITY, 0.0),
+            }
+        };
+        let mut left = (f32::INFINITY, 0.0f32);
+        let mut best: Option<(usize, f32, f32)> = None;
+        let mut phase = start;
+        let mut diag = prev(delta - 1);
+        for (q, (cd, cp)) in self.cur_d.iter_mut().zip(self.cur_p.iter_mut()).enumerate().take(w) {
+            let up = prev(q as isize + delta);
+            let d = self.frames.get(phase * PAD..(phase + 1) * PAD).map_or(f32::INFINITY, |r| dist(x, r));
+            let b = if up.0 < diag.0 { up } else { diag };
+            let b = if left.0 < b.0 { left } else { b };
+            let c = (d + b.0, b.1 + 1.0);
+            (*cd, *cp) = c;
+            left = c;
+            diag = up;
+            if c.0.is_finite() && best.is_none_or(|(_, bd, _)| c.0 < bd) {
+                best = Some((q, c.0, c.1));
+            }
+            phase += 1;
+            if phase == n {
+                phase = 0;
+            }
+        }
+        std::mem::swap(&mut self.band_d, &mut self.cur_d);
+        std::mem::swap(&mut self.band_p, &mut self.cur_p);
+        self.band_start = start;
+        match best {
+            Some((q, d, p)) => {
+                let phase = (start + q) % n;
+                let cost = f64::from(d) / f64::from(p.max(1.0));
+                let quality = if !cost.is_finite() {
+                    MatchQuality::None
+                } else if cost > poor {
+                    MatchQuality::Poor
+                } else {
+                    MatchQuality::Good
+                };
+                self.seeded = true;
+                self.last =
+                    PhaseMatch { index: window - 1 + (phase + 1) % n, phase, cost, quality, relocalized: reloc || !follow };
+            }
+            None => {
+                self.seeded = false;
+                self.last = PhaseMatch::NONE;
+            }
+        }
+    }
+}
+
+/// What every member's refinement step shares (per frame).
+#[derive(Debug, Clone, Copy)]
+struct RefineCtx {
+    /// Discount of the recurrence.
+    gamma: f32,
+    /// l (for the reported extended index).
+    window: usize,
+    /// Poor-match threshold.
+    poor: f64,
+    /// The shared matcher re-localised on this frame.
+    reloc: bool,
+}
+
+/// Signed cyclic difference `a − b` in `(−n/2, n/2]`.
+#[inline]
+fn cyc_diff(a: usize, b: usize, n: usize) -> isize {
+    let n_i = n.max(1) as isize;
+    let mut d = (a as isize - b as isize) % n_i;
+    if d > n_i / 2 {
+        d -= n_i;
+    } else if d <= -n_i / 2 {
+        d += n_i;
+    }
+    d
+}
+
+/// Global DTW (both ends anchored, symmetric1) of two sequences of padded frames; returns the
+/// accumulated cost per aligned pair and, when `path` is given, fills it with the warping
+/// path's (i, j) pairs from the start. Construction-time only (allocates `|a| × |b|` cells).
+fn align(a: &[f32], b: &[f32], path: Option<&mut Vec<(usize, usize)>>) -> f64 {
+    let (ni, nj) = (a.len() / PAD, b.len() / PAD);
+    if ni == 0 || nj == 0 {
+        return f64::INFINITY;
+    }
+    let mut acc = vec![(0.0f32, 0.0f32); ni * nj];
+    let mut xa = [0.0f32; PAD];
+    for i in 0..ni {
+        xa.copy_from_slice(&a[i * PAD..(i + 1) * PAD]);
+        for j in 0..nj {
+            let d = dist(&xa, &b[j * PAD..(j + 1) * PAD]);
+            let best = match (i, j) {
+                (0, 0) => (0.0, 0.0),
+                (0, _) => acc[j - 1],
+                (_, 0) => acc[(i - 1) * nj],
+                _ => {
+                    let (dg, up, lf) = (acc[(i - 1) * nj + j - 1], acc[(i - 1) * nj + j], acc[i * nj + j - 1]);
+                    let b = if up.0 < dg.0 { up } else { dg };
+                    if lf.0 < b.0 { lf } else { b }
+                }
+            };
+            acc[i * nj + j] = (best.0 + d, best.1 + 1.0);
+        }
+    }
+    let (d, p) = acc[ni * nj - 1];
+    if let Some(path) = path {
+        path.clear();
+        let (mut i, mut j) = (ni - 1, nj - 1);
+        path.push((i, j));
+        while i > 0 || j > 0 {
+            (i, j) = if i == 0 {
+                (0, j - 1)
+            } else if j == 0 {
+                (i - 1, 0)
+            } else {
+                let (dg, up, lf) = (acc[(i - 1) * nj + j - 1].0, acc[(i - 1) * nj + j].0, acc[i * nj + j - 1].0);
+                if dg <= up && dg <= lf {
+                    (i - 1, j - 1)
+                } else if up <= lf {
+                    (i - 1, j)
+                } else {
+                    (i, j - 1)
+                }
+            };
+            path.push((i, j));
+        }
+        path.reverse();
+    }
+    f64::from(d) / f64::from(p.max(1.0))
+}
+
+/// Frames of a cycle of `n` frames sampled every `step` (its last frame always included).
+fn sample_indices(n: usize, step: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..n).step_by(step.max(1)).collect();
+    if v.last().is_some_and(|&l| l + 1 != n) {
+        v.push(n - 1);
+    }
+    v
+}
+
+/// The replay of one member folded into the weighted moments of the displacement from the
+/// anchor (`d_h = P(φ + r h) − P(φ) + g_h·dv`, 32 lanes per step).
+#[allow(clippy::too_many_arguments)] // one member's replay: its state, the step gains, the moments
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn replay_into(
+    table: &[f64],
+    phi: f64,
+    rate: f64,
+    base: &[f64; PAD],
+    dv: &[f64; PAD],
+    gain: &[f64],
+    w: f64,
+    m1: &mut [[f64; PAD]],
+    m2: &mut [[f64; PAD]],
+) {
+    let rows = table.len() / PAD;
+    let last = rows.saturating_sub(1);
+    for (h, ((a1, a2), g)) in m1.iter_mut().zip(m2.iter_mut()).zip(gain).enumerate() {
+        let x = (phi + rate * (h + 1) as f64).clamp(0.0, last as f64);
+        let i0 = (x as usize).min(last);
+        let i1 = (i0 + 1).min(last);
+        let t = x - i0 as f64;
+        let (Some(a), Some(b)) = (table.get(i0 * PAD..(i0 + 1) * PAD), table.get(i1 * PAD..(i1 + 1) * PAD)) else {
+            return;
+        };
+        for ch in 0..PAD {
+            let o = a[ch] + t * (b[ch] - a[ch]) - base[ch] + g * dv[ch];
+            a1[ch] += w * o;
+            a2[ch] += w * o * o;
+        }
     }
 }
 
 /// The run-time replay ensemble (see the module doc).
 #[derive(Debug, Clone)]
 pub struct Ensemble {
+    /// The fast phase matcher on the shared reference (the medoid cycle).
+    shared: PhaseMatcher,
+    /// Index of the member whose cycle is the shared reference.
+    medoid: usize,
     members: Vec<Member>,
+    gamma: f32,
+    window: usize,
+    poor_cost: f64,
+    x32: [f32; PAD],
     horizon: usize,
     tempo_lag: usize,
     /// `g_h` for h = 1..=k.
     gain: Vec<f64>,
     floor_step_m: f64,
     sigma_scale: f64,
-    /// Weighted first and second moments per step, flattened (`3j + v`).
-    m1: Vec<[f64; NUM_CHANNELS]>,
-    m2: Vec<[f64; NUM_CHANNELS]>,
+    /// Weighted first and second moments of the displacement from the anchor per step,
+    /// flattened (`3j + v`), padded.
+    m1: Vec<[f64; PAD]>,
+    m2: Vec<[f64; PAD]>,
     weights: Vec<f64>,
 }
 
+/// A member whose weight share is below this is not replayed (its share goes to the others):
+/// the mean moves by at most this share times the member's distance from it, far below the
+/// millimetre (1/cost² weights make such a member's cost ≥ 30× the best one's).
+pub const MIN_WEIGHT_SHARE: f64 = 1e-3;
+
 impl Ensemble {
-    /// One member per recorded cycle of `model`, each with the fast phase matcher (`phase`'s
-    /// settings, the band narrowed to fit a short cycle), and every buffer sized.
+    /// One member per recorded cycle of `model`, the shared phase matcher on the medoid cycle
+    /// (`phase`'s settings, the band narrowed to fit a short cycle), every cycle's alignment to
+    /// it, and every buffer sized.
     ///
     /// # Errors
-    /// [`EnsembleError::NoCycles`] for a model without recorded cycles; a member's matcher error;
+    /// [`EnsembleError::NoCycles`] for a model without recorded cycles; the matcher's error;
     /// an out-of-range setting.
     pub fn new(model: &Model, phase: &PhaseSettings, s: &EnsembleSettings) -> Result<Self, EnsembleError> {
         for (name, value) in [("tau_s", s.tau_s), ("tempo_s", s.tempo_s), ("floor_mps", s.floor_mps)] {
@@ -185,36 +447,132 @@ impl Ensemble {
                 return Err(EnsembleError::Setting { name, value });
             }
         }
-        if model.cycles.is_empty() {
+        let cycles: Vec<&Vec<Pose>> = model.cycles.iter().collect();
+        if cycles.is_empty() {
             return Err(EnsembleError::NoCycles);
+        }
+        if let Some(ci) = cycles.iter().position(|c| c.is_empty()) {
+            let source = PhaseError::EmptyModel { reference: 0, window: model.window };
+            return Err(EnsembleError::Phase { cycle: ci, source });
         }
         let rate = model.rate_hz;
         let k = model.horizon;
         let tempo_lag = ((s.tempo_s * rate).round() as usize).max(1);
-        let mut members = Vec::with_capacity(model.cycles.len());
-        for (ci, c) in model.cycles.iter().enumerate() {
-            let angles: Vec<Angles> = c.iter().map(skeleton::angles).collect();
-            let n = angles.len();
-            let mut ps = phase.clone();
-            ps.mode = PhaseMode::Fast;
-            ps.band_half_width = ps.band_half_width.min(n.saturating_sub(1) / 2).max(1);
-            ps.band_behind = ps.band_behind.min(2 * ps.band_half_width);
-            // a member re-localises every RELOCALIZE_ROWS coarse rows (every coarse row while its
-            // match is poor), its coarse rows staggered against the other members'
-            ps.relocalize_every = ps.coarse_step * RELOCALIZE_ROWS;
-            let matcher = PhaseMatcher::for_reference(&angles, model.window, &ps)
-                .map_err(|source| EnsembleError::Phase { cycle: ci, source })?
-                .staggered(ci);
+        // every cycle's angles as padded f32 frames
+        let mut flat = [0.0f64; NUM_CHANNELS];
+        let mut pad = [0.0f32; PAD];
+        let frames: Vec<Vec<f32>> = cycles
+            .iter()
+            .map(|c| {
+                let mut v = Vec::with_capacity(c.len() * PAD);
+                for p in c.iter() {
+                    skeleton::flatten_angles(&skeleton::angles(p), &mut flat);
+                    to_padded(&flat, &mut pad);
+                    v.extend_from_slice(&pad);
+                }
+                v
+            })
+            .collect();
+        // alignment resolution: at most 256 samples per cycle (bounded construction cost)
+        let longest = cycles.iter().map(|c| c.len()).max().unwrap_or(1);
+        let step = longest.div_ceil(256).max(1);
+        let idx: Vec<Vec<usize>> = cycles.iter().map(|c| sample_indices(c.len(), step)).collect();
+        let sampled: Vec<Vec<f32>> = frames
+            .iter()
+            .zip(&idx)
+            .map(|(f, ix)| ix.iter().flat_map(|&i| f[i * PAD..(i + 1) * PAD].iter().copied()).collect())
+            .collect();
+        // the shared reference: the medoid cycle (least summed alignment cost to the others)
+        let c = cycles.len();
+        let mut total = vec![0.0f64; c];
+        for a in 0..c {
+            for b in a + 1..c {
+                let d = align(&sampled[a], &sampled[b], None);
+                total[a] += d;
+                total[b] += d;
+            }
+        }
+        let medoid = (0..c).fold(0, |m, i| if total[i] < total[m] { i } else { m });
+        let n_ref = cycles[medoid].len();
+        let ref_angles: Vec<Angles> = cycles[medoid].iter().map(skeleton::angles).collect();
+        let mut ps = phase.clone();
+        ps.mode = PhaseMode::Fast;
+        ps.band_half_width = ps.band_half_width.min(n_ref.saturating_sub(1) / 2).max(1);
+        ps.band_behind = ps.band_behind.min(2 * ps.band_half_width);
+        let shared = PhaseMatcher::for_reference(&ref_angles, model.window, &ps)
+            .map_err(|source| EnsembleError::Phase { cycle: medoid, source })?;
+        let mut members = Vec::with_capacity(c);
+        let mut path = Vec::new();
+        let rows = |n: usize| n + 2 * k + 2;
+        for (ci, cyc) in cycles.iter().enumerate() {
+            let n = cyc.len();
+            // shared phase → member frame
+            let map: Vec<u32> = if ci == medoid {
+                (0..n_ref as u32).collect()
+            } else {
+                align(&sampled[medoid], &sampled[ci], Some(&mut path));
+                let si = &idx[medoid];
+                let mut sum = vec![0.0f64; si.len()];
+                let mut cnt = vec![0usize; si.len()];
+                for &(i, j) in &path {
+                    sum[i] += idx[ci][j] as f64;
+                    cnt[i] += 1;
+                }
+                let at: Vec<f64> = sum.iter().zip(&cnt).map(|(s, c)| s / (*c).max(1) as f64).collect();
+                (0..n_ref)
+                    .map(|p| {
+                        // sample interval holding p, linear inside it
+                        let i = si.partition_point(|&f| f <= p).saturating_sub(1);
+                        let i1 = (i + 1).min(si.len() - 1);
+                        let span = si[i1].saturating_sub(si[i]).max(1) as f64;
+                        let t = if i1 == i { 0.0 } else { (p - si[i]) as f64 / span };
+                        let m = at[i] + t * (at[i1] - at[i]);
+                        (m.round() as usize).min(n - 1) as u32
+                    })
+                    .collect()
+            };
             let mut lap = [0.0; NUM_CHANNELS];
-            if let (Some(first), Some(last)) = (c.first(), c.last()) {
+            if let (Some(first), Some(last)) = (cyc.first(), cyc.last()) {
                 for (l, (b, a)) in lap.iter_mut().zip(last.as_flattened().iter().zip(first.as_flattened())) {
                     *l = b - a;
                 }
             }
+            // the position table: the cycle, then the next laps (period n − 1 frames: its
+            // last frame is the next lap's first), at most eight laps, then held
+            let period = n.saturating_sub(1);
+            let mut table = Vec::with_capacity(rows(n) * PAD);
+            for i in 0..rows(n) {
+                let (laps, f) = if period == 0 {
+                    (0, 0)
+                } else if i <= period {
+                    (0, i)
+                } else {
+                    let laps = (i - 1) / period;
+                    if laps > 8 { (8, period) } else { (laps, i - laps * period) }
+                };
+                let p = cyc[f.min(n - 1)].as_flattened();
+                for ch in 0..PAD {
+                    table.push(if ch < NUM_CHANNELS { p[ch] + laps as f64 * lap[ch] } else { 0.0 });
+                }
+            }
+            // the fast matcher's band geometry, narrowed to fit this cycle
+            let half = phase.band_half_width.min(n.saturating_sub(1) / 2).max(1);
+            let behind = phase.band_behind.min(2 * half);
+            let w = (2 * half + 1).min(n);
             members.push(Member {
-                matcher,
-                positions: c.clone(),
-                lap,
+                frames: frames[ci].clone(),
+                n,
+                map,
+                table,
+                table_rows: rows(n),
+                band_start: 0,
+                band_d: vec![f32::INFINITY; w],
+                band_p: vec![0.0; w],
+                cur_d: vec![f32::INFINITY; w],
+                cur_p: vec![0.0; w],
+                half,
+                behind,
+                seeded: false,
                 phases: vec![0; tempo_lag + 1],
                 head: 0,
                 count: 0,
@@ -223,16 +581,22 @@ impl Ensemble {
         }
         let tau = s.tau_s * rate;
         let gain = (1..=k).map(|h| tau * (1.0 - (-(h as f64) / tau).exp())).collect();
-        let c = members.len();
+        let poor_cost = ps.poor_cost;
         Ok(Self {
+            shared,
+            medoid,
+            gamma: (1.0 - 1.0 / ps.memory.max(2) as f64) as f32,
+            window: model.window.max(1),
+            poor_cost,
+            x32: [0.0; PAD],
             members,
             horizon: k,
             tempo_lag,
             gain,
             floor_step_m: s.floor_mps / rate,
             sigma_scale: model.ensemble_sigma_scale,
-            m1: vec![[0.0; NUM_CHANNELS]; k],
-            m2: vec![[0.0; NUM_CHANNELS]; k],
+            m1: vec![[0.0; PAD]; k],
+            m2: vec![[0.0; PAD]; k],
             weights: vec![0.0; c],
         })
     }
@@ -249,7 +613,12 @@ impl Ensemble {
 
     /// Frames of member `i`'s cycle (0 for an unknown member).
     pub fn cycle_len(&self, i: usize) -> usize {
-        self.members.get(i).map_or(0, |m| m.positions.len())
+        self.members.get(i).map_or(0, |m| m.n)
+    }
+
+    /// The member whose cycle the shared phase matcher tracks (the medoid of the cycles).
+    pub fn reference_member(&self) -> usize {
+        self.medoid
     }
 
     /// Forget all history.
@@ -257,23 +626,35 @@ impl Ensemble {
     /// # Allocation
     /// None.
     pub fn reset(&mut self) {
+        self.shared.reset();
         for m in &mut self.members {
-            m.matcher.reset();
-            m.head = 0;
-            m.count = 0;
-            m.last = PhaseMatch::NONE;
+            m.reset();
         }
     }
 
-    /// Takes in the newest slot of `window` (after every push to it): each member's phase step.
+    /// Takes in the newest slot of `window` (after every push to it): the shared matcher's
+    /// step, then each member's refinement around the shared match mapped into its cycle.
     ///
     /// # Allocation
     /// None.
     pub fn observe(&mut self, window: &AngleWindow) {
+        let Some(x) = window.get(0) else { return };
+        self.shared.observe(window);
+        let sm = self.shared.current();
+        if sm.quality == MatchQuality::None {
+            for m in &mut self.members {
+                m.seeded = false;
+                m.last = PhaseMatch::NONE;
+            }
+            return;
+        }
+        to_padded(x, &mut self.x32);
+        let x = self.x32;
+        let ctx = RefineCtx { gamma: self.gamma, window: self.window, poor: self.poor_cost, reloc: sm.relocalized };
         for m in &mut self.members {
-            m.matcher.observe(window);
-            let pm = m.matcher.current();
-            m.last = pm;
+            let mapped = m.map.get(sm.phase).map_or(0, |&v| v as usize);
+            m.refine(&x, mapped, &ctx);
+            let pm = m.last;
             if pm.quality != MatchQuality::None {
                 let len = m.phases.len().max(1);
                 m.head = (m.head + 1) % len;
@@ -336,20 +717,28 @@ impl Ensemble {
         if !(total > 0.0 && total.is_finite()) {
             return (bi, best, false);
         }
-        self.weights.iter_mut().for_each(|w| *w /= total);
-        // member replays, accumulated as weighted first and second moments (one pass; the
-        // positions are metres near the cell origin, so Σw·x² − (Σw·x)² loses nothing that
-        // matters at the millimetre scale of a spread)
+        // members below MIN_WEIGHT_SHARE are not replayed; their share goes to the others
+        let mut kept = 0.0;
+        for w in self.weights.iter_mut() {
+            if *w < MIN_WEIGHT_SHARE * total {
+                *w = 0.0;
+            }
+            kept += *w;
+        }
+        self.weights.iter_mut().for_each(|w| *w /= kept);
+        // member replays as displacements from the anchor, accumulated as weighted first and
+        // second moments in one pass (displacements are centimetres to a metre, so
+        // Σw·d² − (Σw·d)² loses nothing at the millimetre scale of a spread)
         let (now_f, prev_f) = (now.as_flattened(), prev.as_flattened());
         for (a, b) in self.m1.iter_mut().zip(self.m2.iter_mut()) {
-            *a = [0.0; NUM_CHANNELS];
-            *b = [0.0; NUM_CHANNELS];
+            *a = [0.0; PAD];
+            *b = [0.0; PAD];
         }
         let mut base = [0.0; NUM_CHANNELS];
         let mut before = [0.0; NUM_CHANNELS];
         let mut at = [0.0; NUM_CHANNELS];
-        let mut c0 = [0.0; NUM_CHANNELS];
-        let mut dv = [0.0; NUM_CHANNELS];
+        let mut base_p = [0.0; PAD];
+        let mut dv = [0.0; PAD];
         for (m, &w) in self.members.iter().zip(&self.weights) {
             if w == 0.0 {
                 continue;
@@ -366,19 +755,12 @@ impl Ensemble {
                     before[ch] = 2.0 * base[ch] - at[ch];
                 }
             }
-            // p(t+h) = now − P(φ) + P(φ + r h) + g_h (v_obs − v_ref)
+            // p(t+h) − now = P(φ + r h) − P(φ) + g_h (v_obs − v_ref)
             for ch in 0..NUM_CHANNELS {
-                c0[ch] = now_f[ch] - base[ch];
+                base_p[ch] = base[ch];
                 dv[ch] = (now_f[ch] - prev_f[ch]) - (base[ch] - before[ch]);
             }
-            for (h, ((a1, a2), g)) in self.m1.iter_mut().zip(self.m2.iter_mut()).zip(&self.gain).enumerate() {
-                m.position_at(phi + rate * (h + 1) as f64, &mut at);
-                for ch in 0..NUM_CHANNELS {
-                    let o = c0[ch] + at[ch] + g * dv[ch];
-                    a1[ch] += w * o;
-                    a2[ch] += w * o * o;
-                }
-            }
+            replay_into(&m.table, phi, rate, &base_p, &dv, &self.gain, w, &mut self.m1, &mut self.m2);
         }
         // weighted mean and pooled per-axis standard deviation
         let c = good as f64;
@@ -390,7 +772,7 @@ impl Ensemble {
                 let mut var = 0.0;
                 for v in 0..3 {
                     let mean = a1[3 * j + v];
-                    po[j][v] = mean;
+                    po[j][v] = now_f[3 * j + v] + mean;
                     var += (a2[3 * j + v] - mean * mean).max(0.0);
                 }
                 so[j] = (self.sigma_scale * (var * bessel).sqrt()).max(floor);
@@ -495,6 +877,47 @@ mod tests {
         assert!(err2.is_finite() && err1.is_finite(), "{err2} {err1}");
         assert!(err2 < 0.5 * err1, "ensemble {err2} m vs mean-cycle replay {err1} m");
         assert!(floor2 >= 1.0 - 1e-9, "σ below the floor: ratio {floor2}");
+    }
+
+    #[test]
+    fn members_of_other_durations_track_their_own_cycle_through_the_shared_match() {
+        // three recordings of one reach at 36, 45 and 60 frames: the shared matcher runs on
+        // one of them (the medoid), and each member's refined phase must follow its own cycle
+        // while the 60-frame recording streams; that member must match best
+        let base = crate::predict::testkit::task_pose(0.0, 1.0);
+        let reach = |n: usize| -> Vec<Pose> {
+            (0..n)
+                .map(|i| {
+                    let u = i as f64 / (n - 1) as f64;
+                    let a = 0.4 * (u * std::f64::consts::PI).sin() + 0.2 * (2.0 * u * std::f64::consts::PI).sin().max(0.0);
+                    let mut p = base;
+                    p[8][1] += 0.4 * a;
+                    p[9][1] += a;
+                    p[9][2] += 0.3 * a * u;
+                    p
+                })
+                .collect()
+        };
+        let cycles = vec![reach(36), reach(45), reach(60)];
+        let mut m = model_with_cycles(cycles.clone());
+        m.window = 15;
+        m.horizon = 5;
+        let ps = PhaseSettings { poor_cost: 10.0, ..PhaseSettings::for_model(&m, PhaseMode::Fast) };
+        let mut e = Ensemble::new(&m, &ps, &EnsembleSettings::default()).unwrap();
+        assert_eq!(e.reference_member(), 1, "the middle duration is the medoid");
+        let mut win = AngleWindow::new(m.window);
+        let truth: Vec<Pose> = cycles[2].iter().chain(cycles[2].iter()).copied().collect();
+        let mut worst = 0usize;
+        for (t, p) in truth.iter().enumerate() {
+            win.push(&skeleton::flat_angles(p));
+            e.observe(&win);
+            if t >= 75 && t < 110 {
+                let own = e.members[2].last;
+                worst = worst.max(crate::phase::cyclic_distance(own.phase, t % 60, 60));
+                assert_eq!(e.best_match().0, 2, "t = {t}: {:?}", e.best_match());
+            }
+        }
+        assert!(worst <= 2, "member 2 off its own cycle by {worst} frames");
     }
 
     #[test]

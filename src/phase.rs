@@ -90,7 +90,7 @@ use crate::skeleton::NUM_CHANNELS;
 
 /// Frames inside the matcher are f32 padded to 32 channels (two zeros), so that the distance
 /// runs on whole 8-lane chunks the compiler can vectorise.
-const PAD: usize = 32;
+pub(crate) const PAD: usize = 32;
 
 /// Which phase matcher to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -296,7 +296,7 @@ impl AngleWindow {
 
 /// Euclidean distance of two padded frames, f32, eight independent partial sums.
 #[inline]
-fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
+pub(crate) fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
     for (ca, cb) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
         for ((s, x), y) in acc.iter_mut().zip(ca).zip(cb) {
@@ -308,7 +308,7 @@ fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
 }
 
 #[inline]
-fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
+pub(crate) fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
     *out = [0.0; PAD];
     for (d, s) in out.iter_mut().zip(x) {
         *d = *s as f32;
@@ -673,7 +673,7 @@ impl PhaseMatcher {
     }
 
     /// The same matcher with its coarse rows (and searches) `offset` frames later in their
-    /// cadence: matchers run side by side on one stream (the replay ensemble's members) do
+    /// cadence: matchers run side by side on one stream (such as one matcher per recorded cycle) do
     /// their coarse searches on different frames instead of all on the same one.
     pub fn staggered(mut self, offset: usize) -> Self {
         self.stagger = (offset % self.settings.coarse_step.max(1)) as u64;
