@@ -127,7 +127,7 @@ struct Member {
     table: Vec<f64>,
     /// Rows of `table`.
     table_rows: usize,
-    /// Refinement band: start (cycle frame of cell 0), accumulated discounted cost and path
+    /// The member's band: start (cycle frame of cell 0), accumulated discounted cost and path
     /// length per cell, whether it holds a path.
     band_start: usize,
     band_d: Vec<f32>,
@@ -633,7 +633,7 @@ impl Ensemble {
     }
 
     /// Takes in the newest slot of `window` (after every push to it): the shared matcher's
-    /// step, then each member's refinement around the shared match mapped into its cycle.
+    /// step, then each member's band step (see `Member::refine`).
     ///
     /// # Allocation
     /// None.
