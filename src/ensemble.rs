@@ -911,7 +911,7 @@ mod tests {
         for (t, p) in truth.iter().enumerate() {
             win.push(&skeleton::flat_angles(p));
             e.observe(&win);
-            if t >= 75 && t < 110 {
+            if (75..110).contains(&t) {
                 let own = e.members[2].last;
                 worst = worst.max(crate::phase::cyclic_distance(own.phase, t % 60, 60));
                 assert_eq!(e.best_match().0, 2, "t = {t}: {:?}", e.best_match());
