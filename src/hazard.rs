@@ -527,114 +527,11 @@ impl HazardEngine {
             return reason::ROBOT_STATE_INVALID;
         }
         let r = &mut self.robot;
-        r.stamp_ns = st.stamp_ns;
-        r.stopped = st.status & robot_status::STOPPED != 0;
-        r.plan_dt_s = st.plan_dt_ns as f64 * 1e-9;
-        r.qd = qd;
-        r.wp_t[0] = 0.0;
-        r.wp_q[0] = q;
-        let mut n_wp = 1;
-        for i in 0..n_plan {
-            let t = rel_s(st.plan_start_ns, st.stamp_ns) + i as f64 * r.plan_dt_s;
-            let mut w = [0.0; MAX_JOINTS];
-            for j in 0..n {
-                w[j] = st.plan[i][j] as f64;
-            }
-            if !m.within_limits(&w[..n], s.limit_tol_rad) {
-                return reason::ROBOT_STATE_INVALID;
-            }
-            if t <= 1e-9 {
-                continue; // at or before the current state: q supersedes it
-            }
-            if n_wp >= WPS {
-                break;
-            }
-            r.wp_t[n_wp] = t;
-            r.wp_q[n_wp] = w;
-            n_wp += 1;
+        if !ingest_plan(m, s, r, st, &q, &qd) {
+            return reason::ROBOT_STATE_INVALID;
         }
-        r.n_wp = n_wp;
-        // Cumulative path-length bounds per link.
-        let nl = m.n_links();
-        r.cum[0] = [0.0; MAX_LINKS];
-        for w in 1..n_wp {
-            let mut dq = [0.0; MAX_JOINTS];
-            for j in 0..n {
-                dq[j] = (r.wp_q[w][j] - r.wp_q[w - 1][j]).abs();
-            }
-            let mut c = r.cum[w - 1];
-            for (l, cl) in c.iter_mut().enumerate().take(nl) {
-                *cl += m.path_bound(l, &dq);
-            }
-            r.cum[w] = c;
-        }
-        for ok in r.caps_ok.iter_mut().take(n_wp) {
-            *ok = false;
-        }
-        // Current geometry, caps at wp 0.
-        m.frames_into(&q, &mut r.frames_now);
-        m.capsules_from_frames(&r.frames_now, &mut r.caps_now);
-        r.caps[0] = r.caps_now;
-        r.caps_ok[0] = true;
-        // Growth rate past the plan's end.
-        let mut vmax = [0.0; MAX_JOINTS];
-        for j in 0..n {
-            vmax[j] = m.joints[j].max_velocity;
-        }
-        for l in 0..nl {
-            r.beyond_rate[l] = m.path_bound(l, &vmax);
-        }
-        // Stopping data: time, per-joint travel e_j, tightened distance bounds.
-        let f = m.speed_fraction(&qd[..n]);
-        let mut theta = [0.0; MAX_JOINTS];
-        let t_table = m.stopping_at(f, &mut theta);
-        let t_s = s.ssm.stopping_time_s.unwrap_or(t_table);
-        r.t_s = t_s;
-        let mut e = [0.0; MAX_JOINTS];
-        let mut th = [0.0; MAX_JOINTS];
-        for j in 0..n {
-            let fj = qd[j].abs() / m.joints[j].max_velocity;
-            let share = if f > 0.0 { (fj / f).min(1.0) } else { 0.0 };
-            th[j] = theta[j] * share;
-            e[j] = qd[j].abs() * s.ssm.reaction_time_s + th[j];
-        }
-        for (l, link) in m.links.iter().enumerate().take(nl) {
-            let fr = &r.frames_now[link.frame.min(MAX_JOINTS)];
-            let p0 = fr.apply(&link.p0);
-            let p1 = fr.apply(&link.p1);
-            let mut infl = 0.0;
-            let mut ss = 0.0;
-            for j in 0..link.frame.min(n) {
-                let o = r.frames_now[j].t;
-                let o = [o.x, o.y, o.z];
-                let d0 = geom::dist3(&p0, &o);
-                let d1 = geom::dist3(&p1, &o);
-                let later: f64 = (j + 1..link.frame.min(n)).map(|i| e[i] * m.rho(l, i)).sum();
-                let rt = m.rho(l, j).min(d0.max(d1) + later);
-                infl += e[j] * rt;
-                ss += th[j] * rt;
-            }
-            r.stop_inflate[l] = infl;
-            r.s_s[l] = ss;
-            // End-point velocities: v = Σ_j q̇_j z_j × (x − o_j).
-            let mut vmax: f64 = 0.0;
-            for (e, x) in [p0, p1].iter().enumerate() {
-                let mut v = [0.0; 3];
-                for j in 0..link.frame.min(n) {
-                    let fr = &r.frames_now[j];
-                    let z = fr.r.column(2);
-                    let o = fr.t;
-                    let w = geom::sub(*x, [o.x, o.y, o.z]);
-                    let c = geom::cross([z[0], z[1], z[2]], w);
-                    for k in 0..3 {
-                        v[k] += qd[j] * c[k];
-                    }
-                }
-                vmax = vmax.max(geom::norm3(&v));
-                r.vel[l][e] = v;
-            }
-            r.speed_max[l] = vmax;
-        }
+        path_bounds(m, r, &q);
+        stopping_data(m, s, r, &qd);
         r.valid = true;
         0
     }
@@ -815,7 +712,6 @@ impl HazardEngine {
         let taper = self.settings.taper_tol_m;
         let mut out =
             Separation { level: Level::Clear, scale: 1.0, reasons: 0, links: 0, limbs: 0, min_sep: 0.0, s_p: f64::INFINITY };
-        let caps_now = self.robot.caps_now;
         let Some(cur) = self.shapes.slots().first().copied() else {
             // No slot at all cannot happen (build always makes slot 0); fail safe.
             out.reasons |= reason::GEOMETRY_FAILURE;
@@ -825,18 +721,7 @@ impl HazardEngine {
         };
         let ssm = &self.settings.ssm;
         let t_rs = ssm.reaction_time_s + self.robot.t_s;
-        // Measured human speed (ISO rule): mean over the stopping window of the forecast.
-        let v_meas = if steps > 0 {
-            let k = ((t_rs / dt).ceil() as usize).clamp(1, steps);
-            let p = &f.positions[k - 1];
-            let mut v: f64 = 0.0;
-            for j in 0..NUM_JOINTS {
-                v = v.max(geom::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
-            }
-            v
-        } else {
-            0.0
-        };
+        let v_fc = forecast_speed(f, steps, dt, t_rs);
         // With the predicted rule the monitor also measures the person's speed from the last
         // frames; the ISO rule it falls back to (and caps at) takes that too when larger, so that
         // a hand launched since the last forecast counts from the first frame that shows it, not
@@ -846,21 +731,8 @@ impl HazardEngine {
         // Per link, that is the speed toward the link (ISO/TS 15066's directed speed); links not
         // evaluated exactly, and the pruning below, use its upper bound, the fastest joint.
         let monitored = ssm.human_speed == HumanSpeedRule::Predicted;
-        let v_fc = v_meas;
         let v_meas = if monitored { v_fc.max(trust.check.max_speed()) } else { v_fc };
-        // Predicted rule: the slots within the horizon T and their union box.
-        let mut union_t = Aabb::EMPTY;
-        let (f_rest, f_up) = if trust.active {
-            out.reasons |= self.shapes.extend(f, &self.settings.shapes, trust.slots + 1);
-            for s in self.shapes.slots().iter().take(trust.slots + 1) {
-                union_t.grow(&s.aabb);
-            }
-            let t = trust.horizon_s;
-            let rest = 0.5 * self.settings.ssm.max_human_accel_mps2 * t * t;
-            (rest, trust.check.max_speed() * t + rest)
-        } else {
-            (0.0, 0.0)
-        };
+        let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
         let ssm = &self.settings.ssm;
         // The ISO rule applies unchanged within near_distance_m and, while the predicted rule is
         // in force, within the distance a hand launched at the ISO 13855 hand speed
@@ -869,62 +741,10 @@ impl HazardEngine {
         // --sudden-reach` on HDM05: a 2 m/s reach from 0.67 m touched a link at 12 % speed).
         let near =
             if trust.active { ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s) } else { ssm.near_distance_m };
-        // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
-        // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d) for the ISO rule; for the
-        // predicted rule the margin d − S_p ≥ min(g_T − taper, g − F_up) − rest (g_T: gap of
-        // the union box of the slots within T, F_up: the floor at the largest joint speed).
-        // A link whose margin bound is ≥ slow_margin (and, with a degraded forecast, beyond
-        // reach over the horizon) cannot change the decision: its exact distance is computed
-        // only if it could be the minimum separation reported.
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
-        let slow_margin = self.settings.slow_margin_m;
-        let mut d = [f64::INFINITY; MAX_LINKS];
-        let mut limb_of = [0usize; MAX_LINKS];
-        let mut exact = [false; MAX_LINKS];
-        let mut g_t = [f64::INFINITY; MAX_LINKS];
-        let mut min_exact = f64::INFINITY;
-        for l in 0..nl {
-            let lb = Aabb::of_capsule(&caps_now[l]);
-            let g = cur.aabb.gap(&lb);
-            let t = ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
-            let needed = if trust.active && g > near {
-                g_t[l] = union_t.gap(&lb);
-                let rest = t.s_p - t.s_h;
-                !((g_t[l] - taper).min(g - f_up) - rest >= slow_margin)
-            } else {
-                !(g > 0.0 && g - t.s_p >= slow_margin) || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0))
-            };
-            // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
-            // boxes says nothing about penetration depth).
-            d[l] = g;
-            if needed {
-                let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
-                d[l] = dl;
-                limb_of[l] = b;
-                exact[l] = true;
-                min_exact = min_exact.min(dl);
-            }
-        }
-        // The reported minimum: refine the remaining links in order of their gaps while a
-        // gap is below the smallest exact distance so far.
-        loop {
-            let mut next = None;
-            let mut gmin = min_exact;
-            for l in 0..nl {
-                if !exact[l] && d[l] < gmin {
-                    gmin = d[l];
-                    next = Some(l);
-                }
-            }
-            let Some(l) = next else { break };
-            let (dl, b) = collision::min_distance_link(&cur, &caps_now[l], taper);
-            d[l] = dl;
-            limb_of[l] = b;
-            exact[l] = true;
-            min_exact = min_exact.min(dl);
-        }
-        self.per_link_d = d;
+        let prune = Prune { active: trust.active, near, union_t, f_up, v_meas, degraded, horizon };
+        let LinkDistances { d, limb_of, exact, g_t } = self.link_distances(&cur, &prune);
         let mut worst_margin = f64::INFINITY;
         let mut worst_predicted = false;
         out.min_sep = f64::INFINITY;
@@ -972,6 +792,15 @@ impl HazardEngine {
         if worst_predicted {
             out.reasons |= reason::PREDICTED_SEPARATION;
         }
+        self.separation_level(&mut out, worst_margin, degraded && !(reach_needed > 0.0));
+        out
+    }
+
+    /// The level of the separation check: STOP when a link is inside its S_p, SLOW on the
+    /// margin ramp below `slow_margin_m`, and SLOW at the degraded scale when `degraded_reach`
+    /// (a degraded forecast and a person who could reach the robot within the horizon).
+    fn separation_level(&self, out: &mut Separation, worst_margin: f64, degraded_reach: bool) {
+        let slow_margin = self.settings.slow_margin_m;
         if out.links != 0 {
             out.reasons |= reason::SEPARATION_BELOW_PROTECTIVE;
             out.level = Level::Stop;
@@ -981,11 +810,91 @@ impl HazardEngine {
             let x = (worst_margin / slow_margin.max(1e-9)).clamp(0.0, 1.0);
             out.scale = out.scale.min(self.ramp(x));
         }
-        if degraded && !(reach_needed > 0.0) {
+        if degraded_reach {
             out.level = out.level.max(Level::Slow);
             out.scale = out.scale.min(self.settings.degraded_speed_scale);
         }
-        out
+    }
+
+    /// While the predicted rule is in force: the union box of the slots within T, the floor's
+    /// rest term ½ a_max T² and the floor at the largest measured joint speed; zeros otherwise.
+    fn predicted_bounds(&mut self, f: &Forecast, trust: &Trust, reasons: &mut u32) -> (Aabb, f64, f64) {
+        let mut union_t = Aabb::EMPTY;
+        if !trust.active {
+            return (union_t, 0.0, 0.0);
+        }
+        *reasons |= self.shapes.extend(f, &self.settings.shapes, trust.slots + 1);
+        for s in self.shapes.slots().iter().take(trust.slots + 1) {
+            union_t.grow(&s.aabb);
+        }
+        let t = trust.horizon_s;
+        let rest = 0.5 * self.settings.ssm.max_human_accel_mps2 * t * t;
+        (union_t, rest, trust.check.max_speed() * t + rest)
+    }
+
+    /// Per link: the current separation, exact where it can change the decision or the reported
+    /// minimum, else the box gap (a lower bound).
+    fn link_distances(&mut self, cur: &HumanShapes, p: &Prune) -> LinkDistances {
+        // Link-level branch and bound. The box gap g ≤ d and the link's largest end-point
+        // speed ≥ its speed toward the person give S_p(g) ≥ S_p(d) for the ISO rule; for the
+        // predicted rule the margin d − S_p ≥ min(g_T − taper, g − F_up) − rest (g_T: gap of
+        // the union box of the slots within T, F_up: the floor at the largest joint speed).
+        // A link whose margin bound is ≥ slow_margin (and, with a degraded forecast, beyond
+        // reach over the horizon) cannot change the decision: its exact distance is computed
+        // only if it could be the minimum separation reported.
+        let nl = self.model.n_links();
+        let taper = self.settings.taper_tol_m;
+        let caps_now = self.robot.caps_now;
+        let ssm = &self.settings.ssm;
+        let slow_margin = self.settings.slow_margin_m;
+        let (near, union_t, f_up, v_meas, degraded, horizon) = (p.near, p.union_t, p.f_up, p.v_meas, p.degraded, p.horizon);
+        let mut d = [f64::INFINITY; MAX_LINKS];
+        let mut limb_of = [0usize; MAX_LINKS];
+        let mut exact = [false; MAX_LINKS];
+        let mut g_t = [f64::INFINITY; MAX_LINKS];
+        let mut min_exact = f64::INFINITY;
+        for l in 0..nl {
+            let lb = Aabb::of_capsule(&caps_now[l]);
+            let g = cur.aabb.gap(&lb);
+            let t = ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
+            let needed = if p.active && g > near {
+                g_t[l] = union_t.gap(&lb);
+                let rest = t.s_p - t.s_h;
+                !((g_t[l] - taper).min(g - f_up) - rest >= slow_margin)
+            } else {
+                !(g > 0.0 && g - t.s_p >= slow_margin) || (degraded && !(g - t.s_p - t.v_h * horizon > 0.0))
+            };
+            // g > 0: the boxes are apart, so the signed distance is ≥ g (an overlap of the
+            // boxes says nothing about penetration depth).
+            d[l] = g;
+            if needed {
+                let (dl, b) = collision::min_distance_link(cur, &caps_now[l], taper);
+                d[l] = dl;
+                limb_of[l] = b;
+                exact[l] = true;
+                min_exact = min_exact.min(dl);
+            }
+        }
+        // The reported minimum: refine the remaining links in order of their gaps while a
+        // gap is below the smallest exact distance so far.
+        loop {
+            let mut next = None;
+            let mut gmin = min_exact;
+            for l in 0..nl {
+                if !exact[l] && d[l] < gmin {
+                    gmin = d[l];
+                    next = Some(l);
+                }
+            }
+            let Some(l) = next else { break };
+            let (dl, b) = collision::min_distance_link(cur, &caps_now[l], taper);
+            d[l] = dl;
+            limb_of[l] = b;
+            exact[l] = true;
+            min_exact = min_exact.min(dl);
+        }
+        self.per_link_d = d;
+        LinkDistances { d, limb_of, exact, g_t }
     }
 
     /// S_h of the predicted rule for link `l` at current separation `d`: the largest approach
@@ -1049,28 +958,8 @@ impl HazardEngine {
             self.n_slots = 0;
             return None;
         }
-        // Whole-horizon broad phase: every slot volume lies in the current capsule grown by
-        // the path bound to the horizon's end (and the stopping volume in its own growth).
-        let human_box = if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
-        let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
-        let j_end = self.wp_floor(end);
-        let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
-        let last_t = self.robot.wp_t[self.robot.n_wp.saturating_sub(1)];
-        let beyond = if !self.robot.stopped { (end - last_t).max(0.0) } else { 0.0 };
-        let mut can_touch = false;
-        for l in 0..nl {
-            let c = self.robot.caps_now[l];
-            let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l]).max(if use_stop {
-                self.robot.stop_inflate[l]
-            } else {
-                0.0
-            });
-            let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
-            if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
-                can_touch = true;
-                break;
-            }
-        }
+        // Whole-horizon broad phase (`horizon_can_touch`).
+        let (human_box, can_touch) = self.horizon_can_touch(f, steps, dt, t_last, now_rel);
         // The slots' shapes are built as the search reaches them (it stops at the first
         // contact). A non-finite or negative forecast anywhere in the horizon makes the
         // bound infinite: then every slot is built now, so the failure is reported
@@ -1136,6 +1025,34 @@ impl HazardEngine {
             v = v.max(check.velocity_toward(j, p, &target));
         }
         v
+    }
+
+    /// Whole-horizon broad phase of the contact search: every slot volume lies in the current
+    /// capsule grown by the path bound to the horizon's end (and the stopping volume in its own
+    /// growth). Returns the horizon's human box and whether any grown capsule meets it.
+    fn horizon_can_touch(&mut self, f: &Forecast, steps: usize, dt: f64, t_last: f64, now_rel: f64) -> (Aabb, bool) {
+        let nl = self.model.n_links();
+        let s_clear = self.settings.clearance_m;
+        let use_stop = self.settings.use_stopping_volume;
+        let human_box = if steps > 0 { self.shapes.horizon_bound(f, &self.settings.shapes) } else { *self.shapes.horizon_aabb() };
+        let end = (t_last + 0.5 * dt).max(now_rel).max(0.0);
+        let j_end = self.wp_floor(end);
+        let j_end = if self.robot.wp_t[j_end] < end && j_end + 1 < self.robot.n_wp { j_end + 1 } else { j_end };
+        let last_t = self.robot.wp_t[self.robot.n_wp.saturating_sub(1)];
+        let beyond = if !self.robot.stopped { (end - last_t).max(0.0) } else { 0.0 };
+        for l in 0..nl {
+            let c = self.robot.caps_now[l];
+            let grow = (self.robot.cum[j_end][l] + beyond * self.robot.beyond_rate[l]).max(if use_stop {
+                self.robot.stop_inflate[l]
+            } else {
+                0.0
+            });
+            let hc = Capsule { a: c.a, b: c.b, r: c.r + grow + self.settings.ssm.robot_uncertainty_m };
+            if !human_box.separated(&Aabb::of_capsule(&hc), s_clear) {
+                return (human_box, true);
+            }
+        }
+        (human_box, false)
     }
 
     /// Speed scale on the SLOW ramp for urgency `x` ∈ [0, 1] (0 = most urgent).
@@ -1280,6 +1197,185 @@ struct Separation {
     limbs: u32,
     min_sep: f64,
     s_p: f64,
+}
+
+/// Copies a validated robot state's current joints and its plan (waypoints after now, at most
+/// `WPS`) into the cache; false when a waypoint is outside the joint limits.
+fn ingest_plan(
+    m: &RobotModel,
+    s: &HazardSettings,
+    r: &mut RobotCache,
+    st: &RobotState,
+    q: &[f64; MAX_JOINTS],
+    qd: &[f64; MAX_JOINTS],
+) -> bool {
+    let n = m.dof();
+    let n_plan = st.n_plan as usize;
+    r.stamp_ns = st.stamp_ns;
+    r.stopped = st.status & robot_status::STOPPED != 0;
+    r.plan_dt_s = st.plan_dt_ns as f64 * 1e-9;
+    r.qd = *qd;
+    r.wp_t[0] = 0.0;
+    r.wp_q[0] = *q;
+    let mut n_wp = 1;
+    for i in 0..n_plan {
+        let t = rel_s(st.plan_start_ns, st.stamp_ns) + i as f64 * r.plan_dt_s;
+        let mut w = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            w[j] = st.plan[i][j] as f64;
+        }
+        if !m.within_limits(&w[..n], s.limit_tol_rad) {
+            return false;
+        }
+        if t <= 1e-9 {
+            continue; // at or before the current state: q supersedes it
+        }
+        if n_wp >= WPS {
+            break;
+        }
+        r.wp_t[n_wp] = t;
+        r.wp_q[n_wp] = w;
+        n_wp += 1;
+    }
+    r.n_wp = n_wp;
+    true
+}
+
+/// The plan's cumulative path-length bounds per link, the current capsules and the growth rate
+/// past the plan's end.
+fn path_bounds(m: &RobotModel, r: &mut RobotCache, q: &[f64; MAX_JOINTS]) {
+    let n = m.dof();
+    let n_wp = r.n_wp;
+    // Cumulative path-length bounds per link.
+    let nl = m.n_links();
+    r.cum[0] = [0.0; MAX_LINKS];
+    for w in 1..n_wp {
+        let mut dq = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            dq[j] = (r.wp_q[w][j] - r.wp_q[w - 1][j]).abs();
+        }
+        let mut c = r.cum[w - 1];
+        for (l, cl) in c.iter_mut().enumerate().take(nl) {
+            *cl += m.path_bound(l, &dq);
+        }
+        r.cum[w] = c;
+    }
+    for ok in r.caps_ok.iter_mut().take(n_wp) {
+        *ok = false;
+    }
+    // Current geometry, caps at wp 0.
+    m.frames_into(q, &mut r.frames_now);
+    m.capsules_from_frames(&r.frames_now, &mut r.caps_now);
+    r.caps[0] = r.caps_now;
+    r.caps_ok[0] = true;
+    // Growth rate past the plan's end.
+    let mut vmax = [0.0; MAX_JOINTS];
+    for j in 0..n {
+        vmax[j] = m.joints[j].max_velocity;
+    }
+    for l in 0..nl {
+        r.beyond_rate[l] = m.path_bound(l, &vmax);
+    }
+}
+
+/// Stopping data at the current speed: time, per-joint travel, each link's stopping-volume
+/// inflation and stopping distance S_s, and its end points' velocities.
+fn stopping_data(m: &RobotModel, s: &HazardSettings, r: &mut RobotCache, qd: &[f64; MAX_JOINTS]) {
+    let n = m.dof();
+    let nl = m.n_links();
+    // Stopping data: time, per-joint travel e_j, tightened distance bounds.
+    let f = m.speed_fraction(&qd[..n]);
+    let mut theta = [0.0; MAX_JOINTS];
+    let t_table = m.stopping_at(f, &mut theta);
+    let t_s = s.ssm.stopping_time_s.unwrap_or(t_table);
+    r.t_s = t_s;
+    let mut e = [0.0; MAX_JOINTS];
+    let mut th = [0.0; MAX_JOINTS];
+    for j in 0..n {
+        let fj = qd[j].abs() / m.joints[j].max_velocity;
+        let share = if f > 0.0 { (fj / f).min(1.0) } else { 0.0 };
+        th[j] = theta[j] * share;
+        e[j] = qd[j].abs() * s.ssm.reaction_time_s + th[j];
+    }
+    for (l, link) in m.links.iter().enumerate().take(nl) {
+        let fr = &r.frames_now[link.frame.min(MAX_JOINTS)];
+        let p0 = fr.apply(&link.p0);
+        let p1 = fr.apply(&link.p1);
+        let mut infl = 0.0;
+        let mut ss = 0.0;
+        for j in 0..link.frame.min(n) {
+            let o = r.frames_now[j].t;
+            let o = [o.x, o.y, o.z];
+            let d0 = geom::dist3(&p0, &o);
+            let d1 = geom::dist3(&p1, &o);
+            let later: f64 = (j + 1..link.frame.min(n)).map(|i| e[i] * m.rho(l, i)).sum();
+            let rt = m.rho(l, j).min(d0.max(d1) + later);
+            infl += e[j] * rt;
+            ss += th[j] * rt;
+        }
+        r.stop_inflate[l] = infl;
+        r.s_s[l] = ss;
+        // End-point velocities: v = Σ_j q̇_j z_j × (x − o_j).
+        let mut vmax: f64 = 0.0;
+        for (e, x) in [p0, p1].iter().enumerate() {
+            let mut v = [0.0; 3];
+            for j in 0..link.frame.min(n) {
+                let fr = &r.frames_now[j];
+                let z = fr.r.column(2);
+                let o = fr.t;
+                let w = geom::sub(*x, [o.x, o.y, o.z]);
+                let c = geom::cross([z[0], z[1], z[2]], w);
+                for k in 0..3 {
+                    v[k] += qd[j] * c[k];
+                }
+            }
+            vmax = vmax.max(geom::norm3(&v));
+            r.vel[l][e] = v;
+        }
+        r.speed_max[l] = vmax;
+    }
+}
+
+/// What [`HazardEngine::link_distances`] needs to decide which links to evaluate exactly.
+struct Prune {
+    /// The predicted rule is in force.
+    active: bool,
+    /// The ISO rule's zone around the links, m.
+    near: f64,
+    /// Union box of the forecast's slots within T.
+    union_t: Aabb,
+    /// The floor at the largest measured joint speed, m.
+    f_up: f64,
+    /// The ISO rule's human speed (its upper bound over the links), m/s.
+    v_meas: f64,
+    /// The forecast is degraded.
+    degraded: bool,
+    /// The forecast's horizon, s.
+    horizon: f64,
+}
+
+/// Per link: separation (exact or a lower bound), the limb it was measured from, whether it is
+/// exact, and the gap of the slots-within-T union box.
+struct LinkDistances {
+    d: [f64; MAX_LINKS],
+    limb_of: [usize; MAX_LINKS],
+    exact: [bool; MAX_LINKS],
+    g_t: [f64; MAX_LINKS],
+}
+
+/// The human speed the ISO rule measures from the forecast: the fastest joint's mean speed over
+/// the stopping window `t_rs` (0 without a horizon).
+fn forecast_speed(f: &Forecast, steps: usize, dt: f64, t_rs: f64) -> f64 {
+    if steps == 0 {
+        return 0.0;
+    }
+    let k = ((t_rs / dt).ceil() as usize).clamp(1, steps);
+    let p = &f.positions[k - 1];
+    let mut v: f64 = 0.0;
+    for j in 0..NUM_JOINTS {
+        v = v.max(geom::dist3(&p[j], &f.current[j]) / (k as f64 * dt));
+    }
+    v
 }
 
 /// What the trust stage decided for one evaluation.
