@@ -668,10 +668,7 @@ fn garbage_and_hostile_pose_frames_never_let_the_robot_move_faster_than_iso_perm
             hostile_sent += 1;
         }
         rig.watch(Duration::ZERO);
-        let due = period * (i as u32 + 1);
-        if let Some(w) = due.checked_sub(t0.elapsed()) {
-            std::thread::sleep(w);
-        }
+        sleep_until_tick(t0, period, i + 1);
     }
     rig.watch(Duration::from_millis(300));
     let sidecar_alive = rig.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
@@ -785,10 +782,7 @@ fn hostile_frames_claiming_the_person_elsewhere_never_let_a_moving_robot_run_fas
             hostile_at.push(monotonic_ns());
         }
         rig.watch(Duration::ZERO);
-        let due = period * (i as u32 + 1);
-        if let Some(w) = due.checked_sub(t0.elapsed()) {
-            std::thread::sleep(w);
-        }
+        sleep_until_tick(t0, period, i + 1);
     }
     rig.watch(Duration::from_millis(300));
     let sidecar_alive = rig.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
@@ -1012,4 +1006,11 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
     assert_eq!((lost, twice), (0, 0), "every frame answered exactly once");
     assert!(moving > 100, "the robot hardly moved ({moving} cycles): nothing was checked");
     assert_eq!(contacts, 0, "the robot touched the person while moving (min separation {min_moving:.3} m)");
+}
+
+/// Sleeps until tick `n` of a `period` schedule started at `t0` (at once if it is past).
+fn sleep_until_tick(t0: Instant, period: Duration, n: usize) {
+    if let Some(w) = (period * n as u32).checked_sub(t0.elapsed()) {
+        std::thread::sleep(w);
+    }
 }
