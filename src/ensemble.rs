@@ -61,7 +61,8 @@
 
 use crate::model::Model;
 use crate::phase::{
-    AngleWindow, MatchQuality, PAD, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings, dist, to_padded,
+    Acc, AngleWindow, MatchQuality, PAD, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings, cyc_diff, dist,
+    to_padded,
 };
 use crate::skeleton::{self, Angles, NUM_CHANNELS, NUM_JOINTS, Pose};
 
@@ -241,9 +242,7 @@ impl Member {
         for (q, (cd, cp)) in self.cur_d.iter_mut().zip(self.cur_p.iter_mut()).enumerate().take(w) {
             let up = prev(q as isize + delta);
             let d = self.frames.get(phase * PAD..(phase + 1) * PAD).map_or(f32::INFINITY, |r| dist(x, r));
-            let b = if up.0 < diag.0 { up } else { diag };
-            let b = if left.0 < b.0 { left } else { b };
-            let c = (d + b.0, b.1 + 1.0);
+            let c = <(f32, f32) as Acc>::cell(d, diag, up, left);
             (*cd, *cp) = c;
             left = c;
             diag = up;
@@ -262,13 +261,7 @@ impl Member {
             Some((q, d, p)) => {
                 let phase = (start + q) % n;
                 let cost = f64::from(d) / f64::from(p.max(1.0));
-                let quality = if !cost.is_finite() {
-                    MatchQuality::None
-                } else if cost > poor {
-                    MatchQuality::Poor
-                } else {
-                    MatchQuality::Good
-                };
+                let quality = MatchQuality::of(cost, poor);
                 self.seeded = true;
                 self.last =
                     PhaseMatch { index: window - 1 + (phase + 1) % n, phase, cost, quality, relocalized: reloc || !follow };
@@ -292,19 +285,6 @@ struct RefineCtx {
     poor: f64,
     /// The shared matcher re-localised on this frame.
     reloc: bool,
-}
-
-/// Signed cyclic difference `a − b` in `(−n/2, n/2]`.
-#[inline]
-fn cyc_diff(a: usize, b: usize, n: usize) -> isize {
-    let n_i = n.max(1) as isize;
-    let mut d = (a as isize - b as isize) % n_i;
-    if d > n_i / 2 {
-        d -= n_i;
-    } else if d <= -n_i / 2 {
-        d += n_i;
-    }
-    d
 }
 
 /// Global DTW (both ends anchored, symmetric1) of two sequences of padded frames; returns the

@@ -184,6 +184,19 @@ pub enum MatchQuality {
     None,
 }
 
+impl MatchQuality {
+    /// The quality of a match of mean cost `cost` against the threshold `poor_cost`.
+    pub(crate) fn of(cost: f64, poor_cost: f64) -> Self {
+        if !cost.is_finite() {
+            MatchQuality::None
+        } else if cost > poor_cost {
+            MatchQuality::Poor
+        } else {
+            MatchQuality::Good
+        }
+    }
+}
+
 /// One phase match.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhaseMatch {
@@ -317,7 +330,7 @@ pub(crate) fn to_padded(x: &[f64], out: &mut [f32; PAD]) {
 
 /// What a DTW cell accumulates: the cost alone (`f32`, the coarse search) or the cost and the
 /// path length (`(f32, f32)`, the exact matcher, which reports cost per aligned pair).
-trait Acc: Copy {
+pub(crate) trait Acc: Copy {
     /// A cell no path reaches.
     const INF: Self;
     /// The first row: the distance alone (a path may start anywhere).
@@ -484,8 +497,8 @@ fn argmin_finite(values: impl Iterator<Item = f32>) -> Option<(usize, f32)> {
 
 /// Signed cyclic difference `a − b` in `(−n/2, n/2]`.
 #[inline]
-fn cyc_diff(a: usize, b: usize, n: usize) -> isize {
-    let n_i = n as isize;
+pub(crate) fn cyc_diff(a: usize, b: usize, n: usize) -> isize {
+    let n_i = n.max(1) as isize;
     let mut d = (a as isize - b as isize) % n_i;
     if d > n_i / 2 {
         d -= n_i;
@@ -725,13 +738,7 @@ impl PhaseMatcher {
     }
 
     fn quality(&self, cost: f64) -> MatchQuality {
-        if !cost.is_finite() {
-            MatchQuality::None
-        } else if cost > self.settings.poor_cost {
-            MatchQuality::Poor
-        } else {
-            MatchQuality::Good
-        }
+        MatchQuality::of(cost, self.settings.poor_cost)
     }
 
     /// Take in the newest frame of `window` (call once after every push to the window).

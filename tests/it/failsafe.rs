@@ -344,6 +344,15 @@ impl Rig {
     }
 
     /// Stops robot-sim (SIGTERM: it flushes its trace) and returns the whole trace.
+    /// After hostile input: the last flags watched, the sidecar still alive, then [`Rig::finish`].
+    fn finish_with_sidecar_alive(&mut self) -> Vec<Row> {
+        self.watch(Duration::from_millis(300));
+        let alive = self.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
+        let rows = self.finish();
+        assert!(alive, "the sidecar died on hostile input:\n{}", self.sidecar.as_ref().map(Proc::log).unwrap_or_default());
+        rows
+    }
+
     fn finish(&mut self) -> Vec<Row> {
         let robot = self.robot();
         robot.terminate();
@@ -670,10 +679,7 @@ fn garbage_and_hostile_pose_frames_never_let_the_robot_move_faster_than_iso_perm
         rig.watch(Duration::ZERO);
         sleep_until_tick(t0, period, i + 1);
     }
-    rig.watch(Duration::from_millis(300));
-    let sidecar_alive = rig.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
-    let rows = rig.finish();
-    assert!(sidecar_alive, "the sidecar died on hostile input:\n{}", rig.sidecar.as_ref().map(Proc::log).unwrap_or_default());
+    let rows = rig.finish_with_sidecar_alive();
 
     let moving = rows.iter().filter(|r| r.rate > 0.0 || r.max_joint_speed > 0.0).count();
     let fastest = rows.iter().map(|r| r.speed_fraction).fold(0.0, f64::max);
@@ -784,10 +790,7 @@ fn hostile_frames_claiming_the_person_elsewhere_never_let_a_moving_robot_run_fas
         rig.watch(Duration::ZERO);
         sleep_until_tick(t0, period, i + 1);
     }
-    rig.watch(Duration::from_millis(300));
-    let sidecar_alive = rig.sidecar.as_mut().expect("sidecar").child.try_wait().expect("try_wait").is_none();
-    let rows = rig.finish();
-    assert!(sidecar_alive, "the sidecar died on hostile input:\n{}", rig.sidecar.as_ref().map(Proc::log).unwrap_or_default());
+    let rows = rig.finish_with_sidecar_alive();
 
     let mut theta = [0.0; MAX_JOINTS];
     let mut q = [0.0; MAX_JOINTS];
