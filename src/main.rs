@@ -21,7 +21,7 @@ are used, so `forewarn demo` runs from any folder.";
 #[derive(Parser, Debug)]
 #[command(name = "forewarn", version, about, long_about = None, propagate_version = true, after_help = BUNDLED_HELP)]
 struct Cli {
-    /// Log filter (tracing env-filter syntax), e.g. `info`, `forewarn=debug`.
+    /// Log filter: a level, or `target=level` pairs separated by commas, e.g. `info`, `info,forewarn=debug`.
     #[arg(long, global = true, default_value = "info", env = "FOREWARN_LOG")]
     log: String,
     #[command(subcommand)]
@@ -56,8 +56,23 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    let filter: tracing_subscriber::filter::Targets = match cli.log.parse() {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!(
+                "forewarn: --log / FOREWARN_LOG {:?}: {e} (expected a level, or `target=level` pairs separated by commas, e.g. `info,forewarn=debug`)",
+                cli.log
+            );
+            return ExitCode::from(2);
+        }
+    };
+    {
+        use std::io::IsTerminal;
+        use tracing_subscriber::layer::SubscriberExt;
+        use tracing_subscriber::util::SubscriberInitExt;
+        let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_ansi(std::io::stderr().is_terminal());
+        tracing_subscriber::registry().with(fmt).with(filter).init();
+    }
     let result = match cli.command {
         Command::Demo(a) => cli::demo::run(a),
         Command::Run(a) => cli::run::run(a),
