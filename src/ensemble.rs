@@ -61,7 +61,7 @@
 
 use crate::model::Model;
 use crate::phase::{
-    Acc, AngleWindow, MatchQuality, PAD, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings, cyc_diff, dist,
+    AngleWindow, BandRows, MatchQuality, PAD, PhaseError, PhaseMatch, PhaseMatcher, PhaseMode, PhaseSettings, cyc_diff, dist,
     to_padded,
 };
 use crate::skeleton::{self, Angles, NUM_CHANNELS, NUM_JOINTS, Pose};
@@ -125,17 +125,13 @@ struct Member {
     /// Joint positions at integer cycle frames `0 .. n + 2k + 2`, padded to [`PAD`] channels
     /// (`3j + v`): the cycle, then its continuation into the next laps (see
     /// [`Member::position_at`]), so that a replay step is one linear interpolation.
-    table: Vec<f64>,
+    table: Vec<f32>,
     /// Rows of `table`.
     table_rows: usize,
     /// The member's band: start (cycle frame of cell 0), accumulated discounted cost and path
     /// length per cell, whether it holds a path.
     band_start: usize,
-    band_d: Vec<f32>,
-    band_p: Vec<f32>,
-    /// The row being computed (swapped with `band_*` after each step).
-    cur_d: Vec<f32>,
-    cur_p: Vec<f32>,
+    band: BandRows,
     /// B of this member's band (the fast matcher's half-width, narrowed to fit its cycle) and
     /// the cells behind the expected position.
     half: usize,
@@ -167,7 +163,8 @@ impl Member {
             return;
         };
         for c in 0..NUM_CHANNELS {
-            out[c] = a[c] + t * (b[c] - a[c]);
+            let (a, b) = (f64::from(a[c]), f64::from(b[c]));
+            out[c] = a + t * (b - a);
         }
     }
 
@@ -204,58 +201,28 @@ impl Member {
     fn refine(&mut self, x: &[f32; PAD], mapped: usize, ctx: &RefineCtx) {
         let RefineCtx { gamma, window, poor, reloc } = *ctx;
         let n = self.n.max(1);
-        let w = self.band_d.len().min(self.cur_d.len()).min(self.cur_p.len());
+        let w = self.band.width();
         let follow = self.seeded && !reloc && crate::phase::cyclic_distance(self.last.phase, mapped, n) <= self.half;
         let centre = if follow { (self.last.phase + 1) % n } else { mapped % n };
         let start = (centre + n - self.behind % n) % n;
         let delta = cyc_diff(start, self.band_start, n);
         // at least one cell keeps a predecessor: δ in [1 − w, w]
         let overlap = self.seeded && (1 - w as isize..=w as isize).contains(&delta);
-        // state carried into a jump (or a first row: nothing accumulated)
-        let carry = if self.seeded {
+        // a jump (or a first row: nothing accumulated) starts every cell from the best
+        // previous state, discounted
+        let carry = (!overlap).then(|| {
+            if !self.seeded {
+                return (0.0, 0.0);
+            }
             let mut b = (f32::INFINITY, 0.0f32);
-            for (d, p) in self.band_d.iter().zip(&self.band_p) {
+            for (d, p) in self.band.prev_d.iter().zip(&self.band.prev_p) {
                 if *d < b.0 {
                     b = (*d, *p);
                 }
             }
             if b.0.is_finite() { (gamma * b.0, gamma * b.1) } else { (0.0, 0.0) }
-        } else {
-            (0.0, 0.0)
-        };
-        let (prev_d, prev_p) = (&self.band_d, &self.band_p);
-        // previous row in this band's frame: cell q's diagonal predecessor is prev[q + δ − 1],
-        // its vertical one prev[q + δ]
-        let prev = |k: isize| -> (f32, f32) {
-            if !overlap {
-                return carry;
-            }
-            match usize::try_from(k).ok().and_then(|k| Some((*prev_d.get(k)?, *prev_p.get(k)?))) {
-                Some((dd, pp)) => (gamma * dd, gamma * pp),
-                None => (f32::INFINITY, 0.0),
-            }
-        };
-        let mut left = (f32::INFINITY, 0.0f32);
-        let mut best: Option<(usize, f32, f32)> = None;
-        let mut phase = start;
-        let mut diag = prev(delta - 1);
-        for (q, (cd, cp)) in self.cur_d.iter_mut().zip(self.cur_p.iter_mut()).enumerate().take(w) {
-            let up = prev(q as isize + delta);
-            let d = self.frames.get(phase * PAD..(phase + 1) * PAD).map_or(f32::INFINITY, |r| dist(x, r));
-            let c = <(f32, f32) as Acc>::cell(d, diag, up, left);
-            (*cd, *cp) = c;
-            left = c;
-            diag = up;
-            if c.0.is_finite() && best.is_none_or(|(_, bd, _)| c.0 < bd) {
-                best = Some((q, c.0, c.1));
-            }
-            phase += 1;
-            if phase == n {
-                phase = 0;
-            }
-        }
-        std::mem::swap(&mut self.band_d, &mut self.cur_d);
-        std::mem::swap(&mut self.band_p, &mut self.cur_p);
+        });
+        let best = self.band.step(x, &self.frames, n, start, delta, gamma, carry);
         self.band_start = start;
         match best {
             Some((q, d, p)) => {
@@ -351,19 +318,21 @@ fn sample_indices(n: usize, step: usize) -> Vec<usize> {
 }
 
 /// The replay of one member folded into the weighted moments of the displacement from the
-/// anchor (`d_h = P(φ + r h) − P(φ) + g_h·dv`, 32 lanes per step).
+/// anchor (`d_h = P(φ + r h) − P(φ) + g_h·dv`, 32 lanes per step), in f32: eight lanes per
+/// AVX2 operation. For displacements up to a metre the moments' rounding is below 1e-6 m² on
+/// Σw·d²: under 1 mm of spread where the members agree exactly, and 0.03 mm at a 1 cm spread.
 #[allow(clippy::too_many_arguments)] // one member's replay: its state, the step gains, the moments
 #[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 fn replay_into(
-    table: &[f64],
+    table: &[f32],
     phi: f64,
     rate: f64,
-    base: &[f64; PAD],
-    dv: &[f64; PAD],
+    base: &[f32; PAD],
+    dv: &[f32; PAD],
     gain: &[f64],
-    w: f64,
-    m1: &mut [[f64; PAD]],
-    m2: &mut [[f64; PAD]],
+    w: f32,
+    m1: &mut [[f32; PAD]],
+    m2: &mut [[f32; PAD]],
 ) {
     let rows = table.len() / PAD;
     let last = rows.saturating_sub(1);
@@ -371,7 +340,8 @@ fn replay_into(
         let x = (phi + rate * (h + 1) as f64).clamp(0.0, last as f64);
         let i0 = (x as usize).min(last);
         let i1 = (i0 + 1).min(last);
-        let t = x - i0 as f64;
+        let t = (x - i0 as f64) as f32;
+        let g = *g as f32;
         let (Some(a), Some(b)) = (table.get(i0 * PAD..(i0 + 1) * PAD), table.get(i1 * PAD..(i1 + 1) * PAD)) else {
             return;
         };
@@ -403,8 +373,8 @@ pub struct Ensemble {
     sigma_scale: f64,
     /// Weighted first and second moments of the displacement from the anchor per step,
     /// flattened (`3j + v`), padded.
-    m1: Vec<[f64; PAD]>,
-    m2: Vec<[f64; PAD]>,
+    m1: Vec<[f32; PAD]>,
+    m2: Vec<[f32; PAD]>,
     weights: Vec<f64>,
 }
 
@@ -532,7 +502,7 @@ impl Ensemble {
                 };
                 let p = cyc[f.min(n - 1)].as_flattened();
                 for ch in 0..PAD {
-                    table.push(if ch < NUM_CHANNELS { p[ch] + laps as f64 * lap[ch] } else { 0.0 });
+                    table.push(if ch < NUM_CHANNELS { (p[ch] + laps as f64 * lap[ch]) as f32 } else { 0.0 });
                 }
             }
             // the fast matcher's band geometry, narrowed to fit this cycle
@@ -546,10 +516,7 @@ impl Ensemble {
                 table,
                 table_rows: rows(n),
                 band_start: 0,
-                band_d: vec![f32::INFINITY; w],
-                band_p: vec![0.0; w],
-                cur_d: vec![f32::INFINITY; w],
-                cur_p: vec![0.0; w],
+                band: BandRows::new(w),
                 half,
                 behind,
                 seeded: false,
@@ -707,8 +674,7 @@ impl Ensemble {
         }
         self.weights.iter_mut().for_each(|w| *w /= kept);
         // member replays as displacements from the anchor, accumulated as weighted first and
-        // second moments in one pass (displacements are centimetres to a metre, so
-        // Σw·d² − (Σw·d)² loses nothing at the millimetre scale of a spread)
+        // second moments in one pass (f32, see `replay_into` for what the rounding costs)
         let (now_f, prev_f) = (now.as_flattened(), prev.as_flattened());
         for (a, b) in self.m1.iter_mut().zip(self.m2.iter_mut()) {
             *a = [0.0; PAD];
@@ -717,8 +683,8 @@ impl Ensemble {
         let mut base = [0.0; NUM_CHANNELS];
         let mut before = [0.0; NUM_CHANNELS];
         let mut at = [0.0; NUM_CHANNELS];
-        let mut base_p = [0.0; PAD];
-        let mut dv = [0.0; PAD];
+        let mut base_p = [0.0f32; PAD];
+        let mut dv = [0.0f32; PAD];
         for (m, &w) in self.members.iter().zip(&self.weights) {
             if w == 0.0 {
                 continue;
@@ -737,10 +703,10 @@ impl Ensemble {
             }
             // p(t+h) − now = P(φ + r h) − P(φ) + g_h (v_obs − v_ref)
             for ch in 0..NUM_CHANNELS {
-                base_p[ch] = base[ch];
-                dv[ch] = (now_f[ch] - prev_f[ch]) - (base[ch] - before[ch]);
+                base_p[ch] = base[ch] as f32;
+                dv[ch] = ((now_f[ch] - prev_f[ch]) - (base[ch] - before[ch])) as f32;
             }
-            replay_into(&m.table, phi, rate, &base_p, &dv, &self.gain, w, &mut self.m1, &mut self.m2);
+            replay_into(&m.table, phi, rate, &base_p, &dv, &self.gain, w as f32, &mut self.m1, &mut self.m2);
         }
         // weighted mean and pooled per-axis standard deviation
         let c = good as f64;
@@ -748,14 +714,23 @@ impl Ensemble {
         for (s, (a1, a2)) in self.m1.iter().zip(&self.m2).enumerate().take(k) {
             let (Some(po), Some(so)) = (poses.get_mut(s + 1), sigma.get_mut(s + 1)) else { break };
             let floor = self.floor_step_m * (s + 1) as f64;
-            for j in 0..NUM_JOINTS {
-                let mut var = 0.0;
+            // per lane, in f32 vectors: the weighted variance Σw·d² − (Σw·d)², never below 0
+            let mut lane_var = [0.0f32; PAD];
+            for ((lv, &m), &q) in lane_var.iter_mut().zip(a1).zip(a2) {
+                let v = q - m * m;
+                *lv = if v > 0.0 { v } else { 0.0 };
+            }
+            let mut var = [0.0f64; NUM_JOINTS];
+            for (j, vj) in var.iter_mut().enumerate() {
                 for v in 0..3 {
-                    let mean = a1[3 * j + v];
-                    po[j][v] = now_f[3 * j + v] + mean;
-                    var += (a2[3 * j + v] - mean * mean).max(0.0);
+                    po[j][v] = now_f[3 * j + v] + f64::from(a1[3 * j + v]);
+                    *vj += f64::from(lane_var[3 * j + v]);
                 }
-                so[j] = (self.sigma_scale * (var * bessel).sqrt()).max(floor);
+            }
+            // a loop of its own, so that the square roots run two (or four) at a time
+            for (o, vj) in so.iter_mut().zip(&var) {
+                let sd = self.sigma_scale * (vj * bessel).sqrt();
+                *o = if sd > floor { sd } else { floor };
             }
         }
         (bi, best, true)
@@ -909,7 +884,8 @@ mod tests {
         let mut p = [0.0; NUM_CHANNELS];
         for (x, want) in [(0.0, 0.0), (5.5, 0.55), (10.0, 1.0), (12.0, 1.2), (25.0, 2.5)] {
             e.members[0].position_at(x, &mut p);
-            assert!((p[9] - want).abs() < 1e-12, "x = {x}: {} vs {want}", p[9]);
+            // the table holds f32 positions: a few 1e-7 m of rounding at metres
+            assert!((p[9] - want).abs() < 1e-6, "x = {x}: {} vs {want}", p[9]);
         }
     }
 }

@@ -308,16 +308,18 @@ impl AngleWindow {
 }
 
 /// Euclidean distance of two padded frames, f32, eight independent partial sums.
-#[inline]
+#[inline(always)]
 pub(crate) fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 8];
-    for (ca, cb) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
-        for ((s, x), y) in acc.iter_mut().zip(ca).zip(cb) {
-            let d = x - y;
-            *s += d * d;
-        }
+    let Some(b) = b.first_chunk::<PAD>() else { return f32::INFINITY };
+    // lane i sums the squares of channels i, i + 8, i + 16, i + 24 in 8-wide vectors (`wide`:
+    // SSE pairs, AVX where the caller is compiled for it), then the lanes are summed pairwise
+    let mut acc = wide::f32x8::ZERO;
+    for (ca, cb) in a.as_chunks::<8>().0.iter().zip(b.as_chunks::<8>().0) {
+        let d = wide::f32x8::from(*ca) - wide::f32x8::from(*cb);
+        acc += d * d;
     }
-    acc.iter().sum::<f32>().sqrt()
+    let l = acc.to_array();
+    (((l[0] + l[4]) + (l[2] + l[6])) + ((l[1] + l[5]) + (l[3] + l[7]))).sqrt()
 }
 
 #[inline]
@@ -495,6 +497,188 @@ fn argmin_finite(values: impl Iterator<Item = f32>) -> Option<(usize, f32)> {
     best
 }
 
+/// The rows of one banded DTW, allocated once: the previous row, the row being computed, the
+/// previous row shifted into the current band's frame (`w + 1` cells: cell q's diagonal
+/// predecessor is `shift[q]`, its vertical one `shift[q + 1]`) and the current row's distances.
+/// Used by the fast matcher's band ([`PhaseMatcher`]) and by each member of the run-time
+/// ensemble ([`crate::ensemble`]), so both run the same recurrence.
+#[derive(Debug, Clone)]
+pub(crate) struct BandRows {
+    /// Previous row: accumulated discounted cost and path length per cell.
+    pub(crate) prev_d: Vec<f32>,
+    pub(crate) prev_p: Vec<f32>,
+    cur_d: Vec<f32>,
+    cur_p: Vec<f32>,
+    shift_d: Vec<f32>,
+    shift_p: Vec<f32>,
+    /// Per cell: the better of its diagonal and vertical predecessors.
+    pre_d: Vec<f32>,
+    pre_p: Vec<f32>,
+    dists: Vec<f32>,
+}
+
+impl BandRows {
+    /// Rows of `w` cells, no path yet.
+    pub(crate) fn new(w: usize) -> Self {
+        Self {
+            prev_d: vec![f32::INFINITY; w],
+            prev_p: vec![0.0; w],
+            cur_d: vec![f32::INFINITY; w],
+            cur_p: vec![0.0; w],
+            shift_d: vec![f32::INFINITY; w + 1],
+            shift_p: vec![0.0; w + 1],
+            pre_d: vec![f32::INFINITY; w],
+            pre_p: vec![0.0; w],
+            dists: vec![f32::INFINITY; w],
+        }
+    }
+
+    /// Cells per row.
+    pub(crate) fn width(&self) -> usize {
+        self.prev_d.len()
+    }
+
+    /// One row of the band starting at frame `start` of the cyclic sequence `frames` (`n`
+    /// padded frames) for the observed frame `x`; the previous row started `delta` cells
+    /// earlier (`cyc_diff(start, previous start, n)`). Predecessors come from the previous row
+    /// discounted by `gamma` (a cell outside it has none), or, with `carry`, every cell starts
+    /// from that state (a band that jumped). The new row becomes the previous one. Returns the
+    /// cell with the lowest accumulated cost: (cell, cost, path length).
+    ///
+    /// # Allocation
+    /// None.
+    #[allow(clippy::too_many_arguments)] // the frame, the cycle, the band's place, the recurrence
+    pub(crate) fn step(
+        &mut self,
+        x: &[f32; PAD],
+        frames: &[f32],
+        n: usize,
+        start: usize,
+        delta: isize,
+        gamma: f32,
+        carry: Option<(f32, f32)>,
+    ) -> Option<(usize, f32, f32)> {
+        band_dists(x, frames, n, start, &mut self.dists);
+        match carry {
+            Some((cd, cp)) => {
+                self.shift_d.fill(cd);
+                self.shift_p.fill(cp);
+            }
+            None => {
+                // shift[i] = γ · prev[i + δ − 1] where that cell exists
+                let w = self.prev_d.len();
+                let lo = (1 - delta).clamp(0, w as isize + 1) as usize;
+                let hi = (w as isize + 1 - delta).clamp(lo as isize, w as isize + 1) as usize;
+                let src = (lo as isize + delta - 1).max(0) as usize;
+                self.shift_d[..lo].fill(f32::INFINITY);
+                self.shift_p[..lo].fill(0.0);
+                self.shift_d[hi..].fill(f32::INFINITY);
+                self.shift_p[hi..].fill(0.0);
+                for ((sd, sp), (d, p)) in self.shift_d[lo..hi]
+                    .iter_mut()
+                    .zip(&mut self.shift_p[lo..hi])
+                    .zip(self.prev_d.get(src..).unwrap_or(&[]).iter().zip(self.prev_p.get(src..).unwrap_or(&[])))
+                {
+                    (*sd, *sp) = (gamma * d, gamma * p);
+                }
+            }
+        }
+        // `Acc::cell` in two passes: first, for every cell at once, the better of its diagonal
+        // and vertical predecessors (`up < diag` picks up), then the row from left to right,
+        // where only the horizontal predecessor depends on the cell before
+        let preds = self.shift_d.windows(2).zip(self.shift_p.windows(2));
+        for ((md, mp), (sd, sp)) in self.pre_d.iter_mut().zip(self.pre_p.iter_mut()).zip(preds) {
+            let up = sd[1] < sd[0];
+            *md = if up { sd[1] } else { sd[0] };
+            *mp = if up { sp[1] } else { sp[0] };
+        }
+        let mut left: (f32, f32) = <(f32, f32) as Acc>::INF;
+        // the first cell of lowest finite cost (costs are ≥ 0, never NaN)
+        let (mut best_q, mut best_d, mut best_p) = (usize::MAX, f32::INFINITY, 0.0f32);
+        let cells = self.cur_d.iter_mut().zip(self.cur_p.iter_mut()).zip(&self.dists);
+        for (q, (((cd, cp), &d), (&md, &mp))) in cells.zip(self.pre_d.iter().zip(&self.pre_p)).enumerate() {
+            let b = if left.0 < md { left } else { (md, mp) };
+            let c = (d + b.0, b.1 + 1.0);
+            (*cd, *cp) = c;
+            left = c;
+            if c.0 < best_d {
+                (best_q, best_d, best_p) = (q, c.0, c.1);
+            }
+        }
+        let best = (best_q != usize::MAX).then_some((best_q, best_d, best_p));
+        std::mem::swap(&mut self.prev_d, &mut self.cur_d);
+        std::mem::swap(&mut self.prev_p, &mut self.cur_p);
+        best
+    }
+}
+
+/// Distances of `x` to `out.len()` consecutive frames of the cyclic sequence `frames` (`n`
+/// padded frames) from frame `start`, wrapping; +inf past the end of `frames`. With AVX (run-time
+/// check) in 256-bit vectors, otherwise [`dist`]'s portable vectors: the same lanes summed in
+/// the same order, no fused multiply-add, so both give the same bits.
+fn band_dists(x: &[f32; PAD], frames: &[f32], n: usize, start: usize, out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX (checked on the line above).
+        #[allow(unsafe_code)]
+        unsafe {
+            band_dists_avx(x, frames, n, start, out)
+        };
+        return;
+    }
+    let n = n.max(1);
+    let mut phase = start % n;
+    for o in out.iter_mut() {
+        *o = frames.get(phase * PAD..(phase + 1) * PAD).map_or(f32::INFINITY, |r| dist(x, r));
+        phase += 1;
+        if phase == n {
+            phase = 0;
+        }
+    }
+}
+
+/// [`band_dists`] in AVX: `x` held in four 256-bit registers, one row of four loads per cell.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn band_dists_avx(x: &[f32; PAD], frames: &[f32], n: usize, start: usize, out: &mut [f32]) {
+    use std::arch::x86_64::{
+        __m256, _mm_add_ps, _mm_add_ss, _mm_cvtss_f32, _mm_movehdup_ps, _mm_movehl_ps, _mm256_add_ps, _mm256_castps256_ps128,
+        _mm256_extractf128_ps, _mm256_mul_ps, _mm256_setzero_ps, _mm256_sub_ps,
+    };
+    // loads through `[f32; 8]` values (safe; compiled to unaligned vector loads)
+    let load = |c: &[f32; 8]| -> __m256 {
+        // SAFETY: `[f32; 8]` and `__m256` have the same size, and every bit pattern is valid for both.
+        #[allow(unsafe_code)]
+        unsafe {
+            std::mem::transmute::<[f32; 8], __m256>(*c)
+        }
+    };
+    let (xc, _) = x.as_chunks::<8>();
+    let xa: [__m256; PAD / 8] = std::array::from_fn(|k| load(&xc[k]));
+    let n = n.max(1);
+    let mut phase = start % n;
+    for o in out.iter_mut() {
+        *o = match frames.get(phase * PAD..(phase + 1) * PAD) {
+            Some(r) => {
+                let mut acc = _mm256_setzero_ps();
+                for (xk, rk) in xa.iter().zip(r.as_chunks::<8>().0) {
+                    let d = _mm256_sub_ps(*xk, load(rk));
+                    acc = _mm256_add_ps(acc, _mm256_mul_ps(d, d));
+                }
+                // (l0 + l4, l1 + l5, l2 + l6, l3 + l7), then ((l0+l4) + (l2+l6)) + ((l1+l5) + (l3+l7))
+                let h = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps::<1>(acc));
+                let h2 = _mm_add_ps(h, _mm_movehl_ps(h, h));
+                _mm_cvtss_f32(_mm_add_ss(h2, _mm_movehdup_ps(h2))).sqrt()
+            }
+            None => f32::INFINITY,
+        };
+        phase += 1;
+        if phase == n {
+            phase = 0;
+        }
+    }
+}
+
 /// Signed cyclic difference `a − b` in `(−n/2, n/2]`.
 #[inline]
 pub(crate) fn cyc_diff(a: usize, b: usize, n: usize) -> isize {
@@ -550,13 +734,7 @@ pub struct PhaseMatcher {
     gamma: f32,
     band_start: usize,
     band_seeded: bool,
-    prev_d: Vec<f32>,
-    prev_p: Vec<f32>,
-    cur_d: Vec<f32>,
-    cur_p: Vec<f32>,
-    /// The previous band row shifted into the current band's frame, `w + 1` cells.
-    shift_d: Vec<f32>,
-    shift_p: Vec<f32>,
+    band: BandRows,
     band_match: PhaseMatch,
     relocalized: bool,
     since_reloc: usize,
@@ -659,12 +837,7 @@ impl PhaseMatcher {
             gamma: (1.0 - 1.0 / s.memory as f64) as f32,
             band_start: 0,
             band_seeded: false,
-            prev_d: vec![f32::INFINITY; w],
-            prev_p: vec![0.0; w],
-            cur_d: vec![f32::INFINITY; w],
-            cur_p: vec![0.0; w],
-            shift_d: vec![f32::INFINITY; w + 1],
-            shift_p: vec![0.0; w + 1],
+            band: BandRows::new(w),
             band_match: PhaseMatch::NONE,
             relocalized: false,
             since_reloc: 0,
@@ -825,41 +998,8 @@ impl PhaseMatcher {
     fn band_step(&mut self, x: &[f32; PAD], start: usize) {
         let n = self.n;
         let delta = cyc_diff(start, self.band_start, n);
-        let gamma = self.gamma;
-        // the previous row in this band's frame, discounted: shifted[i] = γ · prev[i + delta − 1]
-        // (cell q's diagonal predecessor is shifted[q], its vertical one shifted[q + 1])
-        for (i, (sd, sp)) in self.shift_d.iter_mut().zip(self.shift_p.iter_mut()).enumerate() {
-            let src = usize::try_from(i as isize + delta - 1).ok();
-            match src.and_then(|k| Some((*self.prev_d.get(k)?, *self.prev_p.get(k)?))) {
-                Some((d, p)) => (*sd, *sp) = (gamma * d, gamma * p),
-                None => (*sd, *sp) = (f32::INFINITY, 0.0),
-            }
-        }
-        let mut left: (f32, f32) = <(f32, f32) as Acc>::INF;
-        let mut best: Option<(usize, f32, f32)> = None;
-        let mut phase = start % n;
-        let cells = self.cur_d.iter_mut().zip(self.cur_p.iter_mut());
-        let preds = self.shift_d.windows(2).zip(self.shift_p.windows(2));
-        for (q, ((cd, cp), (sd, sp))) in cells.zip(preds).enumerate() {
-            let e = self.window + phase;
-            let d = match self.ext.get(e * PAD..(e + 1) * PAD) {
-                Some(r) => dist(x, r),
-                None => f32::INFINITY,
-            };
-            // earlier rows are discounted; the horizontal predecessor is in this row
-            let c = <(f32, f32) as Acc>::cell(d, (sd[0], sp[0]), (sd[1], sp[1]), left);
-            (*cd, *cp) = c;
-            left = c;
-            if c.0.is_finite() && best.is_none_or(|(_, b, _)| c.0 < b) {
-                best = Some((q, c.0, c.1));
-            }
-            phase += 1;
-            if phase == n {
-                phase = 0;
-            }
-        }
-        std::mem::swap(&mut self.prev_d, &mut self.cur_d);
-        std::mem::swap(&mut self.prev_p, &mut self.cur_p);
+        let frames = self.ext.get(self.window * PAD..).unwrap_or(&[]);
+        let best = self.band.step(x, frames, n, start % n, delta, self.gamma, None);
         self.band_start = start;
         self.band_match = match best {
             Some((q, d, p)) => {
@@ -948,7 +1088,7 @@ impl PhaseMatcher {
                 if f == 0.0 { d0 } else { d0 + f * (d1 - d0) }
             };
             let d = d * scale;
-            if let (Some(pd), Some(pp)) = (self.prev_d.get_mut(q), self.prev_p.get_mut(q)) {
+            if let (Some(pd), Some(pp)) = (self.band.prev_d.get_mut(q), self.band.prev_p.get_mut(q)) {
                 *pd = d;
                 *pp = if d.is_finite() { memory } else { 0.0 };
             }
@@ -1160,6 +1300,36 @@ mod tests {
             let r = pm.current();
             assert_eq!(r.quality, MatchQuality::Poor, "{mode:?}: {r:?}");
         }
+    }
+
+    #[test]
+    fn band_distances_equal_the_portable_distance_bit_for_bit() {
+        // frames of mixed magnitudes (the sums round differently in another order), a band
+        // that wraps past the cycle's end, and a sequence shorter than the band
+        let n = 37;
+        let mut frames = vec![0.0f32; n * PAD];
+        let mut v = 0.37f32;
+        for (i, f) in frames.iter_mut().enumerate() {
+            v = (v * 3.7 + 0.11).fract();
+            *f = if i % PAD < NUM_CHANNELS { (v - 0.5) * [1e-3, 1.0, 30.0][i % 3] } else { 0.0 };
+        }
+        let mut x = [0.0f32; PAD];
+        x[..NUM_CHANNELS].copy_from_slice(&frames[5 * PAD..5 * PAD + NUM_CHANNELS]);
+        x[0] += 0.25;
+        let mut out = vec![0.0f32; 20];
+        band_dists(&x, &frames, n, 30, &mut out);
+        for (q, d) in out.iter().enumerate() {
+            let f = (30 + q) % n;
+            let want = dist(&x, &frames[f * PAD..(f + 1) * PAD]);
+            assert_eq!(d.to_bits(), want.to_bits(), "cell {q} (frame {f}): {d} vs {want}");
+        }
+        // the portable distance is the Euclidean one (to f32 rounding)
+        let f = 33;
+        let exact: f64 = (0..PAD).map(|c| f64::from(x[c] - frames[f * PAD + c]).powi(2)).sum::<f64>().sqrt();
+        assert!((f64::from(out[3]) - exact).abs() <= 1e-5 * exact.max(1.0), "{} vs {exact}", out[3]);
+        // frames past the end of a short sequence are infinitely far
+        band_dists(&x, &frames[..3 * PAD], n, 1, &mut out[..4]);
+        assert!(out[0].is_finite() && out[1].is_finite() && out[2].is_infinite() && out[3].is_infinite(), "{:?}", &out[..4]);
     }
 
     #[test]
