@@ -46,14 +46,14 @@
 //! # Cost
 //! Per slot: the shared matcher's step (one band of `2B + 1` distances, a coarse row every
 //! `coarse_step` slots, its coarse search), then per member one banded step (`2B + 1`
-//! distances of 30 channels; no coarse rows or searches of its own); per forecast and member
-//! with at least [`MIN_WEIGHT_SHARE`] of the weight, `k` interpolated poses from a
-//! precomputed position table folded into weighted moments (AVX2 when available).
-//! `benches/predict.rs` (nine members at the paper's settings, 2026-12-23, benches/README.md):
-//! `predict/step_ensemble` is 4.4× the seed's `predict/step` in thread CPU (50.6 against
-//! 11.6 µs on a loaded 2-core machine; main's nine full matchers 64.8 against 12.1 µs, 5.35×,
-//! in the same session). The target
-//! of ≤ 2× is not met: the members' bands are two fifths of the step, the replays a quarter.
+//! distances of 30 channels, the same [`crate::phase::BandRows`] step as the shared matcher's;
+//! no coarse rows or searches of its own); per forecast and member with at least
+//! [`MIN_WEIGHT_SHARE`] of the weight, `k` interpolated poses from a precomputed f32 position
+//! table folded into weighted f32 moments (AVX2 when available).
+//! `benches/predict.rs` (nine members at the paper's settings, 2026-12-24, benches/README.md):
+//! `predict/step_ensemble` is 1.8–2.1× the seed's `predict/step` in thread CPU (21–22 against
+//! 10.2–11.6 µs, quiet 2-core machine, three runs; 3.6–4.4× before in the same session). The
+//! replays are a quarter of the step, the ten band steps another quarter.
 //!
 //! # Allocation
 //! Everything in [`Ensemble::new`]; `observe`, `forecast` and `reset` allocate nothing and
