@@ -203,22 +203,11 @@ pub fn min_distance_link(human: &HumanShapes, cap: &Capsule, taper_tol: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::Vec3;
-
-    struct Rng(u64);
-    impl Rng {
-        fn f(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn v(&mut self, s: f64) -> Vec3 {
-            [(self.f() - 0.5) * s, (self.f() - 0.5) * s, (self.f() - 0.5) * s]
-        }
-    }
+    use crate::geom::test_rng::Rng;
 
     #[test]
     fn cone_capsule_is_a_lower_bound_within_the_taper_tolerance() {
-        let mut r = Rng(11);
+        let mut r = Rng::new(11);
         for i in 0..600 {
             let cone = LimbCone { a: r.v(1.0), b: r.v(1.0), ra: 0.02 + 0.1 * r.f(), rb: 0.02 + 0.1 * r.f() };
             let cap = Capsule { a: r.v(1.0), b: r.v(1.0), r: 0.03 + 0.05 * r.f() };

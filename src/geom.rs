@@ -323,20 +323,32 @@ impl Aabb {
     }
 }
 
+/// The geometry tests' seeded random numbers (ChaCha8, as every seeded stream of the project's
+/// own code but the synthetic generator and the test kit, whose figures rest on their streams).
 #[cfg(test)]
-mod tests {
-    use super::*;
+pub(crate) mod test_rng {
+    use super::Vec3;
 
-    struct Rng(u64);
+    pub(crate) struct Rng(rand_chacha::ChaCha8Rng);
     impl Rng {
-        fn f(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        pub(crate) fn new(seed: u64) -> Self {
+            Rng(rand::SeedableRng::seed_from_u64(seed))
         }
-        fn v(&mut self, s: f64) -> Vec3 {
+        /// Uniform in [0, 1).
+        pub(crate) fn f(&mut self) -> f64 {
+            rand::Rng::random(&mut self.0)
+        }
+        /// A vector with every coordinate uniform in [−s/2, s/2).
+        pub(crate) fn v(&mut self, s: f64) -> Vec3 {
             [(self.f() - 0.5) * s, (self.f() - 0.5) * s, (self.f() - 0.5) * s]
         }
     }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_rng::Rng;
+    use super::*;
 
     fn brute_seg_seg(p1: &Vec3, q1: &Vec3, p2: &Vec3, q2: &Vec3, n: usize) -> f64 {
         let mut best = f64::INFINITY;
@@ -350,7 +362,7 @@ mod tests {
 
     #[test]
     fn segment_distance_never_exceeds_sampling() {
-        let mut r = Rng(7);
+        let mut r = Rng::new(7);
         for i in 0..3000 {
             let p1 = r.v(1.0);
             let mut q1 = r.v(1.0);
@@ -373,7 +385,7 @@ mod tests {
 
     #[test]
     fn aabb_gap_is_a_lower_bound() {
-        let mut r = Rng(3);
+        let mut r = Rng::new(3);
         for _ in 0..500 {
             let x = Capsule { a: r.v(2.0), b: r.v(2.0), r: 0.1 * r.f() };
             let y = Capsule { a: r.v(2.0), b: r.v(2.0), r: 0.1 * r.f() };
@@ -388,7 +400,7 @@ mod tests {
 
     #[test]
     fn outward_rounding_never_shrinks() {
-        let mut r = Rng(9);
+        let mut r = Rng::new(9);
         for _ in 0..2000 {
             let x = (r.f() - 0.5) * 10.0;
             assert!(f32_down(x) as f64 <= x && f32_up(x) as f64 >= x);

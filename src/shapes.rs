@@ -542,15 +542,7 @@ fn r_finite(b: &Aabb) -> bool {
 mod tests {
     use super::*;
 
-    struct Rng(rand_chacha::ChaCha8Rng);
-    impl Rng {
-        fn new(seed: u64) -> Self {
-            Rng(rand::SeedableRng::seed_from_u64(seed))
-        }
-        fn f(&mut self) -> f64 {
-            rand::Rng::random(&mut self.0)
-        }
-    }
+    use crate::geom::test_rng::Rng;
 
     #[test]
     fn support_matches_sampling_of_the_hull() {
