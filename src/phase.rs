@@ -312,7 +312,7 @@ impl AngleWindow {
 pub(crate) fn dist(a: &[f32; PAD], b: &[f32]) -> f32 {
     let Some(b) = b.first_chunk::<PAD>() else { return f32::INFINITY };
     // lane i sums the squares of channels i, i + 8, i + 16, i + 24 in 8-wide vectors (`wide`:
-    // SSE pairs, AVX where the caller is compiled for it), then the lanes are summed pairwise
+    // two SSE registers in a baseline x86-64 build), then the lanes are summed pairwise
     let mut acc = wide::f32x8::ZERO;
     for (ca, cb) in a.as_chunks::<8>().0.iter().zip(b.as_chunks::<8>().0) {
         let d = wide::f32x8::from(*ca) - wide::f32x8::from(*cb);
