@@ -42,8 +42,9 @@
 //!
 //! [run]
 //! wake = "spin-before-frame"   # or "event"
-//! wake_lead_us = 300
-//! spin_us = 700
+//! wake_lead_us = 600           # room for the rehearsal (≈ 0.1 ms) before the frame
+//! spin_us = 1000
+//! rehearse = true              # answer with the state copy rehearsed at the wake-up
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -189,11 +190,15 @@ pub struct RawRun {
     /// With `spin-before-frame`: spin at most this long for the frame before falling back to
     /// the blocking wait, µs.
     pub spin_us: u64,
+    /// With `spin-before-frame`: keep a second copy of each person's stage state, bring it up
+    /// to date at the wake-up before the frame and answer the frame with it
+    /// ([`crate::pipeline`], "Rehearsal").
+    pub rehearse: bool,
 }
 
 impl Default for RawRun {
     fn default() -> Self {
-        Self { wake: WakeMode::SpinBeforeFrame, wake_lead_us: 300, spin_us: 700 }
+        Self { wake: WakeMode::SpinBeforeFrame, wake_lead_us: 600, spin_us: 1000, rehearse: true }
     }
 }
 
@@ -218,6 +223,8 @@ pub struct WakeSettings {
     pub lead: Duration,
     /// Spin at most this long.
     pub spin: Duration,
+    /// Rehearse before the frame (`run.rehearse`; with `spin-before-frame` only).
+    pub rehearse: bool,
 }
 
 /// The configuration file as read, before checking.
@@ -356,6 +363,9 @@ pub struct Overrides {
     /// `run.spin_us`.
     #[arg(long, value_name = "US")]
     pub spin_us: Option<u64>,
+    /// `run.rehearse`: `true` or `false`.
+    #[arg(long, value_name = "BOOL")]
+    pub rehearse: Option<bool>,
 }
 
 /// Checked settings of the sidecar.
@@ -512,6 +522,9 @@ impl RawConfig {
         if let Some(v) = o.spin_us {
             self.run.spin_us = v;
         }
+        if let Some(v) = o.rehearse {
+            self.run.rehearse = v;
+        }
     }
 
     /// Checks every value and builds [`Settings`].
@@ -578,7 +591,12 @@ impl RawConfig {
         let stats = float_in("log.stats_interval_s", self.log.stats_interval_s, 0.1, 86_400.0)?;
         let lead = int_in("run.wake_lead_us", self.run.wake_lead_us, 0, 10_000)?;
         let spin = int_in("run.spin_us", self.run.spin_us, 0, 10_000)?;
-        let wake = WakeSettings { mode: self.run.wake, lead: Duration::from_micros(lead), spin: Duration::from_micros(spin) };
+        let wake = WakeSettings {
+            mode: self.run.wake,
+            lead: Duration::from_micros(lead),
+            spin: Duration::from_micros(spin),
+            rehearse: self.run.rehearse && self.run.wake == WakeMode::SpinBeforeFrame,
+        };
         if let Err(e) = self.hazard.validate() {
             return Err(invalid("hazard", e.to_string(), "see the [hazard] keys in the README"));
         }

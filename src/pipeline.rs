@@ -21,6 +21,29 @@
 //! `POSE_STALE` for [`NO_PERSON`]: no pose input at all is a hazard, never silence.
 //! No robot state (`robot = None`) always gives `STOP` + [`reason::ROBOT_STATE_STALE`].
 //!
+//! # Rehearsal ([`Pipeline::rehearse`], `run.rehearse`)
+//! A frame that comes after 16.7 ms of idling costs the stages about twice what the same frame
+//! costs back to back (docs/latency.md): their code, the model's tables and above all the
+//! person's own state (windows, bands, horizon buffers) have left the caches. Running the same
+//! code on another copy of the state warms the first two only; warming the state itself needs
+//! that state. With rehearsal on ([`PipelineBuilder::rehearsal`]) every slot keeps a **second
+//! copy** of its stages, one event (frame or heartbeat evaluation) behind the live one: the run
+//! loop calls [`Pipeline::rehearse`] shortly before the next frame is due, which replays the
+//! missed events on the copy — the same inputs, the same order, so the copy ends in exactly the
+//! state of the live one — and the frame is then answered by the copy just rehearsed, warm,
+//! while the other becomes the one behind. The roles swap on every frame that finds the copy up
+//! to date; a frame that does not (no rehearsal in time) is answered by the live copy as
+//! without rehearsal, and the copy replays the older events after the answer is out
+//! ([`Pipeline::catch_up`]).
+//!
+//! The replay is also a check: it recomputes each answer the live copy gave and compares the
+//! decision (level, reasons, masks, distances, bit for bit). A difference can only come from a
+//! fault (nondeterminism, corrupted memory) and is counted
+//! ([`PipelineCounters::rehearsal_mismatches`]); that slot's copy is then no longer used until
+//! the slot is reset. A copy is never more than [`REHEARSAL_QUEUE`] events behind: at that
+//! depth (a burst of queued frames) the oldest is replayed when the next is recorded. Cost:
+//! twice the stage state per slot and twice the compute, the second off the frame's path.
+//!
 //! # Cost and allocation
 //! [`PipelineBuilder::build`] allocates every buffer (slots, forecasts, predictor and hazard
 //! state). The slots are a `Vec` of exactly `max_people` (≤ [`MAX_PEOPLE`]) entries made once
@@ -41,6 +64,9 @@ use crate::predict::{Predictor, PredictorSettings};
 use crate::robot::RobotModel;
 use crate::skeleton::NUM_JOINTS;
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotState, reason};
+
+/// Events a slot's second copy may fall behind before it is given up (see "Rehearsal").
+pub const REHEARSAL_QUEUE: usize = 4;
 
 /// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
 pub const NO_PERSON: u32 = u32::MAX;
@@ -144,6 +170,13 @@ impl<'m> PipelineBuilder<'m> {
         self
     }
 
+    /// Rehearsal on or off (see the module doc; off by default, `forewarn run` takes it from
+    /// `run.rehearse`).
+    pub fn rehearsal(mut self, on: bool) -> Self {
+        self.pipeline.rehearsal = on;
+        self
+    }
+
     /// The robot model (else it is loaded from the settings' robot file, else the bundled
     /// UR5e file).
     pub fn robot(mut self, robot: RobotModel) -> Self {
@@ -164,11 +197,13 @@ impl<'m> PipelineBuilder<'m> {
                 RobotModel::load(&path)?
             }
         };
+        // one predictor and engine built, the others cloned from them: the model's read-only
+        // tables (coefficients, references, the ensemble's cycles) are shared, not copied
+        let predictor = Predictor::new(self.model, &self.predictor)?;
+        let hazard = HazardEngine::new(robot, self.hazard)?;
         let n = self.pipeline.max_people.clamp(1, MAX_PEOPLE);
-        let mut stages = Vec::with_capacity(n);
-        for _ in 0..n {
-            stages.push((Predictor::new(self.model, &self.predictor)?, HazardEngine::new(robot.clone(), self.hazard.clone())?));
-        }
+        let copies = if self.pipeline.rehearsal { 2 } else { 1 };
+        let stages = (0..n * copies).map(|_| (predictor.clone(), hazard.clone())).collect();
         Ok(Pipeline::from_pairs(self.pipeline, stages))
     }
 }
@@ -208,6 +243,8 @@ pub struct PipelineSettings {
     pub person_forget: Duration,
     /// Compute time above this sets `INTERNAL_OVERRUN`.
     pub frame_budget: Duration,
+    /// A second, rehearsed copy of each slot's stages (see the module doc).
+    pub rehearsal: bool,
 }
 
 impl From<&Settings> for PipelineSettings {
@@ -218,6 +255,7 @@ impl From<&Settings> for PipelineSettings {
             heartbeat_period: s.heartbeat_period,
             person_forget: s.person_forget,
             frame_budget: s.frame_budget,
+            rehearsal: false,
         }
     }
 }
@@ -230,6 +268,7 @@ impl Default for PipelineSettings {
             heartbeat_period: Duration::from_millis(50),
             person_forget: Duration::from_secs(10),
             frame_budget: Duration::from_millis(1),
+            rehearsal: false,
         }
     }
 }
@@ -253,6 +292,15 @@ pub struct PipelineCounters {
     pub stale_heartbeats: u64,
     /// People forgotten after `person_forget`.
     pub people_forgotten: u64,
+    /// Events replayed on the second copies ([`Pipeline::rehearse`]).
+    pub rehearsed: u64,
+    /// Frames answered by a just-rehearsed copy.
+    pub rehearsed_answers: u64,
+    /// Replayed answers that differed from the live one's (a fault; that copy is given up).
+    pub rehearsal_mismatches: u64,
+    /// Replays made when an event was recorded, because the copy was [`REHEARSAL_QUEUE`]
+    /// events behind (after the frame's compute time, before its answer is published).
+    pub rehearsal_forced: u64,
     /// Largest compute time of a frame, ns.
     pub max_compute_ns: u64,
 }
@@ -266,9 +314,94 @@ struct Slot<F, H> {
     last_out_ns: u64,
     last_pose_seq: u64,
     last_pose_stamp_ns: u64,
+    /// The live stages (boxed: the roles swap by pointer).
+    stages: Box<Stages<F, H>>,
+    /// The rehearsed copy, if rehearsal is on.
+    copy: Option<Box<Rehearsed<F, H>>>,
+    flags: HazardFlags,
+}
+
+struct Stages<F, H> {
     predictor: F,
     hazard: H,
-    flags: HazardFlags,
+}
+
+/// A slot's second copy of its stages and the events it has not replayed yet.
+struct Rehearsed<F, H> {
+    stages: Box<Stages<F, H>>,
+    behind: heapless::Deque<Event, REHEARSAL_QUEUE>,
+    /// False once given up (a mismatch, or too far behind) until the slot is reset.
+    usable: bool,
+    scratch: HazardFlags,
+}
+
+/// What the live stages did: a frame step, or a heartbeat's evaluation of the last forecast,
+/// with the decision they answered.
+struct Event {
+    frame: Option<PoseFrame>,
+    robot: Option<RobotState>,
+    now_ns: u64,
+    answer: HazardFlags,
+}
+
+impl<F: ForecastStage, H: HazardStage> Rehearsed<F, H> {
+    /// Notes an event of the live stages. A copy [`REHEARSAL_QUEUE`] events behind (a burst
+    /// of queued frames, or no rehearsal for a while) first replays its oldest one, here.
+    fn record(&mut self, counters: &mut PipelineCounters, event: Event) {
+        if !self.usable {
+            return;
+        }
+        if self.behind.is_full() {
+            counters.rehearsal_forced += 1;
+            self.replay_one(counters);
+        }
+        if self.behind.push_back(event).is_err() {
+            // unreachable: there is room now (or the replay gave the copy up and cleared it)
+            self.usable = false;
+            self.behind.clear();
+        }
+    }
+
+    /// Replays the oldest event; false when there is none (or the copy is given up).
+    fn replay_one(&mut self, counters: &mut PipelineCounters) -> bool {
+        if !self.usable {
+            return false;
+        }
+        let Some(ev) = self.behind.pop_front() else { return false };
+        let st = &mut *self.stages;
+        let out = &mut self.scratch;
+        *out = HazardFlags::default();
+        let forecast = match &ev.frame {
+            Some(frame) => st.predictor.step(frame, ev.now_ns),
+            None => st.predictor.forecast(),
+        };
+        st.hazard.evaluate(forecast, ev.robot.as_ref(), ev.now_ns, out);
+        finish(out, ev.answer.person, ev.answer.pose_seq, ev.answer.pose_stamp_ns, forecast, ev.robot.as_ref());
+        if ev.frame.is_none() {
+            out.reasons |= reason::HEARTBEAT;
+        }
+        counters.rehearsed += 1;
+        if !same_decision(out, &ev.answer) {
+            counters.rehearsal_mismatches += 1;
+            self.usable = false;
+            self.behind.clear();
+        }
+        true
+    }
+}
+
+/// Whether two answers carry the same decision, bit for bit (the floats by their bits, so that
+/// two NaNs compare equal and 0.0 and −0.0 do not); the compute time and the overrun bit are
+/// not part of it.
+fn same_decision(a: &HazardFlags, b: &HazardFlags) -> bool {
+    let r = |f: &HazardFlags| f.reasons & !reason::INTERNAL_OVERRUN;
+    let ints =
+        |f: &HazardFlags| [f.pose_seq, f.pose_stamp_ns, f.robot_seq, u64::from(f.person), u64::from(f.level), u64::from(r(f))];
+    let masks = |f: &HazardFlags| [f.joints, f.limbs, f.links, f.phase_index, f.model_index];
+    let floats = |f: &HazardFlags| {
+        [f.min_separation_m, f.protective_distance_m, f.time_to_contact_s, f.speed_scale, f.match_cost, f.phase].map(f32::to_bits)
+    };
+    ints(a) == ints(b) && masks(a) == masks(b) && floats(a) == floats(b)
 }
 
 /// Predict + hazard for up to `max_people` people. Build with [`PipelineBuilder`] (the real
@@ -300,17 +433,33 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     /// A pipeline whose slots get their stages from `make` (called `max_people` times, at
     /// most [`MAX_PEOPLE`]). Allocates; call once at start-up.
     pub fn from_stages(settings: PipelineSettings, mut make: impl FnMut() -> (F, H)) -> Self {
-        let n = settings.max_people.clamp(1, MAX_PEOPLE);
+        let n = settings.max_people.clamp(1, MAX_PEOPLE) * if settings.rehearsal { 2 } else { 1 };
         Self::from_pairs(settings, (0..n).map(|_| make()).collect())
     }
 
-    /// A pipeline with one slot per stage pair (`max_people` = `pairs.len()`, at least one
-    /// pair expected; with none, every frame is a capacity refusal; pairs beyond
-    /// [`MAX_PEOPLE`] are dropped).
+    /// A pipeline with one slot per stage pair — with `settings.rehearsal`, per two pairs, the
+    /// second the slot's rehearsed copy — (`max_people` = the number of slots, at least one
+    /// expected; with none, every frame is a capacity refusal; slots beyond [`MAX_PEOPLE`] are
+    /// dropped). The pairs of a slot must start in the same state.
     pub fn from_pairs(settings: PipelineSettings, pairs: Vec<(F, H)>) -> Self {
-        let n = pairs.len().min(MAX_PEOPLE);
+        let per = if settings.rehearsal { 2 } else { 1 };
+        let n = (pairs.len() / per).min(MAX_PEOPLE);
         let mut slots = Vec::with_capacity(n);
-        for (predictor, hazard) in pairs.into_iter().take(n) {
+        let mut pairs = pairs.into_iter();
+        for _ in 0..n {
+            let Some((predictor, hazard)) = pairs.next() else { break };
+            let copy = if settings.rehearsal {
+                pairs.next().map(|(predictor, hazard)| {
+                    Box::new(Rehearsed {
+                        stages: Box::new(Stages { predictor, hazard }),
+                        behind: heapless::Deque::new(),
+                        usable: true,
+                        scratch: HazardFlags::default(),
+                    })
+                })
+            } else {
+                None
+            };
             slots.push(Slot {
                 active: false,
                 person: 0,
@@ -318,8 +467,8 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 last_out_ns: 0,
                 last_pose_seq: 0,
                 last_pose_stamp_ns: 0,
-                predictor,
-                hazard,
+                stages: Box::new(Stages { predictor, hazard }),
+                copy,
                 flags: HazardFlags::default(),
             });
         }
@@ -355,8 +504,14 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         }
         let i = self.slots.iter().position(|s| !s.active)?;
         let s = self.slots.get_mut(i)?;
-        s.predictor.reset();
-        s.hazard.reset();
+        s.stages.predictor.reset();
+        s.stages.hazard.reset();
+        if let Some(c) = s.copy.as_deref_mut() {
+            c.stages.predictor.reset();
+            c.stages.hazard.reset();
+            c.behind.clear();
+            c.usable = true;
+        }
         s.active = true;
         s.person = person;
         s.flags = HazardFlags::default();
@@ -398,10 +553,19 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         slot.last_out_ns = now_ns;
         slot.last_pose_seq = frame.seq;
         slot.last_pose_stamp_ns = frame.stamp_ns;
-        let forecast = slot.predictor.step(frame, now_ns);
+        // a copy that has replayed everything is in the live stages' state, and warm: it answers
+        if let Some(c) = slot.copy.as_deref_mut()
+            && c.usable
+            && c.behind.is_empty()
+        {
+            std::mem::swap(&mut slot.stages, &mut c.stages);
+            counters.rehearsed_answers += 1;
+        }
+        let st = &mut *slot.stages;
+        let forecast = st.predictor.step(frame, now_ns);
         let out = &mut slot.flags;
         *out = HazardFlags::default();
-        slot.hazard.evaluate(forecast, robot, now_ns, out);
+        st.hazard.evaluate(forecast, robot, now_ns, out);
         finish(out, frame.person, frame.seq, frame.stamp_ns, forecast, robot);
         if robot.is_none() {
             counters.robot_missing += 1;
@@ -417,13 +581,54 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         if let Some(c) = counters.per_level.get_mut(lvl) {
             *c += 1;
         }
+        // the other copy is now this frame behind
+        if let Some(c) = slot.copy.as_deref_mut() {
+            c.record(counters, Event { frame: Some(*frame), robot: robot.copied(), now_ns, answer: slot.flags });
+        }
         &slot.flags
+    }
+
+    /// Replays, on each slot's second copy (rehearsal on, see the module doc), the events it
+    /// has not replayed yet, oldest first, starting none after `until_ns` (CLOCK_MONOTONIC):
+    /// the run loop calls it when it wakes before a due frame, with `until_ns` early enough
+    /// for the frame not to wait. Returns the events replayed (0 with rehearsal off).
+    ///
+    /// # Allocation
+    /// None.
+    pub fn rehearse(&mut self, until_ns: u64) -> usize {
+        let mut n = 0;
+        for slot in self.slots.iter_mut().filter(|s| s.active) {
+            let Some(c) = slot.copy.as_deref_mut() else { continue };
+            while monotonic_ns() < until_ns && c.replay_one(&mut self.counters) {
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Replays on each second copy all but its newest missed event, so that the next
+    /// [`Pipeline::rehearse`] has one replay to do: the run loop calls it after answering a
+    /// burst of frames and after the heartbeats, off the frames' path (a frame that found its
+    /// copy behind, because the rehearsal did not run in time, leaves it two behind; heartbeats
+    /// while frames pause add one each). Returns the events replayed.
+    ///
+    /// # Allocation
+    /// None.
+    pub fn catch_up(&mut self) -> usize {
+        let mut n = 0;
+        for slot in self.slots.iter_mut().filter(|s| s.active) {
+            let Some(c) = slot.copy.as_deref_mut() else { continue };
+            while c.behind.len() > 1 && c.replay_one(&mut self.counters) {
+                n += 1;
+            }
+        }
+        n
     }
 
     /// The forecast behind the newest [`Pipeline::step`] answer (`None` after a capacity
     /// refusal).
     pub fn last_forecast(&self) -> Option<&Forecast> {
-        self.slots.get(self.last_slot).map(|s| s.predictor.forecast())
+        self.slots.get(self.last_slot).map(|s| s.stages.predictor.forecast())
     }
 
     /// Emits the heartbeats that are due at `now_ns` (see the module doc), each through
@@ -461,12 +666,16 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 counters.stale_heartbeats += 1;
             } else {
                 let t0 = monotonic_ns();
-                let forecast = slot.predictor.forecast();
+                let st = &mut *slot.stages;
+                let forecast = st.predictor.forecast();
                 *out = HazardFlags::default();
-                slot.hazard.evaluate(forecast, robot, now_ns, out);
+                st.hazard.evaluate(forecast, robot, now_ns, out);
                 finish(out, slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns, forecast, robot);
                 out.reasons |= reason::HEARTBEAT;
                 out.compute_ns = monotonic_ns().saturating_sub(t0);
+                if let Some(c) = slot.copy.as_deref_mut() {
+                    c.record(counters, Event { frame: None, robot: robot.copied(), now_ns, answer: *out });
+                }
             }
             slot.last_out_ns = now_ns;
             counters.heartbeats += 1;
@@ -506,8 +715,8 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             out.step_dt_ns = 0;
             return;
         };
-        let f = slot.predictor.forecast();
-        let h = &slot.hazard;
+        let f = slot.stages.predictor.forecast();
+        let h = &slot.stages.hazard;
         let n = f.steps.min(MAX_HORIZON).min(f.positions.len()).min(f.sigma.len()).min(f.reach.len());
         out.n_steps = n as u32;
         out.step_dt_ns = if f.dt_s.is_finite() && f.dt_s > 0.0 { (f.dt_s * 1e9) as u64 } else { 0 };
@@ -729,7 +938,7 @@ mod tests {
         p.step(&frame(1, 1, 2.0), Some(&RobotState::default()), MS);
         p.heartbeats(None, 20_000 * MS, |_| {});
         p.step(&frame(2, 1, 2.0), Some(&RobotState::default()), 20_001 * MS);
-        assert_eq!(p.slots[0].predictor.resets, 2);
+        assert_eq!(p.slots[0].stages.predictor.resets, 2);
         assert_eq!(p.slots[0].person, 2);
     }
 
@@ -745,5 +954,44 @@ mod tests {
         assert_eq!(pred.positions[1][9], [1.5, 0.0, 0.0]);
         assert!((pred.radii[0][9] - 0.25).abs() < 1e-6);
         assert!((pred.current_radius[0] - 0.1).abs() < 1e-6);
+    }
+
+    /// A hazard stage whose answer depends on something outside its state (a process-wide
+    /// count): the fault the rehearsal's comparison exists to catch.
+    struct Drifting;
+    static DRIFT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    impl HazardStage for Drifting {
+        fn evaluate(&mut self, _f: &Forecast, _robot: Option<&RobotState>, _now: u64, out: &mut HazardFlags) {
+            let n = DRIFT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            out.level = 0;
+            out.min_separation_m = if n == 3 { 1.25 } else { 1.0 };
+        }
+        fn sphere_radius(&self, _joint: usize, sigma_m: f64, _reach_m: f64) -> f64 {
+            sigma_m
+        }
+        fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn a_rehearsed_copy_that_answers_differently_is_counted_and_no_longer_used() {
+        let s = PipelineSettings { max_people: 1, rehearsal: true, ..PipelineSettings::default() };
+        let mut p = Pipeline::from_stages(s, || (HoldStage { f: Forecast::with_capacity(4), resets: 0 }, Drifting));
+        let robot = RobotState::default();
+        for seq in 1..=8 {
+            p.rehearse(u64::MAX);
+            p.step(&frame(1, seq, 2.0), Some(&robot), seq * 16_666_667);
+        }
+        let c = *p.counters();
+        assert_eq!(c.rehearsal_mismatches, 1, "{c:?}");
+        // frames 1 and 2 were answered by a rehearsed copy; the replay of frame 2 (the fourth
+        // evaluation) differed, and from then on the live copy answers alone
+        assert_eq!(c.rehearsed_answers, 2, "{c:?}");
+        assert_eq!(p.rehearse(u64::MAX), 0);
+        // a new person in the slot (after the old one is forgotten) gets a usable copy again
+        let later = 8 * 16_666_667 + 20_000_000_000;
+        p.heartbeats(Some(&robot), later, |_| {});
+        assert_eq!(p.people(), 0);
+        p.step(&frame(2, 1, 2.0), Some(&robot), later);
+        assert_eq!(p.counters().rehearsed_answers, 3);
     }
 }

@@ -84,6 +84,8 @@
 //! [`Predictor::new`] sizes every buffer; [`Predictor::step`], [`Predictor::reset`],
 //! [`Predictor::forecast`] and [`Predictor::counters`] allocate nothing and cannot panic.
 
+use std::sync::Arc;
+
 use crate::forecast::Forecast;
 use crate::model::Model;
 use crate::phase::{AngleWindow, MatchQuality, PhaseError, PhaseMatch, PhaseMatcher, PhaseSettings};
@@ -318,12 +320,12 @@ struct Coefficients {
     dt_ns: f64,
     lengths: Lengths,
     /// All models' `Bmat` in the [`transpose_pad`] layout.
-    bt32: Vec<f32>,
-    sigma_m: Vec<f64>,
-    table: Vec<usize>,
+    bt32: Arc<[f32]>,
+    sigma_m: Arc<[f64]>,
+    table: Arc<[usize]>,
     model_count: usize,
     /// Cyclic reference, n × 30, model channel order.
-    reference: Vec<f64>,
+    reference: Arc<[f64]>,
 }
 
 /// The phase stage (step 5): the window of joint angles and the matcher (the seed's) or the
@@ -421,11 +423,11 @@ impl Predictor {
                 dt_s,
                 dt_ns: dt_s * 1e9,
                 lengths: model.bone_lengths,
-                bt32,
-                sigma_m,
-                table: crate::phase::nearest_model_table(model),
+                bt32: bt32.into(),
+                sigma_m: sigma_m.into(),
+                table: crate::phase::nearest_model_table(model).into(),
                 model_count: model.models.len(),
-                reference,
+                reference: reference.into(),
             },
             gate: Gate::default(),
             joints: Joints::new(),

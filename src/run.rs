@@ -38,6 +38,11 @@
 //! in practice) and ≈ 50 naps; measured at 60 Hz in docs/latency.md; `run.wake = "event"` is the plain
 //! blocking wait. PM QoS (`cpu_latency_us`) stays a separate, opt-in, system-wide choice.
 //!
+//! Waking alone leaves the caches cold: with `run.rehearse = true` (the default) the wake-up
+//! first brings each person's second copy of the stage state up to date
+//! ([`Pipeline::rehearse`], starting no replay after the frame is due), so that the frame is
+//! answered by state, code and tables used a moment before (the pipeline's "Rehearsal").
+//!
 //! Robot state is read on pose wake-ups and ticks, so its receive time is taken as the time of
 //! the previous drain (it arrived after that): the robot watchdog can only err towards STOP,
 //! by at most one tick.
@@ -340,6 +345,8 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
             let flags = *self.pipeline.step(&frame, robot.as_ref(), now);
             self.publish(&flags, true);
         }
+        // the answers are out: the rehearsed copies that fell behind catch up but for one event
+        self.pipeline.catch_up();
     }
 
     fn on_tick(&mut self) {
@@ -359,6 +366,9 @@ impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
             self.counters.heartbeats += 1;
             self.publish(f, false);
         }
+        // heartbeats evaluated by the live stages are events for the rehearsed copies too
+        // (frames that stop for a while would otherwise leave them too far behind)
+        self.pipeline.catch_up();
     }
 }
 
@@ -416,6 +426,7 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
     let spin_mode = settings.wake.mode == WakeMode::SpinBeforeFrame;
     let lead_ns = u64::try_from(settings.wake.lead.as_nanos()).unwrap_or(u64::MAX);
     let spin_ns = u64::try_from(settings.wake.spin.as_nanos()).unwrap_or(u64::MAX);
+    let rehearse = spin_mode && settings.wake.rehearse;
     // The due time the last spin was for: one spin per due frame.
     let mut spun_for = 0u64;
     // iceoryx2 installs its SIGINT/SIGTERM handler on the first check; do it before announcing
@@ -433,6 +444,7 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
         wake = ?settings.wake.mode,
         wake_lead_us = settings.wake.lead.as_micros() as u64,
         spin_us = settings.wake.spin.as_micros() as u64,
+        rehearse,
         "sidecar ready"
     );
     // The first tick publishes the nobody-tracked STOP at once, so readers see the sidecar.
@@ -488,6 +500,11 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
             let wake_at = due.saturating_sub(lead_ns);
             if now >= wake_at {
                 spun_for = due;
+                if rehearse {
+                    // bring the second copies up to date (rehearsal, see the pipeline's doc),
+                    // starting no replay after the frame is due
+                    lp.pipeline.rehearse(due);
+                }
                 let spin_end = now.saturating_add(spin_ns).min(next_tick);
                 let mut found = false;
                 loop {
@@ -591,8 +608,19 @@ where
         max_compute_us = pc.max_compute_ns / 1000,
         send_errors = c.send_errors,
         receive_errors = c.receive_errors,
+        rehearsed = pc.rehearsed,
+        rehearsed_answers = pc.rehearsed_answers,
+        rehearsal_forced = pc.rehearsal_forced,
+        rehearsal_mismatches = pc.rehearsal_mismatches,
         "sidecar counters"
     );
+    if pc.rehearsal_mismatches > 0 {
+        tracing::warn!(
+            mismatches = pc.rehearsal_mismatches,
+            "a rehearsed copy recomputed a different answer from the same inputs (a fault: \
+             nondeterminism or corrupted memory); those copies are no longer used"
+        );
+    }
 }
 
 /// Short model spec for the bundled synthetic-task model: the same embedded, pre-fitted file as

@@ -305,6 +305,17 @@ fn evaluate_allocates_nothing_in_steady_state() {
 
 #[test]
 fn pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot() {
+    pipeline_steps(false);
+}
+
+#[test]
+fn rehearsed_pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot() {
+    pipeline_steps(true);
+}
+
+/// Steps, heartbeats and prediction payloads of the whole pipeline; with `rehearsal`, the
+/// second copies rehearsed before every other frame and caught up after each.
+fn pipeline_steps(rehearsal: bool) {
     let robot = ur5e();
     let plan = pick_and_place(&robot, &PickPlaceSettings::default()).unwrap();
     let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
@@ -323,7 +334,7 @@ fn pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot() {
         })
         .collect();
     let (frames, _) = stream(&poses);
-    let settings = PipelineSettings { max_people: 2, ..PipelineSettings::default() };
+    let settings = PipelineSettings { max_people: 2, rehearsal, ..PipelineSettings::default() };
     let mut pipeline = PipelineBuilder::new(&model).pipeline_settings(settings).robot(robot).build().unwrap();
     let mut st = RobotState::default();
     let mut pred = Prediction::default();
@@ -333,7 +344,11 @@ fn pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot() {
         for (i, (f, now)) in frames[range].iter().enumerate() {
             plan.fill_state(i as f64 / RATE, *now, i as u64 + 1, 128, &mut st);
             let robot = if i % 97 == 13 { None } else { Some(&st) };
+            if i % 2 == 0 {
+                pipeline.rehearse(u64::MAX);
+            }
             let flags = *pipeline.step(f, robot, *now);
+            pipeline.catch_up();
             pipeline.fill_prediction(&flags, &mut pred);
             if count {
                 levels[Level::from_u32(flags.level) as usize] += 1;
@@ -353,4 +368,7 @@ fn pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot() {
     assert_eq!(pipeline.counters().frames as usize, frames.len());
     assert!(levels[Level::Stop as usize] > 0 && levels[Level::Clear as usize] + levels[Level::Slow as usize] > 0, "{levels:?}");
     assert!(heartbeats > 0);
+    let c = pipeline.counters();
+    assert_eq!(c.rehearsal_mismatches, 0);
+    assert_eq!(c.rehearsed_answers > 0, rehearsal, "{c:?}");
 }

@@ -32,5 +32,6 @@ mod it {
     mod predict;
     #[cfg(feature = "tools")]
     mod recordings;
+    mod rehearsal;
     mod sidecar;
 }

@@ -107,6 +107,9 @@ pub struct Args {
     /// With `--restart`: `run.wake_lead_us` of `forewarn run`.
     #[arg(long, value_name = "US")]
     pub sidecar_wake_lead_us: Option<u64>,
+    /// With `--restart`: `run.rehearse` of `forewarn run` (`true` or `false`).
+    #[arg(long, value_name = "BOOL")]
+    pub sidecar_rehearse: Option<bool>,
     /// With `--restart`: `run.spin_us` of `forewarn run`.
     #[arg(long, value_name = "US")]
     pub sidecar_spin_us: Option<u64>,
@@ -451,6 +454,7 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
             .args(wake.iter().flat_map(|w| ["--wake", w]))
             .args(args.sidecar_wake_lead_us.iter().flat_map(|v| ["--wake-lead-us".to_string(), v.to_string()]))
             .args(args.sidecar_spin_us.iter().flat_map(|v| ["--spin-us".to_string(), v.to_string()]))
+            .args(args.sidecar_rehearse.iter().flat_map(|v| ["--rehearse".to_string(), v.to_string()]))
             .env("FOREWARN_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())
@@ -508,7 +512,7 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
     );
     let cold = us(r.compute.p50_ns) / us(r.warm_compute.p50_ns).max(1e-3);
     println!(
-        "cold frame: compute p50 {:.1} µs in the running sidecar, warm_compute_p50_us {:.1} (same pipeline, same frames, back to back in one process) → ×{cold:.2}; sidecar CPU {} (wake: {}, spins hit/missed {}); load average {load_before} → {load_after}",
+        "cold frame: compute p50 {:.1} µs in the running sidecar, warm_compute_p50_us {:.1} (same pipeline, same frames, back to back in one process) → ×{cold:.2}; sidecar CPU {} (wake: {}, spins hit/missed {}, answered rehearsed {}); load average {load_before} → {load_after}",
         us(r.compute.p50_ns),
         us(r.warm_compute.p50_ns),
         r.sidecar_cpu_fraction.map_or("n/a".to_string(), |c| format!("{:.1} % of a core", 100.0 * c)),
@@ -522,6 +526,7 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
             ),
         },
         r.spins.map_or("n/a".to_string(), |(h, m)| format!("{h}/{m}")),
+        r.rehearsed_answers.map_or("n/a".to_string(), |n| n.to_string()),
     );
     if let Some(f) = &floor {
         let ratio = us(r.e2e.p50_ns) / f.floor_p50_us.max(1e-3);

@@ -46,6 +46,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let model = forewarn::run::load_model(&settings.model_path)?;
     let mut pipeline = PipelineBuilder::new(&model)
         .settings(&settings)
+        .rehearsal(settings.wake.rehearse)
         .build()
         .with_context(|| format!("building the pipeline (robot {})", settings.robot_path.display()))?;
     if args.check_config {

@@ -16,11 +16,14 @@
 //! by `forewarn latency --restart N`; costs `(frames + restarts × (settle + recovery)) / rate`
 //! seconds plus one sidecar start-up per restart.
 //!
-//! In the same run it measures the same pipeline **warm** ([`warm_compute`]: the frames of the
-//! steady phase run back to back in this process, no waiting between them, so nothing halts or
-//! goes cold) and the sidecar's CPU use over the steady phase (utime + stime of its process from
+//! In the same run it measures the same pipeline **warm** ([`WarmReference`]: bursts of frames
+//! run back to back in this process, no waiting between them, so nothing halts or goes cold)
+//! and the sidecar's CPU use over the steady phase (utime + stime of its process from
 //! `/proc/<pid>/stat` ÷ wall time): the cold-frame penalty is the running sidecar's compute p50
-//! ÷ the warm p50.
+//! ÷ the warm p50. The bursts run *during* the steady phase, one after every
+//! [`WARM_EVERY`]th answer (the sidecar idle, waiting for its next frame), because this
+//! machine's speed drifts by up to 2× within a minute: a warm pass measured after the run (as
+//! until 2026-12-24) compared the cold frames with another minute's machine.
 //!
 //! No figure here is asserted by a test; `tests/it/faults.rs` checks the same restart for
 //! correctness (it recovers, no frame is answered twice).
@@ -81,7 +84,8 @@ pub struct ProductResult {
     pub e2e: Summary,
     /// `HazardFlags::compute_ns` of those answers.
     pub compute: Summary,
-    /// The same pipeline on the same frames back to back in this process ([`warm_compute`]).
+    /// The same pipeline warm: frames back to back in this process, in bursts during the
+    /// steady phase ([`WarmReference`]).
     pub warm_compute: Summary,
     /// CPU time of the sidecar process ÷ wall time over the steady phase (1 = one core busy);
     /// `None` where `/proc/<pid>/stat` cannot be read.
@@ -101,19 +105,25 @@ pub struct ProductResult {
     /// `(spin_hits, spin_misses)` of the sidecar's last counter line over the steady phase
     /// (`run.wake = "spin-before-frame"`); `None` when no such line was found.
     pub spins: Option<(u64, u64)>,
+    /// Frames the sidecar answered with a just-rehearsed copy of its state (`run.rehearse`), of
+    /// its last counter line; `None` when no such line was found.
+    pub rehearsed_answers: Option<u64>,
     /// The restarts.
     pub restarts: Vec<RestartSample>,
 }
 
 /// `(spin_hits, spin_misses)` of the last `sidecar counters` line of `log`.
 pub fn parse_spins(log: &str) -> Option<(u64, u64)> {
-    let field = |line: &str, key: &str| -> Option<u64> {
-        let i = line.find(key)? + key.len();
-        let digits: String = line.get(i..)?.chars().take_while(char::is_ascii_digit).collect();
-        digits.parse().ok()
-    };
-    let line = log.lines().rev().find(|l| l.contains("sidecar counters") && l.contains("spin_hits="))?;
-    Some((field(line, "spin_hits=")?, field(line, "spin_misses=")?))
+    Some((parse_counter(log, "spin_hits")?, parse_counter(log, "spin_misses")?))
+}
+
+/// The field `key` (an integer) of the last `sidecar counters` line of `log` that has it.
+pub fn parse_counter(log: &str, key: &str) -> Option<u64> {
+    let key = format!("{key}=");
+    let line = log.lines().rev().find(|l| l.contains("sidecar counters") && l.contains(&key))?;
+    let i = line.find(&key)? + key.len();
+    let digits: String = line.get(i..)?.chars().take_while(char::is_ascii_digit).collect();
+    digits.parse().ok()
 }
 
 /// Parses the sidecar's allocation log lines (`allocations=N frames=M …`, one per stats
@@ -149,33 +159,76 @@ pub fn process_cpu_s(pid: u32) -> Option<f64> {
     Some((utime + stime) as f64 / 100.0)
 }
 
-/// The warm reference: the sidecar's pipeline ([`super::PipelineCompute`], built from the same
-/// model and robot files) on the frames `1..=last_seq` of [`Motion::synthetic`] back to back in
-/// this process, stamped as if they came at `rate_hz` (the pipeline's clock is the frames'
-/// stamps, so its timing checks see the real rate); the compute time (`compute_ns`, as the
-/// pipeline measures it in `forewarn run`) of frames `first..=last_seq` is summarised.
-///
-/// # Errors
-/// [`LatencyError::Compute`] when the files do not build a pipeline.
-pub fn warm_compute(spec: &ProductSpec, first: u64, last_seq: u64) -> Result<Summary, LatencyError> {
-    use super::FrameCompute;
-    let mut c = super::PipelineCompute::from_files(&spec.model, &spec.robot)?;
-    let motion = Motion::synthetic()?;
-    let period = (1e9 / spec.rate_hz.max(0.001)) as u64;
-    let t0 = monotonic_ns();
-    let mut h = new_hist()?;
-    let mut out = HazardFlags::default();
-    for seq in 1..=last_seq {
-        let stamp = t0 + seq * period;
-        let mut f = motion.frame(seq);
+/// A warm burst after every this many answers of the steady phase.
+pub const WARM_EVERY: u64 = 20;
+/// Frames per warm burst; the first [`WARM_SKIP`] of each are not counted (they are the cold
+/// ones the burst warms up from).
+pub const WARM_BURST: u64 = 16;
+/// Frames at the start of a warm burst that are not counted.
+pub const WARM_SKIP: u64 = 6;
+
+/// The warm reference measured in bursts: the sidecar's pipeline ([`super::PipelineCompute`],
+/// built from the same model and robot files) on the frames of [`Motion::synthetic`], one
+/// continuous stream stamped at `rate_hz` (the pipeline's clock is the frames' stamps, so each
+/// frame is a new grid slot and its timing checks see the real rate), stepped back to back
+/// [`WARM_BURST`] frames at a time.
+pub struct WarmReference {
+    c: super::PipelineCompute,
+    motion: Motion,
+    period_ns: u64,
+    t0: u64,
+    seq: u64,
+    out: HazardFlags,
+    h: Histogram<u64>,
+}
+
+impl WarmReference {
+    /// The pipeline, past its warm-up (`warmup` frames stepped and not counted).
+    ///
+    /// # Errors
+    /// [`LatencyError::Compute`] when the files do not build a pipeline.
+    pub fn new(spec: &ProductSpec, warmup: u64) -> Result<Self, LatencyError> {
+        let mut w = Self {
+            c: super::PipelineCompute::from_files(&spec.model, &spec.robot)?,
+            motion: Motion::synthetic()?,
+            period_ns: (1e9 / spec.rate_hz.max(0.001)) as u64,
+            t0: monotonic_ns(),
+            seq: 0,
+            out: HazardFlags::default(),
+            h: new_hist()?,
+        };
+        for _ in 0..warmup {
+            w.step();
+        }
+        Ok(w)
+    }
+
+    fn step(&mut self) -> u64 {
+        use super::FrameCompute;
+        self.seq += 1;
+        let stamp = self.t0 + self.seq * self.period_ns;
+        let mut f = self.motion.frame(self.seq);
         f.stamp_ns = stamp;
-        c.prepare(stamp);
-        c.compute(&f, stamp + 50_000, &mut out);
-        if seq >= first {
-            record(&mut h, out.compute_ns);
+        self.c.prepare(stamp);
+        self.c.compute(&f, stamp + 50_000, &mut self.out);
+        self.out.compute_ns
+    }
+
+    /// One burst of [`WARM_BURST`] frames back to back, the last `WARM_BURST − WARM_SKIP`
+    /// counted.
+    pub fn burst(&mut self) {
+        for i in 0..WARM_BURST {
+            let ns = self.step();
+            if i >= WARM_SKIP {
+                record(&mut self.h, ns);
+            }
         }
     }
-    Ok(Summary::of(&h))
+
+    /// The counted frames' compute times.
+    pub fn summary(&self) -> Summary {
+        Summary::of(&self.h)
+    }
 }
 
 struct Driver {
@@ -304,7 +357,8 @@ pub fn run(
         }
     }
 
-    // Steady phase.
+    // Steady phase, with the warm reference's bursts between the frames.
+    let mut warm = WarmReference::new(spec, spec.warmup.max(300))?;
     let mut e2e = new_hist()?;
     let mut compute = new_hist()?;
     let first = d.seq + 1;
@@ -315,6 +369,9 @@ pub fn run(
             if fresh && s.flags.pose_seq >= first + spec.warmup {
                 record(&mut e2e, s.rx_ns.saturating_sub(s.flags.pose_stamp_ns));
                 record(&mut compute, s.flags.compute_ns);
+                if s.flags.pose_seq % WARM_EVERY == 0 {
+                    warm.burst();
+                }
             }
         })?;
     }
@@ -330,8 +387,9 @@ pub fn run(
     res.lost = spec.frames.saturating_sub(d.answered - answered0);
     res.e2e = Summary::of(&e2e);
     res.compute = Summary::of(&compute);
-    res.warm_compute = warm_compute(spec, first + spec.warmup, first + spec.frames - 1)?;
+    res.warm_compute = warm.summary();
     res.spins = parse_spins(&log(0));
+    res.rehearsed_answers = parse_counter(&log(0), "rehearsed_answers");
     if let Some((a, f)) = parse_allocation_log(&log(0), 1) {
         res.allocations_per_frame = (f > 0).then(|| a as f64 / f as f64);
         res.allocation_frames = f;
