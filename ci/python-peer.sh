@@ -11,8 +11,14 @@ cd "$(dirname "$0")/.."
 PYTHON="${PYTHON:-python3}"
 "$PYTHON" -m pip install --quiet --disable-pip-version-check "iceoryx2==0.10.*"
 
-cargo build --quiet --bin forewarn
-BIN="${CARGO_TARGET_DIR:-target}/debug/forewarn"
+# FOREWARN_BIN: a forewarn binary already built (.ci/run passes the one `cargo test` built,
+# whose library has the test fixtures on: building the plain one would compile it again)
+BIN="${FOREWARN_BIN:-}"
+if [ -z "$BIN" ]; then
+    cargo build --quiet --bin forewarn
+    BIN="${CARGO_TARGET_DIR:-target}/debug/forewarn"
+fi
+[ -x "$BIN" ] || { echo "no forewarn binary at $BIN"; exit 1; }
 PREFIX="fw-python-peer-$$"
 LOGDIR="$(mktemp -d)"
 
