@@ -65,7 +65,8 @@ use crate::robot::RobotModel;
 use crate::skeleton::NUM_JOINTS;
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, PoseFrame, Prediction, RobotState, reason};
 
-/// Events a slot's second copy may fall behind before it is given up (see "Rehearsal").
+/// Events a slot's second copy may be behind; recording one more first replays the oldest
+/// (see "Rehearsal").
 pub const REHEARSAL_QUEUE: usize = 4;
 
 /// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
@@ -330,7 +331,7 @@ struct Stages<F, H> {
 struct Rehearsed<F, H> {
     stages: Box<Stages<F, H>>,
     behind: heapless::Deque<Event, REHEARSAL_QUEUE>,
-    /// False once given up (a mismatch, or too far behind) until the slot is reset.
+    /// False once given up (a replay that answered differently) until the slot is reset.
     usable: bool,
     scratch: HazardFlags,
 }
