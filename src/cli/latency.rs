@@ -512,7 +512,7 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
     );
     let cold = us(r.compute.p50_ns) / us(r.warm_compute.p50_ns).max(1e-3);
     println!(
-        "cold frame: compute p50 {:.1} µs in the running sidecar, warm_compute_p50_us {:.1} (same pipeline, same frames, back to back in one process) → ×{cold:.2}; sidecar CPU {} (wake: {}, spins hit/missed {}, answered rehearsed {}); load average {load_before} → {load_after}",
+        "cold frame: compute p50 {:.1} µs in the running sidecar, warm_compute_p50_us {:.1} (same pipeline, bursts of frames back to back in this process during the run) → ×{cold:.2}; sidecar CPU {} (wake: {}, spins hit/missed {}, answered rehearsed {}); load average {load_before} → {load_after}",
         us(r.compute.p50_ns),
         us(r.warm_compute.p50_ns),
         r.sidecar_cpu_fraction.map_or("n/a".to_string(), |c| format!("{:.1} % of a core", 100.0 * c)),
