@@ -597,14 +597,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     /// # Allocation
     /// None.
     pub fn rehearse(&mut self, until_ns: u64) -> usize {
-        let mut n = 0;
-        for slot in self.slots.iter_mut().filter(|s| s.active) {
-            let Some(c) = slot.copy.as_deref_mut() else { continue };
-            while monotonic_ns() < until_ns && c.replay_one(&mut self.counters) {
-                n += 1;
-            }
-        }
-        n
+        self.replay(0, || monotonic_ns() < until_ns)
     }
 
     /// Replays on each second copy all but its newest missed event, so that the next
@@ -616,10 +609,16 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     /// # Allocation
     /// None.
     pub fn catch_up(&mut self) -> usize {
+        self.replay(1, || true)
+    }
+
+    /// Replays, on the active slots' second copies, events until `keep` are left behind or
+    /// `more` says stop (asked before each replay). Returns the events replayed.
+    fn replay(&mut self, keep: usize, mut more: impl FnMut() -> bool) -> usize {
         let mut n = 0;
         for slot in self.slots.iter_mut().filter(|s| s.active) {
             let Some(c) = slot.copy.as_deref_mut() else { continue };
-            while c.behind.len() > 1 && c.replay_one(&mut self.counters) {
+            while c.behind.len() > keep && more() && c.replay_one(&mut self.counters) {
                 n += 1;
             }
         }

@@ -426,7 +426,8 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
     let spin_mode = settings.wake.mode == WakeMode::SpinBeforeFrame;
     let lead_ns = u64::try_from(settings.wake.lead.as_nanos()).unwrap_or(u64::MAX);
     let spin_ns = u64::try_from(settings.wake.spin.as_nanos()).unwrap_or(u64::MAX);
-    let rehearse = spin_mode && settings.wake.rehearse;
+    // (the config turns rehearsal on with `spin-before-frame` only)
+    let rehearse = settings.wake.rehearse;
     // The due time the last spin was for: one spin per due frame.
     let mut spun_for = 0u64;
     // iceoryx2 installs its SIGINT/SIGTERM handler on the first check; do it before announcing
