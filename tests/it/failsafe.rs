@@ -187,6 +187,76 @@ fn placed_clip(at: Placement, model: &RobotModel) -> (Vec<Pose>, [f64; 3]) {
     (placed, offset)
 }
 
+/// Fastest walking speed of the soak scene's person between the two places, m/s.
+const WALK_MPS: f64 = 1.5;
+
+/// One loop of the soak's scene, replayed at [`RATE_HZ`]: the person does the clip at the bench
+/// in front of the robot ([`Placement::Bench`]: the robot slows and stops as they reach), walks
+/// back to the far side of the cell, does the clip there ([`Placement::Far`]: the robot runs
+/// free) and walks back to the bench. So the robot keeps cycling for the whole soak instead of
+/// standing at the one path position a looped reach keeps inside the protective distance.
+struct Scene {
+    /// The poses, one per frame.
+    poses: Vec<Pose>,
+    /// The frames of the loop during which the person works at the far place.
+    far: std::ops::Range<usize>,
+}
+
+fn soak_scene(model: &RobotModel) -> Scene {
+    let (bench, _) = placed_clip(Placement::Bench, model);
+    let (far, _) = placed_clip(Placement::Far, model);
+    // A minimum-jerk walk between two poses, joint by joint: its peak speed is 1.875 × the
+    // mean, held to WALK_MPS.
+    let walk = |a: &Pose, b: &Pose| -> Vec<Pose> {
+        let d = (0..NUM_JOINTS).map(|j| (0..3).map(|v| (b[j][v] - a[j][v]).powi(2)).sum::<f64>().sqrt()).fold(0.0, f64::max);
+        let n = ((1.875 * d / WALK_MPS) * RATE_HZ).ceil().max(RATE_HZ) as usize;
+        (1..=n)
+            .map(|k| {
+                let t = k as f64 / (n + 1) as f64;
+                let s = t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+                let mut p = *a;
+                for (j, joint) in p.iter_mut().enumerate() {
+                    for v in 0..3 {
+                        joint[v] += s * (b[j][v] - a[j][v]);
+                    }
+                }
+                p
+            })
+            .collect()
+    };
+    let mut poses = bench.clone();
+    poses.extend(walk(&bench[bench.len() - 1], &far[0]));
+    let start = poses.len();
+    poses.extend_from_slice(&far);
+    let far_frames = start..poses.len();
+    poses.extend(walk(&far[far.len() - 1], &bench[0]));
+    Scene { poses, far: far_frames }
+}
+
+/// Writes the scene as a forewarn CSV into `dir` and reads it back, so the poses the test
+/// judges contact by are exactly the replayed ones (the CSV rounds to 1 µm).
+fn write_scene(dir: &Path, scene: &mut Scene) -> PathBuf {
+    use forewarn::recording::{ALL_VALID, Recording, Track};
+    let path = dir.join("soak-scene.csv");
+    let mut track = Track::new("p0");
+    track.frames = scene.poses.clone();
+    track.valid = vec![ALL_VALID; track.frames.len()];
+    let rec = Recording {
+        source: path.clone(),
+        rate_hz: RATE_HZ,
+        subject: None,
+        task: Some("soak-scene".into()),
+        synthetic: false,
+        cycle_starts: None,
+        people: vec![track],
+    };
+    forewarn::recording::csv::write(&path, &rec).expect("write the soak scene");
+    let back = forewarn::recording::load(&path, &Default::default()).expect("read the soak scene back");
+    assert_eq!(back.people[0].frames.len(), scene.poses.len(), "the soak scene read back");
+    scene.poses = back.people[0].frames.clone();
+    path
+}
+
 /// The sidecar, the robot and (optionally) the replay, on one prefix; this process watches the
 /// hazard flags.
 struct Rig {
@@ -234,6 +304,23 @@ impl Rig {
     /// As [`Rig::start`]; `frames`: the replay ends after that many frames.
     fn start_with(test: &str, at: Placement, replay: bool, frames: Option<u64>) -> Rig {
         let dir = common::scratch(&format!("failsafe_{test}"));
+        let what = replay.then(|| {
+            let (_, off) = placed_clip(at, &robot_model());
+            (common::data(CLIP), Some(off))
+        });
+        Self::start_in(dir, test, what, frames)
+    }
+
+    /// As [`Rig::start_with`], replaying the recording `scene` (looped, as it is: no offset)
+    /// written into the rig's folder by `write`.
+    fn start_scene(test: &str, write: impl FnOnce(&Path) -> PathBuf, frames: Option<u64>) -> Rig {
+        let dir = common::scratch(&format!("failsafe_{test}"));
+        let scene = write(&dir);
+        Self::start_in(dir, test, Some((scene, None)), frames)
+    }
+
+    /// The rig in `dir`; `replay`: the recording looped and its `--offset`.
+    fn start_in(dir: PathBuf, test: &str, replay: Option<(PathBuf, Option<[f64; 3]>)>, frames: Option<u64>) -> Rig {
         let prefix = prefix(test);
         let names = ServiceNames::with_prefix(&prefix);
         let ipc = Ipc::open(&format!("fwfs-{test}-watch"), &names, &Capacities::default()).expect("ipc");
@@ -260,22 +347,14 @@ impl Rig {
             &rig.dir,
             &["robot-sim", "--service-prefix", &rig.prefix, "--watchdog-ms", &wd, "--trace", &trace],
         ));
-        if replay {
-            let (_, off) = placed_clip(at, &rig.model);
-            let off = format!("{},{},{}", off[0], off[1], off[2]);
-            let clip = common::data(CLIP);
+        if let Some((clip, off)) = replay {
             let rate = format!("{RATE_HZ}");
-            let mut args = vec![
-                "replay",
-                clip.to_str().expect("utf-8"),
-                "--rate",
-                &rate,
-                "--loop",
-                "--offset",
-                &off,
-                "--service-prefix",
-                &rig.prefix,
-            ];
+            let mut args =
+                vec!["replay", clip.to_str().expect("utf-8"), "--rate", &rate, "--loop", "--service-prefix", &rig.prefix];
+            let off = off.map(|o| format!("{},{},{}", o[0], o[1], o[2]));
+            if let Some(o) = &off {
+                args.extend(["--offset", o]);
+            }
             let n = frames.map(|n| n.to_string());
             if let Some(n) = &n {
                 args.extend(["--frames", n]);
@@ -903,21 +982,26 @@ fn vm_rss_kib(pid: u32) -> Option<u64> {
 }
 
 /// The closed-loop soak, shortened (`FOREWARN_SOAK_S=600` for the 10-minute version, see
-/// docs/latency.md): the sidecar, the obeying robot and the HDM05 clip looped in front of the
-/// robot for 15 s. Every frame is answered exactly once, none is lost, the sidecar's RSS
+/// docs/latency.md): the sidecar, the obeying robot and the HDM05 clip in the soak's
+/// [`Scene`] (at the bench in front of the robot, a walk back, at the far side, a walk in),
+/// looped for 15 s. Every frame is answered exactly once, none is lost, the sidecar's RSS
 /// (`VmRSS`, sampled every second) stays flat after its warm-up ([`RSS_GROWTH_KIB`]), and by
 /// the eval's own truth
 /// ([`forewarn::eval::hazard_score`]: the body's capsules against the robot's link capsules)
-/// the robot never touches the person while it moves. The person is the pose replayed at the
-/// robot's time (the newest frame stamped before it: at most one 16.7 ms frame old).
+/// the robot never touches the person while it moves; and the robot keeps cycling: in every
+/// loop it moves in most of its cycles while the person works far from it. The person is the
+/// pose replayed at the robot's time (the newest frame stamped before it: at most one 16.7 ms
+/// frame old).
 #[test]
 fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_person_while_moving() {
     use forewarn::eval::hazard_score::{TruthCapsule, body_capsules, truth_capsule_distance};
     // `FOREWARN_SOAK_S=600` runs the 10-minute version (docs/latency.md).
     let soak_s: f64 = std::env::var("FOREWARN_SOAK_S").ok().and_then(|v| v.parse().ok()).filter(|s| *s > 1.0).unwrap_or(15.0);
     let frames = (soak_s * RATE_HZ) as u64;
-    let mut rig = Rig::start_with("soak", Placement::Bench, true, Some(frames));
-    let (poses, _) = placed_clip(Placement::Bench, &rig.model);
+    let mut scene = soak_scene(&robot_model());
+    let mut rig = Rig::start_scene("soak", |dir| write_scene(dir, &mut scene), Some(frames));
+    let poses = &scene.poses;
+    let period = poses.len() as u64;
     // The sidecar's resident set, sampled about once a second while the flags are read.
     let pid = rig.sidecar.as_ref().expect("sidecar").child.id();
     let started = Instant::now();
@@ -954,11 +1038,24 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
     by_stamp.sort_unstable();
     let (mut body, mut caps, mut q) = (Vec::new(), [Capsule::default(); MAX_LINKS], [0.0; MAX_JOINTS]);
     let (mut moving, mut contacts, mut min_moving) = (0usize, 0usize, f64::INFINITY);
-    for r in rows.iter().filter(|r| r.rate > 0.0) {
+    // Per loop of the scene: robot cycles and moving cycles while the person works at the far
+    // place (its first second left out: the robot resumes with bounded acceleration).
+    let loops = frames.div_ceil(period) as usize;
+    let mut far_cycles = vec![(0usize, 0usize); loops];
+    let far_settled = scene.far.start + RATE_HZ as usize..scene.far.end;
+    for r in &rows {
         let i = by_stamp.partition_point(|(t, _)| *t <= r.t_ns);
         let Some(&(_, seq)) = i.checked_sub(1).and_then(|i| by_stamp.get(i)) else { continue };
+        let (lap, at) = (((seq - 1) / period) as usize, ((seq - 1) % period) as usize);
+        if far_settled.contains(&at) {
+            far_cycles[lap].0 += 1;
+            far_cycles[lap].1 += usize::from(r.rate > 0.0);
+        }
+        if r.rate <= 0.0 {
+            continue;
+        }
         moving += 1;
-        body_capsules(&poses[((seq - 1) % poses.len() as u64) as usize], &mut body);
+        body_capsules(&poses[at], &mut body);
         plan.config_at(r.path_s, &mut q);
         rig.model.capsules_into(&q, &mut caps);
         for c in caps.iter().take(rig.model.n_links()) {
@@ -980,6 +1077,13 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
         answers.len(),
         rows.len(),
         100.0 * stopped
+    );
+    let far_moving: Vec<String> =
+        far_cycles.iter().filter(|(c, _)| *c > 0).map(|(c, m)| format!("{:.0}", 100.0 * *m as f64 / *c as f64)).collect();
+    eprintln!(
+        "soak scene: {period} frames a loop ({:.1} s), {loops} loops; robot moving while the person works far, % of cycles per loop: {}",
+        period as f64 / RATE_HZ,
+        far_moving.join(" ")
     );
     // Flat RSS: the growth from the end of the warm-up (the first minute; the first third of a
     // shorter run) to the end stays below RSS_GROWTH_KIB.
@@ -1008,6 +1112,15 @@ fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_per
     assert!(growth < RSS_GROWTH_KIB, "the sidecar's RSS grew by {growth} KiB after the warm-up (bound {RSS_GROWTH_KIB} KiB)");
     assert_eq!((lost, twice), (0, 0), "every frame answered exactly once");
     assert!(moving > 100, "the robot hardly moved ({moving} cycles): nothing was checked");
+    // The robot keeps cycling: in every loop whose far part was replayed whole, it moved in most
+    // of the cycles while the person worked there.
+    let whole = (frames / period) as usize + usize::from(frames % period >= scene.far.end as u64);
+    for (lap, (cycles, moved)) in far_cycles.iter().enumerate().take(whole) {
+        assert!(
+            *cycles > 0 && *moved * 2 > *cycles,
+            "loop {lap}: the robot moved in only {moved} of {cycles} cycles while the person worked far from it"
+        );
+    }
     assert_eq!(contacts, 0, "the robot touched the person while moving (min separation {min_moving:.3} m)");
 }
 
