@@ -203,14 +203,14 @@ pub fn min_distance_link(human: &HumanShapes, cap: &Capsule, taper_tol: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::test_rng::Rng;
+    use crate::rng::Rng;
 
     #[test]
     fn cone_capsule_is_a_lower_bound_within_the_taper_tolerance() {
         let mut r = Rng::new(11);
         for i in 0..600 {
-            let cone = LimbCone { a: r.v(1.0), b: r.v(1.0), ra: 0.02 + 0.1 * r.f(), rb: 0.02 + 0.1 * r.f() };
-            let cap = Capsule { a: r.v(1.0), b: r.v(1.0), r: 0.03 + 0.05 * r.f() };
+            let cone = LimbCone { a: r.cube(1.0), b: r.cube(1.0), ra: 0.02 + 0.1 * r.unit(), rb: 0.02 + 0.1 * r.unit() };
+            let cap = Capsule { a: r.cube(1.0), b: r.cube(1.0), r: 0.03 + 0.05 * r.unit() };
             let d = dist_cone_capsule(&cone, &cap, 0.005);
             // brute force: the cone is the union of interpolated balls
             let n = 2000;

@@ -323,32 +323,10 @@ impl Aabb {
     }
 }
 
-/// The geometry tests' seeded random numbers (ChaCha8, as every seeded stream of the project's
-/// own code but the synthetic generator and the test kit, whose figures rest on their streams).
-#[cfg(test)]
-pub(crate) mod test_rng {
-    use super::Vec3;
-
-    pub(crate) struct Rng(rand_chacha::ChaCha8Rng);
-    impl Rng {
-        pub(crate) fn new(seed: u64) -> Self {
-            Rng(rand::SeedableRng::seed_from_u64(seed))
-        }
-        /// Uniform in [0, 1).
-        pub(crate) fn f(&mut self) -> f64 {
-            rand::Rng::random(&mut self.0)
-        }
-        /// A vector with every coordinate uniform in [−s/2, s/2).
-        pub(crate) fn v(&mut self, s: f64) -> Vec3 {
-            [(self.f() - 0.5) * s, (self.f() - 0.5) * s, (self.f() - 0.5) * s]
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use super::test_rng::Rng;
     use super::*;
+    use crate::rng::Rng;
 
     fn brute_seg_seg(p1: &Vec3, q1: &Vec3, p2: &Vec3, q2: &Vec3, n: usize) -> f64 {
         let mut best = f64::INFINITY;
@@ -364,10 +342,10 @@ mod tests {
     fn segment_distance_never_exceeds_sampling() {
         let mut r = Rng::new(7);
         for i in 0..3000 {
-            let p1 = r.v(1.0);
-            let mut q1 = r.v(1.0);
-            let p2 = r.v(1.0);
-            let mut q2 = r.v(1.0);
+            let p1 = r.cube(1.0);
+            let mut q1 = r.cube(1.0);
+            let p2 = r.cube(1.0);
+            let mut q2 = r.cube(1.0);
             if i % 5 == 0 {
                 // (nearly) parallel pairs, the hard case
                 let d = sub(q1, p1);
@@ -387,8 +365,8 @@ mod tests {
     fn aabb_gap_is_a_lower_bound() {
         let mut r = Rng::new(3);
         for _ in 0..500 {
-            let x = Capsule { a: r.v(2.0), b: r.v(2.0), r: 0.1 * r.f() };
-            let y = Capsule { a: r.v(2.0), b: r.v(2.0), r: 0.1 * r.f() };
+            let x = Capsule { a: r.cube(2.0), b: r.cube(2.0), r: 0.1 * r.unit() };
+            let y = Capsule { a: r.cube(2.0), b: r.cube(2.0), r: 0.1 * r.unit() };
             let d = dist_segment_segment(&x.a, &x.b, &y.a, &y.b) - x.r - y.r;
             let g = Aabb::of_capsule(&x).gap(&Aabb::of_capsule(&y));
             assert!(g <= d.max(0.0) + 1e-12);
@@ -402,7 +380,7 @@ mod tests {
     fn outward_rounding_never_shrinks() {
         let mut r = Rng::new(9);
         for _ in 0..2000 {
-            let x = (r.f() - 0.5) * 10.0;
+            let x = (r.unit() - 0.5) * 10.0;
             assert!(f32_down(x) as f64 <= x && f32_up(x) as f64 >= x);
             assert!((f32_up(x) as f64 - f32_down(x) as f64) <= 2.0 * f32::EPSILON as f64 * x.abs().max(1e-30));
         }

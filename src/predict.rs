@@ -961,7 +961,7 @@ mod tests {
     fn fast_kernels_match_the_reference_implementations() {
         let mut rng = Rng::new(9);
         for _ in 0..2000 {
-            let x = 40.0 * rng.uniform() - 20.0;
+            let x = rng.uniform(-20.0, 20.0);
             assert!((fast_cos(x) - x.cos()).abs() < 1e-11, "cos({x})");
             let mut l = [0.0f32; 32];
             l[3] = x as f32;
@@ -985,7 +985,7 @@ mod tests {
         for _ in 0..200 {
             let mut y = [0.0; 30];
             for v in y.iter_mut() {
-                *v = 3.5 * rng.uniform() - 0.2;
+                *v = rng.uniform(-0.2, 3.3);
             }
             let mut a = [[0.0; 3]; 10];
             skeleton::unflatten_angles(&y, &mut a);

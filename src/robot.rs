@@ -640,8 +640,8 @@ pub(crate) mod tests {
     fn rho_bounds_actual_distances_to_axes() {
         let m = ur5e();
         let mut frames = [Frame::identity(); MAX_JOINTS + 1];
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(12345);
-        let mut rnd = || rand::Rng::random::<f64>(&mut rng) * 2.0 - 1.0;
+        let mut rng = crate::rng::Rng::new(12345);
+        let mut rnd = || rng.uniform(-1.0, 1.0);
         for _ in 0..500 {
             let q: Vec<f64> = (0..6).map(|_| rnd() * 3.2).collect();
             m.frames_into(&q, &mut frames);

@@ -542,15 +542,19 @@ fn r_finite(b: &Aabb) -> bool {
 mod tests {
     use super::*;
 
-    use crate::geom::test_rng::Rng;
+    use crate::rng::Rng;
 
     #[test]
     fn support_matches_sampling_of_the_hull() {
         let mut r = Rng::new(5);
         for _ in 0..300 {
-            let cone =
-                LimbCone { a: [r.f(), r.f(), r.f()], b: [r.f(), r.f(), r.f()], ra: 0.01 + 0.2 * r.f(), rb: 0.01 + 0.2 * r.f() };
-            let d = [r.f() - 0.5, r.f() - 0.5, r.f() - 0.5];
+            let cone = LimbCone {
+                a: [r.unit(), r.unit(), r.unit()],
+                b: [r.unit(), r.unit(), r.unit()],
+                ra: 0.01 + 0.2 * r.unit(),
+                rb: 0.01 + 0.2 * r.unit(),
+            };
+            let d = [r.unit() - 0.5, r.unit() - 0.5, r.unit() - 0.5];
             let s = cone.support(&d);
             let hs = s[0] * d[0] + s[1] * d[1] + s[2] * d[2];
             // Sample the hull: interpolated balls, points on their surfaces.

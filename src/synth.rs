@@ -32,14 +32,16 @@
 //! * measurement noise: `N(0, noise_m)` per coordinate, added last (so measured bone lengths
 //!   scatter by about `noise_m`; the true ones are fixed).
 //!
-//! Deterministic: the same settings and seed give the same recording on every machine (own
-//! xoshiro256** generator, no platform-dependent randomness). Person k's motion depends only on
+//! Deterministic: the same settings and seed give the same recording on every machine (the
+//! project's ChaCha8 stream, [`crate::rng`], person k on stream k; no platform-dependent
+//! randomness). Person k's motion depends only on
 //! the seed, k and its height.
 
 pub mod surprise;
 
 use crate::geom::{Vec3, add, cross, dot, lerp, norm3, scale, sub, unit_or};
 use crate::recording::{ALL_VALID, Recording, Track};
+use crate::rng::Rng;
 use crate::skeleton::{NUM_JOINTS, Pose};
 
 /// The direction a zero vector is normalised to.
@@ -146,7 +148,7 @@ pub fn generate(s: &SynthSettings) -> Result<Recording, SynthError> {
     let mut people = Vec::with_capacity(s.people);
     let mut starts0 = None;
     for k in 0..s.people {
-        let mut rng = Rng::new(s.seed, k as u64);
+        let mut rng = Rng::with_stream(s.seed, k as u64);
         let height = if !s.heights_m.is_empty() {
             s.heights_m[k % s.heights_m.len()]
         } else if s.people == 1 {
@@ -180,63 +182,6 @@ pub fn generate(s: &SynthSettings) -> Result<Recording, SynthError> {
         cycle_starts: if s.people == 1 { starts0 } else { None },
         people,
     })
-}
-
-// ---------------------------------------------------------------------------------------------
-// random numbers: xoshiro256** seeded by splitmix64, Box–Muller normals. Not rand_chacha like
-// the fitter and the test fixtures: the synthetic recordings (and the figures measured on them)
-// are this stream's, seed for seed.
-
-struct Rng {
-    s: [u64; 4],
-    spare: Option<f64>,
-}
-
-impl Rng {
-    fn new(seed: u64, stream: u64) -> Self {
-        let mut x = seed ^ stream.wrapping_mul(0xA076_1D64_78BD_642F) ^ 0x5851_F42D_4C95_7F2D;
-        let mut s = [0u64; 4];
-        for v in &mut s {
-            x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = x;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            *v = z ^ (z >> 31);
-        }
-        Rng { s, spare: None }
-    }
-    fn next_u64(&mut self) -> u64 {
-        let r = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
-        let t = self.s[1] << 17;
-        self.s[2] ^= self.s[0];
-        self.s[3] ^= self.s[1];
-        self.s[1] ^= self.s[2];
-        self.s[0] ^= self.s[3];
-        self.s[2] ^= t;
-        self.s[3] = self.s[3].rotate_left(45);
-        r
-    }
-    /// Uniform in [0, 1).
-    fn f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-    fn uniform(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.f64()
-    }
-    fn normal(&mut self) -> f64 {
-        if let Some(z) = self.spare.take() {
-            return z;
-        }
-        let u1 = 1.0 - self.f64(); // (0, 1]
-        let u2 = self.f64();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (sn, cs) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-        self.spare = Some(r * sn);
-        r * cs
-    }
-    fn jitter(&mut self, sigma: f64) -> Vec3 {
-        [sigma * self.normal(), sigma * self.normal(), sigma * self.normal()]
-    }
 }
 
 // ---------------------------------------------------------------------------------------------

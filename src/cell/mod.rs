@@ -388,12 +388,9 @@ pub fn fit_model(cycles: &[&[Pose]], s: &CellSettings) -> Result<Model, FitError
     crate::eval::forewarn::fit_fold_model(cycles, &s.collection())
 }
 
-/// splitmix64 of `x`: per-scenario seeds.
-fn mix(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+/// Scenario `index`'s seed: the first draw of stream `index` of the run's seed.
+fn scenario_seed(seed: u64, index: usize) -> u64 {
+    crate::rng::Rng::with_stream(seed, index as u64).next_u64()
 }
 
 fn cycle_label(c: &Cycle) -> String {
@@ -565,7 +562,7 @@ impl Cell {
                         model_set: set,
                         offset,
                         phase,
-                        seed: mix(settings.seed ^ mix(index as u64)),
+                        seed: scenario_seed(settings.seed, index),
                     });
                 }
             }

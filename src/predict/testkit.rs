@@ -62,30 +62,8 @@ pub struct Motion {
     pub rate_hz: f64,
 }
 
-/// Small deterministic generator (xorshift64*). Kept (not ChaCha8 like the fitter and the other
-/// tests): the thresholds of the predictor's tests and the benches' motion rest on this stream
-/// (with a ChaCha8 stream three tests fail their tuned bounds).
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
-impl Rng {
-    /// Seeded generator (seed 0 is replaced).
-    pub fn new(seed: u64) -> Self {
-        Rng(seed.max(1).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u = self.uniform().max(1e-300);
-        let v = self.uniform();
-        (-2.0 * u.ln()).sqrt() * (TAU * v).cos()
-    }
-}
+/// The test kit's seeded numbers: the project's one stream ([`crate::rng::Rng`], ChaCha8).
+pub use crate::rng::Rng;
 
 /// `cycles` cycles of the task at `rate_hz` with nominal period `period_s`; each cycle's
 /// speed is drawn from 1 ± `speed_jitter` (uniform, changing smoothly), positions get
@@ -94,7 +72,7 @@ pub fn motion(rate_hz: f64, period_s: f64, cycles: usize, speed_jitter: f64, amp
     let mut rng = Rng::new(seed);
     let mut poses = Vec::new();
     let mut phases = Vec::new();
-    let draw = |rng: &mut Rng, j: f64| 1.0 + j * (2.0 * rng.uniform() - 1.0);
+    let draw = |rng: &mut Rng, j: f64| 1.0 + j * rng.uniform(-1.0, 1.0);
     let mut speed_a = draw(&mut rng, speed_jitter);
     let mut speed_b = draw(&mut rng, speed_jitter);
     let mut amp = draw(&mut rng, amp_jitter);

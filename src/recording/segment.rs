@@ -414,7 +414,7 @@ mod tests {
     fn bumpy(cycle_lengths: &[usize], p: usize, noise: f64) -> (Vec<f64>, Vec<usize>) {
         let mut x = Vec::new();
         let mut starts = Vec::new();
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(12345);
+        let mut rng = crate::rng::Rng::new(12345);
         for &len in cycle_lengths {
             starts.push(x.len());
             for i in 0..len {
@@ -423,7 +423,7 @@ mod tests {
                 let inner = ((ph - 0.1) / 0.8).clamp(0.0, 1.0);
                 let env = (std::f64::consts::PI * inner).sin();
                 let bump = (std::f64::consts::PI * p as f64 * inner).sin().abs();
-                let r = rand::Rng::random::<f64>(&mut rng) - 0.5;
+                let r = rng.unit() - 0.5;
                 x.push(env.powf(0.3) * (0.4 + 0.6 * bump) + noise * r);
             }
         }

@@ -783,8 +783,8 @@ mod tests {
     #[test]
     fn the_published_plan_covers_the_executed_motion() {
         let mut f = follower();
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0x1234_5678);
-        let mut next = || rand::Rng::random::<f64>(&mut rng);
+        let mut rng = crate::rng::Rng::new(0x1234_5678);
+        let mut next = || rng.unit();
         let mut seq = 0;
         let mut t = T0;
         let mut published: Vec<(u64, RobotState, Follower)> = Vec::new();

@@ -14,8 +14,8 @@
 //! the output.
 //!
 //! # The sudden reach, exactly
-//! 1. **Onset** ([`pick_onset`]): a frame drawn uniformly (the caller's seed, own splitmix64
-//!    generator) from `[earliest_s, duration − latest_before_end_s]` of the sequence (the middle
+//! 1. **Onset** ([`pick_onset`]): a frame drawn uniformly (the first draw of the caller's seed's
+//!    stream, [`crate::rng`]) from `[earliest_s, duration − latest_before_end_s]` of the sequence (the middle
 //!    frame when that range is empty).
 //! 2. **Hand**: of the two hands, the one nearest (capsule surface distance) to a robot link at
 //!    the onset; links attached to the fixed base (frame 0) do not count.
@@ -131,20 +131,6 @@ impl SuddenReach {
     }
 }
 
-/// splitmix64: one 64-bit draw from `x` (advances it).
-fn splitmix(x: &mut u64) -> u64 {
-    *x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *x;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// Uniform in [0, 1) from `x`.
-fn unit_draw(x: &mut u64) -> f64 {
-    (splitmix(x) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-}
-
 /// The onset frame of a sudden reach in a sequence of `n` frames at `rate_hz` (module doc, 1).
 pub fn pick_onset(n: usize, rate_hz: f64, seed: u64, s: &SuddenReach) -> usize {
     if n == 0 {
@@ -156,8 +142,8 @@ pub fn pick_onset(n: usize, rate_hz: f64, seed: u64, s: &SuddenReach) -> usize {
         return n / 2;
     }
     let hi = hi as usize;
-    let mut x = seed ^ 0x005E_ED0F_5EED;
-    lo + ((unit_draw(&mut x) * (hi - lo + 1) as f64) as usize).min(hi - lo)
+    let u = crate::rng::Rng::new(seed).unit();
+    lo + ((u * (hi - lo + 1) as f64) as usize).min(hi - lo)
 }
 
 fn sub(a: &Vec3, b: &Vec3) -> Vec3 {
@@ -347,13 +333,6 @@ impl Default for OtherSettings {
     }
 }
 
-/// Box–Muller normal from `x`.
-fn normal(x: &mut u64) -> f64 {
-    let u1 = 1.0 - unit_draw(x);
-    let u2 = unit_draw(x);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
 /// The pose of an upright person: hip at `hip`, heading `psi` (0 = facing +y), arm swing
 /// angles (rad, forward positive) `swing_l`, `swing_r`, height scale `k`.
 fn upright(hip: Vec3, psi: f64, swing_l: f64, swing_r: f64, k: f64) -> Pose {
@@ -397,8 +376,9 @@ pub fn other_motion(s: &OtherSettings) -> Result<Recording, SurpriseError> {
     if !(s.noise_m.is_finite() && (0.0..=0.1).contains(&s.noise_m)) {
         return Err(bad("noise_m", s.noise_m, "a noise in [0, 0.1] m"));
     }
-    let mut rng = s.seed ^ 0x0DD_BA11 ^ (s.motion as u64).wrapping_mul(0xA076_1D64_78BD_642F);
-    let height = 1.65 + 0.20 * unit_draw(&mut rng);
+    // stream 1 + motion of the seed: the walking and the turning person are not the same draws
+    let mut rng = crate::rng::Rng::with_stream(s.seed, 1 + s.motion as u64);
+    let height = rng.uniform(1.65, 1.85);
     let k = height / 1.75;
     let hip_z = 1.0 * k;
     let dt = 1.0 / s.rate_hz;
@@ -417,7 +397,7 @@ pub fn other_motion(s: &OtherSettings) -> Result<Recording, SurpriseError> {
     let mut t_total = 0.0;
     for _ in 0..s.cycles {
         starts_t.push(t_total);
-        let warp = (0.08 * normal(&mut rng).clamp(-3.0, 3.0)).exp();
+        let warp = (0.08 * rng.normal().clamp(-3.0, 3.0)).exp();
         let cycle: Vec<Phase> = match s.motion {
             OtherMotion::Walking => vec![
                 Phase { dur: 0.5 * warp, x0: -0.9, x1: -0.9, psi0: 0.0, psi1: 0.0, walking: false },
@@ -470,7 +450,7 @@ pub fn other_motion(s: &OtherSettings) -> Result<Recording, SurpriseError> {
         if s.noise_m > 0.0 {
             for j in pose.iter_mut() {
                 for v in j.iter_mut() {
-                    *v += s.noise_m * normal(&mut rng);
+                    *v += s.noise_m * rng.normal();
                 }
             }
         }

@@ -197,8 +197,8 @@ fn calibration_widens_spreads_to_the_target_share() {
 
 #[test]
 fn segment_distance_matches_brute_force_sampling() {
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(12345);
-    let mut rnd = || rand::Rng::random::<f64>(&mut rng) * 2.0 - 1.0;
+    let mut rng = forewarn::rng::Rng::new(12345);
+    let mut rnd = || rng.uniform(-1.0, 1.0);
     for _ in 0..200 {
         let p1 = [rnd(), rnd(), rnd()];
         let q1 = [rnd(), rnd(), rnd()];

@@ -27,17 +27,18 @@ use parry3d::shape::{Ball, Cuboid, Segment, Shape, SupportMap};
 
 const TOL_F32: f64 = 1e-5;
 
-struct Rng(rand_chacha::ChaCha8Rng);
+/// The project's seeded stream ([`forewarn::rng::Rng`]) with the geometry tests' hard cases.
+struct Rng(forewarn::rng::Rng);
 impl Rng {
     fn new(seed: u64) -> Self {
-        Rng(rand::SeedableRng::seed_from_u64(seed))
+        Rng(forewarn::rng::Rng::new(seed))
     }
     fn f(&mut self) -> f64 {
-        rand::Rng::random(&mut self.0)
+        self.0.unit()
     }
     /// A point in the cube [−s/2, s/2]³.
     fn v(&mut self, s: f64) -> Vec3 {
-        [(self.f() - 0.5) * s, (self.f() - 0.5) * s, (self.f() - 0.5) * s]
+        self.0.cube(s)
     }
     /// A segment end, sometimes (nearly) parallel to or degenerate with respect to `p`, `q`.
     fn hard_pair(&mut self, i: usize, p: &Vec3, q: &Vec3, p2: &Vec3) -> Vec3 {

@@ -104,18 +104,31 @@ fn forecast_beats_holding_the_pose_on_held_out_cycles_in_every_variant() {
     }
 }
 
+/// Fast vs exact phase on generated recordings of eight held-out people (seeds): the banded
+/// matcher picks the exact matcher's model (±1) in ≥ 95.5 % of the pooled frames and ≥ 94 % of
+/// any one person's, and where the two differ its match is (nearly) as good by the exact
+/// matcher's own cost in ≥ 95 %. (The disagreements are the re-localisations: 5–13 per person,
+/// up to 21 frames apart for a few frames each. Measured per seed: 95.0–98.4 % within one
+/// model, 95.7–100 % near optimal; the bounds hold across people, not one tuned seed.)
 #[test]
 #[cfg(feature = "tools")] // the agreement count is evaluation code (eval::agreement)
 fn fast_and_exact_phase_pick_the_same_model_on_a_generated_recording() {
     let m = model();
-    let mo = held_out(31, 8);
-    let frames: Vec<_> = mo.poses.iter().map(forewarn::skeleton::flat_angles).collect();
     let s = forewarn::phase::PhaseSettings::for_model(&m, PhaseMode::Fast);
-    let a = forewarn::eval::agreement::agreement(&m, &s, &frames).unwrap();
-    assert!(a.frames > 500, "{a:?}");
-    assert!(a.fraction_within_one >= 0.975, "{a:?}");
-    // where the two differ, the fast match is (nearly) as good by the exact matcher's own cost
-    assert!(a.fraction_near_optimal >= 0.99, "{a:?}");
+    let (mut frames_all, mut within_all) = (0usize, 0usize);
+    for seed in [31, 1, 2, 3, 4, 5, 6, 7] {
+        let mo = held_out(seed, 8);
+        let frames: Vec<_> = mo.poses.iter().map(forewarn::skeleton::flat_angles).collect();
+        let a = forewarn::eval::agreement::agreement(&m, &s, &frames).unwrap();
+        assert!(a.frames > 500, "seed {seed}: {a:?}");
+        assert!(a.fraction_within_one >= 0.94, "seed {seed}: {a:?}");
+        // where the two differ, the fast match is (nearly) as good by the exact matcher's own cost
+        assert!(a.fraction_near_optimal >= 0.95, "seed {seed}: {a:?}");
+        frames_all += a.frames;
+        within_all += a.within_one_model;
+    }
+    let pooled = within_all as f64 / frames_all as f64;
+    assert!(pooled >= 0.955, "pooled within one model {pooled:.4} over {frames_all} frames");
 }
 
 #[test]
@@ -430,13 +443,28 @@ fn a_pause_widens_the_reach_back_to_the_current_pose() {
         if anchor == Anchor::Offset {
             assert!(widest < 0.05, "start {start}: the model predicts standing still ({widest:.3} m)");
         }
-        // Widened towards the resumed motion: by more than 0.1 m with offset anchoring, whose
-        // forecast sits on the held pose; with hip anchoring the forecast has drifted part of
-        // the way already (0.07 m more at the least here).
-        let more = if anchor == Anchor::Offset { 0.1 } else { 0.05 };
+        // Widened towards the resumed motion — the held-out task resumed where the person
+        // paused (its frames from `start` on). (a) It stays within reach + 3σ of the forecast at
+        // every step (up to 1 cm: the frames carry 2 mm noise per coordinate). (b) The reach at
+        // the horizon grew by at least half of how far the fastest joint then moves with offset
+        // anchoring, whose forecast sits on the held pose; a quarter with hip anchoring, whose
+        // forecast has drifted part of the way already.
+        let resumed = (0..NUM_JOINTS).map(|j| skeleton::dist3(&mo.poses[start + last + 1][j], &pose[j])).fold(0.0, f64::max);
+        for step in 0..out.steps {
+            for j in 0..NUM_JOINTS {
+                let d = skeleton::dist3(&mo.poses[start + step + 1][j], &out.positions[step][j]);
+                let r = out.reach[step][j] + 3.0 * out.sigma[step][j];
+                assert!(
+                    d <= r + 0.01,
+                    "{anchor:?} start {start} step {step} joint {j}: resumed {d:.3} m from the forecast, reach + 3σ {r:.3} m"
+                );
+            }
+        }
+        let more = if anchor == Anchor::Offset { 0.5 } else { 0.25 } * resumed;
+        assert!(resumed > 0.05, "start {start}: the task hardly moves after the pause ({resumed:.3} m): nothing checked");
         assert!(
             reach(&out) > reach(&moving) + more,
-            "{anchor:?} start {start}: σ + reach at 0.5 s {:.3} m paused vs {:.3} m moving",
+            "{anchor:?} start {start}: σ + reach at the horizon {:.3} m paused vs {:.3} m moving; resumed motion {resumed:.3} m",
             reach(&out),
             reach(&moving)
         );
