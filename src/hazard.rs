@@ -70,7 +70,10 @@
 //! observed pose inside the spheres that the last `surprise_history` forecasts drew for this
 //! moment. Anything else returns to the ISO rule at once, and the ISO rule then stays latched
 //! for at least `T_r + T_s` (`iso_latch_min_s` if longer). Within `near_distance_m` of a link
-//! the ISO rule applies unchanged. [`reason::PREDICTED_SEPARATION`] is set when the reported
+//! the ISO rule applies unchanged; with the predicted rule selected, within the hand-launch zone
+//! `max(near_distance_m, human_speed_near_mps · T)` the human speed is at least
+//! `human_speed_near_mps`, trusted or not (a hand launched from rest there reaches the link
+//! within T; the ISO rule's 1.6 m/s beyond 0.5 m does not cover it). [`reason::PREDICTED_SEPARATION`] is set when the reported
 //! `protective_distance_m` (the S_p of the link with the smallest margin) took its S_h from the
 //! forecast. The argument, its assumptions and its limits: `docs/predictive-separation.md`.
 //!
@@ -739,11 +742,18 @@ impl HazardEngine {
         // (human_speed_near_mps) covers in T: a reach from rest violates the floor's bounded
         // acceleration, and there the forecast may not shrink the margin (`forewarn cell
         // --sudden-reach` on HDM05: a 2 m/s reach from 0.67 m touched a link at 12 % speed).
-        let near =
-            if trust.active { ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s) } else { ssm.near_distance_m };
+        // With the predicted rule selected, that zone also takes the hand speed itself, trusted or
+        // not: a hand launched from rest there reaches the link within T, and the ISO rule's
+        // 1.6 m/s beyond 0.5 m does not cover it (`forewarn cell --sudden-reach` on the
+        // synthetic task, 2026-12-24, scenario 68: a robot released to SLOW by the ISO rule
+        // 0.81 m from a standing person, a 2 m/s reach launched the next frame, contact in the
+        // last 0.03 s of the stop). The `iso` rule itself stays ISO 13855's.
+        let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s);
+        let near = if trust.active { zone } else { ssm.near_distance_m };
+        let launch = if monitored { Some((zone, ssm.human_speed_near_mps)) } else { None };
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
-        let prune = Prune { active: trust.active, near, union_t, f_up, v_meas, degraded, horizon };
+        let prune = Prune { active: trust.active, near, launch, union_t, f_up, v_meas, degraded, horizon };
         let LinkDistances { d, limb_of, exact, g_t } = self.link_distances(&cur, &prune);
         let mut worst_margin = f64::INFINITY;
         let mut worst_predicted = false;
@@ -753,6 +763,7 @@ impl HazardEngine {
             let v_r = if exact[l] { self.speed_toward(l, &cur, limb_of[l]) } else { self.robot.speed_max[l] };
             let v_toward = if monitored && exact[l] { self.measured_toward(f, l, &trust.check) } else { v_meas };
             let v_h = if monitored && exact[l] { v_fc.max(v_toward) } else { v_meas };
+            let v_h = launch_speed(launch, d[l], v_h);
             let iso = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_h);
             // S_h = min(ISO, max(approach, floor)): the forecast may shrink the margin below the
             // ISO rule's only by its approach and the kinematic floor; its spread never asks for
@@ -856,7 +867,13 @@ impl HazardEngine {
         for l in 0..nl {
             let lb = Aabb::of_capsule(&caps_now[l]);
             let g = cur.aabb.gap(&lb);
-            let t = ssm.protective_distance(g, self.robot.speed_max[l], self.robot.t_s, self.robot.s_s[l], v_meas);
+            let t = ssm.protective_distance(
+                g,
+                self.robot.speed_max[l],
+                self.robot.t_s,
+                self.robot.s_s[l],
+                launch_speed(p.launch, g, v_meas),
+            );
             let needed = if p.active && g > near {
                 g_t[l] = union_t.gap(&lb);
                 let rest = t.s_p - t.s_h;
@@ -1342,6 +1359,9 @@ struct Prune {
     active: bool,
     /// The ISO rule's zone around the links, m.
     near: f64,
+    /// With the predicted rule selected: the hand-launch zone (m) and the hand speed (m/s) that
+    /// applies within it.
+    launch: Option<(f64, f64)>,
     /// Union box of the forecast's slots within T.
     union_t: Aabb,
     /// The floor at the largest measured joint speed, m.
@@ -1361,6 +1381,17 @@ struct LinkDistances {
     limb_of: [usize; MAX_LINKS],
     exact: [bool; MAX_LINKS],
     g_t: [f64; MAX_LINKS],
+}
+
+/// The human speed at separation `d`: `v`, raised to the hand speed within the hand-launch zone
+/// (`launch`: the zone and the speed; `None` with the `iso` rule). A lower bound of the
+/// separation gives a speed at least as high, so pruning with a box gap stays conservative.
+#[inline]
+fn launch_speed(launch: Option<(f64, f64)>, d: f64, v: f64) -> f64 {
+    match launch {
+        Some((zone, v_hand)) if !(d > zone) => v.max(v_hand),
+        _ => v,
+    }
 }
 
 /// The human speed the ISO rule measures from the forecast: the fastest joint's mean speed over
@@ -1826,9 +1857,10 @@ mod predicted_tests {
     }
 
     #[test]
-    fn within_a_launched_hands_reach_over_t_the_iso_rule_applies() {
+    fn within_a_launched_hands_reach_over_t_the_hand_speed_applies() {
         // a still, trusted person between 0.5 m and v_near·T of the robot: a hand launched at
-        // 2 m/s from rest would get there before the robot stops, so the ISO rule, unchanged
+        // 2 m/s from rest would get there before the robot stops, so no forecast relaxes the
+        // margin there and the human term is the hand speed's, above the ISO rule's 1.6 m/s
         let frames: Vec<Forecast> = (0..WARM + 5).map(|i| frame(i, 0.0, -0.25, 0.0, |k| 0.002 * (k + 1) as f64)).collect();
         let out = run(&frames);
         let (a, b) = out[WARM + 4];
@@ -1837,8 +1869,17 @@ mod predicted_tests {
         let t_min = ssm.reaction_time_s; // T ≥ T_r
         assert!(f64::from(a.min_separation_m) < ssm.human_speed_near_mps * t_min + 0.5, "{a:?}");
         assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "{b:?}");
-        assert_eq!(a.protective_distance_m, b.protective_distance_m);
-        assert_eq!(a.level, b.level);
+        assert!(b.protective_distance_m > a.protective_distance_m, "iso {a:?}\npredicted {b:?}");
+        assert!(b.level as u8 >= a.level as u8, "iso {a:?}\npredicted {b:?}");
+    }
+
+    #[test]
+    fn beyond_the_hand_launch_zone_the_iso_speed_is_not_raised() {
+        assert_eq!(launch_speed(Some((0.87, 2.0)), 0.9, 1.6), 1.6);
+        assert_eq!(launch_speed(Some((0.87, 2.0)), 0.87, 1.6), 2.0);
+        assert_eq!(launch_speed(Some((0.87, 2.0)), 0.6, 2.4), 2.4);
+        assert_eq!(launch_speed(Some((0.87, 2.0)), f64::NAN, 1.6), 2.0);
+        assert_eq!(launch_speed(None, 0.6, 1.6), 1.6);
     }
 
     #[test]
