@@ -55,9 +55,10 @@
 //!
 //! Each cycle's timing varies by `exp(N(0, 0.08))`, like the screwing task's phases.
 
+use crate::geom::{Vec3, add, closest_point_segment, cross, dot, norm3, scale, sub};
 use crate::recording::{ALL_VALID, Recording, Track};
 use crate::robot::Capsule;
-use crate::skeleton::{Joint, Pose, Vec3};
+use crate::skeleton::{Joint, Pose};
 
 /// Settings of the sudden reach.
 #[derive(Debug, Clone, PartialEq)]
@@ -146,33 +147,6 @@ pub fn pick_onset(n: usize, rate_hz: f64, seed: u64, s: &SuddenReach) -> usize {
     lo + ((u * (hi - lo + 1) as f64) as usize).min(hi - lo)
 }
 
-fn sub(a: &Vec3, b: &Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn add(a: &Vec3, b: &Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-fn mul(a: &Vec3, k: f64) -> Vec3 {
-    [a[0] * k, a[1] * k, a[2] * k]
-}
-fn dot(a: &Vec3, b: &Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn norm(a: &Vec3) -> f64 {
-    dot(a, a).sqrt()
-}
-fn cross(a: &Vec3, b: &Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-/// Closest point of segment a–b to p.
-fn closest_on_segment(p: &Vec3, a: &Vec3, b: &Vec3) -> Vec3 {
-    let ab = sub(b, a);
-    let l2 = dot(&ab, &ab);
-    let t = if l2 > 1e-18 { (dot(&sub(p, a), &ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
-    add(a, &mul(&ab, t))
-}
-
 /// Nearest moving link (frame ≥ 1) to `p`: (surface distance, closest axis point).
 fn nearest_link(p: &Vec3, links: &[Capsule], movable: &[bool]) -> Option<(f64, Vec3)> {
     let mut best: Option<(f64, Vec3)> = None;
@@ -180,8 +154,8 @@ fn nearest_link(p: &Vec3, links: &[Capsule], movable: &[bool]) -> Option<(f64, V
         if !m {
             continue;
         }
-        let q = closest_on_segment(p, &c.a, &c.b);
-        let d = norm(&sub(p, &q)) - c.r;
+        let q = closest_point_segment(p, &c.a, &c.b);
+        let d = norm3(&sub(*p, q)) - c.r;
         if best.is_none_or(|(bd, _)| d < bd) {
             best = Some((d, q));
         }
@@ -192,21 +166,21 @@ fn nearest_link(p: &Vec3, links: &[Capsule], movable: &[bool]) -> Option<(f64, V
 /// Elbow of a two-link arm from shoulder `s` to hand `h` (lengths `a`, `b`), bent toward `pole`
 /// (a point the elbow should lie toward). Keeps both lengths exactly when `|h − s| ≤ a + b`.
 fn elbow(s: &Vec3, h: &Vec3, a: f64, b: f64, pole: &Vec3) -> Vec3 {
-    let d_vec = sub(h, s);
-    let d = norm(&d_vec).clamp((a - b).abs() + 1e-6, a + b);
-    let u = if norm(&d_vec) > 1e-12 { mul(&d_vec, 1.0 / norm(&d_vec)) } else { [0.0, 0.0, -1.0] };
+    let d_vec = sub(*h, *s);
+    let d = norm3(&d_vec).clamp((a - b).abs() + 1e-6, a + b);
+    let u = if norm3(&d_vec) > 1e-12 { scale(d_vec, 1.0 / norm3(&d_vec)) } else { [0.0, 0.0, -1.0] };
     let cos_b = ((a * a + d * d - b * b) / (2.0 * a * d)).clamp(-1.0, 1.0);
     let sin_b = (1.0 - cos_b * cos_b).sqrt();
-    let pv = sub(pole, s);
-    let mut v = sub(&pv, &mul(&u, dot(&pv, &u)));
-    if norm(&v) < 1e-9 {
-        v = cross(&u, &[0.0, 0.0, 1.0]);
-        if norm(&v) < 1e-9 {
+    let pv = sub(*pole, *s);
+    let mut v = sub(pv, scale(u, dot(pv, u)));
+    if norm3(&v) < 1e-9 {
+        v = cross(u, [0.0, 0.0, 1.0]);
+        if norm3(&v) < 1e-9 {
             v = [1.0, 0.0, 0.0];
         }
     }
-    let v = mul(&v, 1.0 / norm(&v));
-    add(s, &add(&mul(&u, a * cos_b), &mul(&v, a * sin_b)))
+    let v = scale(v, 1.0 / norm3(&v));
+    add(*s, add(scale(u, a * cos_b), scale(v, a * sin_b)))
 }
 
 /// Which robot links move with the joints (frame ≥ 1), for [`sudden_reach`].
@@ -238,11 +212,11 @@ pub fn sudden_reach(
     ];
     let dist = |h: usize| nearest_link(&p0[h], &links, movable).map_or(f64::INFINITY, |x| x.0);
     let (sh, el, ha) = if dist(arms[0].2) < dist(arms[1].2) { arms[0] } else { arms[1] };
-    let a = norm(&sub(&p0[el], &p0[sh]));
-    let b = norm(&sub(&p0[ha], &p0[el]));
+    let a = norm3(&sub(p0[el], p0[sh]));
+    let b = norm3(&sub(p0[ha], p0[el]));
     let reach = s.reach_fraction * (a + b);
     // The elbow stays on the side it was on: the pole is its onset offset from the shoulder.
-    let pole_off = sub(&p0[el], &p0[sh]);
+    let pole_off = sub(p0[el], p0[sh]);
     let step = s.speed_mps / rate_hz;
     let chase = (s.duration_s * rate_hz).round() as usize;
     let back = s.return_s.map(|r| ((r * rate_hz).round() as usize).max(1));
@@ -252,24 +226,24 @@ pub fn sudden_reach(
         if k - onset <= chase {
             links_at(k, &mut links);
             if let Some((_, target)) = nearest_link(&hand, &links, movable) {
-                let to = sub(&target, &hand);
-                let d = norm(&to);
-                hand = if d <= step { target } else { add(&hand, &mul(&to, step / d)) };
+                let to = sub(target, hand);
+                let d = norm3(&to);
+                hand = if d <= step { target } else { add(hand, scale(to, step / d)) };
             }
         }
-        let shoulder = add(&p0[sh], &offset);
-        let sh_to_hand = sub(&hand, &shoulder);
-        let d = norm(&sh_to_hand);
+        let shoulder = add(p0[sh], offset);
+        let sh_to_hand = sub(hand, shoulder);
+        let d = norm3(&sh_to_hand);
         if d > reach {
-            offset = add(&offset, &mul(&sh_to_hand, (d - reach) / d));
+            offset = add(offset, scale(sh_to_hand, (d - reach) / d));
         }
         let mut p = p0;
         for q in p.iter_mut() {
-            *q = add(q, &offset);
+            *q = add(*q, offset);
         }
         let shoulder = p[sh];
         p[ha] = hand;
-        p[el] = elbow(&shoulder, &hand, a, b, &add(&shoulder, &pole_off));
+        p[el] = elbow(&shoulder, &hand, a, b, &add(shoulder, pole_off));
         // The return: a minimum-jerk blend from the reached pose back to the recording.
         if let Some(back) = back
             && k - onset > chase
@@ -281,10 +255,10 @@ pub fn sudden_reach(
             let w = w * w * w * (10.0 - 15.0 * w + 6.0 * w * w);
             let rec = frames[k];
             for (q, r) in p.iter_mut().zip(rec.iter()) {
-                *q = add(q, &mul(&sub(r, q), w));
+                *q = add(*q, scale(sub(*r, *q), w));
             }
             let (s2, h2) = (p[sh], p[ha]);
-            let pole = add(&s2, &sub(&rec[el], &rec[sh]));
+            let pole = add(s2, sub(rec[el], rec[sh]));
             p[el] = elbow(&s2, &h2, a, b, &pole);
         }
         *dst = p;
@@ -339,16 +313,16 @@ fn upright(hip: Vec3, psi: f64, swing_l: f64, swing_r: f64, k: f64) -> Pose {
     let fwd = [psi.sin(), psi.cos(), 0.0];
     let right = [psi.cos(), -psi.sin(), 0.0];
     let z = [0.0, 0.0, 1.0];
-    let spine = add(&hip, &mul(&z, 0.16 * k));
-    let neck = add(&spine, &mul(&z, 0.30 * k));
-    let head = add(&neck, &mul(&z, 0.16 * k));
-    let drop = mul(&z, -0.03 * k);
-    let rs = add(&add(&neck, &mul(&right, 0.17 * k)), &drop);
-    let ls = add(&add(&neck, &mul(&right, -0.17 * k)), &drop);
+    let spine = add(hip, scale(z, 0.16 * k));
+    let neck = add(spine, scale(z, 0.30 * k));
+    let head = add(neck, scale(z, 0.16 * k));
+    let drop = scale(z, -0.03 * k);
+    let rs = add(add(neck, scale(right, 0.17 * k)), drop);
+    let ls = add(add(neck, scale(right, -0.17 * k)), drop);
     let arm = |s: Vec3, phi: f64| {
-        let e = add(&s, &add(&mul(&fwd, 0.29 * k * phi.sin()), &mul(&z, -0.29 * k * phi.cos())));
+        let e = add(s, add(scale(fwd, 0.29 * k * phi.sin()), scale(z, -0.29 * k * phi.cos())));
         let f = phi + 0.35;
-        let h = add(&e, &add(&mul(&fwd, 0.25 * k * f.sin()), &mul(&z, -0.25 * k * f.cos())));
+        let h = add(e, add(scale(fwd, 0.25 * k * f.sin()), scale(z, -0.25 * k * f.cos())));
         (e, h)
     };
     let (le, lh) = arm(ls, swing_l);
