@@ -725,32 +725,11 @@ impl HazardEngine {
         let ssm = &self.settings.ssm;
         let t_rs = ssm.reaction_time_s + self.robot.t_s;
         let v_fc = forecast_speed(f, steps, dt, t_rs);
-        // With the predicted rule the monitor also measures the person's speed from the last
-        // frames; the ISO rule it falls back to (and caps at) takes that too when larger, so that
-        // a hand launched since the last forecast counts from the first frame that shows it, not
-        // from the first forecast that extrapolates it (`forewarn cell --sudden-reach` on the
-        // synthetic task, scenario 93: a robot released from standstill while a hand launched
-        // at 0.9 m stopped one frame later and touched in the last 0.03 s of its stop).
-        // Per link, that is the speed toward the link (ISO/TS 15066's directed speed); links not
-        // evaluated exactly, and the pruning below, use its upper bound, the fastest joint.
         let monitored = ssm.human_speed == HumanSpeedRule::Predicted;
-        let v_meas = if monitored { v_fc.max(trust.check.max_speed()) } else { v_fc };
+        let v_meas = measured_speed(v_fc, trust, monitored);
         let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
         let ssm = &self.settings.ssm;
-        // The ISO rule applies unchanged within near_distance_m and, while the predicted rule is
-        // in force, within the distance a hand launched at the ISO 13855 hand speed
-        // (human_speed_near_mps) covers in T: a reach from rest violates the floor's bounded
-        // acceleration, and there the forecast may not shrink the margin (`forewarn cell
-        // --sudden-reach` on HDM05: a 2 m/s reach from 0.67 m touched a link at 12 % speed).
-        // With the predicted rule selected, that zone also takes the hand speed itself, trusted or
-        // not: a hand launched from rest there reaches the link within T, and the ISO rule's
-        // 1.6 m/s beyond 0.5 m does not cover it (`forewarn cell --sudden-reach` on the
-        // synthetic task, 2026-12-24, scenario 68: a robot released to SLOW by the ISO rule
-        // 0.81 m from a standing person, a 2 m/s reach launched the next frame, contact in the
-        // last 0.03 s of the stop). The `iso` rule itself stays ISO 13855's.
-        let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s);
-        let near = if trust.active { zone } else { ssm.near_distance_m };
-        let launch = if monitored { Some((zone, ssm.human_speed_near_mps)) } else { None };
+        let (near, launch) = hand_launch_zone(ssm, trust, monitored);
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
         let prune = Prune { active: trust.active, near, launch, union_t, f_up, v_meas, degraded, horizon };
@@ -1381,6 +1360,41 @@ struct LinkDistances {
     limb_of: [usize; MAX_LINKS],
     exact: [bool; MAX_LINKS],
     g_t: [f64; MAX_LINKS],
+}
+
+/// The ISO rule's human speed before the per-link terms: the forecast's `v_fc`, and with the
+/// predicted rule selected (`monitored`) at least the surprise monitor's measured speed (the
+/// fastest joint over the last frame and the last three). The ISO rule the predicted rule falls
+/// back to (and caps at) takes it when larger, so that a hand launched since the last forecast
+/// counts from the first frame that shows it, not from the first forecast that extrapolates it
+/// (`forewarn cell --sudden-reach` on the synthetic task, scenario 93: a robot released from
+/// standstill while a hand launched at 0.9 m stopped one frame later and touched in the last
+/// 0.03 s of its stop). Per link the separation stage uses the speed toward the link (ISO/TS
+/// 15066's directed speed); links not evaluated exactly, and the pruning, use this upper bound.
+#[inline]
+fn measured_speed(v_fc: f64, trust: &Trust, monitored: bool) -> f64 {
+    if monitored { v_fc.max(trust.check.max_speed()) } else { v_fc }
+}
+
+/// The zone around the links where no forecast relaxes the ISO rule (`near`), and with the
+/// predicted rule selected the hand-launch zone and its speed (`launch`, see [`launch_speed`]).
+///
+/// The ISO rule applies unchanged within `near_distance_m` and, while the predicted rule is in
+/// force, within the distance a hand launched at the ISO 13855 hand speed
+/// (`human_speed_near_mps`) covers in T: a reach from rest violates the floor's bounded
+/// acceleration, and there the forecast may not shrink the margin (`forewarn cell
+/// --sudden-reach` on HDM05: a 2 m/s reach from 0.67 m touched a link at 12 % speed). With the
+/// predicted rule selected that zone also takes the hand speed itself, trusted or not: a hand
+/// launched from rest there reaches the link within T, and the ISO rule's 1.6 m/s beyond 0.5 m
+/// does not cover it (`forewarn cell --sudden-reach` on the synthetic task, 2026-12-24,
+/// scenario 68: a robot released to SLOW by the ISO rule 0.81 m from a standing person, a 2 m/s
+/// reach launched the next frame, contact in the last 0.03 s of the stop). The `iso` rule
+/// itself stays ISO 13855's.
+#[inline]
+fn hand_launch_zone(ssm: &SsmSettings, trust: &Trust, monitored: bool) -> (f64, Option<(f64, f64)>) {
+    let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s);
+    let near = if trust.active { zone } else { ssm.near_distance_m };
+    (near, monitored.then_some((zone, ssm.human_speed_near_mps)))
 }
 
 /// The human speed at separation `d`: `v`, raised to the hand speed within the hand-launch zone
