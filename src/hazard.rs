@@ -73,9 +73,9 @@
 //! the ISO rule applies unchanged; with the predicted rule selected, within the hand-launch zone
 //! `max(near_distance_m, human_speed_near_mps · T)` the human speed is at least
 //! `human_speed_near_mps`, trusted or not (a hand launched from rest there reaches the link
-//! within T; the ISO rule's 1.6 m/s beyond 0.5 m does not cover it). [`reason::PREDICTED_SEPARATION`] is set when the reported
-//! `protective_distance_m` (the S_p of the link with the smallest margin) took its S_h from the
-//! forecast. The argument, its assumptions and its limits: `docs/predictive-separation.md`.
+//! within T; the ISO rule's 1.6 m/s beyond 0.5 m does not cover it).
+//! [`reason::PREDICTED_SEPARATION`] is set when the reported `protective_distance_m` (the S_p of
+//! the link with the smallest margin) took its S_h from the forecast. The argument, its assumptions and its limits: `docs/predictive-separation.md`.
 //!
 //! # Input flags (the conservative level each maps to)
 //! | bit | level |
