@@ -73,7 +73,8 @@
 //! the ISO rule applies unchanged; with the predicted rule selected, within the hand-launch zone
 //! `max(near_distance_m, human_speed_near_mps · T)` the human speed is at least
 //! `human_speed_near_mps`, trusted or not (a hand launched from rest there reaches the link
-//! within T; the ISO rule's 1.6 m/s beyond 0.5 m does not cover it).
+//! within T; the ISO rule's 1.6 m/s beyond 0.5 m does not cover it); the ISO rule takes the same
+//! zone unless `ssm.hand_launch_zone` is off (ISO 13855's speeds exactly).
 //! [`reason::PREDICTED_SEPARATION`] is set when the reported `protective_distance_m` (the S_p of
 //! the link with the smallest margin) took its S_h from the forecast. The argument, its assumptions and its limits: `docs/predictive-separation.md`.
 //!
@@ -729,7 +730,8 @@ impl HazardEngine {
         let v_meas = measured_speed(v_fc, trust, monitored);
         let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
         let ssm = &self.settings.ssm;
-        let (near, launch) = hand_launch_zone(ssm, trust, monitored);
+        let t_zone = if trust.horizon_s > 0.0 { trust.horizon_s } else { t_rs + ssm.surprise_detection_frames * dt };
+        let (near, launch) = hand_launch_zone(ssm, trust, monitored, t_zone);
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
         let prune = Prune { active: trust.active, near, launch, union_t, f_up, v_meas, degraded, horizon };
@@ -1376,8 +1378,11 @@ fn measured_speed(v_fc: f64, trust: &Trust, monitored: bool) -> f64 {
     if monitored { v_fc.max(trust.check.max_speed()) } else { v_fc }
 }
 
-/// The zone around the links where no forecast relaxes the ISO rule (`near`), and with the
-/// predicted rule selected the hand-launch zone and its speed (`launch`, see [`launch_speed`]).
+/// The zone around the links where no forecast relaxes the ISO rule (`near`), and the
+/// hand-launch zone and its speed (`launch`, see [`launch_speed`]): with the predicted rule
+/// always, with the ISO rule unless `ssm.hand_launch_zone` is off. `t`: T = T_r + T_s + the
+/// detection time (the trust stage's; with the ISO rule, which has no trust stage,
+/// `surprise_detection_frames` slot intervals).
 ///
 /// The ISO rule applies unchanged within `near_distance_m` and, while the predicted rule is in
 /// force, within the distance a hand launched at the ISO 13855 hand speed
@@ -1388,13 +1393,14 @@ fn measured_speed(v_fc: f64, trust: &Trust, monitored: bool) -> f64 {
 /// launched from rest there reaches the link within T, and the ISO rule's 1.6 m/s beyond 0.5 m
 /// does not cover it (`forewarn cell --sudden-reach` on the synthetic task, 2026-12-24,
 /// scenario 68: a robot released to SLOW by the ISO rule 0.81 m from a standing person, a 2 m/s
-/// reach launched the next frame, contact in the last 0.03 s of the stop). The `iso` rule
-/// itself stays ISO 13855's.
+/// reach launched the next frame, contact in the last 0.03 s of the stop). The ISO rule takes it
+/// too by default (`ssm.hand_launch_zone`): on other synthetic people and onsets it touched in
+/// three of five sudden-reach sets without it (docs/cell.md).
 #[inline]
-fn hand_launch_zone(ssm: &SsmSettings, trust: &Trust, monitored: bool) -> (f64, Option<(f64, f64)>) {
-    let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s);
+fn hand_launch_zone(ssm: &SsmSettings, trust: &Trust, monitored: bool, t: f64) -> (f64, Option<(f64, f64)>) {
+    let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * t);
     let near = if trust.active { zone } else { ssm.near_distance_m };
-    (near, monitored.then_some((zone, ssm.human_speed_near_mps)))
+    (near, (monitored || ssm.hand_launch_zone).then_some((zone, ssm.human_speed_near_mps)))
 }
 
 /// The human speed at separation `d`: `v`, raised to the hand speed within the hand-launch zone
@@ -1702,9 +1708,12 @@ mod predicted_tests {
         f
     }
 
+    /// The rule's settings; the ISO rule as ISO 13855 has it (no hand-launch zone), the
+    /// reference the predicted rule is compared with here.
     fn settings(rule: HumanSpeedRule) -> HazardSettings {
         let mut s = HazardSettings::default();
         s.ssm.human_speed = rule;
+        s.ssm.hand_launch_zone = rule == HumanSpeedRule::Predicted;
         s
     }
 
@@ -1885,6 +1894,52 @@ mod predicted_tests {
         assert_eq!(b.reasons & reason::PREDICTED_SEPARATION, 0, "{b:?}");
         assert!(b.protective_distance_m > a.protective_distance_m, "iso {a:?}\npredicted {b:?}");
         assert!(b.level as u8 >= a.level as u8, "iso {a:?}\npredicted {b:?}");
+    }
+
+    #[test]
+    fn the_iso_rule_takes_the_hand_launch_zone_by_default_and_iso_13855_without_it() {
+        let trust = Trust { active: false, horizon_s: 0.43, slots: 0, check: crate::surprise::Check::NONE };
+        let mut ssm = SsmSettings::default();
+        assert!(ssm.hand_launch_zone, "on by default");
+        let zone = (0.5f64.max(2.0 * 0.43), 2.0);
+        // the ISO rule (monitored = false) with the zone, the predicted rule always
+        assert_eq!(hand_launch_zone(&ssm, &trust, false, 0.43), (0.5, Some(zone)));
+        assert_eq!(hand_launch_zone(&ssm, &trust, true, 0.43), (0.5, Some(zone)));
+        ssm.hand_launch_zone = false;
+        assert_eq!(hand_launch_zone(&ssm, &trust, false, 0.43), (0.5, None), "ISO 13855's speeds exactly");
+        assert_eq!(hand_launch_zone(&ssm, &trust, true, 0.43), (0.5, Some(zone)), "the predicted rule keeps it");
+        // trusted: no forecast relaxes the ISO rule within the zone either
+        let trusted = Trust { active: true, ..trust };
+        assert_eq!(hand_launch_zone(&ssm, &trusted, true, 0.43).0, zone.0);
+    }
+
+    #[test]
+    fn the_iso_engine_raises_its_protective_distance_within_the_zone_only() {
+        // the same still person 0.61 m from the robot (in the zone) and 0.9 m from it (beyond):
+        // the ISO engine with the zone (the default) against ISO 13855 without it
+        let mut zoned = HazardSettings::default();
+        zoned.ssm.human_speed = HumanSpeedRule::Iso;
+        for (y, inside) in [(-0.25, true), (-0.9, false)] {
+            let (mut plain, mut with) = (
+                HazardEngine::new(ur5e(), settings(HumanSpeedRule::Iso)).unwrap(),
+                HazardEngine::new(ur5e(), zoned.clone()).unwrap(),
+            );
+            let (mut a, mut b) = (HazardFlags::default(), HazardFlags::default());
+            for i in 0..WARM + 5 {
+                let fr = frame(i, 0.0, y, 0.0, |k| 0.002 * (k + 1) as f64);
+                let st = robot_state(fr.pose_stamp_ns);
+                plain.evaluate(&fr, Some(&st), fr.pose_stamp_ns, &mut a);
+                with.evaluate(&fr, Some(&st), fr.pose_stamp_ns, &mut b);
+            }
+            let d = f64::from(a.min_separation_m);
+            assert_eq!(inside, d > 0.5 && d < 0.8, "placement: separation {d:.3} m");
+            if inside {
+                assert!(b.protective_distance_m > a.protective_distance_m, "ISO 13855 {a:?}\nwith the zone {b:?}");
+            } else {
+                assert!(b.protective_distance_m >= a.protective_distance_m, "ISO 13855 {a:?}\nwith the zone {b:?}");
+            }
+            assert!(b.level >= a.level, "ISO 13855 {a:?}\nwith the zone {b:?}");
+        }
     }
 
     #[test]

@@ -55,6 +55,13 @@ pub struct SsmSettings {
     pub human_speed_near_mps: f64,
     /// Separation below which `human_speed_near_mps` applies, m (ISO 13855: 0.5).
     pub near_distance_m: f64,
+    /// The hand-launch zone (default on): within `max(near_distance_m, human_speed_near_mps · T)`
+    /// of a link (T = T_r + T_s + the monitor's detection time) the human speed is at least
+    /// `human_speed_near_mps` — a hand launched from rest there reaches the link before the
+    /// robot stands still, which ISO 13855's 1.6 m/s beyond 0.5 m does not cover
+    /// (`docs/cell.md`). `false` gives ISO 13855's speeds exactly with the `iso` rule (the
+    /// reference `forewarn cell` compares against); the `predicted` rule keeps the zone always.
+    pub hand_launch_zone: bool,
     /// C: intrusion distance, m. The shapes' body margins already cover the hand beyond the
     /// tracked wrist, so the default is small.
     pub intrusion_distance_m: f64,
@@ -90,6 +97,7 @@ impl Default for SsmSettings {
             human_speed_mps: 1.6,
             human_speed_near_mps: 2.0,
             near_distance_m: 0.5,
+            hand_launch_zone: true,
             intrusion_distance_m: 0.02,
             human_uncertainty_m: 0.02,
             robot_uncertainty_m: 0.01,

@@ -25,8 +25,10 @@
 //! Each a fresh copy of the sidecar's own [`crate::pipeline::Pipeline`] (one person slot, the
 //! model's own spreads — no calibration on the replayed person; the compute budget is switched
 //! off, since wall time has no place in a simulation):
-//! * `iso`: ISO/TS 15066 SSM with the ISO 13855 speeds, no predicted-contact search;
-//! * `iso_contact`: the same + the predicted contact (the sidecar's default);
+//! * `iso`: ISO/TS 15066 SSM with the ISO 13855 speeds exactly (`ssm.hand_launch_zone` off), no
+//!   predicted-contact search: the reference;
+//! * `iso_contact`: the ISO rule with the hand-launch zone + the predicted contact (the
+//!   sidecar's default);
 //! * `predicted`: `ssm.human_speed = predicted` + the predicted contact;
 //! * `oracle`: as `predicted`, fed the recording's true future with zero spread (the headroom).
 //!
@@ -119,6 +121,10 @@ impl PipelineKind {
         };
         h.ssm.human_speed = rule;
         h.predicted_contact = contact;
+        // the reference: ISO 13855's speeds exactly, without the hand-launch zone
+        if self == PipelineKind::Iso {
+            h.ssm.hand_launch_zone = false;
+        }
         h
     }
 }
