@@ -676,10 +676,12 @@ impl HazardEngine {
     /// it does nothing.
     fn trust_stage(&mut self, f: &Forecast, steps: usize, dt: f64, now_ns: u64, reasons: u32) -> Trust {
         let ssm = &self.settings.ssm;
-        if ssm.human_speed != HumanSpeedRule::Predicted {
-            return Trust::ISO;
-        }
         let t_rs = ssm.reaction_time_s + self.robot.t_s;
+        if ssm.human_speed != HumanSpeedRule::Predicted {
+            // no monitor: the detection time is the rule's frames of slot interval
+            let horizon_s = t_rs + ssm.surprise_detection_frames * dt;
+            return Trust { active: false, horizon_s, slots: 0, check: crate::surprise::Check::NONE };
+        }
         let check = *self.monitor.observe(f);
         let interval = self.monitor.frame_interval_s().max(dt);
         let t_det = ssm.surprise_detection_frames * interval;
@@ -730,8 +732,7 @@ impl HazardEngine {
         let v_meas = measured_speed(v_fc, trust, monitored);
         let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
         let ssm = &self.settings.ssm;
-        let t_zone = if trust.horizon_s > 0.0 { trust.horizon_s } else { t_rs + ssm.surprise_detection_frames * dt };
-        let (near, launch) = hand_launch_zone(ssm, trust, monitored, t_zone);
+        let (near, launch) = hand_launch_zone(ssm, trust, monitored);
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
         let prune = Prune { active: trust.active, near, launch, union_t, f_up, v_meas, degraded, horizon };
@@ -1380,9 +1381,7 @@ fn measured_speed(v_fc: f64, trust: &Trust, monitored: bool) -> f64 {
 
 /// The zone around the links where no forecast relaxes the ISO rule (`near`), and the
 /// hand-launch zone and its speed (`launch`, see [`launch_speed`]): with the predicted rule
-/// always, with the ISO rule unless `ssm.hand_launch_zone` is off. `t`: T = T_r + T_s + the
-/// detection time (the trust stage's; with the ISO rule, which has no trust stage,
-/// `surprise_detection_frames` slot intervals).
+/// always, with the ISO rule unless `ssm.hand_launch_zone` is off; its T is the trust stage's.
 ///
 /// The ISO rule applies unchanged within `near_distance_m` and, while the predicted rule is in
 /// force, within the distance a hand launched at the ISO 13855 hand speed
@@ -1397,8 +1396,8 @@ fn measured_speed(v_fc: f64, trust: &Trust, monitored: bool) -> f64 {
 /// too by default (`ssm.hand_launch_zone`): on other synthetic people and onsets it touched in
 /// three of five sudden-reach sets without it (docs/cell.md).
 #[inline]
-fn hand_launch_zone(ssm: &SsmSettings, trust: &Trust, monitored: bool, t: f64) -> (f64, Option<(f64, f64)>) {
-    let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * t);
+fn hand_launch_zone(ssm: &SsmSettings, trust: &Trust, monitored: bool) -> (f64, Option<(f64, f64)>) {
+    let zone = ssm.near_distance_m.max(ssm.human_speed_near_mps * trust.horizon_s);
     let near = if trust.active { zone } else { ssm.near_distance_m };
     (near, (monitored || ssm.hand_launch_zone).then_some((zone, ssm.human_speed_near_mps)))
 }
@@ -1434,16 +1433,13 @@ fn forecast_speed(f: &Forecast, steps: usize, dt: f64, t_rs: f64) -> f64 {
 struct Trust {
     /// The predicted rule is in force.
     active: bool,
-    /// T = T_r + T_s + the surprise monitor's detection time, s.
+    /// T = T_r + T_s + the surprise monitor's detection time, s (with the ISO rule, which has
+    /// no monitor, `surprise_detection_frames` slot intervals).
     horizon_s: f64,
     /// Slots within T (slot 0 = now).
     slots: usize,
     /// The monitor's check of this frame.
     check: crate::surprise::Check,
-}
-
-impl Trust {
-    const ISO: Trust = Trust { active: false, horizon_s: 0.0, slots: 0, check: crate::surprise::Check::NONE };
 }
 
 /// Time interval of slot k, s relative to the robot stamp: halfway to the neighbours, clipped
@@ -1903,14 +1899,14 @@ mod predicted_tests {
         assert!(ssm.hand_launch_zone, "on by default");
         let zone = (0.5f64.max(2.0 * 0.43), 2.0);
         // the ISO rule (monitored = false) with the zone, the predicted rule always
-        assert_eq!(hand_launch_zone(&ssm, &trust, false, 0.43), (0.5, Some(zone)));
-        assert_eq!(hand_launch_zone(&ssm, &trust, true, 0.43), (0.5, Some(zone)));
+        assert_eq!(hand_launch_zone(&ssm, &trust, false), (0.5, Some(zone)));
+        assert_eq!(hand_launch_zone(&ssm, &trust, true), (0.5, Some(zone)));
         ssm.hand_launch_zone = false;
-        assert_eq!(hand_launch_zone(&ssm, &trust, false, 0.43), (0.5, None), "ISO 13855's speeds exactly");
-        assert_eq!(hand_launch_zone(&ssm, &trust, true, 0.43), (0.5, Some(zone)), "the predicted rule keeps it");
+        assert_eq!(hand_launch_zone(&ssm, &trust, false), (0.5, None), "ISO 13855's speeds exactly");
+        assert_eq!(hand_launch_zone(&ssm, &trust, true), (0.5, Some(zone)), "the predicted rule keeps it");
         // trusted: no forecast relaxes the ISO rule within the zone either
         let trusted = Trust { active: true, ..trust };
-        assert_eq!(hand_launch_zone(&ssm, &trusted, true, 0.43).0, zone.0);
+        assert_eq!(hand_launch_zone(&ssm, &trusted, true).0, zone.0);
     }
 
     #[test]

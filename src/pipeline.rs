@@ -327,6 +327,33 @@ struct Stages<F, H> {
     hazard: H,
 }
 
+impl<F: ForecastStage, H: HazardStage> Stages<F, H> {
+    /// One answer of these stages into `out`: the frame's step (`None`: a heartbeat's
+    /// evaluation of the last forecast, marked [`reason::HEARTBEAT`]), the hazard evaluation
+    /// and [`finish`] with the answer's identity (person, pose seq, pose stamp). The live
+    /// answers and the rehearsal's replays both come from here, so that a replay recomputes
+    /// exactly what was answered.
+    fn answer(
+        &mut self,
+        frame: Option<&PoseFrame>,
+        robot: Option<&RobotState>,
+        now_ns: u64,
+        (person, pose_seq, pose_stamp_ns): (u32, u64, u64),
+        out: &mut HazardFlags,
+    ) {
+        let forecast = match frame {
+            Some(f) => self.predictor.step(f, now_ns),
+            None => self.predictor.forecast(),
+        };
+        *out = HazardFlags::default();
+        self.hazard.evaluate(forecast, robot, now_ns, out);
+        finish(out, person, pose_seq, pose_stamp_ns, forecast, robot);
+        if frame.is_none() {
+            out.reasons |= reason::HEARTBEAT;
+        }
+    }
+}
+
 /// A slot's second copy of its stages and the events it has not replayed yet.
 struct Rehearsed<F, H> {
     stages: Box<Stages<F, H>>,
@@ -369,20 +396,10 @@ impl<F: ForecastStage, H: HazardStage> Rehearsed<F, H> {
             return false;
         }
         let Some(ev) = self.behind.pop_front() else { return false };
-        let st = &mut *self.stages;
-        let out = &mut self.scratch;
-        *out = HazardFlags::default();
-        let forecast = match &ev.frame {
-            Some(frame) => st.predictor.step(frame, ev.now_ns),
-            None => st.predictor.forecast(),
-        };
-        st.hazard.evaluate(forecast, ev.robot.as_ref(), ev.now_ns, out);
-        finish(out, ev.answer.person, ev.answer.pose_seq, ev.answer.pose_stamp_ns, forecast, ev.robot.as_ref());
-        if ev.frame.is_none() {
-            out.reasons |= reason::HEARTBEAT;
-        }
+        let id = (ev.answer.person, ev.answer.pose_seq, ev.answer.pose_stamp_ns);
+        self.stages.answer(ev.frame.as_ref(), ev.robot.as_ref(), ev.now_ns, id, &mut self.scratch);
         counters.rehearsed += 1;
-        if !same_decision(out, &ev.answer) {
+        if !same_decision(&self.scratch, &ev.answer) {
             counters.rehearsal_mismatches += 1;
             self.usable = false;
             self.behind.clear();
@@ -562,12 +579,8 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             std::mem::swap(&mut slot.stages, &mut c.stages);
             counters.rehearsed_answers += 1;
         }
-        let st = &mut *slot.stages;
-        let forecast = st.predictor.step(frame, now_ns);
         let out = &mut slot.flags;
-        *out = HazardFlags::default();
-        st.hazard.evaluate(forecast, robot, now_ns, out);
-        finish(out, frame.person, frame.seq, frame.stamp_ns, forecast, robot);
+        slot.stages.answer(Some(frame), robot, now_ns, (frame.person, frame.seq, frame.stamp_ns), out);
         if robot.is_none() {
             counters.robot_missing += 1;
         }
@@ -666,12 +679,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 counters.stale_heartbeats += 1;
             } else {
                 let t0 = monotonic_ns();
-                let st = &mut *slot.stages;
-                let forecast = st.predictor.forecast();
-                *out = HazardFlags::default();
-                st.hazard.evaluate(forecast, robot, now_ns, out);
-                finish(out, slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns, forecast, robot);
-                out.reasons |= reason::HEARTBEAT;
+                slot.stages.answer(None, robot, now_ns, (slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns), out);
                 out.compute_ns = monotonic_ns().saturating_sub(t0);
                 if let Some(c) = slot.copy.as_deref_mut() {
                     c.record(counters, Event { frame: None, robot: robot.copied(), now_ns, answer: *out });
