@@ -1,7 +1,7 @@
 //! The whole per-frame path: `Pipeline::step` = predictor step + hazard evaluation + the
 //! flags' identity and fail-safe rules, for one tracked person, at the predictor benchmark's
 //! paper settings (60 Hz, l = 4 s, k = 1 s, the ridge-fitted synthetic task of
-//! `predict::testkit`, 1,230 models, motion seed 5) against the bundled UR5e on its
+//! `tests/testkit.rs`, 1,230 models, motion seed 5) against the bundled UR5e on its
 //! pick-and-place plan.
 //!
 //! Ids:
@@ -14,13 +14,17 @@
 //! Compare with `predict/step` and `hazard/near` / `hazard/far` of the same run: the sum of
 //! those two is what this costs, plus the pipeline's bookkeeping.
 
+// The synthetic task and its ridge-fitted model (the test fixtures, tests/testkit.rs).
+#[allow(dead_code)]
+#[path = "../tests/testkit.rs"]
+mod testkit;
+
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use forewarn::pipeline::{PipelineBuilder, PipelineSettings};
-use forewarn::predict::testkit;
 use forewarn::robot::RobotModel;
 use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::wire::{Level, PoseFrame, RobotState};

@@ -1,6 +1,6 @@
 //! Online prediction benchmarks at the paper's settings: 60 Hz, l = 4 s (240 frames),
 //! k = 1 s (60 frames), a 2,700-frame extended reference (n = 2,460), m = 2 (1,230 models).
-//! The model is the ridge-fitted synthetic task (`predict::testkit`); its coefficients have the
+//! The model is the ridge-fitted synthetic task (`tests/testkit.rs`); its coefficients have the
 //! real sizes, which is all the timing depends on. Inputs are seeded (motion seed 5).
 //!
 //! Ids:
@@ -75,13 +75,17 @@
 //! fast mode was not yet shown then (see the 22:07 run above); `phase/exact` ≈ 1.5 ms CPU against
 //! ≈ 8 ms for the naive full DTW.
 
+// The synthetic task and its ridge-fitted model (the test fixtures, tests/testkit.rs).
+#[allow(dead_code)]
+#[path = "../tests/testkit.rs"]
+mod testkit;
+
 use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use forewarn::phase::{AngleWindow, PhaseMatcher, PhaseMode, PhaseSettings};
-use forewarn::predict::testkit;
 use forewarn::predict::{Predictor, PredictorMethod, PredictorSettings, contract, contract_t32, transpose_pad};
 use forewarn::wire::PoseFrame;
 

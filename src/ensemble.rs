@@ -743,7 +743,7 @@ mod tests {
     use crate::phase::PhaseSettings;
 
     fn model_with_cycles(cycles: Vec<Vec<Pose>>) -> Model {
-        let mut m = crate::predict::testkit::task_model(30.0, 3.0, 1.0, 0.5);
+        let mut m = crate::testkit::task_model(30.0, 3.0, 1.0, 0.5);
         m.cycles = cycles;
         m
     }
@@ -790,7 +790,7 @@ mod tests {
         // two recorded cycles of a forward reach from the task's rest pose: one reaches 0.5 m,
         // the other 0.2 m. Streaming the long reach, the cost-weighted ensemble must follow it
         // far better than the replay of the two cycles' mean, and never drop below its floor.
-        let base = crate::predict::testkit::task_pose(0.0, 1.0);
+        let base = crate::testkit::task_pose(0.0, 1.0);
         let reach = |amp: f64| -> Vec<Pose> {
             (0..40)
                 .map(|i| {
@@ -839,7 +839,7 @@ mod tests {
         // three recordings of one reach at 36, 45 and 60 frames: the shared matcher runs on
         // one of them (the medoid), and each member's refined phase must follow its own cycle
         // while the 60-frame recording streams; that member must match best
-        let base = crate::predict::testkit::task_pose(0.0, 1.0);
+        let base = crate::testkit::task_pose(0.0, 1.0);
         let reach = |n: usize| -> Vec<Pose> {
             (0..n)
                 .map(|i| {

@@ -17,6 +17,16 @@
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
 
+// The test fixtures (tests/testkit.rs) name the library `forewarn::`, here as in the tests.
+#[cfg(test)]
+extern crate self as forewarn;
+// Test and benchmark fixtures — the synthetic task and a ridge-fitted model of it — for the
+// unit tests; the integration tests, benches and fuzz targets compile the same file.
+#[cfg(test)]
+#[allow(dead_code)]
+#[path = "../tests/testkit.rs"]
+pub(crate) mod testkit;
+
 // Wire and input
 // Wire contracts: the plain-data payloads exchanged over iceoryx2 shared memory.
 pub mod wire;

@@ -931,16 +931,10 @@ fn check_settings(s: &PredictorSettings) -> Result<(), PredictorError> {
     Ok(())
 }
 
-/// Test and benchmark fixtures (the synthetic task and a ridge-fitted model of it): built for the
-/// unit tests and, through the `testkit` feature, for the integration tests, the benches and the
-/// fuzz targets; not part of the sidecar's API.
-#[cfg(any(test, feature = "testkit"))]
-pub mod testkit;
-
 #[cfg(test)]
 mod tests {
-    use super::testkit::*;
     use super::*;
+    use crate::testkit::*;
 
     #[test]
     fn contract_is_the_column_major_product() {

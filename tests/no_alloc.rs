@@ -13,13 +13,14 @@
 //! thread) so the harness's other threads cannot disturb them.
 
 mod common;
+#[allow(dead_code)]
+mod testkit;
 
 use common::scene::{DT, HANDOVER, HANDOVER_STAND_Y, STEPS, Script, ur5e};
 use forewarn::alloc_count::{self, CountingAlloc};
 use forewarn::forecast::Forecast;
 use forewarn::hazard::{HazardEngine, HazardSettings};
 use forewarn::pipeline::{PipelineBuilder, PipelineSettings};
-use forewarn::predict::testkit;
 use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorMethod, PredictorSettings};
 use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::skeleton::{NUM_JOINTS, Pose};

@@ -2,15 +2,18 @@
 //! to it by plain ridge least squares (one 30 × 30 `Bmat` per window, no CP rank constraint).
 //!
 //! This is **synthetic** data for exercising the predictor before (and independently of) the
-//! real fit; it is not a substitute for [`crate::fit`]. Everything here allocates.
+//! real fit; it is not a substitute for `forewarn::fit`. Everything here allocates.
 //!
-//! Not in the sidecar's API: compiled for the library's unit tests (`cfg(test)`) and with the
-//! `testkit` feature, which the package's own dev-dependency on itself turns on for the
-//! integration tests and the benches (Cargo.toml); the fuzz crate asks for it by name.
+//! Not in the sidecar: one file, compiled into each crate that uses it — the library's unit
+//! tests (`crate::testkit`, `cfg(test)` in src/lib.rs), the integration tests (tests/tests.rs),
+//! `tests/no_alloc.rs`, the benches and the fuzz targets, each with `#[path]`. It names the
+//! library as `forewarn::` (the library calls itself that too, `extern crate self`) and uses
+//! only its public API. No cargo feature and no dev-dependency of the package on itself: that
+//! made the library's unit-test build wait for the library (docs/architecture.md).
 
-use super::*;
-use crate::model::{Provenance, RegressionModel, SKELETON_ID, UncertaintyMethod};
-use crate::skeleton::{Angles, PARENT};
+use forewarn::model::{Model, Provenance, RegressionModel, SKELETON_ID, UncertaintyMethod};
+use forewarn::skeleton::{self, Angles, Lengths, NUM_CHANNELS, NUM_JOINTS, PARENT, Pose};
+use forewarn::wire::PoseFrame;
 use std::f64::consts::{PI, TAU};
 
 /// Pose of the synthetic task at cycle phase `phase` (0..1, wraps), with amplitude scale
@@ -62,8 +65,8 @@ pub struct Motion {
     pub rate_hz: f64,
 }
 
-/// The test kit's seeded numbers: the project's one stream ([`crate::rng::Rng`], ChaCha8).
-pub use crate::rng::Rng;
+/// The test kit's seeded numbers: the project's one stream ([`forewarn::rng::Rng`], ChaCha8).
+pub use forewarn::rng::Rng;
 
 /// `cycles` cycles of the task at `rate_hz` with nominal period `period_s`; each cycle's
 /// speed is drawn from 1 ± `speed_jitter` (uniform, changing smoothly), positions get
@@ -117,7 +120,7 @@ pub fn frames(poses: &[Pose], rate_hz: f64, seq0: u64, t0_ns: u64) -> Vec<PoseFr
                 seq: seq0 + i as u64,
                 stamp_ns: t0_ns + (i as f64 * 1e9 / rate_hz).round() as u64,
                 person: 1,
-                valid: crate::wire::ALL_JOINTS_VALID,
+                valid: forewarn::wire::ALL_JOINTS_VALID,
                 joints,
             }
         })

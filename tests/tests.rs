@@ -1,6 +1,6 @@
 //! The integration tests, one test target: every module below is a file in tests/it/, and all
 //! of them link the library once (one binary instead of one per file). Helpers shared with the
-//! other target live in tests/common/.
+//! other target live in tests/common/; the fixtures of the synthetic task in tests/testkit.rs.
 //!
 //! The separate targets (Cargo.toml has `autotests = false`, so a new file is only built once
 //! it is listed): `tests/no_alloc.rs`, which installs the counting `#[global_allocator]` and
@@ -9,6 +9,9 @@
 //! `#[cfg(feature = "tools")]`, so that `cargo test --no-default-features` tests the sidecar.
 
 mod common;
+// The synthetic task and its ridge-fitted model (shared with the unit tests and the benches).
+#[allow(dead_code)]
+mod testkit;
 
 mod it {
     mod c_header;

@@ -8,9 +8,13 @@ use std::sync::OnceLock;
 use forewarn::latency::codec::{POSE_BYTES, decode_pose};
 use forewarn::predict::{Predictor, PredictorSettings};
 
+#[allow(dead_code)]
+#[path = "../../tests/testkit.rs"]
+mod testkit;
+
 fn model() -> &'static forewarn::model::Model {
     static M: OnceLock<forewarn::model::Model> = OnceLock::new();
-    M.get_or_init(|| forewarn::predict::testkit::task_model(30.0, 3.0, 1.0, 0.5))
+    M.get_or_init(|| testkit::task_model(30.0, 3.0, 1.0, 0.5))
 }
 
 fuzz_target!(|data: &[u8]| {

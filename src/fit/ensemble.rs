@@ -131,7 +131,7 @@ fn pairs(model: &Model) -> Vec<(f64, f64, usize)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::predict::testkit::{motion, task_model};
+    use crate::testkit::{motion, task_model};
 
     #[test]
     fn calibration_meets_its_target_on_the_cycles_and_stores_them() {

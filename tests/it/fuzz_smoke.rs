@@ -6,9 +6,9 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::testkit::task_model;
 use forewarn::config::RawConfig;
 use forewarn::latency::codec::{POSE_BYTES, decode_pose, encode_pose};
-use forewarn::predict::testkit::task_model;
 use forewarn::predict::{Predictor, PredictorSettings};
 use forewarn::recording::{asf, csv, kth};
 use forewarn::skeleton::NUM_JOINTS;

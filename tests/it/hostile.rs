@@ -3,9 +3,9 @@
 //! data; each test warms a predictor on the synthetic task first so that the bad frame meets a
 //! running state, not an empty one.
 
+use crate::testkit::{frames, motion, task_model};
 use forewarn::config::RawConfig;
 use forewarn::model::{Model, SKELETON_ID};
-use forewarn::predict::testkit::{frames, motion, task_model};
 use forewarn::predict::{Predictor, PredictorError, PredictorSettings};
 use forewarn::skeleton::NUM_JOINTS;
 use forewarn::wire::{PoseFrame, reason};

@@ -1,9 +1,9 @@
 //! Behaviour of the online predictor on generated recordings: every bad-input case, accuracy
 //! against holding the pose, fast vs exact phase agreement.
 
+use crate::testkit::{self, Motion};
 use forewarn::forecast::Forecast;
 use forewarn::model::Model;
-use forewarn::predict::testkit::{self, Motion};
 use forewarn::predict::{Anchor, BackTransform, PhaseMode, Predictor, PredictorMethod, PredictorSettings};
 use forewarn::skeleton::{self, NUM_JOINTS};
 use forewarn::wire::{PoseFrame, reason};
