@@ -649,7 +649,17 @@ impl Ensemble {
         if best.quality != MatchQuality::Good {
             return (bi, best, false);
         }
-        let k = self.horizon;
+        let Some(good) = self.weigh_members() else { return (bi, best, false) };
+        self.accumulate_replays(now, prev);
+        self.write_moments(now, good, poses, sigma);
+        (bi, best, true)
+    }
+
+    /// Sets each member's weight from its match cost (`1 / (cost² + 1e-6)`, 0 for a member
+    /// without a good match), drops those below `MIN_WEIGHT_SHARE` of the total and normalises
+    /// the rest to sum 1. Returns how many members matched well, or `None` when no weight is
+    /// left.
+    fn weigh_members(&mut self) -> Option<usize> {
         let mut total = 0.0;
         let mut good = 0usize;
         for (w, m) in self.weights.iter_mut().zip(&self.members) {
@@ -662,7 +672,7 @@ impl Ensemble {
             total += *w;
         }
         if !(total > 0.0 && total.is_finite()) {
-            return (bi, best, false);
+            return None;
         }
         // members below MIN_WEIGHT_SHARE are not replayed; their share goes to the others
         let mut kept = 0.0;
@@ -673,8 +683,13 @@ impl Ensemble {
             kept += *w;
         }
         self.weights.iter_mut().for_each(|w| *w /= kept);
-        // member replays as displacements from the anchor, accumulated as weighted first and
-        // second moments in one pass (f32, see `replay_into` for what the rounding costs)
+        Some(good)
+    }
+
+    /// The weighted members' replays as displacements from the anchor `now`, accumulated as
+    /// weighted first and second moments in `m1`/`m2` in one pass (f32, see `replay_into` for
+    /// what the rounding costs).
+    fn accumulate_replays(&mut self, now: &Pose, prev: &Pose) {
         let (now_f, prev_f) = (now.as_flattened(), prev.as_flattened());
         for (a, b) in self.m1.iter_mut().zip(self.m2.iter_mut()) {
             *a = [0.0; PAD];
@@ -708,10 +723,16 @@ impl Ensemble {
             }
             replay_into(&m.table, phi, rate, &base_p, &dv, &self.gain, w as f32, &mut self.m1, &mut self.m2);
         }
-        // weighted mean and pooled per-axis standard deviation
+    }
+
+    /// From the moments: the weighted mean pose `now + Σw·d` into `poses[1..=k]` and the
+    /// pooled per-axis standard deviation over the `good` members, scaled and floored, into
+    /// `sigma[1..=k]`.
+    fn write_moments(&self, now: &Pose, good: usize, poses: &mut [Pose], sigma: &mut [[f64; NUM_JOINTS]]) {
+        let now_f = now.as_flattened();
         let c = good as f64;
         let bessel = c / (3.0 * (c - 1.0).max(1.0));
-        for (s, (a1, a2)) in self.m1.iter().zip(&self.m2).enumerate().take(k) {
+        for (s, (a1, a2)) in self.m1.iter().zip(&self.m2).enumerate().take(self.horizon) {
             let (Some(po), Some(so)) = (poses.get_mut(s + 1), sigma.get_mut(s + 1)) else { break };
             let floor = self.floor_step_m * (s + 1) as f64;
             // per lane, in f32 vectors: the weighted variance Σw·d² − (Σw·d)², never below 0
@@ -733,7 +754,6 @@ impl Ensemble {
                 *o = if sd > floor { sd } else { floor };
             }
         }
-        (bi, best, true)
     }
 }
 
