@@ -4,9 +4,9 @@
 //! This is **synthetic** data for exercising the predictor before (and independently of) the
 //! real fit; it is not a substitute for `forewarn::fit`. Everything here allocates.
 //!
-//! Not in the sidecar: one file, compiled into each crate that uses it — the library's unit
-//! tests (`crate::testkit`, `cfg(test)` in src/lib.rs), the integration tests (tests/tests.rs),
-//! `tests/no_alloc.rs`, the benches and the fuzz targets, each with `#[path]`. It names the
+//! Not in the sidecar: one file, compiled into each crate that uses it — both test targets
+//! (`mod testkit;` in tests/tests.rs and tests/no_alloc.rs), and with `#[path]` the library's
+//! unit tests (`crate::testkit`, `cfg(test)` in src/lib.rs), the benches and the fuzz target. It names the
 //! library as `forewarn::` (the library calls itself that too, `extern crate self`) and uses
 //! only its public API. No cargo feature and no dev-dependency of the package on itself: that
 //! made the library's unit-test build wait for the library (docs/architecture.md).
