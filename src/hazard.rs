@@ -76,7 +76,8 @@
 //! within T; the ISO rule's 1.6 m/s beyond 0.5 m does not cover it); the ISO rule takes the same
 //! zone unless `ssm.hand_launch_zone` is off (ISO 13855's speeds exactly).
 //! [`reason::PREDICTED_SEPARATION`] is set when the reported `protective_distance_m` (the S_p of
-//! the link with the smallest margin) took its S_h from the forecast. The argument, its assumptions and its limits: `docs/predictive-separation.md`.
+//! the link with the smallest margin) took its S_h from the forecast. The argument, its
+//! assumptions and its limits: `docs/predictive-separation.md`.
 //!
 //! # Input flags (the conservative level each maps to)
 //! | bit | level |
