@@ -53,7 +53,7 @@ use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{BenchmarkGroup, Criterion, criterion_group, criterion_main};
 use forewarn::forecast::Forecast;
 use forewarn::hazard::{HazardEngine, HazardSettings};
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::{Capsule, MAX_LINKS, RobotModel};
 use forewarn::shapes::{ShapeBuffer, ShapeSettings};
 use forewarn::skeleton::{NUM_JOINTS, Pose, Vec3};

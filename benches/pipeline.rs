@@ -25,8 +25,8 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use forewarn::pipeline::{PipelineBuilder, PipelineSettings};
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::RobotModel;
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::wire::{Level, PoseFrame, RobotState};
 
 const RATE: f64 = 60.0;

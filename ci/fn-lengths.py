@@ -15,10 +15,10 @@ import sys
 # What Pipeline::step and the robot-state update reach (docs/architecture.md, "Function
 # lengths on the per-frame path"); their constructors and validators are in the same files.
 PER_FRAME = [
-    'src/pipeline.rs', 'src/predict.rs', 'src/predict/gate.rs', 'src/predict/resample.rs',
-    'src/predict/kernels.rs', 'src/phase.rs', 'src/ensemble.rs', 'src/forecast.rs',
-    'src/skeleton.rs', 'src/hazard.rs', 'src/robot.rs', 'src/shapes.rs', 'src/collision.rs',
-    'src/geom.rs', 'src/ssm.rs', 'src/surprise.rs', 'src/wire.rs',
+    'crates/sidecar/src/pipeline.rs', 'crates/sidecar/src/predict.rs', 'crates/sidecar/src/predict/gate.rs', 'crates/sidecar/src/predict/resample.rs',
+    'crates/sidecar/src/predict/kernels.rs', 'crates/sidecar/src/phase.rs', 'crates/sidecar/src/ensemble.rs', 'crates/sidecar/src/forecast.rs',
+    'crates/sidecar/src/skeleton.rs', 'crates/sidecar/src/hazard.rs', 'crates/sidecar/src/robot.rs', 'crates/sidecar/src/shapes.rs', 'crates/sidecar/src/collision.rs',
+    'crates/sidecar/src/geom.rs', 'crates/sidecar/src/ssm.rs', 'crates/sidecar/src/surprise.rs', 'crates/sidecar/src/wire.rs',
 ]
 
 FN = re.compile(r'^\s*(?:pub(?:\([^)]*\))?\s+)?(?:const\s+)?(?:unsafe\s+)?(?:extern\s+"C"\s+)?fn\s+(\w+)')

@@ -21,8 +21,8 @@ use forewarn::clock::monotonic_ns;
 use forewarn::config::RawConfig;
 use forewarn::latency::Motion;
 use forewarn::pipeline::PipelineBuilder;
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::RobotModel;
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::wire::{MAX_PLAN_STEPS, RobotState};
 
 const MODES: [&str; 7] = ["hot", "sleep", "spin", "before", "twin", "rehearse", "hot"];

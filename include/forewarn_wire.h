@@ -1,7 +1,7 @@
 /*
  * forewarn wire types for C and C++ peers (iceoryx2 C/C++ bindings).
  *
- * These structs match the Rust `#[repr(C)]` payloads of forewarn's src/wire.rs byte for byte
+ * These structs match the Rust `#[repr(C)]` payloads of forewarn's crates/sidecar/src/wire.rs byte for byte
  * (sizes and offsets are checked by tests/c_header.rs). Open the iceoryx2 publish-subscribe
  * service with the type name given below (FOREWARN_TYPE_NAME_*), e.g. in C++:
  *

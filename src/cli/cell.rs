@@ -13,9 +13,9 @@ use std::time::Instant;
 use anyhow::Context;
 use forewarn::cell::report::CellReport;
 use forewarn::cell::{Cell, CellSettings, Layout, ModelChoice, PipelineKind, Training, plot};
+use forewarn::follower::FollowerSettings;
+use forewarn::plan::PickPlaceSettings;
 use forewarn::robot::RobotModel;
-use forewarn::robot::follower::FollowerSettings;
-use forewarn::robot::plan::PickPlaceSettings;
 use forewarn::synth::surprise::SuddenReach;
 
 use super::eval::load_cycles;
@@ -105,7 +105,7 @@ pub struct Args {
     #[arg(long, default_value_t = 150)]
     pub watchdog_ms: u64,
     /// The robot's path acceleration bound when resuming, 1/s.
-    #[arg(long, default_value_t = forewarn::robot::follower::RESUME_RATE_PER_S)]
+    #[arg(long, default_value_t = forewarn::follower::RESUME_RATE_PER_S)]
     pub resume_rate: f64,
     /// Robot control period, ms.
     #[arg(long, default_value_t = 4.0)]

@@ -1,6 +1,6 @@
 //! `forewarn robot-sim`: the reference robot control loop over iceoryx2 — the bundled cobot
-//! (UR5e) runs the pick-and-place plan of [`forewarn::robot::plan`] and **obeys the hazard
-//! flags** ([`forewarn::robot::follower`]: time scaling along the path, category 2 stop, stop on
+//! (UR5e) runs the pick-and-place plan of [`forewarn::plan`] and **obeys the hazard
+//! flags** ([`forewarn::follower`]: time scaling along the path, category 2 stop, stop on
 //! silence after `--watchdog-ms`, STOP latched when the flags' publisher changes until the
 //! operator re-arms by typing `rearm` on stdin). It subscribes to the `hazard` service and
 //! publishes `RobotState` on the `robot` service (+ wake-up) at `--rate` until SIGINT/SIGTERM
@@ -20,7 +20,7 @@
 //!
 //! `--trace FILE` writes one CSV row per control cycle (header `TRACE_HEADER`): the robot's
 //! `CLOCK_MONOTONIC` time, path time, rate (1 = the plan's timing), target rate, level obeyed,
-//! cause bits ([`forewarn::robot::follower::cause`]), whether STOP is latched, the executed
+//! cause bits ([`forewarn::follower::cause`]), whether STOP is latched, the executed
 //! joint speed as a fraction of the joint limits, the largest joint speed, and the flags
 //! counters — what the fail-safe tests measure the time to standstill from.
 //! Typing `mute-state` on stdin stops publishing robot states from then on while the robot keeps
@@ -38,10 +38,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 use forewarn::clock::monotonic_ns;
+use forewarn::follower::{Follower, FollowerSettings, Receipt};
 use forewarn::ipc::{Capacities, Ipc, ServiceNames};
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::RobotModel;
-use forewarn::robot::follower::{Follower, FollowerSettings, Receipt};
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::wire::{Level, MAX_PLAN_STEPS, RobotState};
 
 /// Arguments.
@@ -69,7 +69,7 @@ pub struct Args {
     #[arg(long, default_value_t = 150)]
     pub watchdog_ms: u64,
     /// Path acceleration bound when resuming, 1/s (1 = the plan's timing per second).
-    #[arg(long, default_value_t = forewarn::robot::follower::RESUME_RATE_PER_S)]
+    #[arg(long, default_value_t = forewarn::follower::RESUME_RATE_PER_S)]
     pub resume_rate: f64,
     /// Ignore the hazard flags: run the plan at its nominal timing (the pre-closed-loop mode).
     #[arg(long)]

@@ -12,7 +12,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
 use forewarn::synth::surprise::{OtherMotion, OtherSettings, SuddenReach, other_motion, sudden_reach};
 use forewarn::synth::{SynthSettings, generate};

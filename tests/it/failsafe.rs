@@ -17,7 +17,7 @@
 //! or the sidecar's `watchdog.pose_ms` / `watchdog.robot_ms` plus its tick — half a heartbeat
 //! period — that publishes the STOP), one control cycle (the robot reads flags once a cycle),
 //! and the robot's stopping time `T_s(f)` from its stopping table at the speed fraction it was
-//! running (robot::follower decelerates to standstill within it). On top of that sum every
+//! running (follower decelerates to standstill within it). On top of that sum every
 //! assertion allows [`SLACK_MS`] of scheduling delay: CI is a loaded 2-core machine where the
 //! three processes, this test's siblings and other builds compete for the CPUs, and a process
 //! may wait that long before its next cycle runs. The slack is what the *machine* may add, not
@@ -34,8 +34,8 @@ use std::time::{Duration, Instant};
 use crate::common::{self, Proc};
 use forewarn::clock::monotonic_ns;
 use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
-use forewarn::robot::follower::cause;
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
+use forewarn::follower::cause;
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
 use forewarn::wire::{ALL_JOINTS_VALID, HazardFlags, Level, PoseFrame, reason};

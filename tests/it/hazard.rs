@@ -5,7 +5,7 @@
 use forewarn::collision::{dist_point_segment, dist_segment_segment};
 use forewarn::forecast::Forecast;
 use forewarn::hazard::{HazardEngine, HazardSettings};
-use forewarn::robot::plan::{PickPlaceSettings, Plan, pick_and_place};
+use forewarn::plan::{PickPlaceSettings, Plan, pick_and_place};
 use forewarn::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
 use forewarn::skeleton::{BONES, NUM_JOINTS, Pose, Vec3};
 use forewarn::ssm::SsmSettings;

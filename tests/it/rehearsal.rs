@@ -4,8 +4,8 @@
 
 use forewarn::latency::Motion;
 use forewarn::pipeline::{Pipeline, PipelineBuilder, SidecarPipeline};
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::RobotModel;
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::wire::{HazardFlags, MAX_PLAN_STEPS, RobotState, reason};
 
 const PERIOD_NS: u64 = 16_666_667;

@@ -12,9 +12,9 @@ use std::time::{Duration, Instant};
 use forewarn::clock::monotonic_ns;
 use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
 use forewarn::pipeline::NO_PERSON;
+use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::recording::{self, Recording, Track};
 use forewarn::robot::RobotModel;
-use forewarn::robot::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
 use forewarn::wire::{HazardFlags, Level, reason};
 

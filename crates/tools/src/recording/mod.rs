@@ -46,10 +46,10 @@ pub struct Recording {
 pub mod asf;
 pub mod bvh;
 pub mod csv;
-#[cfg(feature = "tools")]
+#[cfg(feature = "offline")]
 pub mod inspect;
 pub mod kth;
-#[cfg(feature = "tools")]
+#[cfg(feature = "offline")]
 pub mod segment;
 mod text;
 

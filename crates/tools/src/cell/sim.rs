@@ -39,9 +39,9 @@
 use std::collections::VecDeque;
 
 use crate::eval::hazard_score::{self, RobotTrack, TruthCapsule};
+use crate::follower::{Follower, FollowerError, FollowerSettings};
 use crate::pipeline::{ForecastStage, HazardStage, Pipeline};
-use crate::robot::follower::{Follower, FollowerError, FollowerSettings};
-use crate::robot::plan::Plan;
+use crate::plan::Plan;
 use crate::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::skeleton::{NUM_JOINTS, Pose};
 use crate::wire::{ALL_JOINTS_VALID, HazardFlags, Level, PoseFrame, RobotState};
@@ -134,7 +134,7 @@ pub struct TraceRow {
     pub speed_scale: f64,
     /// Command in force: reason bits of the deciding flags.
     pub reasons: u32,
-    /// Command in force: [`crate::robot::follower::cause`] bits.
+    /// Command in force: [`crate::follower::cause`] bits.
     pub causes: u32,
     /// The pipeline's answer to this frame: level.
     pub answer_level: u32,

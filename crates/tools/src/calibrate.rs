@@ -26,7 +26,7 @@
 //! second singular value `σ₂(H) / n ≥ (MIN_SPREAD_M / 2)²`, which pairs of two well-spread
 //! sets that do not correspond (e.g. shuffled rows) can miss.
 //!
-//! Not yet wired into the sidecar: the configuration parser (`src/config.rs`) is to read the
+//! Not yet wired into the sidecar: the configuration parser (`crates/sidecar/src/config.rs`) is to read the
 //! `[tracker] extrinsics` key this module writes (16 numbers, row-major camera → cell) and to
 //! transform the tracker's points with it, and the fit's RMS residual is to enter the SSM's
 //! `Z_d` (the person's position uncertainty, [`crate::ssm`]) with the rule *the residual can

@@ -653,7 +653,7 @@ mod tests {
 
     #[test]
     fn bundled_sample_config_is_valid_and_states_the_defaults() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/forewarn.toml");
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join("config/forewarn.toml");
         let raw = RawConfig::from_file(&path).expect("sample parses");
         raw.validate().expect("sample valid");
         assert_eq!(raw, RawConfig::default());

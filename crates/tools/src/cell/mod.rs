@@ -40,7 +40,7 @@
 //! * `default`: the hazard settings `forewarn run` builds without a config file;
 //! * `iso_contact`, `predicted_ssm` (on request): the ramp rules of earlier figures.
 //!
-//! The robot ([`crate::robot::follower`]) applies each answer `T_r` after the frame's capture
+//! The robot ([`crate::follower`]) applies each answer `T_r` after the frame's capture
 //! ([`sim`]). With [`FollowerSettings::brake_scale`] above 1 it brakes worse than its robot file
 //! declares; the pipelines' hazard engines still read the file (the sidecar is not told).
 //!
@@ -72,12 +72,12 @@ use serde::Serialize;
 use crate::eval::data::{self, Cycle, Split};
 use crate::eval::hazard_run;
 use crate::fit::FitError;
+use crate::follower::{FollowerError, FollowerSettings};
 use crate::hazard::{HazardEngine, HazardSettings};
 use crate::model::Model;
 use crate::pipeline::{Pipeline, PipelineBuilder, PipelineError, PipelineSettings};
+use crate::plan::{PickPlaceSettings, Plan, PlanError};
 use crate::predict::{Predictor, PredictorSettings};
-use crate::robot::follower::{FollowerError, FollowerSettings};
-use crate::robot::plan::{PickPlaceSettings, Plan, PlanError};
 use crate::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::skeleton::Pose;
 use crate::ssm::HumanSpeedRule;
@@ -536,7 +536,7 @@ impl Cell {
                 settings.rate_hz
             )));
         }
-        let plan = crate::robot::plan::pick_and_place(&robot, &settings.plan)?;
+        let plan = crate::plan::pick_and_place(&robot, &settings.plan)?;
         let placements = layout::placements(
             settings.layout,
             &robot,

@@ -41,8 +41,8 @@ use serde::{Deserialize, Serialize};
 use super::{LatencyError, Motion, Summary, new_hist};
 use crate::clock::monotonic_ns;
 use crate::ipc::{Capacities, Ipc, Receiver, ServiceNames};
+use crate::plan::{PickPlaceSettings, pick_and_place};
 use crate::robot::RobotModel;
-use crate::robot::plan::{PickPlaceSettings, pick_and_place};
 use crate::wire::{HazardFlags, MAX_PLAN_STEPS, RobotState, reason};
 
 /// What to run.
@@ -233,7 +233,7 @@ impl WarmReference {
 
 struct Driver {
     motion: Motion,
-    plan: crate::robot::plan::Plan,
+    plan: crate::plan::Plan,
     robot: RobotState,
     period_ns: u64,
     next_ns: u64,

@@ -7,7 +7,7 @@
 //! # Scenario
 //! * The cell of the project: the robot on the bench across from the person, its plan between
 //!   the pick point and the hand-over (place) point of [`PickPlaceSettings::default`]
-//!   ([`crate::robot::plan`]).
+//!   ([`crate::plan`]).
 //! * Each held-out cycle (already placed at the bench edge facing +y) is shifted in x/y so that
 //!   the right hand's farthest point from its start lands on the hand-over point's (x, y) moved
 //!   by one of [`REACH_OFFSETS_M`] (on it, 0.30 m and 0.60 m short of it towards the person):
@@ -27,7 +27,7 @@
 
 use crate::forecast::Forecast;
 use crate::hazard::{HazardEngine, HazardSettings};
-use crate::robot::plan::{PickPlaceSettings, Plan};
+use crate::plan::{PickPlaceSettings, Plan};
 use crate::robot::{MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::skeleton::{Joint, NUM_JOINTS, Pose, dist3};
 use crate::wire::{ALL_JOINTS_VALID, HazardFlags, Level, RobotState, reason};
@@ -172,8 +172,8 @@ pub fn settings(z: f64) -> HazardSettings {
 }
 
 /// The plan of the shared cell layout.
-pub fn cell_plan(model: &RobotModel) -> Result<Plan, crate::robot::plan::PlanError> {
-    crate::robot::plan::pick_and_place(model, &PickPlaceSettings::default())
+pub fn cell_plan(model: &RobotModel) -> Result<Plan, crate::plan::PlanError> {
+    crate::plan::pick_and_place(model, &PickPlaceSettings::default())
 }
 
 /// Truth for one placed cycle and robot offset: per frame contact, per origin contact within k.

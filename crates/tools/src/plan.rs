@@ -18,8 +18,8 @@
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
-use super::{Frame, MAX_JOINTS, RobotModel};
 use crate::geom::Vec3;
+use crate::robot::{Frame, MAX_JOINTS, RobotModel};
 use crate::wire::{MAX_PLAN_STEPS, RobotState};
 
 /// Settings of the pick-and-place plan (defaults: the cell layout of the project brief).
@@ -302,7 +302,7 @@ impl Plan {
 mod tests {
     use super::*;
     use crate::geom::dist3;
-    use crate::robot::tests::ur5e;
+    use crate::test_robot::ur5e;
 
     #[test]
     fn keyframes_reach_pick_and_place_with_the_tool_down() {

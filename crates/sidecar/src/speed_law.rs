@@ -323,7 +323,7 @@ mod tests {
     use super::*;
 
     fn ur5e() -> RobotModel {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(crate::robot::DEFAULT_ROBOT_FILE);
+        let p = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(crate::robot::DEFAULT_ROBOT_FILE);
         RobotModel::load(&p).expect("ur5e loads")
     }
 

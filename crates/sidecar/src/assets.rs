@@ -41,11 +41,11 @@ pub const DEFAULT_MODEL_FILE: &str = "models/synthetic-default.fwm";
 pub const DEFAULT_CONFIG_FILE: &str = "config/forewarn.toml";
 
 /// `models/robots/ur5e.toml` as built into the binary.
-pub const UR5E_TOML: &str = include_str!("../models/robots/ur5e.toml");
+pub const UR5E_TOML: &str = include_str!("../../../models/robots/ur5e.toml");
 /// `config/forewarn.toml` as built into the binary.
-pub const DEFAULT_CONFIG_TOML: &str = include_str!("../config/forewarn.toml");
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../config/forewarn.toml");
 /// `models/synthetic-default.fwm` as built into the binary.
-pub static SYNTHETIC_DEFAULT_FWM: &[u8] = include_bytes!("../models/synthetic-default.fwm");
+pub static SYNTHETIC_DEFAULT_FWM: &[u8] = include_bytes!("../../../models/synthetic-default.fwm");
 
 /// A `builtin:` spec that names nothing embedded.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -142,7 +142,7 @@ mod tests {
 
     #[test]
     fn embedded_copies_are_the_project_files() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
         assert_eq!(std::fs::read_to_string(root.join(DEFAULT_ROBOT_FILE)).unwrap(), UR5E_TOML);
         assert_eq!(std::fs::read_to_string(root.join(DEFAULT_CONFIG_FILE)).unwrap(), DEFAULT_CONFIG_TOML);
         assert_eq!(std::fs::read(root.join(DEFAULT_MODEL_FILE)).unwrap(), SYNTHETIC_DEFAULT_FWM);

@@ -83,9 +83,6 @@
 // link loops index several parallel arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
-pub mod follower;
-pub mod plan;
-
 use std::path::Path;
 
 use nalgebra::{Matrix3, Vector3};
@@ -712,7 +709,7 @@ pub(crate) mod tests {
     use super::*;
 
     pub(crate) fn ur5e() -> RobotModel {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_ROBOT_FILE);
+        let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(DEFAULT_ROBOT_FILE);
         RobotModel::load(&p).expect("ur5e loads")
     }
 
@@ -736,7 +733,8 @@ pub(crate) mod tests {
 
     #[test]
     fn bad_files_name_the_key() {
-        let base = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_ROBOT_FILE)).unwrap();
+        let base =
+            std::fs::read_to_string(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(DEFAULT_ROBOT_FILE)).unwrap();
         let bad = base.replacen("radius = 0.", "radius = -0.", 1);
         let e = RobotModel::from_toml_str(&bad, "x.toml").unwrap_err().to_string();
         assert!(e.contains("links[0].radius") && e.contains("x.toml"), "{e}");
@@ -800,7 +798,7 @@ pub(crate) mod tests {
             assert!(a[j] <= first.angle_rad[j] + 1e-12);
         }
         // a table whose times fall is refused
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_ROBOT_FILE);
+        let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../..")).join(DEFAULT_ROBOT_FILE);
         let text = std::fs::read_to_string(p).unwrap();
         let bad = text.replacen("time_s = 0.45", "time_s = 0.25", 1);
         let e = RobotModel::from_toml_str(&bad, "x.toml").unwrap_err().to_string();

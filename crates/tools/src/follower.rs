@@ -71,8 +71,8 @@
 // arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
-use super::plan::Plan;
-use super::{MAX_JOINTS, RobotModel};
+use crate::plan::Plan;
+use crate::robot::{MAX_JOINTS, RobotModel};
 use crate::wire::{HazardFlags, Level, MAX_PLAN_STEPS, RobotState, robot_status};
 
 /// Default path acceleration bound when resuming, 1/s: the rate (1 = the plan's timing) grows
@@ -628,8 +628,8 @@ fn secs_ns(s: f64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::plan::{PickPlaceSettings, pick_and_place};
-    use crate::robot::tests::ur5e;
+    use crate::plan::{PickPlaceSettings, pick_and_place};
+    use crate::test_robot::ur5e;
 
     const MS: u64 = 1_000_000;
     const T0: u64 = 10_000 * MS;

@@ -26,7 +26,7 @@ use serde::Serialize;
 
 use super::CellError;
 use crate::geom::{Vec3, dist_point_segment, unit_or};
-use crate::robot::plan::{PickPlaceSettings, Plan};
+use crate::plan::{PickPlaceSettings, Plan};
 use crate::robot::{Capsule, MAX_LINKS, RobotModel};
 
 /// Default clearances of the coexist layout: the hand's farthest point this far from the plan's
@@ -182,8 +182,8 @@ fn along_to_clearance(swept: &SweptVolume, from: Vec3, dir: [f64; 2], clearance:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::plan::pick_and_place;
-    use crate::robot::tests::ur5e;
+    use crate::plan::pick_and_place;
+    use crate::test_robot::ur5e;
 
     fn bundled() -> (RobotModel, Plan, PickPlaceSettings) {
         let m = ur5e();
