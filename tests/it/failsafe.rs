@@ -33,8 +33,8 @@ use std::time::{Duration, Instant};
 
 use crate::common::{self, Proc};
 use forewarn::clock::monotonic_ns;
-use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
 use forewarn::follower::cause;
+use forewarn::ipc::{Capacities, Ipc, Receiver, ServiceNames};
 use forewarn::plan::{PickPlaceSettings, pick_and_place};
 use forewarn::robot::{Capsule, MAX_JOINTS, MAX_LINKS, RobotModel};
 use forewarn::skeleton::{NUM_JOINTS, Pose};
