@@ -31,6 +31,7 @@ mod it {
     mod geometry;
     mod hazard;
     mod hostile;
+    mod human_accel;
     #[cfg(feature = "tools")]
     mod lock_golden;
     mod predict;

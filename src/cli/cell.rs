@@ -51,7 +51,7 @@ pub struct Args {
         long,
         value_enum,
         value_delimiter = ',',
-        default_value = "iso,iso-continuous,anticipate,predicted,predicted-anticipate,oracle,default"
+        default_value = "iso,iso-continuous,reachable,anticipate,predicted,predicted-anticipate,oracle,default"
     )]
     pub pipelines: Vec<PipelineKind>,
     /// Rate the cycles are resampled to, Hz (as `eval`).
@@ -124,6 +124,10 @@ pub struct Args {
     /// How long the hand chases the robot, s.
     #[arg(long, default_value_t = 1.0)]
     pub reach_duration: f64,
+    /// A sudden reach launched from rest: the person stands still for this long before the
+    /// onset, then the hand launches at `--reach-speed` (implies `--sudden-reach`), s.
+    #[arg(long, value_name = "S")]
+    pub reach_from_rest: Option<f64>,
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -220,8 +224,13 @@ fn settings(a: &Args) -> anyhow::Result<CellSettings> {
         brake_scale: a.follower_brake_scale,
         ..FollowerSettings::default()
     };
-    if a.sudden_reach {
-        s.sudden_reach = Some(SuddenReach { speed_mps: a.reach_speed, duration_s: a.reach_duration, ..SuddenReach::default() });
+    if a.sudden_reach || a.reach_from_rest.is_some() {
+        s.sudden_reach = Some(SuddenReach {
+            speed_mps: a.reach_speed,
+            duration_s: a.reach_duration,
+            rest_s: a.reach_from_rest.unwrap_or(0.0),
+            ..SuddenReach::default()
+        });
     }
     s.validate()?;
     Ok(s)
@@ -277,7 +286,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "forewarn cell: {} scenarios{shape}, {}{}",
         cell.scenarios.len(),
         rep.training,
-        if cell.settings.sudden_reach.is_some() { ", sudden reach in every clip (synthetic edit)" } else { "" }
+        match &cell.settings.sudden_reach {
+            Some(r) if r.rest_s > 0.0 => format!(", sudden reach from {} s at rest in every clip (synthetic edit)", r.rest_s),
+            Some(_) => ", sudden reach in every clip (synthetic edit)".to_string(),
+            None => String::new(),
+        }
     );
     if cell.settings.layout != Layout::Handover {
         println!("{} layout, hand targets: {}", cell.settings.layout.name(), placements_text(&cell));

@@ -115,7 +115,7 @@ use crate::geom::{self, Aabb, Capsule, Vec3};
 use crate::robot::{Frame, MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::shapes::{HumanShapes, ShapeBuffer, ShapeSettings};
 use crate::skeleton::{BONES, NUM_JOINTS};
-use crate::speed_law::{self, Grid, Launch, LinkTerms, RobotNow, SpeedLaw, SteadyCurve};
+use crate::speed_law::{self, Grid, Launch, LinkTerms, Reach, RobotNow, SpeedLaw, SteadyCurve};
 use crate::ssm::{HumanSpeedRule, SsmSettings};
 use crate::surprise::{SurpriseMonitor, SurpriseSettings};
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, MAX_PLAN_STEPS, RobotState, reason, robot_status};
@@ -249,6 +249,9 @@ impl HazardSettings {
         }
         if self.anticipate && self.speed_law != SpeedLaw::Continuous {
             return Err(HazardSettingsError::Invalid("`anticipate` = true needs `speed_law` = \"continuous\"".into()));
+        }
+        if self.ssm.reachable && self.speed_law != SpeedLaw::Continuous {
+            return Err(HazardSettingsError::Invalid("`ssm.reachable` = true needs `speed_law` = \"continuous\"".into()));
         }
         if self.max_steps == 0 || self.max_steps > MAX_HORIZON {
             return e("max_steps", self.max_steps as f64, "must be in 1..=128");
@@ -763,9 +766,11 @@ impl HazardEngine {
         let t_rs = self.rule_window_s();
         let ssm = &self.settings.ssm;
         if ssm.human_speed != HumanSpeedRule::Predicted {
-            // no monitor: the detection time is the rule's frames of slot interval
+            // the detection time is the rule's frames of slot interval; the monitor runs only
+            // for the reachable rule's measured speeds
             let t_det = ssm.surprise_detection_frames * dt;
-            return Trust { active: false, horizon_s: t_rs + t_det, t_det, slots: 0, check: crate::surprise::Check::NONE };
+            let check = if ssm.reachable { *self.monitor.observe(f) } else { crate::surprise::Check::NONE };
+            return Trust { active: false, horizon_s: t_rs + t_det, t_det, slots: 0, check };
         }
         let check = *self.monitor.observe(f);
         let interval = self.monitor.frame_interval_s().max(dt);
@@ -908,8 +913,23 @@ impl HazardEngine {
             let zone = launch.map(|_| self.launch_zone());
             let window = self.law.longest_window_s(&self.model);
             let launch = launch.is_some();
-            let ctx =
-                LawCtx { v_fc, v_meas, monitored, f_rest, f_up, launch, zone, window, degraded, horizon, steps, dt, now_ns };
+            let reach = self.reach_model(trust, degraded);
+            let ctx = LawCtx {
+                v_fc,
+                v_meas,
+                monitored,
+                f_rest,
+                f_up,
+                launch,
+                zone,
+                window,
+                reach,
+                degraded,
+                horizon,
+                steps,
+                dt,
+                now_ns,
+            };
             self.continuous_links(f, &cur, trust, &ctx, &ld, &mut out);
             return out;
         }
@@ -979,9 +999,22 @@ impl HazardEngine {
             w: self.robot.w_law[l],
             launch: launch.then(|| self.launch_zone()),
             v_cap: f64::INFINITY,
+            reach: None,
         };
         let (t_s, theta) = self.grid.at_one();
         speed_law::protective_at(&self.law, &link, 1.0, t_s, theta).s_p
+    }
+
+    /// The reachable rule's human model ([`speed_law::Reach`]) for this evaluation: with
+    /// `ssm.reachable` on, the surprise monitor warm (its measured speeds come from real frame
+    /// intervals) and no input degraded; `None` (the speed rule) otherwise.
+    fn reach_model(&self, trust: &Trust, degraded: bool) -> Option<Reach> {
+        let ssm = &self.settings.ssm;
+        (ssm.reachable && trust.check.warm && !degraded).then(|| Reach {
+            u0: trust.check.max_speed() + ssm.speed_error_mps,
+            accel: ssm.reach_accel_mps2,
+            v_min: ssm.human_speed_near_mps,
+        })
     }
 
     /// The hand-launch zone of the continuous law ([`speed_law::Launch`]).
@@ -1068,7 +1101,8 @@ impl HazardEngine {
             (true, true) => Some(self.predicted_approach(l, d, trust, v_toward * trust.horizon_s + ctx.f_rest, cap)),
             (true, false) => Some((d - (ld.g_t[l] - self.settings.taper_tol_m)).max(ctx.f_up)),
         };
-        let link = LinkTerms { d, v_h, v_nom, s_h_pred, w: self.robot.w_law[l], launch, v_cap: self.law_v_cap[l] };
+        let link =
+            LinkTerms { d, v_h, v_nom, s_h_pred, w: self.robot.w_law[l], launch, v_cap: self.law_v_cap[l], reach: ctx.reach };
         let s_l = speed_law::largest_scale(&self.model, &self.grid, &rb, &link);
         let at = speed_law::protective(&self.model, &rb, &link, s_l.unwrap_or(speed_law::MIN_SCALE));
         let one = speed_law::protective(&self.model, &rb, &link, 1.0);
@@ -1189,6 +1223,7 @@ impl HazardEngine {
                 w: self.robot.w_law[l],
                 launch: None,
                 v_cap: f64::INFINITY,
+                reach: None,
             };
             let curve = SteadyCurve::new(&self.model, &self.grid, &rb, &link);
             let mut d_now = [0.0; NUM_JOINTS];
@@ -1906,6 +1941,8 @@ struct LawCtx {
     zone: Option<Launch>,
     /// The law's longest window `T_r + Δ + T_s(F)`, s.
     window: f64,
+    /// The reachable rule's human model, when it applies to this evaluation.
+    reach: Option<Reach>,
     degraded: bool,
     horizon: f64,
     steps: usize,
@@ -2579,6 +2616,39 @@ mod continuous_tests {
             1 => h.speed_scale as f64,
             _ => 0.0,
         }
+    }
+
+    /// The reachable rule against the speed rule at the same top speed (2 m/s everywhere:
+    /// the reachable rule never assumes less, where ISO 13855's 1.6 m/s beyond 0.5 m would),
+    /// same person, same robot: at least the speed rule's request for a still person (a launch
+    /// must first build up speed), more somewhere where the speed rule slows, and the measured
+    /// speed's reach (never less) for a person already coming faster than the rule's speed.
+    #[test]
+    fn the_reachable_rule_asks_no_less_of_a_still_person_and_more_where_the_speed_rule_slows() {
+        let mut more = 0;
+        for y0 in [-0.9, -0.8, -0.7, -0.6, -0.5, -0.4, -0.3] {
+            let mut ss = settings(HumanSpeedRule::Iso, false);
+            ss.ssm.human_speed_mps = 2.0;
+            let mut speed = HazardEngine::new(ur5e(), ss.clone()).unwrap();
+            let mut rs = ss;
+            rs.ssm.reachable = true;
+            let mut reach = HazardEngine::new(ur5e(), rs).unwrap();
+            for i in 0..20 {
+                let f = frame(i, y0, 0.0, 0.0, 0.01);
+                let (mut a, mut b) = (HazardFlags::default(), HazardFlags::default());
+                speed.evaluate(&f, Some(&robot_state(i, 0.9)), f.pose_stamp_ns, &mut a);
+                reach.evaluate(&f, Some(&robot_state(i, 0.9)), f.pose_stamp_ns, &mut b);
+                assert!(answer(&b) >= answer(&a) - 1e-9, "y0 {y0} frame {i}: {} < {}", answer(&b), answer(&a));
+                more += (answer(&b) > answer(&a) + 1e-9) as usize;
+            }
+        }
+        assert!(more > 0, "the reach buys speed somewhere the speed rule slows");
+        // a person already coming at 2.5 m/s: the reach is the measured speed's, never less
+        let r = speed_law::reach_distance(2.0, 2.5 + 0.1, 240.0, 0.5);
+        assert!((r - 2.6 * 0.5).abs() < 1e-12);
+        let mut bad = HazardSettings { speed_law: SpeedLaw::Ramp, ..settings(HumanSpeedRule::Iso, false) };
+        bad.ssm.reachable = true;
+        assert!(bad.validate().unwrap_err().to_string().contains("reachable"));
     }
 
     #[test]

@@ -113,6 +113,42 @@ pub struct LinkTerms {
     /// The link's fastest path-bound speed along the published motion within `T_r + Δ`, m/s
     /// (+inf: no such bound): S_r's speed is at most this.
     pub v_cap: f64,
+    /// The reachable rule, if it applies: S_h from the measured speed (see [`reach_distance`]).
+    pub reach: Option<Reach>,
+}
+
+/// The reachable rule's human model for one evaluation: from its measured speed a joint
+/// accelerates at most at `accel` up to the rule's human speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reach {
+    /// The fastest joint's measured speed plus its error, m/s.
+    pub u0: f64,
+    /// Largest acceleration, m/s².
+    pub accel: f64,
+    /// Least top speed, m/s (ISO 13855's hand speed: the occupancy's speed never below it).
+    pub v_min: f64,
+}
+
+/// The farthest a joint moving at `u0` now can be from where it is after `t` s, accelerating
+/// at most at `accel` up to the top speed `v` (`u0` above `v` raises the top speed to `u0`):
+/// `u0·t + ½·a·t²` until the top speed, then `v·t − (v − u0)²/(2a)`. Never more than `v·t`
+/// (the speed rule's S_h), equal to it for `u0 ≥ v`. The bound is on the displacement's
+/// length, so it holds toward any point of any link; a non-finite or non-positive input gives
+/// `v·t` (the speed rule), never less.
+///
+/// Time-aligned: the robot's distance bound grows with t (its path-independent stop) and so
+/// does this reach, so of the stop's intervals the last one, ending at standstill, is the one
+/// that binds; checking each interval against the occupancy over the same interval gives the
+/// same request (the test `reach_checked_interval_by_interval_binds_at_the_end`).
+#[inline]
+pub fn reach_distance(v: f64, u0: f64, accel: f64, t: f64) -> f64 {
+    let full = v * t;
+    if !(u0 >= 0.0 && u0 < v && accel > 0.0 && accel.is_finite() && t >= 0.0) {
+        return if u0 > v { u0 * t } else { full };
+    }
+    let t1 = (v - u0) / accel;
+    let r = if t <= t1 { u0 * t + 0.5 * accel * t * t } else { full - (v - u0) * (v - u0) / (2.0 * accel) };
+    if r.is_finite() { r.min(full) } else { full }
 }
 
 /// The hand-launch zone of the law: within `max(near_m, v_hand · T(s))` of the link
@@ -172,7 +208,10 @@ pub fn protective_at(rb: &RobotNow, link: &LinkTerms, s: f64, t_s: f64, theta: &
         Some(z) if zone => link.v_h.max(z.v_hand),
         _ => link.v_h,
     };
-    let s_h_iso = v_h * t_stop;
+    let s_h_iso = match link.reach {
+        Some(r) => reach_distance(v_h.max(r.v_min), r.u0, r.accel, t_stop),
+        None => v_h * t_stop,
+    };
     let (s_h, predicted) = match link.s_h_pred {
         Some(p) if !zone && p < s_h_iso => (p.max(0.0), true),
         _ => (s_h_iso, false),
@@ -288,7 +327,7 @@ impl SteadyCurve {
     pub fn new(m: &RobotModel, grid: &Grid, rb: &RobotNow, link: &LinkTerms) -> Self {
         let steady = RobotNow { r_hi: 0.0, f_cap: f64::INFINITY, ..*rb };
         let mut c = SteadyCurve { a: [0.0; SCAN_STEPS + 1], b: [0.0; SCAN_STEPS + 1] };
-        let base = LinkTerms { v_h: 0.0, s_h_pred: None, launch: None, v_cap: f64::INFINITY, ..*link };
+        let base = LinkTerms { v_h: 0.0, s_h_pred: None, launch: None, v_cap: f64::INFINITY, reach: None, ..*link };
         for i in 0..=SCAN_STEPS {
             let t_s = steady.t_s_override.unwrap_or(grid.t_s[i]);
             c.a[i] = steady.t_r + steady.t_next + t_s;
@@ -374,6 +413,7 @@ mod tests {
                                 w: [0.3, 0.5, 0.4, 0.1, 0.1, 0.05, 0.0, 0.0],
                                 launch,
                                 v_cap: f64::INFINITY,
+                                reach: None,
                             };
                             let got = largest_scale(&m, &g, &rb, &link);
                             let want = brute(&m, &rb, &link);
@@ -400,8 +440,16 @@ mod tests {
         // not slower than r_hi: S_p = v_h (T_r + Δ + T_s) + v_r (T_r + Δ) + S_s + C + Z
         let (m, _, rb) = setup(0.5);
         let dl = 0.1 + 1.0 / 30.0;
-        let link =
-            LinkTerms { d: 1.0, v_h: 1.6, v_nom: 0.8, s_h_pred: None, w: [0.2; MAX_JOINTS], launch: None, v_cap: f64::INFINITY };
+        let link = LinkTerms {
+            d: 1.0,
+            v_h: 1.6,
+            v_nom: 0.8,
+            s_h_pred: None,
+            w: [0.2; MAX_JOINTS],
+            launch: None,
+            v_cap: f64::INFINITY,
+            reach: None,
+        };
         let mut th = [0.0; MAX_JOINTS];
         let t_s = m.stopping_at(0.6 * 0.3, &mut th);
         let s_s: f64 = th.iter().map(|a| a * 0.2).sum();
@@ -431,8 +479,16 @@ mod tests {
         for _ in 0..300 {
             rb.r_hi = r;
             g.fill(&m, rb.f_nom);
-            let link =
-                LinkTerms { d, v_h: 1.6, v_nom: 0.5, s_h_pred: None, w: [0.2; MAX_JOINTS], launch: None, v_cap: f64::INFINITY };
+            let link = LinkTerms {
+                d,
+                v_h: 1.6,
+                v_nom: 0.5,
+                s_h_pred: None,
+                w: [0.2; MAX_JOINTS],
+                launch: None,
+                v_cap: f64::INFINITY,
+                reach: None,
+            };
             match largest_scale(&m, &g, &rb, &link) {
                 Some(s) => {
                     assert!(s >= r - rb.decel * rb.t_next / rb.f_nom - 0.01, "asked {s} from {r}");
@@ -457,8 +513,16 @@ mod tests {
         // standing (r_hi = 0), its published motion reaching 0.05 of its limits within T_r + Δ
         // at 0.2 m/s for the link: S_p(1) is that speed's, not full speed's
         let (m, g, mut rb) = setup(0.0);
-        let link =
-            LinkTerms { d: 0.5, v_h: 1.6, v_nom: 1.2, s_h_pred: None, w: [0.3; MAX_JOINTS], launch: None, v_cap: f64::INFINITY };
+        let link = LinkTerms {
+            d: 0.5,
+            v_h: 1.6,
+            v_nom: 1.2,
+            s_h_pred: None,
+            w: [0.3; MAX_JOINTS],
+            launch: None,
+            v_cap: f64::INFINITY,
+            reach: None,
+        };
         let uncapped = protective(&m, &rb, &link, 1.0).s_p;
         rb.f_cap = 0.05;
         let capped_link = LinkTerms { v_cap: 0.2, ..link };
@@ -478,8 +542,16 @@ mod tests {
     #[test]
     fn the_steady_curve_matches_the_law_without_a_slow_down() {
         let (m, g, rb) = setup(0.0);
-        let link =
-            LinkTerms { d: 0.0, v_h: 2.0, v_nom: 1.0, s_h_pred: None, w: [0.3; MAX_JOINTS], launch: None, v_cap: f64::INFINITY };
+        let link = LinkTerms {
+            d: 0.0,
+            v_h: 2.0,
+            v_nom: 1.0,
+            s_h_pred: None,
+            w: [0.3; MAX_JOINTS],
+            launch: None,
+            v_cap: f64::INFINITY,
+            reach: None,
+        };
         let c = SteadyCurve::new(&m, &g, &rb, &link);
         for i in 0..150 {
             let d = i as f64 * 0.01;
@@ -487,5 +559,92 @@ mod tests {
             let got = c.scale_at(d, 2.0);
             assert!((got - want).abs() <= 0.02, "d {d}: {got} vs {want}");
         }
+    }
+
+    /// The reach by numeric integration: speed min(v, u0 + a·τ) (or u0 above v), 1 µs steps.
+    fn reach_numeric(v: f64, u0: f64, a: f64, t: f64) -> f64 {
+        let n = (t * 1e6).round() as usize;
+        let h = t / n.max(1) as f64;
+        (0..n).map(|i| (u0 + a * (i as f64 + 0.5) * h).min(v.max(u0)) * h).sum()
+    }
+
+    #[test]
+    fn reach_is_the_integral_of_the_bounded_speed_and_never_more_than_the_speed_rule() {
+        for &(v, u0, a) in
+            &[(2.0, 0.0, 240.0), (2.0, 0.1, 20.0), (2.0, 1.5, 50.0), (2.0, 2.0, 20.0), (2.0, 3.0, 20.0), (2.5, 0.3, 5.0)]
+        {
+            let mut prev = 0.0;
+            for i in 0..=60 {
+                let t = i as f64 * 0.01;
+                let r = reach_distance(v, u0, a, t);
+                let want = reach_numeric(v, u0, a, t);
+                assert!((r - want).abs() < 1e-6, "v {v} u0 {u0} a {a} t {t}: {r} vs {want}");
+                assert!(r <= v.max(u0) * t + 1e-12 && r >= prev, "bounded by the speed rule and growing");
+                prev = r;
+            }
+        }
+        // the speed rule exactly, never less, on anything not finite or out of range
+        assert_eq!(reach_distance(2.0, f64::NAN, 20.0, 0.5), 1.0);
+        assert_eq!(reach_distance(2.0, 0.0, f64::NAN, 0.5), 1.0);
+        assert_eq!(reach_distance(2.0, 0.0, 0.0, 0.5), 1.0);
+        assert_eq!(reach_distance(2.0, 0.0, f64::INFINITY, 0.5), 1.0);
+        assert_eq!(reach_distance(2.0, -1.0, 20.0, 0.5), 1.0);
+        assert_eq!(reach_distance(2.0, f64::INFINITY, 20.0, 0.5), f64::INFINITY);
+    }
+
+    /// The time-aligned check of the reachable rule, written out: the robot's stop from request
+    /// `s` split into 64 intervals, each interval's distance bound (S_r until T_r + Δ, then the
+    /// stop's share) against the reach at that interval's end — the request it admits equals
+    /// the law's, whose S_p is the last interval's (both bounds grow with time).
+    #[test]
+    fn reach_checked_interval_by_interval_binds_at_the_end() {
+        let (m, g, rb) = setup(0.0);
+        let reach = Some(Reach { u0: 0.2, accel: 30.0, v_min: 2.0 });
+        let link = LinkTerms {
+            d: 0.0,
+            v_h: 2.0,
+            v_nom: 1.0,
+            s_h_pred: None,
+            w: [0.3; MAX_JOINTS],
+            launch: None,
+            v_cap: f64::INFINITY,
+            reach,
+        };
+        let aligned_ok = |s: f64, d: f64| {
+            let mut th = [0.0; MAX_JOINTS];
+            let t_s = m.stopping_at(rb.f_at(s), &mut th);
+            let (t_lag, t_end) = (rb.t_r + rb.t_next, rb.t_r + rb.t_next + t_s);
+            let s_s: f64 = th.iter().zip(&link.w).map(|(a, w)| a * w).sum();
+            (1..=64).all(|k| {
+                let t = t_end * k as f64 / 64.0;
+                // the robot's bound by t: its speed until the stop is in force, then at most the
+                // stop's whole distance (a path-independent stop: no shape within it is known)
+                let robot = link.v_nom * s * t.min(t_lag) + if t > t_lag { s_s } else { 0.0 };
+                let human = reach_distance(2.0, 0.2, 30.0, t);
+                d - robot - human >= rb.c_z
+            })
+        };
+        let mut n = 0;
+        for i in 0..120 {
+            let d = 0.3 + i as f64 * 0.01;
+            let law = largest_scale(&m, &g, &rb, &LinkTerms { d, ..link });
+            // the largest s the interval check admits, by a fine scan
+            let scan = (1..=2000).rev().map(|k| k as f64 / 2000.0).find(|&s| aligned_ok(s, d));
+            match (law, scan) {
+                (Some(a), Some(b)) => {
+                    assert!((a - b).abs() <= 0.01, "d {d}: law {a}, interval check {b}");
+                    n += 1;
+                }
+                (None, None) => {}
+                (a, b) => assert!(a.unwrap_or(0.0) < 0.01 && b.unwrap_or(0.0) < 0.01, "d {d}: {a:?} vs {b:?}"),
+            }
+        }
+        assert!(n > 20, "the two agree over a range of separations where the robot may move ({n})");
+        // and the reach buys separation: at the same d the reachable rule admits more than the
+        // speed rule wherever the speed rule slows
+        let d = 0.9;
+        let speed = largest_scale(&m, &g, &rb, &LinkTerms { d, reach: None, ..link }).unwrap_or(0.0);
+        let reach = largest_scale(&m, &g, &rb, &LinkTerms { d, ..link }).unwrap_or(0.0);
+        assert!(reach >= speed, "{reach} vs {speed}");
     }
 }

@@ -35,6 +35,12 @@ pub enum HumanSpeedRule {
     Predicted,
 }
 
+/// The reachable rule's default human acceleration, m/s² ([`SsmSettings::reach_accel_mps2`]):
+/// the largest hand acceleration in the shared recordings (tests/it/human_accel.rs, 2026-12-24:
+/// HDM05 at 120 Hz at most 23 m/s², the KTH hand-over sample's tracker 385 m/s²) rounded up; the
+/// sudden reach's launch is 60 m/s² at the closed loop's 30 Hz, 240 at 120 Hz.
+pub const REACH_ACCEL_MPS2: f64 = 400.0;
+
 /// Parameters of the S_p formula. Part of [`crate::hazard::HazardSettings`].
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -74,6 +80,19 @@ pub struct SsmSettings {
     /// joint toward the robot assumed while the person is on the forecast (default 5: the peak
     /// hand acceleration of an unhurried reach; see `docs/predictive-separation.md`).
     pub max_human_accel_mps2: f64,
+    /// The reachable rule (default off; the continuous speed law only): S_h is the distance a
+    /// joint can cover until the robot stands still starting from its **measured** speed (the
+    /// fastest joint's, plus `speed_error_mps`), accelerating at `reach_accel_mps2` up to the
+    /// rule's human speed (never below `human_speed_near_mps`), instead of that speed times the
+    /// whole window ([`crate::speed_law::reach_distance`]). Used only while the surprise monitor
+    /// is warm and no input is degraded; else the speed times the window.
+    pub reachable: bool,
+    /// The reachable rule's human acceleration, m/s²: never below the largest observed in the
+    /// shared recordings and the sudden reach's launch (tests/it/human_accel.rs checks the
+    /// default against the data).
+    pub reach_accel_mps2: f64,
+    /// The reachable rule's error of the measured joint speed, m/s (added to it).
+    pub speed_error_mps: f64,
     /// Forecasts the surprise monitor compares with each new frame (1..=8); the predicted rule
     /// needs that many (warm monitor).
     pub surprise_history: usize,
@@ -102,6 +121,9 @@ impl Default for SsmSettings {
             human_uncertainty_m: 0.02,
             robot_uncertainty_m: 0.01,
             max_human_accel_mps2: 5.0,
+            reachable: false,
+            reach_accel_mps2: REACH_ACCEL_MPS2,
+            speed_error_mps: 0.1,
             surprise_history: 4,
             surprise_tolerance_m: 0.01,
             surprise_detection_frames: 1.0,
@@ -218,6 +240,10 @@ impl SsmSettings {
         pos("human_uncertainty_m", self.human_uncertainty_m)?;
         pos("robot_uncertainty_m", self.robot_uncertainty_m)?;
         pos("max_human_accel_mps2", self.max_human_accel_mps2)?;
+        pos("speed_error_mps", self.speed_error_mps)?;
+        if !(self.reach_accel_mps2.is_finite() && self.reach_accel_mps2 > 0.0) {
+            return Err(format!("ssm.reach_accel_mps2 = {}: must be finite and > 0", self.reach_accel_mps2));
+        }
         pos("surprise_tolerance_m", self.surprise_tolerance_m)?;
         pos("iso_latch_min_s", self.iso_latch_min_s)?;
         if !(1..=crate::surprise::MAX_HISTORY).contains(&self.surprise_history) {

@@ -33,6 +33,7 @@
 //!   the margin ramp with hold times, no forecast: the reference;
 //! * `iso_continuous`: the continuous speed law ([`crate::speed_law`]) on the ISO rule with the
 //!   hand-launch zone, no forecast;
+//! * `reachable`: `iso_continuous` with the reachable rule's human term (`ssm.reachable`);
 //! * `anticipate`: `iso_continuous` whose request the forecast's central path may lower;
 //! * `predicted`: the predicted human term on the continuous law; `predicted_anticipate` with
 //!   the anticipation too;
@@ -101,6 +102,9 @@ pub enum PipelineKind {
     IsoContact,
     /// The continuous speed law on the ISO rule with the hand-launch zone; no forecast.
     IsoContinuous,
+    /// `iso_continuous` with the reachable rule's human term (`ssm.reachable`: from the
+    /// measured speed, at a bounded acceleration, never below 2 m/s); no forecast.
+    Reachable,
     /// The continuous speed law on the `iso` reference's rule (ISO 13855's speeds exactly, no
     /// hand-launch zone): the law alone against the reference (the ablation).
     #[value(name = "continuous-13855")]
@@ -121,9 +125,10 @@ pub enum PipelineKind {
 
 impl PipelineKind {
     /// The pipelines of the default report, in report order.
-    pub const ALL: [PipelineKind; 7] = [
+    pub const ALL: [PipelineKind; 8] = [
         PipelineKind::Iso,
         PipelineKind::IsoContinuous,
+        PipelineKind::Reachable,
         PipelineKind::Anticipate,
         PipelineKind::Predicted,
         PipelineKind::PredictedAnticipate,
@@ -137,6 +142,7 @@ impl PipelineKind {
             PipelineKind::Iso => "iso",
             PipelineKind::IsoContact => "iso_contact",
             PipelineKind::IsoContinuous => "iso_continuous",
+            PipelineKind::Reachable => "reachable",
             PipelineKind::Continuous13855 => "continuous_13855",
             PipelineKind::Anticipate => "anticipate",
             PipelineKind::Predicted => "predicted",
@@ -157,7 +163,7 @@ impl PipelineKind {
         let (rule, law, anticipate, contact, zone) = match self {
             PipelineKind::Iso => (HumanSpeedRule::Iso, Ramp, false, false, false),
             PipelineKind::IsoContact => (HumanSpeedRule::Iso, Ramp, false, true, true),
-            PipelineKind::IsoContinuous => (HumanSpeedRule::Iso, Continuous, false, false, true),
+            PipelineKind::IsoContinuous | PipelineKind::Reachable => (HumanSpeedRule::Iso, Continuous, false, false, true),
             PipelineKind::Continuous13855 => (HumanSpeedRule::Iso, Continuous, false, false, false),
             PipelineKind::Anticipate => (HumanSpeedRule::Iso, Continuous, true, false, true),
             PipelineKind::Predicted | PipelineKind::Oracle => (HumanSpeedRule::Predicted, Continuous, false, false, true),
@@ -170,6 +176,7 @@ impl PipelineKind {
         h.anticipate = anticipate;
         h.predicted_contact = contact;
         h.ssm.hand_launch_zone = zone;
+        h.ssm.reachable = self == PipelineKind::Reachable;
         h
     }
 
@@ -181,6 +188,7 @@ impl PipelineKind {
             PipelineKind::Iso,
             PipelineKind::IsoContact,
             PipelineKind::IsoContinuous,
+            PipelineKind::Reachable,
             PipelineKind::Continuous13855,
             PipelineKind::Anticipate,
             PipelineKind::Predicted,

@@ -76,11 +76,23 @@ pub struct SuddenReach {
     /// After the chase, return to the recorded motion over this long, s (`None`: hold the
     /// reached pose to the end).
     pub return_s: Option<f64>,
+    /// A launch from rest: the person stands still for this long before the onset (the pose
+    /// of the frame that long before it, held; as far as the sequence allows), s; 0: the
+    /// recorded motion up to the onset.
+    pub rest_s: f64,
 }
 
 impl Default for SuddenReach {
     fn default() -> Self {
-        Self { speed_mps: 2.0, duration_s: 1.0, earliest_s: 0.3, latest_before_end_s: 0.5, reach_fraction: 0.95, return_s: None }
+        Self {
+            speed_mps: 2.0,
+            duration_s: 1.0,
+            earliest_s: 0.3,
+            latest_before_end_s: 0.5,
+            reach_fraction: 0.95,
+            return_s: None,
+            rest_s: 0.0,
+        }
     }
 }
 
@@ -113,9 +125,12 @@ impl SuddenReach {
         if !(self.speed_mps.is_finite() && self.speed_mps > 0.0 && self.speed_mps <= 10.0) {
             return Err(bad("speed_mps", self.speed_mps, "a speed in (0, 10] m/s"));
         }
-        for (n, v) in
-            [("duration_s", self.duration_s), ("earliest_s", self.earliest_s), ("latest_before_end_s", self.latest_before_end_s)]
-        {
+        for (n, v) in [
+            ("duration_s", self.duration_s),
+            ("earliest_s", self.earliest_s),
+            ("latest_before_end_s", self.latest_before_end_s),
+            ("rest_s", self.rest_s),
+        ] {
             if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
                 return Err(bad(n, v, "a time in [0, 3600] s"));
             }
@@ -190,7 +205,9 @@ pub fn movable_links(model: &crate::robot::RobotModel) -> Vec<bool> {
 
 /// Applies a sudden reach (module doc) from frame `onset` on. `links_at(i, out)` writes the
 /// robot's link capsules at frame i into `out`; `movable[l]` says which links count.
-/// Frames before the onset are returned unchanged.
+/// Frames before the onset are returned unchanged, except with [`SuddenReach::rest_s`]: from
+/// `rest_s` before the onset the pose there is held, and the reach starts from it (a launch
+/// from rest).
 pub fn sudden_reach(
     frames: &[Pose],
     rate_hz: f64,
@@ -199,10 +216,24 @@ pub fn sudden_reach(
     mut links_at: impl FnMut(usize, &mut Vec<Capsule>),
     s: &SuddenReach,
 ) -> Vec<Pose> {
-    let mut out = frames.to_vec();
     if onset >= frames.len() || !(rate_hz > 0.0) {
-        return out;
+        return frames.to_vec();
     }
+    // A launch from rest: the pose `rest_s` before the onset held up to it, the reach from there.
+    let rest = if s.rest_s.is_finite() { ((s.rest_s * rate_hz).round() as usize).min(onset) } else { 0 };
+    let held: Vec<Pose>;
+    let frames = if rest > 0 {
+        let mut v = frames.to_vec();
+        let p = v[onset - rest];
+        for q in &mut v[onset - rest..=onset] {
+            *q = p;
+        }
+        held = v;
+        &held[..]
+    } else {
+        frames
+    };
+    let mut out = frames.to_vec();
     let mut links = Vec::new();
     links_at(onset, &mut links);
     let p0 = frames[onset];
@@ -486,6 +517,23 @@ mod tests {
                 assert!(dist3(&w[0][j], &w[1][j]) * 60.0 <= 2.0 * 1.5, "joint {j}");
             }
         }
+    }
+
+    #[test]
+    fn a_launch_from_rest_holds_the_pose_then_reaches_at_the_set_speed() {
+        // a person swaying along x: the recorded motion does not stand still by itself
+        let frames: Vec<Pose> =
+            (0..120).map(|k| upright([0.1 * (k as f64 * 0.2).sin(), -0.3, 1.0], 0.0, 0.0, 0.0, 1.0)).collect();
+        let s = SuddenReach { rest_s: 0.5, ..SuddenReach::default() };
+        let out = sudden_reach(&frames, 60.0, 60, &[true], link, &s);
+        assert_eq!(out[..30], frames[..30], "nothing changes before the rest");
+        assert!(out[30..=60].iter().all(|p| *p == frames[30]), "the pose 0.5 s before the onset held up to it");
+        let h = Joint::RHand as usize;
+        let lh = Joint::LHand as usize;
+        let moved = if dist3(&out[61][h], &out[60][h]) > 1e-9 { h } else { lh };
+        let v = dist3(&out[61][moved], &out[60][moved]) * 60.0;
+        assert!((v - 2.0).abs() < 1e-9, "launched from rest at 2 m/s: {v}");
+        assert!(SuddenReach { rest_s: -1.0, ..s }.validate().unwrap_err().to_string().contains("rest_s"));
     }
 
     #[test]
