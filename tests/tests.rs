@@ -18,6 +18,7 @@ mod it {
     mod calibrate;
     #[cfg(feature = "tools")]
     mod cell;
+    mod docs;
     #[cfg(feature = "tools")]
     mod eval;
     mod failsafe;
