@@ -125,10 +125,11 @@ fn broken_links(file: &Path) -> Vec<String> {
         let at = format!("{}:{line}: ({dest})", file.strip_prefix(repo()).unwrap_or(file).display());
         if !target.exists() {
             bad.push(format!("{at}: no file {}", target.strip_prefix(repo()).unwrap_or(&target).display()));
-        } else if !anchor.is_empty() && target.extension().is_some_and(|e| e == "md") {
-            if !anchors(&read(&target)).iter().any(|a| a == anchor) {
-                bad.push(format!("{at}: no heading with the anchor #{anchor}"));
-            }
+        } else if !anchor.is_empty()
+            && target.extension().is_some_and(|e| e == "md")
+            && !anchors(&read(&target)).iter().any(|a| a == anchor)
+        {
+            bad.push(format!("{at}: no heading with the anchor #{anchor}"));
         }
     }
     bad
@@ -155,6 +156,14 @@ fn every_relative_link_in_readme_docs_and_models_resolves() {
     assert!(files.len() > 3, "found the docs: {files:?}");
     let bad: Vec<String> = files.iter().flat_map(|f| broken_links(f)).collect();
     assert!(bad.is_empty(), "broken links:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn the_readme_stays_short() {
+    // the README is the project's face and the facade's crate doc: what it is, the commands,
+    // the data path, where to change what; measurements live in docs/status.md
+    let lines = read(&repo().join("README.md")).lines().count();
+    assert!(lines <= 150, "README.md has {lines} lines, at most 150: move detail into docs/");
 }
 
 #[test]
