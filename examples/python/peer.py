@@ -7,7 +7,7 @@ Run a sidecar first (`forewarn run`), then:
     python3 examples/python/peer.py --frames 300 --rate 60
 
 The ctypes structures below match forewarn's `#[repr(C)]` wire types byte for byte (see
-include/forewarn_wire.h and the README's layout tables); each states the Rust `#[type_name]`
+include/forewarn_wire.h and the layout tables of docs/wire.md); each states the Rust `#[type_name]`
 through a static `type_name()`, which the iceoryx2 package uses as the service's payload type
 name. The sidecar creates the services (the hazard and prediction services with one publisher
 slot, the pose service with `ipc.max_trackers`); the peer opens them asking for nothing beyond

@@ -4,8 +4,8 @@
 //! `String`), has no implicit padding (explicit `_pad`/`_reserved` fields where alignment needs
 //! them, always written as zero), and carries a stable `#[type_name]` so that a C, C++ or Python
 //! peer can open the same service with a matching struct. The layouts are pinned by tests
-//! (size, alignment, every field offset) and documented as tables in the README; the C header
-//! is `include/forewarn_wire.h`.
+//! (size, alignment, every field offset) and documented as tables in docs/wire.md, which
+//! `tests/it/docs.rs` checks against this module; the C header is `include/forewarn_wire.h`.
 //!
 //! Units: metres, radians, seconds; stamps are `CLOCK_MONOTONIC` nanoseconds of the host
 //! ([`crate::clock::monotonic_ns`]). Frame: the cell frame, z up.
