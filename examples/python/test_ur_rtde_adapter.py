@@ -164,6 +164,17 @@ class Adapter(unittest.TestCase):
         self.adapter.set_slider(0.5, 1)
         self.assertEqual(self.adapter.counters["slider_failures"], 1)
 
+    def test_an_rtde_error_mid_call_counts_as_no_connection(self):
+        def lost(*_):
+            raise RuntimeError("RTDE connection lost")
+
+        self.adapter.receive_if.getActualQ = lost
+        self.adapter.io.setSpeedSlider = lost
+        self.assertIsNone(self.adapter.read_state(1))
+        self.adapter.set_slider(0.0, 1)
+        self.assertEqual((self.adapter.counters["no_connection"], self.adapter.counters["slider_failures"]), (1, 1))
+        self.assertIn("RTDE connection lost", self.adapter.last_error)
+
     def test_the_command_sets_the_slider_and_the_input_rearms(self):
         g = self.adapter.gate
         cmd, speed = self.adapter.apply(0)

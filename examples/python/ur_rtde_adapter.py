@@ -76,12 +76,19 @@ class UrRtdeAdapter:
         """The controller's state as a RobotState stamped `now_ns`, or None (not connected, or a
         reading that is not 6 finite positions and speeds: counted, nothing published)."""
         r = self.receive_if
-        if not r.isConnected():
+        try:
+            if not r.isConnected():
+                self.counters["no_connection"] += 1
+                self.last_error = "RTDE receive interface not connected"
+                r.reconnect()
+                return None
+            q, qd = r.getActualQ(), r.getActualQd()
+            stopped = r.isProtectiveStopped() or r.isEmergencyStopped()
+            reduced = r.getSpeedScalingCombined() < 0.999
+        except RuntimeError as e:  # ur_rtde raises on a connection lost mid-call
             self.counters["no_connection"] += 1
-            self.last_error = "RTDE receive interface not connected"
-            r.reconnect()
+            self.last_error = f"RTDE: {e}"
             return None
-        q, qd = r.getActualQ(), r.getActualQd()
         if len(q) != UR_JOINTS or len(qd) != UR_JOINTS or not all(math.isfinite(v) for v in list(q) + list(qd)):
             self.counters["bad_state"] += 1
             self.last_error = f"RTDE reading is not {UR_JOINTS} finite joint positions and speeds: q={q} qd={qd}"
@@ -97,12 +104,7 @@ class UrRtdeAdapter:
         if self.plan is not None and not self._fill_plan(st, now_ns):
             return None
         st.robot = self.robot_id
-        status = 0
-        if r.isProtectiveStopped() or r.isEmergencyStopped():
-            status |= wire.ROBOT_STOPPED
-        if r.getSpeedScalingCombined() < 0.999:
-            status |= wire.ROBOT_REDUCED_SPEED
-        st.status = status
+        st.status = (wire.ROBOT_STOPPED if stopped else 0) | (wire.ROBOT_REDUCED_SPEED if reduced else 0)
         for j in range(UR_JOINTS):
             st.q[j] = q[j]
             st.qd[j] = qd[j]
@@ -155,13 +157,19 @@ class UrRtdeAdapter:
         return cmd, speed
 
     def set_slider(self, speed, now_ns):
-        if self.io.setSpeedSlider(float(speed)):
+        """Sets the slider; a refusal or an RTDE error is counted and retried next cycle."""
+        error = "setSpeedSlider refused (RTDE IO interface not connected?)"
+        try:
+            done = self.io.setSpeedSlider(float(speed))
+        except RuntimeError as e:  # ur_rtde raises on a connection lost mid-call
+            done, error = False, f"RTDE IO: {e}"
+        if done:
             self.slider = speed
             self.slider_set_ns = now_ns
         else:
             self.counters["slider_failures"] += 1
             self.slider = None  # try again next cycle
-            self.last_error = "setSpeedSlider failed (RTDE IO interface not connected?)"
+            self.last_error = error
 
 
 def stdin_lines():
