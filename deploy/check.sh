@@ -18,7 +18,7 @@ bad() { echo "FAILED: $1"; failed=$((failed + 1)); }
 skip() { echo "skipped: $1"; skipped=$((skipped + 1)); }
 
 if command -v shellcheck >/dev/null; then
-    if shellcheck deploy/setup-user.sh deploy/check.sh ci/python-peer.sh; then ok "shellcheck"; else bad "shellcheck"; fi
+    if shellcheck deploy/setup-user.sh deploy/check.sh deploy/measure-rt.sh ci/python-peer.sh; then ok "shellcheck"; else bad "shellcheck"; fi
 else
     skip "shellcheck (not installed: apt-get install shellcheck)"
 fi
