@@ -23,6 +23,7 @@ import unittest
 import forewarn_robot as rules
 import forewarn_tracker as ft
 import forewarn_wire as wire
+import tracker_peer
 import ur_rtde_adapter as ur
 import ur_rtde_stub as stub
 
@@ -231,13 +232,10 @@ class StubMatchesUrRtde(unittest.TestCase):
 
 
 def synth(binary, d):
+    """(rate, rows) of one cycle of the bundled synthetic task (`forewarn synth`)."""
     path = os.path.join(d, "task.csv")
     subprocess.run([binary, "synth", "--rate", "60", "--cycles", "1", "--out", path], check=True, capture_output=True)
-    rate, rows = None, []
-    import tracker_peer
-
-    rate, rows = tracker_peer.read_joints_csv(path)
-    return rate, rows
+    return tracker_peer.read_joints_csv(path)
 
 
 class Tracker(threading.Thread):
