@@ -285,11 +285,13 @@ fn every_pipeline_shares_every_setting_but_its_rule_and_default_is_the_run_confi
     use clap::ValueEnum;
     use forewarn::hazard::HazardSettings;
     let base = CellSettings::default().hazard;
-    // the rule: the human term, the speed law, the anticipation, the contact search, the zone
+    // the rule: the human term (and whether it is the reachable set), the speed law, the
+    // anticipation, the contact search, the zone
     let without_rule = |mut h: HazardSettings| {
         let d = HazardSettings::default();
         h.ssm.human_speed = d.ssm.human_speed;
         h.ssm.hand_launch_zone = d.ssm.hand_launch_zone;
+        h.ssm.reachable = d.ssm.reachable;
         h.speed_law = d.speed_law;
         h.anticipate = d.anticipate;
         h.predicted_contact = d.predicted_contact;
