@@ -323,8 +323,11 @@ fn evaluate_allocates_nothing_in_steady_state_for_every_rule() {
     predicted.ssm.human_speed = HumanSpeedRule::Predicted;
     let mut ramp_predicted = HazardSettings { speed_law: SpeedLaw::Ramp, predicted_contact: true, ..d.clone() };
     ramp_predicted.ssm.human_speed = HumanSpeedRule::Predicted;
+    let mut reachable = d.clone();
+    reachable.ssm.reachable = true;
     let rules = [
         ("default (continuous ISO)", d.clone()),
+        ("reachable", reachable),
         ("anticipate", HazardSettings { anticipate: true, ..d.clone() }),
         ("predicted + anticipate", predicted),
         ("ramp + contact search", HazardSettings { speed_law: SpeedLaw::Ramp, predicted_contact: true, ..d.clone() }),
