@@ -94,8 +94,9 @@ use crate::wire::MAX_ROBOT_JOINTS;
 
 /// Maximum number of joints of a [`RobotModel`] (the wire limit).
 pub const MAX_JOINTS: usize = MAX_ROBOT_JOINTS;
-/// Maximum number of link capsules of a [`RobotModel`].
-pub const MAX_LINKS: usize = 8;
+/// Maximum number of link capsules of a [`RobotModel`] (a Franka Panda with its hand has 12;
+/// the hazard flags' `links` mask has 32 bits).
+pub const MAX_LINKS: usize = 16;
 
 /// A rigid frame: rotation and translation (world ← local).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -421,7 +422,7 @@ impl RobotModel {
             }
         }
         if f.links.is_empty() || f.links.len() > MAX_LINKS {
-            return Err(invalid(p, "links", f.links.len(), "need 1..=8 links"));
+            return Err(invalid(p, "links", f.links.len(), &format!("need 1..={MAX_LINKS} links")));
         }
         for (i, l) in f.links.iter().enumerate() {
             if l.frame > n {
