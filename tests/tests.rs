@@ -41,4 +41,5 @@ mod it {
     mod rehearsal;
     mod sidecar;
     mod tracker;
+    mod urdf;
 }

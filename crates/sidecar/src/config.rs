@@ -285,8 +285,10 @@ pub struct Overrides {
     /// when the default models/synthetic-default.fwm is not in the working directory).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
-    /// `robot`: robot model file, or `builtin:ur5e` (built into the binary; also used when the
-    /// default models/robots/ur5e.toml is not in the working directory).
+    /// `robot`: robot model file (a DH TOML, or a URDF with its `.forewarn.toml` beside it), or a
+    /// robot built into the binary: `builtin:ur5e`, `builtin:panda`, `builtin:ur10e`, or
+    /// `builtin:ur5e-dh` (also used when the default models/robots/ur5e.toml is not in the
+    /// working directory). docs/robots.md.
     #[arg(long = "robot-model", value_name = "FILE")]
     pub robot: Option<PathBuf>,
     /// `max_people`: most people tracked at once.

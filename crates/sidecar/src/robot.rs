@@ -1,7 +1,8 @@
 //! Robot model: description file, forward kinematics, link capsules, swept-volume bounds and
 //! stopping data.
 //!
-//! Input → output: a TOML robot description (`models/robots/*.toml`) → [`RobotModel`]; joint
+//! Input → output: a TOML robot description (`models/robots/*.toml`), or a URDF with the small
+//! TOML beside it ([`urdf`], `models/robots/*.urdf`) → [`RobotModel`]; joint
 //! positions → world frames ([`RobotModel::frames_into`]) and link capsules
 //! ([`RobotModel::capsules_into`]). Called by [`crate::hazard`] (per robot state), by
 //! [`plan`] (pick-and-place plans for tests and `robot-sim`), by [`follower`] (the reference
@@ -43,6 +44,13 @@
 //! angle_rad = [0.75, ...]       # stopping angle per joint
 //! ```
 //! Unknown keys are errors; every error names the file, the key and the value.
+//!
+//! # Robots from URDF
+//! [`urdf`] reduces a URDF's chain of revolute joints to the same form: `F_0 = base · P`,
+//! `F_{i+1} = F_i · Rz(q_i) · T_i` with fixed frames `P`, `T_i` (a DH row is the special case
+//! `T_i = Tz(d)·Tx(a)·Rx(α)`), so frame `i` has joint i's axis as its z axis through its origin,
+//! as a DH frame does, and everything below holds with `|T_i.t|` in place of `√(a_i² + d_i²)`.
+//! Such a model's [`JointSpec`]s carry the limits and velocities with `a = d = α = 0`.
 //!
 //! # Swept-volume bound (why it is conservative)
 //! Let `x` be a point rigidly attached to link frame `k`, and let the joints move along a
@@ -92,6 +100,8 @@ pub use crate::geom::Capsule;
 use crate::geom::{Vec3, is_finite3, norm3};
 use crate::wire::MAX_ROBOT_JOINTS;
 
+pub mod urdf;
+
 /// Maximum number of joints of a [`RobotModel`] (the wire limit).
 pub const MAX_JOINTS: usize = MAX_ROBOT_JOINTS;
 /// Maximum number of link capsules of a [`RobotModel`] (a Franka Panda with its hand has 12;
@@ -140,6 +150,26 @@ impl Frame {
     pub fn dh(theta: f64, d: f64, a: f64, alpha: f64) -> Frame {
         let (sa, ca) = alpha.sin_cos();
         Self::dh_sc(theta, d, a, sa, ca)
+    }
+    /// `Rz(θ) · t`: a rotation about z followed by a fixed frame (one step of a URDF chain).
+    #[inline]
+    pub fn rz_then(theta: f64, t: &Frame) -> Frame {
+        let (s, c) = theta.sin_cos();
+        let (r, v) = (&t.r, &t.t);
+        Frame {
+            r: Matrix3::new(
+                c * r[(0, 0)] - s * r[(1, 0)],
+                c * r[(0, 1)] - s * r[(1, 1)],
+                c * r[(0, 2)] - s * r[(1, 2)],
+                s * r[(0, 0)] + c * r[(1, 0)],
+                s * r[(0, 1)] + c * r[(1, 1)],
+                s * r[(0, 2)] + c * r[(1, 2)],
+                r[(2, 0)],
+                r[(2, 1)],
+                r[(2, 2)],
+            ),
+            t: Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z),
+        }
     }
     /// [`Frame::dh`] with sin α and cos α given.
     #[inline]
@@ -279,6 +309,16 @@ pub enum RobotFileError {
         /// The parser's message.
         message: String,
     },
+    /// An element of a URDF is unsupported or inconsistent ([`urdf`]).
+    #[error("robot file {path}: {element}: {reason}")]
+    Urdf {
+        /// File.
+        path: String,
+        /// The joint, link or part named (`joint \`panda_finger_joint1\``).
+        element: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A value is out of range or inconsistent.
     #[error("robot file {path}: key `{key}` = {value}: {reason}")]
     Invalid {
@@ -310,6 +350,12 @@ pub struct RobotModel {
     pub links: Vec<LinkSpec>,
     /// Stopping data.
     pub stopping: StoppingData,
+    /// Seed of the inverse kinematics of the cell's pick-and-place plan, one angle per joint,
+    /// the first added to the target's bearing from the base (a URDF robot's `[plan] seed`);
+    /// `None`: the plan's UR-style seed.
+    pub plan_seed: Option<Vec<f64>>,
+    /// How the joint frames are built.
+    kin: Kinematics,
     /// The links as parry3d capsules in their own frames (see the module doc).
     link_shapes: Vec<parry3d::shape::Capsule>,
     /// `rho[l][j]`: configuration-independent bound on the distance from any point of link l's
@@ -322,6 +368,50 @@ pub struct RobotModel {
     stop_decel: f64,
     /// Per joint, the table's weakest angular deceleration, rad/s².
     stop_alpha: [f64; MAX_JOINTS],
+}
+
+/// The joint frames: DH rows, or a URDF chain reduced to fixed frames (module doc).
+#[derive(Debug, Clone)]
+enum Kinematics {
+    /// `F_{i+1} = F_i · DH(q_i + θ0_i, d_i, a_i, α_i)`, `F_0 = base`.
+    Dh,
+    /// `F_0 = base · pre`, `F_{i+1} = F_i · Rz(q_i) · fixed[i]`.
+    Chain {
+        /// Root link → frame of the first joint's axis.
+        pre: Frame,
+        /// Axis frame of joint i (after its rotation) → axis frame of joint i+1 (the last: the
+        /// tool link).
+        fixed: [Frame; MAX_JOINTS],
+    },
+}
+
+/// A URDF robot reduced to the chain form ([`urdf`] builds it).
+pub(crate) struct ChainParts {
+    pub(crate) name: String,
+    pub(crate) source: String,
+    pub(crate) base: Frame,
+    pub(crate) pre: Frame,
+    pub(crate) fixed: [Frame; MAX_JOINTS],
+    pub(crate) tcp: Vec3,
+    pub(crate) joints: Vec<JointSpec>,
+    pub(crate) links: Vec<LinkSpec>,
+    pub(crate) stopping: StoppingData,
+    pub(crate) plan_seed: Option<Vec<f64>>,
+}
+
+/// What both description formats give, before the common checks.
+struct Parts {
+    name: String,
+    source: String,
+    base: Frame,
+    tcp: Vec3,
+    joints: Vec<JointSpec>,
+    links: Vec<LinkSpec>,
+    stopping: StoppingData,
+    plan_seed: Option<Vec<f64>>,
+    kin: Kinematics,
+    /// Per joint, the length of the translation from its frame to the next (`√(a² + d²)`).
+    steps: Vec<f64>,
 }
 
 fn invalid(path: &str, key: impl Into<String>, value: impl std::fmt::Display, reason: &str) -> RobotFileError {
@@ -364,10 +454,15 @@ impl RobotModel {
     /// # Errors
     /// [`RobotFileError`] naming the file, key and value on any read, syntax or range error.
     ///
-    /// `path` may also be [`crate::assets::BUILTIN_ROBOT`] (the UR5e file built into the
-    /// binary); [`DEFAULT_ROBOT_FILE`] falls back to it when absent from the working directory
-    /// ([`crate::assets`]).
+    /// `path` may also be [`crate::assets::BUILTIN_ROBOT`] (the UR5e DH file built into the
+    /// binary; [`DEFAULT_ROBOT_FILE`] falls back to it when absent from the working directory),
+    /// a URDF robot built into the binary (`builtin:ur5e`, `builtin:panda`, `builtin:ur10e`,
+    /// [`crate::assets::BUILTIN_URDF_ROBOTS`]) or a path ending in `.urdf` ([`urdf::load`]: the
+    /// URDF and the `.forewarn.toml` beside it).
     pub fn load(path: &Path) -> Result<Self, RobotFileError> {
+        if let Some(b) = path.to_str().and_then(crate::assets::urdf_robot) {
+            return urdf::from_strs(b.urdf, b.spec, b.beside, &format!("{} ({})", b.spec, b.beside_file), None);
+        }
         match crate::assets::robot(path) {
             Ok(crate::assets::Source::Builtin { spec, data }) => return Self::from_toml_str(data, spec),
             Ok(crate::assets::Source::File) => {}
@@ -377,6 +472,9 @@ impl RobotModel {
                     message: format!("no such built-in file (known: {})", e.known),
                 });
             }
+        }
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("urdf")) {
+            return urdf::load(path);
         }
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| RobotFileError::Io { path: p.clone(), source })?;
@@ -421,6 +519,63 @@ impl RobotModel {
                 return Err(invalid(p, k("max_velocity"), j.max_velocity, "must be > 0"));
             }
         }
+        let steps = f.joints.iter().map(|js| (js.a * js.a + js.d * js.d).sqrt()).collect();
+        Self::assemble(
+            Parts {
+                name: f.name,
+                source: f.source,
+                base: Frame::from_xyz_rpy(f.base.xyz, f.base.rpy),
+                tcp: f.tool.tcp,
+                joints: f.joints,
+                links: f.links,
+                stopping: f.stopping,
+                plan_seed: None,
+                kin: Kinematics::Dh,
+                steps,
+            },
+            p,
+        )
+    }
+
+    /// A URDF robot in the chain form ([`urdf`]); `p` names the file in errors.
+    pub(crate) fn from_chain(c: ChainParts, p: &str) -> Result<Self, RobotFileError> {
+        let n = c.joints.len();
+        if n == 0 || n > MAX_JOINTS {
+            return Err(invalid(p, "joints", n, "need 1..=8 joints"));
+        }
+        for (i, j) in c.joints.iter().enumerate() {
+            if !(j.min < j.max && !j.min.is_nan() && !j.max.is_nan()) {
+                return Err(invalid(p, format!("joints[{i}].min/max"), format!("{}..{}", j.min, j.max), "need min < max"));
+            }
+            if !(j.max_velocity.is_finite() && j.max_velocity > 0.0) {
+                return Err(invalid(p, format!("joints[{i}].max_velocity"), j.max_velocity, "must be > 0"));
+            }
+        }
+        let finite = |f: &Frame| f.r.iter().chain(f.t.iter()).all(|x| x.is_finite());
+        if !c.fixed.iter().chain([&c.pre, &c.base]).all(finite) || !is_finite3(&c.tcp) {
+            return Err(invalid(p, "base/tool/joint origins", "a non-finite value", "must be finite"));
+        }
+        let steps = c.fixed[..n].iter().map(|t| t.t.norm()).collect();
+        Self::assemble(
+            Parts {
+                name: c.name,
+                source: c.source,
+                base: c.base,
+                tcp: c.tcp,
+                joints: c.joints,
+                links: c.links,
+                stopping: c.stopping,
+                plan_seed: c.plan_seed,
+                kin: Kinematics::Chain { pre: c.pre, fixed: c.fixed },
+                steps,
+            },
+            p,
+        )
+    }
+
+    /// The checks and derived bounds both formats share: links, stopping data, `ρ`.
+    fn assemble(f: Parts, p: &str) -> Result<Self, RobotFileError> {
+        let n = f.joints.len();
         if f.links.is_empty() || f.links.len() > MAX_LINKS {
             return Err(invalid(p, "links", f.links.len(), &format!("need 1..={MAX_LINKS} links")));
         }
@@ -486,7 +641,7 @@ impl RobotModel {
         for (li, l) in f.links.iter().enumerate() {
             let local = norm3(&l.p0).max(norm3(&l.p1));
             for j in 0..l.frame {
-                let chain: f64 = f.joints[j..l.frame].iter().map(|js| (js.a * js.a + js.d * js.d).sqrt()).sum();
+                let chain: f64 = f.steps[j..l.frame].iter().sum();
                 rho[li][j] = chain + local;
             }
         }
@@ -513,11 +668,13 @@ impl RobotModel {
             stop_alpha,
             name: f.name,
             source: f.source,
-            base: Frame::from_xyz_rpy(f.base.xyz, f.base.rpy),
-            tcp: f.tool.tcp,
+            base: f.base,
+            tcp: f.tcp,
             joints: f.joints,
             links: f.links,
             stopping: f.stopping,
+            plan_seed: f.plan_seed,
+            kin: f.kin,
             rho,
         })
     }
@@ -537,12 +694,22 @@ impl RobotModel {
         self.rho.get(link).and_then(|r| r.get(joint)).copied().unwrap_or(0.0)
     }
 
-    /// World frames: `out[0]` = base, `out[i]` = frame after joint i. Uses the first
-    /// `dof()` entries of `q` (missing entries read as 0).
+    /// World frames: `out[0]` = base (a URDF robot: the frame of the first joint's axis),
+    /// `out[i]` = frame after joint i; joint i turns about the z axis of `out[i]` through its
+    /// origin, and `out[dof()]` is the flange (URDF: the tool link). Uses the first `dof()`
+    /// entries of `q` (missing entries read as 0).
     ///
     /// # Allocation
     /// None.
     pub fn frames_into(&self, q: &[f64], out: &mut [Frame; MAX_JOINTS + 1]) {
+        if let Kinematics::Chain { pre, fixed } = &self.kin {
+            out[0] = self.base.compose(pre);
+            for (i, t) in fixed.iter().enumerate().take(self.joints.len().min(MAX_JOINTS)) {
+                let qi = q.get(i).copied().unwrap_or(0.0);
+                out[i + 1] = out[i].compose(&Frame::rz_then(qi, t));
+            }
+            return;
+        }
         out[0] = self.base;
         for (i, j) in self.joints.iter().enumerate().take(MAX_JOINTS) {
             let qi = q.get(i).copied().unwrap_or(0.0);

@@ -179,14 +179,25 @@ pub fn pick_and_place(model: &RobotModel, s: &PickPlaceSettings) -> Result<Plan,
         return Err(PlanError::Invalid { key: "dwell_s", value: s.dwell_s, reason: "must be >= 0" });
     }
     let up = |p: Vec3| [p[0], p[1], p[2] + s.approach_height_m];
-    // Seed: shoulder pan facing the target (at q1 = 0 the UR-style arm reaches along the base's
-    // −x), elbow up, tool down.
+    // Seed: shoulder pan facing the target, elbow up, tool down: the robot's own seed
+    // (`RobotModel::plan_seed`, its first angle added to the target's bearing), else the UR
+    // style's (at q1 = 0 the arm reaches along the base's −x).
     let base = model.base.t;
     let seed_for = |p: Vec3| {
         let phi = (p[1] - base.y).atan2(p[0] - base.x);
         let mut q = [0.0; MAX_JOINTS];
-        let init = [phi - std::f64::consts::PI, -1.3, 1.9, -2.17, -std::f64::consts::FRAC_PI_2, 0.0];
-        q[..6].copy_from_slice(&init);
+        match &model.plan_seed {
+            Some(seed) => {
+                for (o, v) in q.iter_mut().zip(seed) {
+                    *o = *v;
+                }
+                q[0] += phi;
+            }
+            None => {
+                let init = [phi - std::f64::consts::PI, -1.3, 1.9, -2.17, -std::f64::consts::FRAC_PI_2, 0.0];
+                q[..6].copy_from_slice(&init);
+            }
+        }
         q
     };
     let above_pick = solve_ik(model, up(s.pick), &seed_for(s.pick), "above pick")?;
