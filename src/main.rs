@@ -12,7 +12,8 @@ mod cli;
 static GLOBAL: forewarn::alloc_count::CountingAlloc = forewarn::alloc_count::CountingAlloc;
 
 /// The bundled files, for `--help`.
-const BUNDLED_HELP: &str = "Bundled files: the binary carries the UR5e robot file (builtin:ur5e), the default model \
+const BUNDLED_HELP: &str = "Bundled files: the binary carries three robots from URDF (builtin:ur5e, builtin:panda, \
+builtin:ur10e; docs/robots.md), the UR5e DH robot file (builtin:ur5e-dh), the default model \
 (builtin:synthetic-default) and the default configuration (builtin:config). The default paths models/robots/ur5e.toml \
 and models/synthetic-default.fwm are read from the working directory when they are there, else the built-in copies \
 are used, so `forewarn demo` runs from any folder.";

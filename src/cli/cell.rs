@@ -72,8 +72,9 @@ pub struct Args {
     /// One model every m frames.
     #[arg(long, default_value_t = 2)]
     pub stride: usize,
-    /// Robot description.
-    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE)]
+    /// Robot: a DH robot file, a URDF (with its `.forewarn.toml` beside it) or a built-in robot
+    /// (`builtin:ur5e`, `builtin:panda`, `builtin:ur10e`; docs/robots.md).
+    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE|builtin:NAME")]
     pub robot: PathBuf,
     /// Pick-and-place plan settings (TOML: pick, place, approach_height_m, speed_fraction,
     /// dwell_s, dt_s); default: the bundled cell's.

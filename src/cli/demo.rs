@@ -10,8 +10,9 @@
 //!    written next to the logs). Each round runs three child processes of this binary
 //!    over real iceoryx2 shared memory under a private service prefix: `forewarn run` (the
 //!    default model `models/synthetic-default.fwm` when it is in the working directory, else its
-//!    copy built into the binary, `builtin:synthetic-default`), `forewarn robot-sim` (the UR5e's
-//!    pick-and-place plan, **closed loop**: it obeys the flags) and `forewarn replay` (the synthetic recording from its first frame).
+//!    copy built into the binary, `builtin:synthetic-default`) with `--robot-model`, `forewarn
+//!    robot-sim --robot` (the `--robot` robot's pick-and-place plan, the UR5e's by default,
+//!    **closed loop**: it obeys the flags) and `forewarn replay` (the synthetic recording from its first frame).
 //! 3. This process subscribes to the hazard, prediction and robot services, shows a live
 //!    one-line status (level, separation, S_p, time to contact, per-frame compute and end-to-end
 //!    latency) and, per round: frames, flags per level, latency percentiles (HdrHistogram), the
@@ -51,6 +52,11 @@ pub struct Args {
     /// Output folder (recording, configs, logs, pictures).
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
+    /// The robot: a DH robot file, a URDF (with its `.forewarn.toml` beside it) or a built-in
+    /// robot (`builtin:ur5e`, `builtin:panda`, `builtin:ur10e`; docs/robots.md), for the sidecar
+    /// (`run --robot-model`), the robot (`robot-sim --robot`) and the pictures.
+    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE|builtin:NAME")]
+    pub robot: PathBuf,
 }
 
 struct ChildProc {
@@ -151,9 +157,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .context("running `forewarn synth`")?;
     anyhow::ensure!(status.success(), "`forewarn synth` failed");
     let model = demo_model();
-    let robot_model = RobotModel::load(Path::new(forewarn::robot::DEFAULT_ROBOT_FILE))?;
+    let robot_model = RobotModel::load(&args.robot).with_context(|| format!("loading robot {}", args.robot.display()))?;
+    let robot_spec = args.robot.to_str().context("robot path is not UTF-8")?;
     println!(
-        "forewarn demo: synthetic screwing task (generated, not real capture), model {model}, UR5e pick-and-place, closed loop"
+        "forewarn demo: synthetic screwing task (generated, not real capture), model {model}, {} pick-and-place ({robot_spec}), closed loop",
+        robot_model.name
     );
     println!(
         "  two rounds of {} s on the same recording: iso (ISO 13855 reference) then default (the sidecar's default rule); processes forewarn run | robot-sim | replay; logs and pictures in {}",
@@ -162,7 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let mut rounds = Vec::new();
     for (name, config) in ROUNDS {
-        let r = run_round(&exe, out, name, config, &recording, &model, &robot_model, args.duration)?;
+        let r = run_round(&exe, out, name, config, &recording, &model, (robot_spec, &robot_model), args.duration)?;
         print_round(&r);
         rounds.push(r);
     }
@@ -311,7 +319,7 @@ fn run_round(
     config: &str,
     recording: &Path,
     model: &str,
-    robot_model: &RobotModel,
+    (robot_spec, robot_model): (&str, &RobotModel),
     duration: f64,
 ) -> anyhow::Result<Round> {
     let cfg = out.join(format!("{name}.toml"));
@@ -327,7 +335,19 @@ fn run_round(
     let cfg_s = cfg.to_str().context("config path is not UTF-8")?;
     let mut sidecar = ChildProc::spawn(
         exe,
-        &["run", "--config", cfg_s, "--model", model, "--service-prefix", &prefix, "--stats-interval-s", "2"],
+        &[
+            "run",
+            "--config",
+            cfg_s,
+            "--model",
+            model,
+            "--robot-model",
+            robot_spec,
+            "--service-prefix",
+            &prefix,
+            "--stats-interval-s",
+            "2",
+        ],
         &log("sidecar"),
     )?;
     let t_up = Instant::now();
@@ -341,7 +361,8 @@ fn run_round(
         anyhow::ensure!(t_up.elapsed() < Duration::from_secs(60), "the sidecar did not come up within 60 s");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut robot_sim = ChildProc::spawn(exe, &["robot-sim", "--service-prefix", &prefix], &log("robot-sim"))?;
+    let mut robot_sim =
+        ChildProc::spawn(exe, &["robot-sim", "--robot", robot_spec, "--service-prefix", &prefix], &log("robot-sim"))?;
     std::thread::sleep(Duration::from_millis(200));
     let dur = format!("{duration}");
     let mut replay = ChildProc::spawn(

@@ -47,8 +47,9 @@ use forewarn::wire::{Level, MAX_PLAN_STEPS, RobotState};
 /// Arguments.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Robot model file.
-    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE")]
+    /// Robot: a DH robot file, a URDF (with its `.forewarn.toml` beside it) or a built-in robot
+    /// (`builtin:ur5e`, `builtin:panda`, `builtin:ur10e`; docs/robots.md).
+    #[arg(long, default_value = forewarn::robot::DEFAULT_ROBOT_FILE, value_name = "FILE|builtin:NAME")]
     pub robot: PathBuf,
     /// Control (and publish) rate, Hz.
     #[arg(long, default_value_t = 125.0)]
