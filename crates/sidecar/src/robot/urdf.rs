@@ -14,8 +14,9 @@
 //! needs, per joint, its axis as the z axis of a frame whose origin lies on it and a
 //! configuration-independent bound on every link point's distance to that origin
 //! ([`crate::robot`] module doc, "Swept-volume bound"), in fixed arrays and without allocating
-//! per frame. `k` keeps its chain in reference-counted, locked nodes and answers neither
-//! question, so the chain is reduced here, once, to the form the DH model already has:
+//! per frame. `k` keeps its chain in reference-counted nodes behind locks, updated joint by
+//! joint, and has no such bound; the reduction to fixed frames is a few lines on nalgebra
+//! (already the robot model's algebra), done here once, to the form the DH model has:
 //!
 //! `F_0 = base · P`, `F_{i+1} = F_i · Rz(q_i) · T_i`,
 //!
