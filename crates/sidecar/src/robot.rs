@@ -371,6 +371,8 @@ pub struct RobotModel {
 }
 
 /// The joint frames: DH rows, or a URDF chain reduced to fixed frames (module doc).
+// One per robot model, read at every forward kinematics: inline, not boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum Kinematics {
     /// `F_{i+1} = F_i · DH(q_i + θ0_i, d_i, a_i, α_i)`, `F_0 = base`.

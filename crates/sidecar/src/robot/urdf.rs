@@ -432,7 +432,7 @@ fn reduce(robot: &urdf_rs::Robot, tip: Option<&str>, p: &str) -> Result<Chain, R
         axes.push(rotation_z_to(&(a / na)));
         let continuous = jt.joint_type == T::Continuous;
         let (lower, upper) = if continuous { (f64::NEG_INFINITY, f64::INFINITY) } else { (jt.limit.lower, jt.limit.upper) };
-        if !continuous && !(lower.is_finite() && upper.is_finite() && lower < upper) {
+        if !(continuous || (lower.is_finite() && upper.is_finite() && lower < upper)) {
             return Err(err(p, what, format!("<limit lower=\"{lower}\" upper=\"{upper}\">: need finite lower < upper")));
         }
         let v = jt.limit.velocity;
