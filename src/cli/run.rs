@@ -78,7 +78,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let ipc = Ipc::open_sidecar(&args.node_name, &settings.services, &settings.capacities)?;
     let count = || forewarn::alloc_count::process().allocations;
-    let report = forewarn::run::serve_counting(&ipc, &mut pipeline, &settings, None, Some(&count))?;
+    let options = forewarn::run::Options { alloc_count: Some(&count), ..Default::default() };
+    forewarn::run::log_wake(&settings);
+    let wake = forewarn::run::ConfiguredWake::new(&settings.wake);
+    let report = forewarn::run::serve_with(&ipc, &mut pipeline, wake, (&settings).into(), options)?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
     Ok(())
 }

@@ -5,6 +5,16 @@
 //! frame, matched by `person` + `pose_seq`, plus heartbeats) and the `prediction` service.
 //! Called by `forewarn run` (the `run` subcommand), `demo` (as a child process) and the tests.
 //!
+//! # Stages
+//! The loop ([`serve_with`]) is four small stages around one schedule: the **wake** stage
+//! ([`Wake`], module [`wake`]: [`EventWake`], [`SpinWake`]) waits for the next pose frame; the
+//! **robot** stage keeps the newest robot state and its receive time; the **answer** stage
+//! ([`Answer`], implemented by [`Pipeline`]) turns a frame into its `HazardFlags` and makes
+//! the heartbeats on the tick; the **publish** step numbers and sends the flags (and the
+//! `Prediction`) and shows them to an [`Observer`] (the events file and the metrics of
+//! `forewarn run`). `forewarn latency`'s sidecar role runs the same loop with its own answer
+//! stage and wake strategies. [`serve`] is the loop as `forewarn run` configures it.
+//!
 //! # How it waits
 //! One timed wait on the pose event listener (`Listener::timed_wait`), with the timeout set to
 //! the time left until the next tick (half the heartbeat period). A pose wake-up drains the
@@ -89,16 +99,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use crate::clock::monotonic_ns;
-use crate::config::{Settings, WakeMode};
+use crate::config::Settings;
 use crate::ipc::{Ipc, IpcSetupError, Receiver, Sender};
-use crate::pipeline::{ForecastStage, HazardStage, Pipeline};
+use crate::pipeline::{ForecastStage, HazardStage, MAX_PEOPLE, Pipeline, PipelineCounters};
 use crate::wire::{HazardFlags, PoseFrame, Prediction, RobotState};
 
-/// With `spin-before-frame`: the last stretch before the wake-up is slept in naps of
-/// [`NAP_NS`] instead of the event wait, whose timeout is too coarse (module doc).
-pub const NAP_WINDOW_NS: u64 = 5_000_000;
-/// One nap: a frame that comes early waits at most this long (plus the timer's slack).
-pub const NAP_NS: u64 = 100_000;
+pub mod wake;
+
+pub use wake::{ConfiguredWake, EventWake, FrameClock, NAP_NS, NAP_WINDOW_NS, SpinWake, Wake, Woke};
 
 /// Consecutive IPC failures after which the loop gives up.
 pub const MAX_CONSECUTIVE_IPC_ERRORS: u32 = 1000;
@@ -151,71 +159,16 @@ pub struct RunCounters {
     pub spin_misses: u64,
 }
 
-/// When the next pose frame is due: the smoothed interval between frame bursts, as this loop
-/// noticed them (its own clock; the frames' stamps are not trusted for this).
-///
-/// # Allocation
-/// None.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct FrameClock {
-    /// Smoothed interval between bursts, ns (0 until two bursts were seen).
-    period_ns: u64,
-    /// When the last burst's first frame was noticed, ns (0: none yet).
-    last_ns: u64,
-    /// The last interval, ns.
-    last_interval_ns: u64,
-}
-
-impl FrameClock {
-    /// Shortest period the spin is used for: a faster stream keeps the CPU awake by itself.
-    pub const MIN_PERIOD_NS: u64 = 2_000_000;
-    /// Longest period the spin is used for.
-    pub const MAX_PERIOD_NS: u64 = 1_000_000_000;
-
-    /// A frame was noticed at `t_ns` (the first of a drain).
-    pub fn on_frame(&mut self, t_ns: u64) {
-        if self.last_ns == 0 {
-            self.last_ns = t_ns;
-            return;
-        }
-        let dt = t_ns.saturating_sub(self.last_ns);
-        if dt < Self::MIN_PERIOD_NS / 4 || (self.period_ns != 0 && dt < self.period_ns / 4) {
-            return; // the same burst (another person's frame of the same instant)
-        }
-        let previous = self.last_interval_ns;
-        self.last_ns = t_ns;
-        self.last_interval_ns = dt;
-        let dt = dt.min(Self::MAX_PERIOD_NS.saturating_mul(4));
-        // Two intervals in a row that agree with each other but not with the smoothed period
-        // (a new rate): start again from them; otherwise smooth.
-        let agree = previous.abs_diff(dt) <= dt / 8;
-        self.period_ns = if self.period_ns == 0 || (agree && self.period_ns.abs_diff(dt) > dt / 4) {
-            dt
-        } else {
-            (7 * self.period_ns + dt) / 8
-        };
-    }
-
-    /// The smoothed period, ns (0: not known yet).
-    pub fn period_ns(&self) -> u64 {
-        self.period_ns
-    }
-
-    /// When the next burst is due, while the stream is steady (see the module doc).
-    pub fn next_due(&self) -> Option<u64> {
-        let p = self.period_ns;
-        let steady = (Self::MIN_PERIOD_NS..=Self::MAX_PERIOD_NS).contains(&p) && self.last_interval_ns.abs_diff(p) <= p / 4;
-        steady.then(|| self.last_ns.saturating_add(p))
-    }
-}
-
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum RunEnd {
     /// SIGINT or SIGTERM.
     Signal,
     /// The stop flag passed to [`serve`] was set.
     StopFlag,
+    /// The answer step said it is done ([`Answer::finished`]; the latency tools' stop frame).
+    Finished,
 }
 
 /// The result of [`serve`].
@@ -227,209 +180,157 @@ pub struct RunReport {
     pub counters: RunCounters,
 }
 
-struct Loop<'a, F, H> {
-    pipeline: &'a mut Pipeline<F, H>,
-    pose_rx: &'a Receiver<PoseFrame>,
-    robot_rx: &'a Receiver<RobotState>,
-    hazard_tx: &'a Sender<HazardFlags>,
-    prediction_tx: Option<&'a Sender<Prediction>>,
-    robot: RobotState,
-    robot_rx_ns: u64,
-    /// When the robot queue was last drained: a state found now arrived after it.
-    last_robot_drain_ns: u64,
-    have_robot: bool,
-    robot_watchdog_ns: u64,
-    seq: u64,
-    prediction: Box<Prediction>,
-    counters: RunCounters,
-    consecutive_errors: u32,
-    last_error: &'static str,
-    clock: FrameClock,
+/// Heartbeats of one tick: at most one per person slot, or the nobody heartbeat.
+pub type Heartbeats = heapless::Vec<HazardFlags, { MAX_PEOPLE + 1 }>;
+
+/// The answer stage: what the loop does with a pose frame, and on its timer.
+///
+/// Implemented by [`Pipeline`] (the sidecar: predict + hazard per person, heartbeats,
+/// rehearsal, the `Prediction` payload) and by the latency tools' sidecar role. No method may
+/// allocate, block or fail: a bad frame gets a fail-safe answer, never an error.
+pub trait Answer {
+    /// The answer to `frame`, received at `now_ns`, with the newest fresh robot state (`None`:
+    /// missing or stale). The loop sets `seq` and `publish_ns` and publishes it.
+    fn frame(&mut self, frame: &PoseFrame, robot: Option<&RobotState>, now_ns: u64) -> HazardFlags;
+    /// The heartbeats due at `now_ns` (the fail-safe timers), pushed into `out`.
+    fn heartbeats(&mut self, _robot: Option<&RobotState>, _now_ns: u64, _out: &mut Heartbeats) {}
+    /// The wake stage woke before a frame due at `due_ns` ([`Wake::wait`]'s `before_frame`).
+    fn before_frame(&mut self, _due_ns: u64) {}
+    /// The answers of one drain or tick are out.
+    fn after_answers(&mut self) {}
+    /// `flags` (an answer, with its `seq`) was sent; `sent` = false: its send failed.
+    fn published(&mut self, _flags: &HazardFlags, _sent: bool) {}
+    /// Fills the `Prediction` that goes with the answer `flags`; false: none to publish.
+    fn prediction(&mut self, _flags: &HazardFlags, _out: &mut Prediction) -> bool {
+        false
+    }
+    /// True once the loop should end ([`RunEnd::Finished`]).
+    fn finished(&self) -> bool {
+        false
+    }
+    /// The pipeline's counters, if this answer stage is a pipeline (for the counter log and
+    /// the metrics).
+    fn pipeline_counters(&self) -> Option<(&PipelineCounters, usize)> {
+        None
+    }
 }
 
-impl<F: ForecastStage, H: HazardStage> Loop<'_, F, H> {
-    fn error(&mut self, what: &'static str) {
-        self.consecutive_errors = self.consecutive_errors.saturating_add(1);
-        self.last_error = what;
+impl<F: ForecastStage, H: HazardStage> Answer for Pipeline<F, H> {
+    fn frame(&mut self, frame: &PoseFrame, robot: Option<&RobotState>, now_ns: u64) -> HazardFlags {
+        *self.step(frame, robot, now_ns)
     }
-
-    fn drain_robot(&mut self) {
-        if self.robot_rx.consume_wakeups().is_err() {
-            self.counters.receive_errors += 1;
-        }
-        // The robot queue is drained on pose wake-ups and ticks, not on its own wake-ups, so a
-        // state found now arrived at some time since the previous drain: take that earlier
-        // time as its receive time (the robot watchdog errs towards STOP by at most one tick).
-        let now = monotonic_ns();
-        let arrived_after = self.last_robot_drain_ns;
-        self.last_robot_drain_ns = now;
-        loop {
-            match self.robot_rx.receive() {
-                Ok(Some(r)) => {
-                    self.robot = r;
-                    self.robot_rx_ns = arrived_after;
-                    self.have_robot = true;
-                    self.counters.robot_states += 1;
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    self.counters.receive_errors += 1;
-                    self.error("robot receive failed");
-                    break;
-                }
-            }
-        }
-    }
-
-    fn fresh_robot(&self, now_ns: u64) -> Option<&RobotState> {
-        (self.have_robot && now_ns.saturating_sub(self.robot_rx_ns) <= self.robot_watchdog_ns).then_some(&self.robot)
-    }
-
-    fn publish(&mut self, flags: &HazardFlags, with_prediction: bool) {
-        self.seq += 1;
-        let mut out = *flags;
-        out.seq = self.seq;
-        out.publish_ns = monotonic_ns();
-        match self.hazard_tx.send(&out) {
-            Ok(_) => {
-                self.counters.flags_published += 1;
-                self.consecutive_errors = 0;
-            }
-            Err(_) => {
-                self.counters.send_errors += 1;
-                self.error("hazard send failed");
-            }
-        }
-        if with_prediction && let Some(tx) = self.prediction_tx {
-            self.pipeline.fill_prediction(&out, &mut self.prediction);
-            match tx.send(&self.prediction) {
-                Ok(_) => self.counters.predictions_published += 1,
-                Err(_) => {
-                    self.counters.send_errors += 1;
-                    self.error("prediction send failed");
-                }
-            }
-        }
-    }
-
-    /// Drains the robot queue, then answers every queued pose frame. `consume`: also consume
-    /// the pose wake-ups (the tick does; after a pose wait they are already consumed).
-    fn on_pose(&mut self, consume: bool) {
-        self.counters.wakeups += 1;
-        self.drain_robot();
-        if consume && self.pose_rx.consume_wakeups().is_err() {
-            self.counters.receive_errors += 1;
-        }
-        let mut first = true;
-        loop {
-            let frame = match self.pose_rx.receive() {
-                Ok(Some(f)) => f,
-                Ok(None) => break,
-                Err(_) => {
-                    self.counters.receive_errors += 1;
-                    self.error("pose receive failed");
-                    break;
-                }
-            };
-            self.counters.pose_frames += 1;
-            let now = monotonic_ns();
-            if first {
-                first = false;
-                self.clock.on_frame(now);
-            }
-            let robot = self.fresh_robot(now).copied();
-            if robot.is_none() {
-                self.counters.robot_stale_frames += 1;
-            }
-            // Copy out of the pipeline so `publish` can borrow it for the prediction.
-            let flags = *self.pipeline.step(&frame, robot.as_ref(), now);
-            self.publish(&flags, true);
-        }
-        // the answers are out: the rehearsed copies that fell behind catch up but for one event
-        self.pipeline.catch_up();
-    }
-
-    fn on_tick(&mut self) {
-        // Also drains the pose queue: it attaches the subscriber to publishers that appeared
-        // since the last receive (a publisher waits on a full queue only once the subscriber
-        // has attached) and answers frames whose wake-up was missed.
-        self.on_pose(true);
-        let now = monotonic_ns();
-        let robot = self.fresh_robot(now).copied();
-        // Heartbeats are collected first (the pipeline is borrowed while it emits them);
-        // at most MAX_PEOPLE + 1 per tick (one per person, or the nobody heartbeat).
-        let mut due = heapless::Vec::<HazardFlags, { crate::pipeline::MAX_PEOPLE + 1 }>::new();
-        self.pipeline.heartbeats(robot.as_ref(), now, |f| {
-            let _ = due.push(*f);
+    fn heartbeats(&mut self, robot: Option<&RobotState>, now_ns: u64, out: &mut Heartbeats) {
+        Pipeline::heartbeats(self, robot, now_ns, |f| {
+            let _ = out.push(*f); // room for one per slot + the nobody heartbeat
         });
-        for f in &due {
-            self.counters.heartbeats += 1;
-            self.publish(f, false);
-        }
-        // heartbeats evaluated by the live stages are events for the rehearsed copies too
-        // (frames that stop for a while would otherwise leave them too far behind)
-        self.pipeline.catch_up();
+    }
+    fn before_frame(&mut self, due_ns: u64) {
+        self.rehearse(due_ns);
+    }
+    fn after_answers(&mut self) {
+        // the answers are out: the rehearsed copies that fell behind catch up but for one event
+        self.catch_up();
+    }
+    fn prediction(&mut self, flags: &HazardFlags, out: &mut Prediction) -> bool {
+        self.fill_prediction(flags, out);
+        true
+    }
+    fn pipeline_counters(&self) -> Option<(&PipelineCounters, usize)> {
+        Some((self.counters(), self.people()))
     }
 }
 
-/// Runs the sidecar loop on `ipc` until SIGINT/SIGTERM or until `stop` is set.
+/// Something that sees every `HazardFlags` the loop publishes (the events file, the metrics).
+/// Called on the per-frame path: must not allocate or block.
+pub trait Observer {
+    /// `flags` was published (`sent`) or its send failed; `now_ns` is the publish time.
+    fn flags(&mut self, flags: &HazardFlags, sent: bool, now_ns: u64);
+    /// The loop's tick, with its counters (`spin`: the wake stage's hits and misses).
+    fn tick(&mut self, _counters: &RunCounters, _pipeline: Option<(&PipelineCounters, usize)>) {}
+}
+
+/// Timing of the loop itself: the tick, the robot watchdog, the counter log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoopSettings {
+    /// The tick: fail-safe timers, heartbeats, the periodic drain, signals, ns.
+    pub tick_ns: u64,
+    /// A robot state older than this (by receive time) is not passed to the answer, ns.
+    pub robot_watchdog_ns: u64,
+    /// The counter log, ns.
+    pub stats_ns: u64,
+    /// Publish the answer's `Prediction` too.
+    pub publish_prediction: bool,
+}
+
+fn ns(d: Duration) -> u64 {
+    u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)
+}
+
+impl From<&Settings> for LoopSettings {
+    fn from(s: &Settings) -> Self {
+        LoopSettings {
+            tick_ns: ns((s.heartbeat_period / 2).max(Duration::from_millis(1))),
+            robot_watchdog_ns: ns(s.robot_watchdog),
+            stats_ns: ns(s.stats_interval),
+            publish_prediction: s.publish_prediction,
+        }
+    }
+}
+
+/// What else a run does besides answering: its stop flag, its allocation counter, who watches
+/// its flags. `Options::default()`: none of them.
+#[derive(Default)]
+pub struct Options<'a> {
+    /// The loop ends when this is set.
+    pub stop: Option<&'a AtomicBool>,
+    /// The process's allocations so far (the binary's counting allocator): logged per frame on
+    /// the counter log.
+    pub alloc_count: Option<&'a dyn Fn() -> u64>,
+    /// Sees every published `HazardFlags` (events, metrics).
+    pub observer: Option<&'a mut dyn Observer>,
+}
+
+/// Runs the sidecar loop on `ipc` with `pipeline` (or any [`Answer`]) until SIGINT/SIGTERM or
+/// until `stop` is set, waiting the way `settings.wake` says.
 ///
 /// # Errors
 /// [`RunError`] when a service or port cannot be set up, or IPC keeps failing.
-pub fn serve<F: ForecastStage, H: HazardStage>(
+pub fn serve<A: Answer>(
     ipc: &Ipc,
-    pipeline: &mut Pipeline<F, H>,
+    answer: &mut A,
     settings: &Settings,
     stop: Option<&AtomicBool>,
 ) -> Result<RunReport, RunError> {
-    serve_counting(ipc, pipeline, settings, stop, None)
+    let options = Options { stop, ..Options::default() };
+    log_wake(settings);
+    serve_with(ipc, answer, ConfiguredWake::new(&settings.wake), LoopSettings::from(settings), options)
 }
 
-/// [`serve`], logging the process's heap allocations per frame on the slow tick:
-/// `alloc_count` returns the allocations made so far (the binary's counting allocator).
+/// Logs the wait settings `serve` runs with.
+pub fn log_wake(settings: &Settings) {
+    tracing::info!(
+        max_people = settings.max_people,
+        wake = ?settings.wake.mode,
+        wake_lead_us = settings.wake.lead.as_micros() as u64,
+        spin_us = settings.wake.spin.as_micros() as u64,
+        rehearse = settings.wake.rehearse,
+        "sidecar settings"
+    );
+}
+
+/// The loop with its stages given: `answer`, `wake`, the loop's timing and [`Options`].
 ///
 /// # Errors
 /// As [`serve`].
-pub fn serve_counting<F: ForecastStage, H: HazardStage>(
+pub fn serve_with<A: Answer, W: Wake>(
     ipc: &Ipc,
-    pipeline: &mut Pipeline<F, H>,
-    settings: &Settings,
-    stop: Option<&AtomicBool>,
-    alloc_count: Option<&dyn Fn() -> u64>,
+    answer: &mut A,
+    wake: W,
+    settings: LoopSettings,
+    options: Options<'_>,
 ) -> Result<RunReport, RunError> {
-    let pose_rx = ipc.pose_receiver()?;
-    let robot_rx = ipc.robot_receiver()?;
-    let hazard_tx = ipc.hazard_sender()?;
-    let prediction_tx = if settings.publish_prediction { Some(ipc.prediction_sender()?) } else { None };
-
-    let tick_period = (settings.heartbeat_period / 2).max(Duration::from_millis(1));
-    let tick_ns = u64::try_from(tick_period.as_nanos()).unwrap_or(u64::MAX);
-
-    let mut lp = Loop {
-        pipeline,
-        pose_rx: &pose_rx,
-        robot_rx: &robot_rx,
-        hazard_tx: &hazard_tx,
-        prediction_tx: prediction_tx.as_ref(),
-        robot: RobotState::default(),
-        robot_rx_ns: 0,
-        last_robot_drain_ns: 0,
-        have_robot: false,
-        robot_watchdog_ns: u64::try_from(settings.robot_watchdog.as_nanos()).unwrap_or(u64::MAX),
-        seq: 0,
-        prediction: Box::new(Prediction::default()),
-        counters: RunCounters::default(),
-        consecutive_errors: 0,
-        last_error: "",
-        clock: FrameClock::default(),
-    };
-    let spin_mode = settings.wake.mode == WakeMode::SpinBeforeFrame;
-    let lead_ns = u64::try_from(settings.wake.lead.as_nanos()).unwrap_or(u64::MAX);
-    let spin_ns = u64::try_from(settings.wake.spin.as_nanos()).unwrap_or(u64::MAX);
-    // (the config turns rehearsal on with `spin-before-frame` only)
-    let rehearse = settings.wake.rehearse;
-    // The due time the last spin was for: one spin per due frame.
-    let mut spun_for = 0u64;
+    let ports = Ports::open(ipc, settings.publish_prediction)?;
+    let mut lp = Loop::new(answer, wake, ports, &settings, options);
     // iceoryx2 installs its SIGINT/SIGTERM handler on the first check; do it before announcing
     // readiness so that a termination request right after start ends the loop cleanly instead
     // of killing the process with the default action.
@@ -441,157 +342,354 @@ pub fn serve_counting<F: ForecastStage, H: HazardStage>(
         robot = %ipc.names().robot,
         hazard = %ipc.names().hazard,
         prediction = %ipc.names().prediction,
-        max_people = settings.max_people,
-        wake = ?settings.wake.mode,
-        wake_lead_us = settings.wake.lead.as_micros() as u64,
-        spin_us = settings.wake.spin.as_micros() as u64,
-        rehearse,
         "sidecar ready"
     );
-    // The first tick publishes the nobody-tracked STOP at once, so readers see the sidecar.
-    lp.on_tick();
-
-    let stats_ns = u64::try_from(settings.stats_interval.as_nanos()).unwrap_or(u64::MAX);
-    let mut last_stats = monotonic_ns();
-    let mut last_allocs = alloc_count.map_or(0, |f| f());
-    let mut last_frames = 0u64;
-    let mut next_tick = monotonic_ns().saturating_add(tick_ns);
-    let end = loop {
-        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-            break RunEnd::StopFlag;
-        }
-        let now = monotonic_ns();
-        if now >= next_tick {
-            // The tick: fail-safe timers, heartbeats, the periodic drain, signals, stats.
-            lp.on_tick();
-            next_tick = next_tick.saturating_add(tick_ns);
-            if next_tick <= now {
-                // Late by more than a period (the machine stalled): do not burst to catch up.
-                next_tick = now.saturating_add(tick_ns);
-            }
-            if ipc.termination_requested(Duration::ZERO) {
-                break RunEnd::Signal;
-            }
-            if lp.consecutive_errors >= MAX_CONSECUTIVE_IPC_ERRORS {
-                return Err(RunError::IpcFailing { count: lp.consecutive_errors, last: lp.last_error.to_string() });
-            }
-            if now.saturating_sub(last_stats) >= stats_ns {
-                last_stats = now;
-                log_counters(&lp.counters, lp.pipeline);
-                if let Some(count) = alloc_count {
-                    let a = count();
-                    let frames = lp.counters.pose_frames - last_frames;
-                    if frames > 0 {
-                        tracing::info!(
-                            allocations = a - last_allocs,
-                            frames,
-                            allocations_per_frame = (a - last_allocs) as f64 / frames as f64,
-                            "sidecar heap allocations since the last tick (whole process, IPC and logging included)"
-                        );
-                    }
-                    last_allocs = a;
-                    last_frames = lp.counters.pose_frames;
-                }
-            }
-            continue;
-        }
-        // Spin before a due frame, or sleep until it is time to (see the module doc).
-        let mut until = next_tick;
-        if spin_mode && let Some(due) = lp.clock.next_due().filter(|d| *d != spun_for) {
-            let wake_at = due.saturating_sub(lead_ns);
-            if now >= wake_at {
-                spun_for = due;
-                if rehearse {
-                    // bring the second copies up to date (rehearsal, see the pipeline's doc),
-                    // starting no replay after the frame is due
-                    lp.pipeline.rehearse(due);
-                }
-                let spin_end = now.saturating_add(spin_ns).min(next_tick);
-                let mut found = false;
-                loop {
-                    match pose_rx.has_samples() {
-                        Ok(true) => {
-                            found = true;
-                            break;
-                        }
-                        Ok(false) => {}
-                        Err(_) => {
-                            lp.counters.receive_errors += 1;
-                            lp.error("pose queue poll failed");
-                            break;
-                        }
-                    }
-                    if monotonic_ns() >= spin_end {
-                        break;
-                    }
-                    std::hint::spin_loop();
-                }
-                if found {
-                    lp.counters.spin_hits += 1;
-                    // Answer first; the wake-up of this frame is consumed afterwards, and a
-                    // frame whose wake-up that consumed too is drained right away.
-                    lp.on_pose(false);
-                    if pose_rx.consume_wakeups().is_err() {
-                        lp.counters.receive_errors += 1;
-                    }
-                    if pose_rx.has_samples().unwrap_or(true) {
-                        lp.on_pose(false);
-                    }
-                } else {
-                    lp.counters.spin_misses += 1;
-                }
-                continue;
-            }
-            if now.saturating_add(NAP_WINDOW_NS) >= wake_at {
-                // Close to the wake-up: the event wait's timeout is too coarse for it (the
-                // socket's receive timeout runs in kernel ticks of 1–4 ms), so nap in short,
-                // precise sleeps, looking at the queue between them.
-                match pose_rx.has_samples() {
-                    Ok(true) => {
-                        lp.on_pose(false);
-                        if pose_rx.consume_wakeups().is_err() {
-                            lp.counters.receive_errors += 1;
-                        }
-                        if pose_rx.has_samples().unwrap_or(true) {
-                            lp.on_pose(false);
-                        }
-                    }
-                    Ok(false) => std::thread::sleep(Duration::from_nanos(NAP_NS.min(wake_at - now))),
-                    Err(_) => {
-                        lp.counters.receive_errors += 1;
-                        lp.error("pose queue poll failed");
-                    }
-                }
-                continue;
-            }
-            // Far from it: the event wait, ending a nap window before the wake-up.
-            until = until.min(wake_at - NAP_WINDOW_NS);
-        }
-        // Sleep on the pose event until a frame is notified, the tick is due or it is time to
-        // spin. The notifications are consumed by the wait itself.
-        match pose_rx.listener().timed_wait(|_| {}, Duration::from_nanos(until - now)) {
-            Ok(0) => {}
-            Ok(_) => lp.on_pose(false),
-            Err(_) => {
-                // Also a signal interrupting the wait: the tick checks for termination.
-                lp.counters.receive_errors += 1;
-                lp.error("pose wake-up wait failed");
-            }
-        }
-        if lp.consecutive_errors >= MAX_CONSECUTIVE_IPC_ERRORS {
-            return Err(RunError::IpcFailing { count: lp.consecutive_errors, last: lp.last_error.to_string() });
-        }
-    };
-    log_counters(&lp.counters, lp.pipeline);
+    let end = lp.run(ipc)?;
+    lp.log_counters();
     Ok(RunReport { end, counters: lp.counters })
 }
 
-fn log_counters<F, H>(c: &RunCounters, p: &Pipeline<F, H>)
-where
-    F: ForecastStage,
-    H: HazardStage,
-{
-    let pc = p.counters();
+/// The run's ports.
+struct Ports {
+    pose: Receiver<PoseFrame>,
+    robot: Receiver<RobotState>,
+    hazard: Sender<HazardFlags>,
+    prediction: Option<Sender<Prediction>>,
+}
+
+impl Ports {
+    fn open(ipc: &Ipc, prediction: bool) -> Result<Ports, IpcSetupError> {
+        Ok(Ports {
+            pose: ipc.pose_receiver()?,
+            robot: ipc.robot_receiver()?,
+            hazard: ipc.hazard_sender()?,
+            prediction: if prediction { Some(ipc.prediction_sender()?) } else { None },
+        })
+    }
+}
+
+/// Consecutive IPC errors and the last one.
+#[derive(Debug, Default)]
+struct Errors {
+    consecutive: u32,
+    last: &'static str,
+}
+
+impl Errors {
+    fn note(&mut self, what: &'static str) {
+        self.consecutive = self.consecutive.saturating_add(1);
+        self.last = what;
+    }
+
+    fn check(&self) -> Result<(), RunError> {
+        if self.consecutive >= MAX_CONSECUTIVE_IPC_ERRORS {
+            return Err(RunError::IpcFailing { count: self.consecutive, last: self.last.to_string() });
+        }
+        Ok(())
+    }
+}
+
+/// The robot stage: the newest robot state and when it was received.
+///
+/// Robot state is read on pose wake-ups and ticks, so its receive time is taken as the time of
+/// the previous drain (it arrived after that): the robot watchdog can only err towards STOP,
+/// by at most one tick.
+#[derive(Debug)]
+struct RobotInput {
+    state: RobotState,
+    rx_ns: u64,
+    /// When the robot queue was last drained: a state found now arrived after it.
+    last_drain_ns: u64,
+    have: bool,
+    watchdog_ns: u64,
+}
+
+impl RobotInput {
+    fn drain(&mut self, rx: &Receiver<RobotState>, counters: &mut RunCounters, errors: &mut Errors) {
+        if rx.consume_wakeups().is_err() {
+            counters.receive_errors += 1;
+        }
+        let now = monotonic_ns();
+        let arrived_after = self.last_drain_ns;
+        self.last_drain_ns = now;
+        loop {
+            match rx.receive() {
+                Ok(Some(r)) => {
+                    self.state = r;
+                    self.rx_ns = arrived_after;
+                    self.have = true;
+                    counters.robot_states += 1;
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    counters.receive_errors += 1;
+                    errors.note("robot receive failed");
+                    break;
+                }
+            }
+        }
+    }
+
+    fn fresh(&self, now_ns: u64) -> Option<RobotState> {
+        (self.have && now_ns.saturating_sub(self.rx_ns) <= self.watchdog_ns).then_some(self.state)
+    }
+}
+
+/// The tick's schedule and the counter log's state.
+#[derive(Debug)]
+struct Tick {
+    period_ns: u64,
+    next_ns: u64,
+    stats_ns: u64,
+    last_stats_ns: u64,
+    last_allocs: u64,
+    last_frames: u64,
+}
+
+impl Tick {
+    /// Schedules the next tick after one at `now`: late by more than a period (the machine
+    /// stalled), it does not burst to catch up.
+    fn advance(&mut self, now: u64) {
+        self.next_ns = self.next_ns.saturating_add(self.period_ns);
+        if self.next_ns <= now {
+            self.next_ns = now.saturating_add(self.period_ns);
+        }
+    }
+
+    /// Whether the counter log is due at `now` (and then restarts its interval).
+    fn stats_due(&mut self, now: u64) -> bool {
+        let due = now.saturating_sub(self.last_stats_ns) >= self.stats_ns;
+        if due {
+            self.last_stats_ns = now;
+        }
+        due
+    }
+}
+
+/// One run: the stages and their state.
+struct Loop<'a, 'o, A, W> {
+    answer: &'a mut A,
+    wake: W,
+    ports: Ports,
+    robot: RobotInput,
+    clock: FrameClock,
+    tick: Tick,
+    seq: u64,
+    prediction: Box<Prediction>,
+    counters: RunCounters,
+    errors: Errors,
+    stop: Option<&'o AtomicBool>,
+    alloc_count: Option<&'o dyn Fn() -> u64>,
+    observer: Option<&'o mut dyn Observer>,
+}
+
+impl<'a, 'o, A: Answer, W: Wake> Loop<'a, 'o, A, W> {
+    fn new(answer: &'a mut A, wake: W, ports: Ports, s: &LoopSettings, o: Options<'o>) -> Self {
+        let now = monotonic_ns();
+        let robot = RobotInput {
+            state: RobotState::default(),
+            rx_ns: 0,
+            last_drain_ns: 0,
+            have: false,
+            watchdog_ns: s.robot_watchdog_ns,
+        };
+        let last_allocs = o.alloc_count.map_or(0, |f| f());
+        Loop {
+            answer,
+            wake,
+            ports,
+            robot,
+            clock: FrameClock::default(),
+            tick: Tick {
+                period_ns: s.tick_ns,
+                next_ns: now,
+                stats_ns: s.stats_ns,
+                last_stats_ns: now,
+                last_allocs,
+                last_frames: 0,
+            },
+            seq: 0,
+            prediction: Box::new(Prediction::default()),
+            counters: RunCounters::default(),
+            errors: Errors::default(),
+            stop: o.stop,
+            alloc_count: o.alloc_count,
+            observer: o.observer,
+        }
+    }
+
+    /// Ticks, waits and answers until a signal, the stop flag or the answer stage ends it.
+    fn run(&mut self, ipc: &Ipc) -> Result<RunEnd, RunError> {
+        // the first tick (due at once) publishes the nobody-tracked STOP, so readers see the sidecar
+        loop {
+            if self.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return Ok(RunEnd::StopFlag);
+            }
+            let now = monotonic_ns();
+            if now >= self.tick.next_ns {
+                self.on_tick(now);
+                if ipc.termination_requested(Duration::ZERO) {
+                    return Ok(RunEnd::Signal);
+                }
+            } else {
+                let due = self.clock.next_due();
+                let answer = &mut *self.answer;
+                let woke = self.wake.wait(&self.ports.pose, due, now, self.tick.next_ns, &mut |d| answer.before_frame(d));
+                self.on_woke(woke);
+            }
+            self.errors.check()?;
+            if self.answer.finished() {
+                return Ok(RunEnd::Finished);
+            }
+        }
+    }
+
+    /// Answers what the wake stage found.
+    fn on_woke(&mut self, woke: Woke) {
+        match woke {
+            Woke::Idle => {}
+            Woke::Notified => self.drain(false),
+            Woke::Polled => {
+                // Answer first; the wake-up of this frame is consumed afterwards, and a frame
+                // whose wake-up that consumed too is drained right away.
+                self.drain(false);
+                if self.ports.pose.consume_wakeups().is_err() {
+                    self.counters.receive_errors += 1;
+                }
+                if self.ports.pose.has_samples().unwrap_or(true) {
+                    self.drain(false);
+                }
+            }
+            Woke::Failed(what) => {
+                self.counters.receive_errors += 1;
+                self.errors.note(what);
+            }
+        }
+    }
+
+    /// Drains the robot queue, then answers every queued pose frame. `consume`: also consume
+    /// the pose wake-ups (the tick does; after a pose wait they are already consumed).
+    fn drain(&mut self, consume: bool) {
+        self.counters.wakeups += 1;
+        self.robot.drain(&self.ports.robot, &mut self.counters, &mut self.errors);
+        if consume && self.ports.pose.consume_wakeups().is_err() {
+            self.counters.receive_errors += 1;
+        }
+        let mut first = true;
+        loop {
+            let frame = match self.ports.pose.receive() {
+                Ok(Some(f)) => f,
+                Ok(None) => break,
+                Err(_) => {
+                    self.counters.receive_errors += 1;
+                    self.errors.note("pose receive failed");
+                    break;
+                }
+            };
+            self.counters.pose_frames += 1;
+            let now = monotonic_ns();
+            if first {
+                first = false;
+                self.clock.on_frame(now);
+            }
+            let robot = self.robot.fresh(now);
+            if robot.is_none() {
+                self.counters.robot_stale_frames += 1;
+            }
+            let flags = self.answer.frame(&frame, robot.as_ref(), now);
+            self.publish(flags, true);
+        }
+        self.answer.after_answers();
+    }
+
+    /// Sends `flags` with the next `seq` (and, for an answer, its prediction), tells the
+    /// answer stage and the observer.
+    fn publish(&mut self, flags: HazardFlags, answer: bool) {
+        self.seq += 1;
+        let mut out = flags;
+        out.seq = self.seq;
+        out.publish_ns = monotonic_ns();
+        let sent = self.ports.hazard.send(&out).is_ok();
+        if sent {
+            self.counters.flags_published += 1;
+            self.errors.consecutive = 0;
+        } else {
+            self.counters.send_errors += 1;
+            self.errors.note("hazard send failed");
+        }
+        if let Some(o) = self.observer.as_deref_mut() {
+            o.flags(&out, sent, out.publish_ns);
+        }
+        if answer {
+            self.answer.published(&out, sent);
+            if let Some(tx) = &self.ports.prediction
+                && self.answer.prediction(&out, &mut self.prediction)
+            {
+                match tx.send(&self.prediction) {
+                    Ok(_) => self.counters.predictions_published += 1,
+                    Err(_) => {
+                        self.counters.send_errors += 1;
+                        self.errors.note("prediction send failed");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The tick: the periodic drain, the fail-safe timers' heartbeats, the counter log.
+    fn on_tick(&mut self, now: u64) {
+        // Also drains the pose queue: it attaches the subscriber to publishers that appeared
+        // since the last receive (a publisher waits on a full queue only once the subscriber
+        // has attached) and answers frames whose wake-up was missed.
+        self.drain(true);
+        let now_hb = monotonic_ns();
+        let robot = self.robot.fresh(now_hb);
+        // Heartbeats are collected first (the answer stage is borrowed while it emits them).
+        let mut due = Heartbeats::new();
+        self.answer.heartbeats(robot.as_ref(), now_hb, &mut due);
+        for f in &due {
+            self.counters.heartbeats += 1;
+            self.publish(*f, false);
+        }
+        // heartbeats evaluated by the live stages are events for the rehearsed copies too
+        // (frames that stop for a while would otherwise leave them too far behind)
+        self.answer.after_answers();
+        (self.counters.spin_hits, self.counters.spin_misses) = self.wake.spin_counts();
+        if let Some(o) = self.observer.as_deref_mut() {
+            o.tick(&self.counters, self.answer.pipeline_counters());
+        }
+        self.tick.advance(now);
+        if self.tick.stats_due(now) {
+            self.log_counters();
+            self.log_allocations();
+        }
+    }
+
+    fn log_allocations(&mut self) {
+        let Some(count) = self.alloc_count else { return };
+        let a = count();
+        let frames = self.counters.pose_frames - self.tick.last_frames;
+        if frames > 0 {
+            tracing::info!(
+                allocations = a - self.tick.last_allocs,
+                frames,
+                allocations_per_frame = (a - self.tick.last_allocs) as f64 / frames as f64,
+                "sidecar heap allocations since the last tick (whole process, IPC and logging included)"
+            );
+        }
+        self.tick.last_allocs = a;
+        self.tick.last_frames = self.counters.pose_frames;
+    }
+
+    fn log_counters(&self) {
+        let default = PipelineCounters::default();
+        let (pc, people) = self.answer.pipeline_counters().unwrap_or((&default, 0));
+        log_counters(&self.counters, pc, people);
+    }
+}
+
+/// The counter line (one line: `forewarn latency --restart` reads its fields).
+fn log_counters(c: &RunCounters, pc: &PipelineCounters, people: usize) {
     tracing::info!(
         frames = c.pose_frames,
         robot_states = c.robot_states,
@@ -600,7 +698,7 @@ where
         clear = pc.per_level[0],
         slow = pc.per_level[1],
         stop = pc.per_level[2],
-        people = p.people(),
+        people,
         capacity_refusals = pc.capacity_refusals,
         robot_stale_frames = c.robot_stale_frames,
         spin_hits = c.spin_hits,
@@ -708,45 +806,6 @@ mod tests {
             s + r
         }
         fn reset(&mut self) {}
-    }
-
-    #[test]
-    fn the_frame_clock_predicts_a_steady_stream_and_nothing_else() {
-        const MS: u64 = 1_000_000;
-        let mut c = FrameClock::default();
-        assert_eq!(c.next_due(), None);
-        // 60 Hz, two people 40 µs apart: one burst per period.
-        let p = 16_667_000u64;
-        for k in 1..=20u64 {
-            c.on_frame(k * p);
-            c.on_frame(k * p + 40_000);
-        }
-        assert!(c.period_ns().abs_diff(p) < 100_000, "period {}", c.period_ns());
-        let due = c.next_due().expect("steady");
-        assert!(due.abs_diff(21 * p) < 100_000);
-        // A missed frame (2 periods) is not steady: no prediction until the rhythm is back.
-        c.on_frame(22 * p);
-        assert_eq!(c.next_due(), None);
-        c.on_frame(23 * p);
-        assert!(c.next_due().is_some());
-        // A new rate (30 Hz): two agreeing intervals re-seed the period.
-        for k in 1..=3u64 {
-            c.on_frame(23 * p + 2 * k * p);
-        }
-        assert!(c.period_ns().abs_diff(2 * p) < 100_000, "period {}", c.period_ns());
-        assert!(c.next_due().is_some_and(|d| d.abs_diff(31 * p) < 100_000));
-        // 1 kHz keeps the CPU awake by itself: no spin.
-        let mut fast = FrameClock::default();
-        for k in 1..=100u64 {
-            fast.on_frame(k * MS);
-        }
-        assert_eq!(fast.next_due(), None);
-        // A huge gap never overflows.
-        let mut g = FrameClock::default();
-        g.on_frame(1);
-        g.on_frame(u64::MAX);
-        g.on_frame(u64::MAX);
-        assert_eq!(g.next_due(), None);
     }
 
     #[test]
