@@ -288,6 +288,9 @@ pub struct Options<'a> {
     pub alloc_count: Option<&'a dyn Fn() -> u64>,
     /// Sees every published `HazardFlags` (events, metrics).
     pub observer: Option<&'a mut dyn Observer>,
+    /// Called once the ports are open, before the first wait (a parent process waiting for
+    /// the sidecar to be ready).
+    pub ready: Option<&'a dyn Fn()>,
 }
 
 /// Runs the sidecar loop on `ipc` with `pipeline` (or any [`Answer`]) until SIGINT/SIGTERM or
@@ -330,6 +333,7 @@ pub fn serve_with<A: Answer, W: Wake>(
     options: Options<'_>,
 ) -> Result<RunReport, RunError> {
     let ports = Ports::open(ipc, settings.publish_prediction)?;
+    let options_ready = options.ready;
     let mut lp = Loop::new(answer, wake, ports, &settings, options);
     // iceoryx2 installs its SIGINT/SIGTERM handler on the first check; do it before announcing
     // readiness so that a termination request right after start ends the loop cleanly instead
@@ -344,6 +348,9 @@ pub fn serve_with<A: Answer, W: Wake>(
         prediction = %ipc.names().prediction,
         "sidecar ready"
     );
+    if let Some(ready) = options_ready {
+        ready();
+    }
     let end = lp.run(ipc)?;
     lp.log_counters();
     Ok(RunReport { end, counters: lp.counters })

@@ -52,6 +52,7 @@ use crate::model::Model;
 use crate::pipeline::{PipelineBuilder, SidecarPipeline};
 use crate::plan::{self, Plan};
 use crate::robot::RobotModel;
+use crate::run::{EventWake, LoopSettings, Woke, serve_with};
 use crate::skeleton::Pose;
 use crate::synth;
 use crate::wire::{self, HazardFlags, MAX_PLAN_STEPS, PoseFrame, RobotState};
@@ -758,9 +759,122 @@ fn sleep_until(due_ns: u64) {
     }
 }
 
+/// The sidecar role's answer stage ([`crate::run::Answer`]): every end-to-end frame through
+/// `compute`, every floor frame with no compute, the stop frame ends the run; the allocation
+/// window from the first steady frame to the last answer.
+struct RoleAnswer<'c> {
+    compute: &'c mut dyn FrameCompute,
+    alloc_count: &'c dyn Fn() -> (u64, u64),
+    warmup: u64,
+    res: SidecarResult,
+    window_start: Option<(u64, u64)>,
+    window_end: (u64, u64),
+    done: bool,
+}
+
+impl<'c> RoleAnswer<'c> {
+    fn new(spec: &RunSpec, compute: &'c mut dyn FrameCompute, alloc_count: &'c dyn Fn() -> (u64, u64)) -> Self {
+        let res = SidecarResult { compute: compute.name().to_string(), ..Default::default() };
+        // The robot state for the next frame is taken in after an answer has gone out: in the
+        // running sidecar it comes from another process (`robot-sim`, the robot controller) and
+        // waits in the robot queue; making it here is that process's work, not the sidecar's, so
+        // it stays off the measured pose → flags path.
+        compute.prepare(monotonic_ns());
+        RoleAnswer { compute, alloc_count, warmup: spec.warmup, res, window_start: None, window_end: (0, 0), done: false }
+    }
+
+    fn result(mut self) -> SidecarResult {
+        if let Some((a0, b0)) = self.window_start {
+            self.res.steady_allocations = self.window_end.0.saturating_sub(a0);
+            self.res.steady_alloc_bytes = self.window_end.1.saturating_sub(b0);
+        }
+        self.res
+    }
+}
+
+impl crate::run::Answer for RoleAnswer<'_> {
+    fn frame(&mut self, f: &PoseFrame, _robot: Option<&RobotState>, _now_ns: u64) -> HazardFlags {
+        if f.seq == STOP_SEQ {
+            self.done = true;
+            return HazardFlags { pose_seq: STOP_SEQ, person: FLOOR_PERSON, ..Default::default() };
+        }
+        if self.window_start.is_none() && f.seq >= self.warmup {
+            self.window_start = Some((self.alloc_count)());
+        }
+        let is_floor = f.person == FLOOR_PERSON;
+        let a = answer(f, if is_floor { None } else { Some(&mut *self.compute) }, 0);
+        self.res.answered += 1;
+        if self.window_start.is_some() {
+            self.res.steady_answered += 1;
+        }
+        a
+    }
+    fn published(&mut self, flags: &HazardFlags, _sent: bool) {
+        if flags.pose_seq == STOP_SEQ {
+            return;
+        }
+        if flags.person != FLOOR_PERSON {
+            self.compute.prepare(monotonic_ns());
+        }
+        self.window_end = (self.alloc_count)();
+    }
+    fn finished(&self) -> bool {
+        self.done
+    }
+}
+
+/// [`Wake::Busy`] as a wake stage of the run loop: polls the pose queue, yielding the CPU
+/// between polls; the wake-ups are never consumed (iceoryx2 then coalesces further
+/// notifications without a system call, as if nobody listened).
+struct BusyWake;
+
+impl crate::run::Wake for BusyWake {
+    fn wait(&mut self, pose: &Receiver<PoseFrame>, _: Option<u64>, _: u64, _: u64, _: &mut dyn FnMut(u64)) -> Woke {
+        match pose.has_samples() {
+            Ok(true) => Woke::Notified,
+            Ok(false) => {
+                // give the core away only if another task is runnable (on a 2-core machine
+                // three processes share two cores), otherwise come straight back
+                std::thread::yield_now();
+                Woke::Idle
+            }
+            Err(_) => Woke::Failed("pose queue poll failed"),
+        }
+    }
+}
+
+/// [`Wake::Hybrid`] as a wake stage: busy polling for [`HYBRID_SPIN_NS`] after the last frame,
+/// then the run loop's event wait.
+#[derive(Default)]
+struct HybridWake {
+    last_frame_ns: u64,
+}
+
+impl crate::run::Wake for HybridWake {
+    fn wait(&mut self, p: &Receiver<PoseFrame>, due: Option<u64>, now: u64, until: u64, b: &mut dyn FnMut(u64)) -> Woke {
+        let woke = if now.saturating_sub(self.last_frame_ns) < HYBRID_SPIN_NS {
+            BusyWake.wait(p, due, now, until, b)
+        } else {
+            EventWake.wait(p, due, now, until, b)
+        };
+        if woke == Woke::Notified {
+            self.last_frame_ns = monotonic_ns();
+        }
+        woke
+    }
+}
+
+/// The sidecar role's loop timing: a tick every 100 ms (no heartbeats to send: it only drains
+/// the queues and checks for signals), no robot watchdog, no counter log, no predictions.
+const ROLE_LOOP: LoopSettings =
+    LoopSettings { tick_ns: 100_000_000, robot_watchdog_ns: u64::MAX, stats_ns: u64::MAX, publish_prediction: false };
+
 /// Runs the sidecar role: answers every end-to-end frame through `compute` and every floor frame
-/// with no compute, until the stop frame. `alloc_count` reads the process's allocation counter
-/// (number of allocations, bytes); the binary passes its counting allocator's.
+/// with no compute, until the stop frame. Over iceoryx2 this is the sidecar's own loop
+/// ([`crate::run::serve_with`]) with the role's answer stage and a wake stage for `spec.wake`;
+/// over the Unix socket, the same answer stage behind a blocking or non-blocking `recv`.
+/// `alloc_count` reads the process's allocation counter (number of allocations, bytes); the
+/// binary passes its counting allocator's.
 ///
 /// # Errors
 /// Setup failures and mid-run transfer failures.
@@ -772,112 +886,62 @@ pub fn run_sidecar(
     compute: &mut dyn FrameCompute,
     alloc_count: &dyn Fn() -> (u64, u64),
 ) -> Result<SidecarResult, LatencyError> {
-    let mut res = SidecarResult { compute: compute.name().to_string(), ..Default::default() };
     if spec.pin {
         pin_role(PinRole::Sidecar)?;
     }
-    let mut window_start: Option<(u64, u64)> = None;
-    let mut window_end = (0u64, 0u64);
-    let mut seq = 0u64;
-    // The robot state for the next frame is taken in after an answer has gone out: in the
-    // running sidecar it comes from another process (`robot-sim`, the robot controller) and
-    // waits in the robot queue; making it here is that process's work, not the sidecar's, so
-    // it stays off the measured pose → flags path.
-    compute.prepare(monotonic_ns());
-    let mut on_frame =
-        |is_floor: bool, f: &PoseFrame, res: &mut SidecarResult, compute: &mut dyn FrameCompute| -> Option<HazardFlags> {
-            if f.seq == STOP_SEQ {
-                return None;
-            }
-            if window_start.is_none() && f.seq >= spec.warmup {
-                window_start = Some(alloc_count());
-            }
-            seq += 1;
-            let a = answer(f, if is_floor { None } else { Some(compute) }, seq);
-            res.answered += 1;
-            if window_start.is_some() {
-                res.steady_answered += 1;
-            }
-            Some(a)
-        };
+    let mut role = RoleAnswer::new(spec, compute, alloc_count);
     match spec.transport {
         Transport::Iceoryx2 => {
             let ipc = latency_ipc(spec, "sidecar", true)?;
-            let pose = ipc.pose_receiver()?;
-            let hazard = ipc.hazard_sender()?;
-            let mut waiter = Waiter::new(spec.wake);
-            ready();
-            'run: loop {
-                let mut any = false;
-                while let Some(f) = recv(&pose)? {
-                    any = true;
-                    let is_floor = f.person == FLOOR_PERSON;
-                    match on_frame(is_floor, &f, &mut res, &mut *compute) {
-                        Some(a) => {
-                            send(&hazard, &a)?;
-                            if !is_floor {
-                                compute.prepare(monotonic_ns());
-                            }
-                            window_end = alloc_count();
-                        }
-                        None => {
-                            let a = HazardFlags {
-                                pose_seq: STOP_SEQ,
-                                person: FLOOR_PERSON,
-                                publish_ns: monotonic_ns(),
-                                ..Default::default()
-                            };
-                            send(&hazard, &a)?;
-                            break 'run;
-                        }
-                    }
-                }
-                if any {
-                    waiter.active();
-                } else {
-                    waiter.idle(&pose)?;
-                }
+            let options = crate::run::Options { ready: Some(&ready), ..Default::default() };
+            let report = match spec.wake {
+                Wake::Event => serve_with(&ipc, &mut role, EventWake, ROLE_LOOP, options),
+                Wake::Busy => serve_with(&ipc, &mut role, BusyWake, ROLE_LOOP, options),
+                Wake::Hybrid => serve_with(&ipc, &mut role, HybridWake::default(), ROLE_LOOP, options),
+            }
+            .map_err(|e| LatencyError::Transfer(e.to_string()))?;
+            if report.counters.send_errors > 0 {
+                return Err(LatencyError::Transfer(format!("{} hazard sends failed", report.counters.send_errors)));
             }
         }
-        Transport::UnixSocket => {
-            let me = bind(&spec.channel, "pose.sock", spec.wake)?;
-            let sub = sock_path(&spec.channel, "flags.sock");
-            let publ = sock_path(&spec.channel, "pub.sock");
-            let closed_loop = spec.rate_hz.is_none();
-            ready();
-            let mut buf = [0u8; 1 + codec::POSE_BYTES];
-            let mut out = [0u8; 1 + codec::FLAGS_BYTES];
-            loop {
-                let Some(nb) = dgram(&me, &mut buf)? else { continue };
-                let tag = buf[0];
-                let f = codec::decode_pose(buf.get(1..nb).unwrap_or(&[]))?;
-                match on_frame(tag == TAG_FLOOR, &f, &mut res, &mut *compute) {
-                    Some(a) => {
-                        encode_tagged_flags(tag, &a, &mut out);
-                        send_dgram(&me, &out, &sub)?;
-                        if closed_loop {
-                            send_dgram(&me, &out, &publ)?;
-                        }
-                        if tag != TAG_FLOOR {
-                            compute.prepare(monotonic_ns());
-                        }
-                        window_end = alloc_count();
-                    }
-                    None => {
-                        let a = HazardFlags { pose_seq: STOP_SEQ, publish_ns: monotonic_ns(), ..Default::default() };
-                        encode_tagged_flags(TAG_FLOOR, &a, &mut out);
-                        send_dgram(&me, &out, &sub)?;
-                        break;
-                    }
-                }
-            }
+        Transport::UnixSocket => socket_sidecar(spec, &mut role)?,
+    }
+    Ok(role.result())
+}
+
+/// The sidecar role over Unix-domain datagrams (the baseline transport: no iceoryx2 code).
+fn socket_sidecar(spec: &RunSpec, role: &mut RoleAnswer<'_>) -> Result<(), LatencyError> {
+    use crate::run::Answer;
+    let me = bind(&spec.channel, "pose.sock", spec.wake)?;
+    let sub = sock_path(&spec.channel, "flags.sock");
+    let publ = sock_path(&spec.channel, "pub.sock");
+    let closed_loop = spec.rate_hz.is_none();
+    ready();
+    let mut buf = [0u8; 1 + codec::POSE_BYTES];
+    let mut out = [0u8; 1 + codec::FLAGS_BYTES];
+    let mut seq = 0u64;
+    while !role.finished() {
+        let Some(nb) = dgram(&me, &mut buf)? else { continue };
+        let tag = buf[0];
+        let mut f = codec::decode_pose(buf.get(1..nb).unwrap_or(&[]))?;
+        if tag == TAG_FLOOR && f.seq != STOP_SEQ {
+            f.person = FLOOR_PERSON;
         }
+        seq += 1;
+        let mut a = role.frame(&f, None, monotonic_ns());
+        a.seq = seq;
+        if a.pose_seq == STOP_SEQ {
+            a.person = 0;
+            a.publish_ns = monotonic_ns();
+        }
+        encode_tagged_flags(if a.pose_seq == STOP_SEQ { TAG_FLOOR } else { tag }, &a, &mut out);
+        send_dgram(&me, &out, &sub)?;
+        if closed_loop && a.pose_seq != STOP_SEQ {
+            send_dgram(&me, &out, &publ)?;
+        }
+        role.published(&a, true);
     }
-    if let Some((a0, b0)) = window_start {
-        res.steady_allocations = window_end.0.saturating_sub(a0);
-        res.steady_alloc_bytes = window_end.1.saturating_sub(b0);
-    }
-    Ok(res)
+    Ok(())
 }
 
 struct Tally {
