@@ -104,6 +104,8 @@ use crate::ipc::{Ipc, IpcSetupError, Receiver, Sender};
 use crate::pipeline::{ForecastStage, HazardStage, MAX_PEOPLE, Pipeline, PipelineCounters};
 use crate::wire::{HazardFlags, PoseFrame, Prediction, RobotState};
 
+pub mod events;
+pub mod metrics;
 pub mod wake;
 
 pub use wake::{ConfiguredWake, EventWake, FrameClock, NAP_NS, NAP_WINDOW_NS, SpinWake, Wake, Woke};
@@ -247,6 +249,37 @@ pub trait Observer {
     fn flags(&mut self, flags: &HazardFlags, sent: bool, now_ns: u64);
     /// The loop's tick, with its counters (`spin`: the wake stage's hits and misses).
     fn tick(&mut self, _counters: &RunCounters, _pipeline: Option<(&PipelineCounters, usize)>) {}
+}
+
+/// The observers of `forewarn run`: the level changes for the events file
+/// ([`events::LevelChanges`]) and the scraped counters ([`metrics::Metrics`]); either may be off.
+/// They see the flags that were sent.
+#[derive(Default)]
+pub struct RunObservers<'a> {
+    /// `--events`.
+    pub events: Option<events::LevelChanges<'a>>,
+    /// `--metrics`.
+    pub metrics: Option<&'a metrics::Metrics>,
+}
+
+impl Observer for RunObservers<'_> {
+    fn flags(&mut self, flags: &HazardFlags, sent: bool, _now_ns: u64) {
+        if !sent {
+            return;
+        }
+        if let Some(e) = &mut self.events {
+            e.observe(flags);
+        }
+        if let Some(m) = self.metrics {
+            m.record(flags);
+        }
+    }
+    fn tick(&mut self, counters: &RunCounters, pipeline: Option<(&PipelineCounters, usize)>) {
+        if let Some(m) = self.metrics {
+            let events = self.events.as_ref().map_or((0, 0), |e| (e.queued(), e.dropped()));
+            m.tick(counters, pipeline, events);
+        }
+    }
 }
 
 /// Timing of the loop itself: the tick, the robot watchdog, the counter log.
