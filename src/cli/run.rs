@@ -2,6 +2,8 @@
 //! validates everything, loads the model and the robot, builds the pipeline and serves over
 //! iceoryx2 until SIGINT/SIGTERM (see [`forewarn::run`] for the loop and the fail-safe rules).
 //! `--check-config` stops after validating (config, model, robot, pipeline) and prints a summary.
+//! `--events FILE` writes one JSON line per level change, `--metrics ADDR` serves the counters
+//! for scraping (docs/events.md).
 
 use std::path::{Path, PathBuf};
 
@@ -11,8 +13,15 @@ use forewarn::assets::{
 };
 use forewarn::config::{Overrides, RawConfig};
 use forewarn::ipc::Ipc;
-use forewarn::pipeline::PipelineBuilder;
+use forewarn::pipeline::{PipelineBuilder, SidecarPipeline};
+use forewarn::robot::RobotModel;
 use forewarn::run::BUILTIN_SYNTHETIC_MODEL;
+use forewarn::run::events::{EventNames, EventQueue, EventWriter, LevelChanges, RotatingFile};
+use forewarn::run::metrics::{Metrics, serve as serve_metrics};
+use forewarn::run::{ConfiguredWake, Options, RunObservers, RunReport};
+use std::net::TcpListener;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 /// Arguments.
 #[derive(clap::Args, Debug)]
@@ -27,6 +36,20 @@ pub struct Args {
     /// iceoryx2 node name of this sidecar.
     #[arg(long, default_value = "forewarn-sidecar")]
     pub node_name: String,
+    /// Why it stopped: one JSON line per level change of a person, appended to FILE
+    /// (docs/events.md); moved aside to FILE.1 … when it reaches `--events-max-bytes`.
+    #[arg(long, value_name = "FILE")]
+    pub events: Option<PathBuf>,
+    /// With `--events`: the size at which the file is moved aside, bytes.
+    #[arg(long, value_name = "BYTES", default_value_t = 16 * 1024 * 1024, value_parser = clap::value_parser!(u64).range(1024..))]
+    pub events_max_bytes: u64,
+    /// With `--events`: older files kept (FILE.1 … FILE.N).
+    #[arg(long, value_name = "N", default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub events_keep: u32,
+    /// Serve the counters for scraping (Prometheus text format) at http://ADDR/metrics:
+    /// `PORT` (on loopback, 127.0.0.1) or `HOST:PORT`.
+    #[arg(long, value_name = "ADDR", value_parser = forewarn::run::metrics::parse_addr)]
+    pub metrics: Option<std::net::SocketAddr>,
     /// Configuration overrides: one flag per key.
     #[command(flatten)]
     pub overrides: Overrides,
@@ -44,8 +67,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     raw.apply(&args.overrides);
     let settings = raw.validate()?;
     let model = forewarn::run::load_model(&settings.model_path)?;
+    let robot =
+        RobotModel::load(&settings.robot_path).with_context(|| format!("robot model {}", settings.robot_path.display()))?;
     let mut pipeline = PipelineBuilder::new(&model)
         .settings(&settings)
+        .robot(robot.clone())
         .rehearsal(settings.wake.rehearse)
         .build()
         .with_context(|| format!("building the pipeline (robot {})", settings.robot_path.display()))?;
@@ -76,14 +102,95 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(r) = &cpu_latency {
         tracing::info!(us = r.micros(), device = %r.path().display(), "holding a PM QoS CPU wake-up latency request");
     }
+    let outputs = Outputs::open(&args, &settings, &robot)?;
     let ipc = Ipc::open_sidecar(&args.node_name, &settings.services, &settings.capacities)?;
-    let count = || forewarn::alloc_count::process().allocations;
-    let options = forewarn::run::Options { alloc_count: Some(&count), ..Default::default() };
-    forewarn::run::log_wake(&settings);
-    let wake = forewarn::run::ConfiguredWake::new(&settings.wake);
-    let report = forewarn::run::serve_with(&ipc, &mut pipeline, wake, (&settings).into(), options)?;
+    let report = outputs.serve(&ipc, &mut pipeline, &settings)?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
     Ok(())
+}
+
+/// What the run writes besides its flags: the events file and the metrics listener, opened
+/// before the services so that a bad path or a taken port fails the start with its name.
+struct Outputs {
+    events: Option<(RotatingFile, EventNames)>,
+    metrics: Option<TcpListener>,
+}
+
+impl Outputs {
+    fn open(args: &Args, settings: &forewarn::config::Settings, robot: &RobotModel) -> anyhow::Result<Outputs> {
+        let events = match &args.events {
+            None => None,
+            Some(path) => {
+                let file = RotatingFile::open(path, args.events_max_bytes, args.events_keep)
+                    .with_context(|| format!("--events {}: cannot open it for appending", path.display()))?;
+                let names = EventNames {
+                    links: robot.links.iter().map(|l| l.name.clone()).collect(),
+                    speed_law: settings.hazard.speed_law,
+                };
+                tracing::info!(file = %path.display(), max_bytes = args.events_max_bytes, keep = args.events_keep, "writing level changes");
+                Some((file, names))
+            }
+        };
+        let metrics = match args.metrics {
+            None => None,
+            Some(addr) => {
+                let l = TcpListener::bind(addr).with_context(|| format!("--metrics {addr}: cannot listen there"))?;
+                if !addr.ip().is_loopback() {
+                    tracing::warn!(%addr, "metrics served beyond loopback: anyone who reaches this address can read them");
+                }
+                tracing::info!(url = %format!("http://{}/metrics", l.local_addr().unwrap_or(addr)), "serving metrics");
+                Some(l)
+            }
+        };
+        Ok(Outputs { events, metrics })
+    }
+
+    /// Runs the loop, with the events writer and the metrics server on threads of their own
+    /// (ended and joined when the loop returns).
+    fn serve(
+        self,
+        ipc: &Ipc,
+        pipeline: &mut SidecarPipeline,
+        settings: &forewarn::config::Settings,
+    ) -> anyhow::Result<RunReport> {
+        let mut queue = Box::new(EventQueue::new());
+        let (tx, rx) = queue.split();
+        let metrics = Metrics::new();
+        let done = AtomicBool::new(false);
+        let count = || forewarn::alloc_count::process().allocations;
+        std::thread::scope(|s| {
+            let mut observers = RunObservers { events: None, metrics: self.metrics.as_ref().map(|_| &metrics) };
+            if let Some((file, names)) = self.events {
+                observers.events = Some(LevelChanges::new(tx));
+                let mut writer = EventWriter::new(rx, file, names);
+                let done = &done;
+                std::thread::Builder::new().name("forewarn-events".into()).spawn_scoped(s, move || {
+                    let lost = writer.run(done, Duration::from_millis(20));
+                    tracing::info!(lines = writer.written(), lost, "events file closed");
+                })?;
+            }
+            if let Some(listener) = &self.metrics {
+                let (metrics, done) = (&metrics, &done);
+                std::thread::Builder::new()
+                    .name("forewarn-metrics".into())
+                    .spawn_scoped(s, move || serve_metrics(listener, metrics, done))?;
+            }
+            let options = Options { alloc_count: Some(&count), observer: Some(&mut observers), ..Default::default() };
+            forewarn::run::log_wake(settings);
+            let wake = ConfiguredWake::new(&settings.wake);
+            let report = forewarn::run::serve_with(ipc, pipeline, wake, settings.into(), options);
+            if let Some(e) = &observers.events
+                && e.dropped() > 0
+            {
+                tracing::warn!(
+                    dropped = e.dropped(),
+                    "level changes did not fit the events queue (each gap is noted in the file)"
+                );
+            }
+            done.store(true, Ordering::Release);
+            Ok(report?)
+        })
+    }
 }
 
 /// `--check-config`: where the configuration came from.
