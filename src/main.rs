@@ -35,6 +35,8 @@ enum Command {
     Demo(cli::demo::Args),
     /// Run the sidecar: pose frames in, hazard flags out, over iceoryx2.
     Run(cli::run::Args),
+    /// Watch a running sidecar live: per person level, reasons, separation vs S_p, rate, latency.
+    Watch(cli::watch::Args),
     /// Publish a recording as pose frames at its real rate.
     Replay(cli::replay::Args),
     /// Publish the bundled cobot's state and planned pick-and-place motion.
@@ -81,6 +83,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(a) => cli::demo::run(a),
         Command::Run(a) => cli::run::run(a),
+        Command::Watch(a) => cli::watch::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::RobotSim(a) => cli::robot_sim::run(a),
         Command::Fit(a) => cli::fit::run(a),

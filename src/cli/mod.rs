@@ -20,6 +20,7 @@ pub mod replay;
 pub mod robot_sim;
 pub mod run;
 pub mod synth;
+pub mod watch;
 
 #[cfg(not(feature = "tools"))]
 pub mod no_tools;
