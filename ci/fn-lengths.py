@@ -3,6 +3,7 @@
 
     ci/fn-lengths.py [--min N] FILE...
     ci/fn-lengths.py [--min N] --per-frame    # the files of the sidecar's per-frame path
+    ci/fn-lengths.py --per-frame --max 80     # exit 1 naming every function longer than 80 lines
 
 A brace counter that skips comments, strings and char literals: good enough for this
 code base (no raw strings with braces on the per-frame path). `impl X` blocks name their
@@ -19,6 +20,9 @@ PER_FRAME = [
     'crates/sidecar/src/predict/kernels.rs', 'crates/sidecar/src/phase.rs', 'crates/sidecar/src/ensemble.rs', 'crates/sidecar/src/forecast.rs',
     'crates/sidecar/src/skeleton.rs', 'crates/sidecar/src/hazard.rs', 'crates/sidecar/src/robot.rs', 'crates/sidecar/src/shapes.rs', 'crates/sidecar/src/collision.rs',
     'crates/sidecar/src/geom.rs', 'crates/sidecar/src/ssm.rs', 'crates/sidecar/src/surprise.rs', 'crates/sidecar/src/wire.rs',
+    # the run loop and its IPC: waiting, receiving, publishing, the observers of the publish step
+    'crates/sidecar/src/run.rs', 'crates/sidecar/src/run/wake.rs', 'crates/sidecar/src/run/events.rs',
+    'crates/sidecar/src/run/metrics.rs', 'crates/sidecar/src/ipc.rs',
 ]
 
 FN = re.compile(r'^\s*(?:pub(?:\([^)]*\))?\s+)?(?:const\s+)?(?:unsafe\s+)?(?:extern\s+"C"\s+)?fn\s+(\w+)')
@@ -128,9 +132,20 @@ def lengths(path):
 
 def main(argv):
     minimum = 0
-    if len(argv) > 1 and argv[0] == '--min':
-        minimum = int(argv[1])
-        argv = argv[2:]
+    maximum = None
+    rest = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in ('--min', '--max') and i + 1 < len(argv):
+            if argv[i] == '--min':
+                minimum = int(argv[i + 1])
+            else:
+                maximum = int(argv[i + 1])
+            i += 2
+        else:
+            rest.append(argv[i])
+            i += 1
+    argv = rest
     if argv == ['--per-frame']:
         argv = PER_FRAME
     rows = []
@@ -139,9 +154,16 @@ def main(argv):
             if n >= minimum:
                 rows.append((n, name, f'{path}:{start}'))
     rows.sort(key=lambda r: (-r[0], r[2]))
+    if maximum is not None:
+        over = [r for r in rows if r[0] > maximum]
+        for n, name, where in over:
+            print(f'{n:5}  {name:40}  {where}  (over {maximum} lines)')
+        print(f'{len(rows)} functions, {len(over)} over {maximum} lines')
+        return 1 if over else 0
     for n, name, where in rows:
         print(f'{n:5}  {name:40}  {where}')
+    return 0
 
 
 if __name__ == '__main__':
-    main(sys.argv[1:])
+    sys.exit(main(sys.argv[1:]))
