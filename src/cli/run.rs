@@ -87,13 +87,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             model.horizon,
             file_origin(&settings.robot_path, &[BUILTIN_ROBOT], DEFAULT_ROBOT_FILE),
             settings.max_people,
-            settings.services.pose,
-            settings.services.robot,
-            settings.services.hazard,
-            settings.services.prediction,
-            settings.pose_watchdog,
-            settings.robot_watchdog,
-            settings.heartbeat_period,
+            settings.services.names.pose,
+            settings.services.names.robot,
+            settings.services.names.hazard,
+            settings.services.names.prediction,
+            settings.watchdog.pose,
+            settings.watchdog.robot,
+            settings.watchdog.heartbeat_period,
         );
         return Ok(());
     }
@@ -103,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tracing::info!(us = r.micros(), device = %r.path().display(), "holding a PM QoS CPU wake-up latency request");
     }
     let outputs = Outputs::open(&args, &settings, &robot)?;
-    let ipc = Ipc::open_sidecar(&args.node_name, &settings.services, &settings.capacities)?;
+    let ipc = Ipc::open_sidecar(&args.node_name, &settings.services.names, &settings.capacities)?;
     let report = outputs.serve(&ipc, &mut pipeline, &settings)?;
     tracing::info!(end = ?report.end, frames = report.counters.pose_frames, flags = report.counters.flags_published, "sidecar stopped");
     Ok(())

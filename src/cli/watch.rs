@@ -264,11 +264,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..Default::default()
     });
     let settings = raw.validate()?;
-    let ipc = Ipc::open(&format!("forewarn-watch-{}", std::process::id()), &settings.services, &settings.capacities)?;
+    let ipc = Ipc::open(&format!("forewarn-watch-{}", std::process::id()), &settings.services.names, &settings.capacities)?;
     let rx = ipc.hazard_receiver()?;
-    let mut view = View { service: settings.services.hazard.clone(), ..View::default() };
-    let stale_ns = 2 * u64::try_from(settings.heartbeat_period.as_nanos()).unwrap_or(u64::MAX);
-    let forget_ns = u64::try_from(settings.person_forget.as_nanos()).unwrap_or(u64::MAX);
+    let mut view = View { service: settings.services.names.hazard.clone(), ..View::default() };
+    let stale_ns = 2 * u64::try_from(settings.watchdog.heartbeat_period.as_nanos()).unwrap_or(u64::MAX);
+    let forget_ns = u64::try_from(settings.watchdog.person_forget.as_nanos()).unwrap_or(u64::MAX);
     let refresh = Duration::from_millis(args.refresh_ms);
     let end = args.duration_s.map(|s| Instant::now() + Duration::from_secs_f64(s.clamp(0.0, 1e7)));
     let screen = if args.plain || !std::io::stdout().is_terminal() { None } else { Some(Screen::enter()?) };

@@ -55,6 +55,11 @@ use serde::Deserialize;
 use crate::hazard::HazardSettings;
 use crate::ipc::{Capacities, ServiceNames};
 
+/// Most people one pipeline tracks at once: the upper bound of `max_people`, the pipeline's slot
+/// count at most and the bound of the run loop's per-tick heartbeat table (`MAX_PEOPLE + 1` with
+/// the nobody heartbeat). Defined here, where it is checked; the pipeline re-exports it.
+pub const MAX_PEOPLE: usize = 64;
+
 /// Reading or checking a configuration failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -179,7 +184,8 @@ pub struct RawPredictor {
     pub method: crate::predict::PredictorMethod,
 }
 
-/// `[run]`: how the sidecar loop waits for the next pose frame ([`crate::run`], "How it waits").
+/// `[run]`: how the sidecar loop waits for the next pose frame (the run loop's module doc,
+/// "How it waits").
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawRun {
@@ -192,7 +198,7 @@ pub struct RawRun {
     pub spin_us: u64,
     /// With `spin-before-frame`: keep a second copy of each person's stage state, bring it up
     /// to date at the wake-up before the frame and answer the frame with it
-    /// ([`crate::pipeline`], "Rehearsal").
+    /// (the pipeline's module doc, "Rehearsal").
     pub rehearse: bool,
 }
 
@@ -378,40 +384,61 @@ pub struct Overrides {
     pub rehearse: Option<bool>,
 }
 
-/// Checked settings of the sidecar.
+/// Checked `[services]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Services {
+    /// Service names (valid, distinct).
+    pub names: ServiceNames,
+    /// Publish a `Prediction` per frame.
+    pub publish_prediction: bool,
+}
+
+/// Checked `[watchdog]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Watchdog {
+    /// No pose frame of a person for longer than this → STOP with `POSE_STALE`.
+    pub pose: Duration,
+    /// No robot state for longer than this → STOP with `ROBOT_STATE_STALE`.
+    pub robot: Duration,
+    /// Longest gap between two `HazardFlags` of one person.
+    pub heartbeat_period: Duration,
+    /// A silent person's slot is freed after this.
+    pub person_forget: Duration,
+}
+
+/// Checked `[log]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LogSettings {
+    /// Counter log interval.
+    pub stats_interval: Duration,
+}
+
+/// Checked settings of the sidecar: the top-level keys and one checked type per section.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     /// Model file.
     pub model_path: PathBuf,
     /// Robot model file.
     pub robot_path: PathBuf,
-    /// Most people tracked at once (≥ 1).
+    /// Most people tracked at once (1 ..= [`MAX_PEOPLE`]).
     pub max_people: usize,
     /// Per-frame compute budget.
     pub frame_budget: Duration,
     /// PM QoS CPU wake-up latency to hold while running, µs (`None`: no request).
     pub cpu_latency_us: Option<u32>,
-    /// Service names (valid, distinct).
-    pub services: ServiceNames,
-    /// Publish a `Prediction` per frame.
-    pub publish_prediction: bool,
-    /// Queue capacities.
+    /// `[services]`.
+    pub services: Services,
+    /// `[ipc]`: queue capacities.
     pub capacities: Capacities,
-    /// Pose watchdog.
-    pub pose_watchdog: Duration,
-    /// Robot-state watchdog.
-    pub robot_watchdog: Duration,
-    /// Longest gap between two `HazardFlags` of one person.
-    pub heartbeat_period: Duration,
-    /// A silent person's slot is freed after this.
-    pub person_forget: Duration,
-    /// Counter log interval.
-    pub stats_interval: Duration,
-    /// The forecaster.
+    /// `[watchdog]`.
+    pub watchdog: Watchdog,
+    /// `[log]`.
+    pub log: LogSettings,
+    /// `[predictor]`: the forecaster.
     pub predictor_method: crate::predict::PredictorMethod,
-    /// Hazard-stage settings (checked).
+    /// `[hazard]`: hazard-stage settings (checked).
     pub hazard: HazardSettings,
-    /// How the loop waits for pose frames.
+    /// `[run]`: how the loop waits for pose frames.
     pub wake: WakeSettings,
 }
 
@@ -453,94 +480,31 @@ impl RawConfig {
 
     /// Applies command-line overrides (flags win over the file).
     pub fn apply(&mut self, o: &Overrides) {
-        if let Some(v) = &o.model {
-            self.model = v.clone();
-        }
-        if let Some(v) = &o.robot {
-            self.robot = v.clone();
-        }
-        if let Some(v) = o.max_people {
-            self.max_people = v;
-        }
-        if let Some(v) = o.frame_budget_us {
-            self.frame_budget_us = v;
-        }
+        set(&mut self.model, &o.model);
+        set(&mut self.robot, &o.robot);
+        set(&mut self.max_people, &o.max_people);
+        set(&mut self.frame_budget_us, &o.frame_budget_us);
         if let Some(v) = o.cpu_latency_us {
             self.cpu_latency_us = Some(v);
         }
-        if let Some(p) = &o.service_prefix {
-            let n = ServiceNames::with_prefix(p);
-            self.services.pose = n.pose;
-            self.services.robot = n.robot;
-            self.services.hazard = n.hazard;
-            self.services.prediction = n.prediction;
-        }
-        if let Some(v) = &o.pose_service {
-            self.services.pose = v.clone();
-        }
-        if let Some(v) = &o.robot_service {
-            self.services.robot = v.clone();
-        }
-        if let Some(v) = &o.hazard_service {
-            self.services.hazard = v.clone();
-        }
-        if let Some(v) = &o.prediction_service {
-            self.services.prediction = v.clone();
-        }
-        if let Some(v) = o.publish_prediction {
-            self.services.publish_prediction = v;
-        }
-        if let Some(v) = o.pose_buffer {
-            self.ipc.pose_buffer = v;
-        }
-        if let Some(v) = o.hazard_buffer {
-            self.ipc.hazard_buffer = v;
-        }
-        if let Some(v) = o.pose_backpressure_ms {
-            self.ipc.pose_backpressure_ms = v;
-        }
-        if let Some(v) = o.max_trackers {
-            self.ipc.max_trackers = v;
-        }
-        if let Some(v) = o.pose_watchdog_ms {
-            self.watchdog.pose_ms = v;
-        }
-        if let Some(v) = o.robot_watchdog_ms {
-            self.watchdog.robot_ms = v;
-        }
-        if let Some(v) = o.heartbeat_hz {
-            self.watchdog.heartbeat_hz = v;
-        }
-        if let Some(v) = o.person_forget_s {
-            self.watchdog.person_forget_s = v;
-        }
-        if let Some(v) = o.stats_interval_s {
-            self.log.stats_interval_s = v;
-        }
-        if let Some(v) = o.predictor_method {
-            self.predictor.method = v;
-        }
-        if let Some(v) = o.speed_law {
-            self.hazard.speed_law = v;
-        }
-        if let Some(v) = o.anticipate {
-            self.hazard.anticipate = v;
-        }
-        if let Some(v) = o.human_speed {
-            self.hazard.ssm.human_speed = v;
-        }
-        if let Some(v) = o.wake {
-            self.run.wake = v;
-        }
-        if let Some(v) = o.wake_lead_us {
-            self.run.wake_lead_us = v;
-        }
-        if let Some(v) = o.spin_us {
-            self.run.spin_us = v;
-        }
-        if let Some(v) = o.rehearse {
-            self.run.rehearse = v;
-        }
+        self.services.apply(o);
+        set(&mut self.ipc.pose_buffer, &o.pose_buffer);
+        set(&mut self.ipc.hazard_buffer, &o.hazard_buffer);
+        set(&mut self.ipc.pose_backpressure_ms, &o.pose_backpressure_ms);
+        set(&mut self.ipc.max_trackers, &o.max_trackers);
+        set(&mut self.watchdog.pose_ms, &o.pose_watchdog_ms);
+        set(&mut self.watchdog.robot_ms, &o.robot_watchdog_ms);
+        set(&mut self.watchdog.heartbeat_hz, &o.heartbeat_hz);
+        set(&mut self.watchdog.person_forget_s, &o.person_forget_s);
+        set(&mut self.log.stats_interval_s, &o.stats_interval_s);
+        set(&mut self.predictor.method, &o.predictor_method);
+        set(&mut self.hazard.speed_law, &o.speed_law);
+        set(&mut self.hazard.anticipate, &o.anticipate);
+        set(&mut self.hazard.ssm.human_speed, &o.human_speed);
+        set(&mut self.run.wake, &o.wake);
+        set(&mut self.run.wake_lead_us, &o.wake_lead_us);
+        set(&mut self.run.spin_us, &o.spin_us);
+        set(&mut self.run.rehearse, &o.rehearse);
     }
 
     /// Checks every value and builds [`Settings`].
@@ -554,25 +518,64 @@ impl RawConfig {
         if self.robot.as_os_str().is_empty() {
             return Err(invalid("robot", "\"\"", "expected a robot model file path"));
         }
-        let max_people = int_in("max_people", self.max_people, 1, crate::pipeline::MAX_PEOPLE as u64)? as usize;
+        let max_people = int_in("max_people", self.max_people, 1, MAX_PEOPLE as u64)? as usize;
         let frame_budget_us = int_in("frame_budget_us", self.frame_budget_us, 10, 1_000_000)?;
         let cpu_latency_us = match self.cpu_latency_us {
             None => None,
             Some(v) => Some(int_in("cpu_latency_us", v, 0, u64::from(crate::pmqos::MAX_CPU_LATENCY_US))? as u32),
         };
+        Ok(Settings {
+            model_path: self.model.clone(),
+            robot_path: self.robot.clone(),
+            max_people,
+            frame_budget: Duration::from_micros(frame_budget_us),
+            cpu_latency_us,
+            services: self.services.check()?,
+            capacities: self.ipc.check()?,
+            watchdog: self.watchdog.check()?,
+            log: self.log.check()?,
+            predictor_method: self.predictor.check(),
+            hazard: self
+                .hazard
+                .validate()
+                .map(|()| self.hazard.clone())
+                .map_err(|e| invalid("hazard", e.to_string(), "see the [hazard] keys in docs/sidecar.md"))?,
+            wake: self.run.check()?,
+        })
+    }
+}
 
-        let s = &self.services;
-        let names = ServiceNames {
-            pose: s.pose.clone(),
-            robot: s.robot.clone(),
-            hazard: s.hazard.clone(),
-            prediction: s.prediction.clone(),
-        };
+/// `*key = flag` when the flag was given.
+fn set<T: Clone>(key: &mut T, flag: &Option<T>) {
+    if let Some(v) = flag {
+        *key = v.clone();
+    }
+}
+
+impl RawServices {
+    /// The prefix first (all four names), then the single-name flags.
+    fn apply(&mut self, o: &Overrides) {
+        if let Some(p) = &o.service_prefix {
+            let n = ServiceNames::with_prefix(p);
+            (self.pose, self.robot, self.hazard, self.prediction) = (n.pose, n.robot, n.hazard, n.prediction);
+        }
+        set(&mut self.pose, &o.pose_service);
+        set(&mut self.robot, &o.robot_service);
+        set(&mut self.hazard, &o.hazard_service);
+        set(&mut self.prediction, &o.prediction_service);
+        set(&mut self.publish_prediction, &o.publish_prediction);
+    }
+
+    /// Checks the names (1..=200 characters, valid iceoryx2 names, all four distinct).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<Services, ConfigError> {
         let keyed: [(&'static str, &str); 4] = [
-            ("services.pose", &s.pose),
-            ("services.robot", &s.robot),
-            ("services.hazard", &s.hazard),
-            ("services.prediction", &s.prediction),
+            ("services.pose", &self.pose),
+            ("services.robot", &self.robot),
+            ("services.hazard", &self.hazard),
+            ("services.prediction", &self.prediction),
         ];
         for (i, (key, name)) in keyed.iter().enumerate() {
             if name.is_empty() || name.len() > 200 {
@@ -585,55 +588,83 @@ impl RawConfig {
                 return Err(invalid(key, format!("{name:?}"), format!("must differ from `{other}`")));
             }
         }
+        let names = ServiceNames {
+            pose: self.pose.clone(),
+            robot: self.robot.clone(),
+            hazard: self.hazard.clone(),
+            prediction: self.prediction.clone(),
+        };
+        Ok(Services { names, publish_prediction: self.publish_prediction })
+    }
+}
 
-        let pose_buffer = int_in("ipc.pose_buffer", self.ipc.pose_buffer, 1, 4096)? as usize;
-        let hazard_buffer = int_in("ipc.hazard_buffer", self.ipc.hazard_buffer, 1, 4096)? as usize;
-        let backpressure = int_in("ipc.pose_backpressure_ms", self.ipc.pose_backpressure_ms, 0, 10_000)?;
-        let max_trackers = int_in("ipc.max_trackers", self.ipc.max_trackers, 1, 16)? as usize;
-        let capacities = Capacities {
-            pose_buffer,
-            hazard_buffer,
-            max_trackers,
+impl RawIpc {
+    /// Checks the queue sizes and bounds.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<Capacities, ConfigError> {
+        let backpressure = int_in("ipc.pose_backpressure_ms", self.pose_backpressure_ms, 0, 10_000)?;
+        Ok(Capacities {
+            pose_buffer: int_in("ipc.pose_buffer", self.pose_buffer, 1, 4096)? as usize,
+            hazard_buffer: int_in("ipc.hazard_buffer", self.hazard_buffer, 1, 4096)? as usize,
+            max_trackers: int_in("ipc.max_trackers", self.max_trackers, 1, 16)? as usize,
             pose_backpressure: Duration::from_millis(backpressure),
             ..Capacities::default()
-        };
+        })
+    }
+}
 
-        let w = &self.watchdog;
-        let pose_ms = int_in("watchdog.pose_ms", w.pose_ms, 10, 10_000)?;
-        let robot_ms = int_in("watchdog.robot_ms", w.robot_ms, 10, 10_000)?;
-        let hz = float_in("watchdog.heartbeat_hz", w.heartbeat_hz, 1.0, 1000.0)?;
-        let forget_min = pose_ms as f64 / 1000.0;
-        let forget = float_in("watchdog.person_forget_s", w.person_forget_s, forget_min, 86_400.0)?;
-        let stats = float_in("log.stats_interval_s", self.log.stats_interval_s, 0.1, 86_400.0)?;
-        let lead = int_in("run.wake_lead_us", self.run.wake_lead_us, 0, 10_000)?;
-        let spin = int_in("run.spin_us", self.run.spin_us, 0, 10_000)?;
-        let wake = WakeSettings {
-            mode: self.run.wake,
-            lead: Duration::from_micros(lead),
-            spin: Duration::from_micros(spin),
-            rehearse: self.run.rehearse && self.run.wake == WakeMode::SpinBeforeFrame,
-        };
-        if let Err(e) = self.hazard.validate() {
-            return Err(invalid("hazard", e.to_string(), "see the [hazard] keys in the README"));
-        }
-
-        Ok(Settings {
-            model_path: self.model.clone(),
-            robot_path: self.robot.clone(),
-            max_people,
-            frame_budget: Duration::from_micros(frame_budget_us),
-            cpu_latency_us,
-            services: names,
-            publish_prediction: s.publish_prediction,
-            capacities,
-            pose_watchdog: Duration::from_millis(pose_ms),
-            robot_watchdog: Duration::from_millis(robot_ms),
+impl RawWatchdog {
+    /// Checks the timers (the forget time at least the pose watchdog).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<Watchdog, ConfigError> {
+        let pose_ms = int_in("watchdog.pose_ms", self.pose_ms, 10, 10_000)?;
+        let robot_ms = int_in("watchdog.robot_ms", self.robot_ms, 10, 10_000)?;
+        let hz = float_in("watchdog.heartbeat_hz", self.heartbeat_hz, 1.0, 1000.0)?;
+        let forget = float_in("watchdog.person_forget_s", self.person_forget_s, pose_ms as f64 / 1000.0, 86_400.0)?;
+        Ok(Watchdog {
+            pose: Duration::from_millis(pose_ms),
+            robot: Duration::from_millis(robot_ms),
             heartbeat_period: Duration::from_secs_f64(1.0 / hz),
             person_forget: Duration::from_secs_f64(forget),
-            stats_interval: Duration::from_secs_f64(stats),
-            predictor_method: self.predictor.method,
-            hazard: self.hazard.clone(),
-            wake,
+        })
+    }
+}
+
+impl RawLog {
+    /// Checks the interval.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<LogSettings, ConfigError> {
+        let stats = float_in("log.stats_interval_s", self.stats_interval_s, 0.1, 86_400.0)?;
+        Ok(LogSettings { stats_interval: Duration::from_secs_f64(stats) })
+    }
+}
+
+impl RawPredictor {
+    /// The method (every value the parser accepts is valid).
+    pub fn check(&self) -> crate::predict::PredictorMethod {
+        self.method
+    }
+}
+
+impl RawRun {
+    /// Checks the wait's times; rehearsal only with `spin-before-frame`.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<WakeSettings, ConfigError> {
+        let lead = int_in("run.wake_lead_us", self.wake_lead_us, 0, 10_000)?;
+        let spin = int_in("run.spin_us", self.spin_us, 0, 10_000)?;
+        Ok(WakeSettings {
+            mode: self.wake,
+            lead: Duration::from_micros(lead),
+            spin: Duration::from_micros(spin),
+            rehearse: self.rehearse && self.wake == WakeMode::SpinBeforeFrame,
         })
     }
 }
@@ -648,9 +679,9 @@ mod tests {
         assert_eq!(raw, RawConfig::default());
         let s = raw.validate().expect("defaults valid");
         assert_eq!(s.max_people, 4);
-        assert_eq!(s.pose_watchdog, Duration::from_millis(200));
-        assert_eq!(s.heartbeat_period, Duration::from_millis(50));
-        assert_eq!(s.services.hazard, "forewarn/hazard");
+        assert_eq!(s.watchdog.pose, Duration::from_millis(200));
+        assert_eq!(s.watchdog.heartbeat_period, Duration::from_millis(50));
+        assert_eq!(s.services.names.hazard, "forewarn/hazard");
     }
 
     #[test]
@@ -731,11 +762,11 @@ mod tests {
         raw.apply(&o);
         let s = raw.validate().expect("valid");
         assert_eq!(s.max_people, 8);
-        assert_eq!(s.pose_watchdog, Duration::from_millis(300));
-        assert_eq!(s.services.pose, "cell7/pose");
-        assert_eq!(s.services.hazard, "cell7/flags");
-        assert_eq!(s.heartbeat_period, Duration::from_millis(20));
-        assert!(!s.publish_prediction);
+        assert_eq!(s.watchdog.pose, Duration::from_millis(300));
+        assert_eq!(s.services.names.pose, "cell7/pose");
+        assert_eq!(s.services.names.hazard, "cell7/flags");
+        assert_eq!(s.watchdog.heartbeat_period, Duration::from_millis(20));
+        assert!(!s.services.publish_prediction);
         // No PM QoS request unless asked for, in the file or by flag.
         assert_eq!(s.cpu_latency_us, None);
         assert_eq!(

@@ -72,11 +72,8 @@ pub const REHEARSAL_QUEUE: usize = 4;
 /// `HazardFlags::person` of a heartbeat sent while nobody is tracked.
 pub const NO_PERSON: u32 = u32::MAX;
 
-/// Most people one pipeline tracks at once: the upper bound of the `max_people` setting
-/// (checked by [`crate::config`]), the pipeline's slot count at most, and the capacity of the
-/// run loop's per-tick heartbeat table ([`crate::run`], `MAX_PEOPLE + 1` with the nobody
-/// heartbeat).
-pub const MAX_PEOPLE: usize = 64;
+/// Most people one pipeline tracks at once (defined with the `max_people` check).
+pub use crate::config::MAX_PEOPLE;
 
 impl ForecastStage for crate::predict::Predictor {
     fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
@@ -252,9 +249,9 @@ impl From<&Settings> for PipelineSettings {
     fn from(s: &Settings) -> Self {
         Self {
             max_people: s.max_people,
-            pose_watchdog: s.pose_watchdog,
-            heartbeat_period: s.heartbeat_period,
-            person_forget: s.person_forget,
+            pose_watchdog: s.watchdog.pose,
+            heartbeat_period: s.watchdog.heartbeat_period,
+            person_forget: s.watchdog.person_forget,
             frame_budget: s.frame_budget,
             rehearsal: false,
         }

@@ -302,10 +302,10 @@ fn ns(d: Duration) -> u64 {
 impl From<&Settings> for LoopSettings {
     fn from(s: &Settings) -> Self {
         LoopSettings {
-            tick_ns: ns((s.heartbeat_period / 2).max(Duration::from_millis(1))),
-            robot_watchdog_ns: ns(s.robot_watchdog),
-            stats_ns: ns(s.stats_interval),
-            publish_prediction: s.publish_prediction,
+            tick_ns: ns((s.watchdog.heartbeat_period / 2).max(Duration::from_millis(1))),
+            robot_watchdog_ns: ns(s.watchdog.robot),
+            stats_ns: ns(s.log.stats_interval),
+            publish_prediction: s.services.publish_prediction,
         }
     }
 }
