@@ -203,7 +203,7 @@ fn settings(a: &Args) -> anyhow::Result<CellSettings> {
     s.pipelines.dedup();
     if let Some(c) = &a.config {
         let raw = forewarn::config::RawConfig::from_file(c)?;
-        s.hazard = raw.hazard;
+        s.hazard = raw.hazard.check().with_context(|| format!("{}: [hazard]", c.display()))?;
         s.predictor.method = raw.predictor.method;
     }
     if let Some(m) = a.predictor_method {

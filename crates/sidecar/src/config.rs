@@ -233,6 +233,95 @@ pub struct WakeSettings {
     pub rehearse: bool,
 }
 
+/// `[hazard]` as read (`[hazard.shapes]` and `[hazard.ssm]` within), before checking: the keys
+/// are the fields of [`HazardSettings`], which [`RawHazard::check`] builds and checks.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawHazard {
+    /// [`HazardSettings::shapes`].
+    pub shapes: crate::shapes::ShapeSettings,
+    /// [`HazardSettings::ssm`].
+    pub ssm: crate::ssm::SsmSettings,
+    /// [`HazardSettings::speed_law`].
+    pub speed_law: crate::speed_law::SpeedLaw,
+    /// [`HazardSettings::anticipate`].
+    pub anticipate: bool,
+    /// [`HazardSettings::predicted_contact`].
+    pub predicted_contact: bool,
+    /// [`HazardSettings::clearance_m`].
+    pub clearance_m: f64,
+    /// [`HazardSettings::taper_tol_m`].
+    pub taper_tol_m: f64,
+    /// [`HazardSettings::slow_margin_m`].
+    pub slow_margin_m: f64,
+    /// [`HazardSettings::slow_scale_min`].
+    pub slow_scale_min: f64,
+    /// [`HazardSettings::slow_scale_max`].
+    pub slow_scale_max: f64,
+    /// [`HazardSettings::slow_ramp_s`].
+    pub slow_ramp_s: f64,
+    /// [`HazardSettings::degraded_speed_scale`].
+    pub degraded_speed_scale: f64,
+    /// [`HazardSettings::stop_release_s`].
+    pub stop_release_s: f64,
+    /// [`HazardSettings::slow_release_s`].
+    pub slow_release_s: f64,
+    /// [`HazardSettings::robot_stale_s`].
+    pub robot_stale_s: f64,
+    /// [`HazardSettings::limit_tol_rad`].
+    pub limit_tol_rad: f64,
+    /// [`HazardSettings::use_stopping_volume`].
+    pub use_stopping_volume: bool,
+    /// [`HazardSettings::max_steps`].
+    pub max_steps: usize,
+}
+
+/// `$to { field: $from.field.clone(), … }` for the hazard section's fields (one list for both
+/// directions).
+macro_rules! hazard_fields {
+    ($from:expr => $to:ident) => {
+        $to {
+            shapes: $from.shapes.clone(),
+            ssm: $from.ssm.clone(),
+            speed_law: $from.speed_law,
+            anticipate: $from.anticipate,
+            predicted_contact: $from.predicted_contact,
+            clearance_m: $from.clearance_m,
+            taper_tol_m: $from.taper_tol_m,
+            slow_margin_m: $from.slow_margin_m,
+            slow_scale_min: $from.slow_scale_min,
+            slow_scale_max: $from.slow_scale_max,
+            slow_ramp_s: $from.slow_ramp_s,
+            degraded_speed_scale: $from.degraded_speed_scale,
+            stop_release_s: $from.stop_release_s,
+            slow_release_s: $from.slow_release_s,
+            robot_stale_s: $from.robot_stale_s,
+            limit_tol_rad: $from.limit_tol_rad,
+            use_stopping_volume: $from.use_stopping_volume,
+            max_steps: $from.max_steps,
+        }
+    };
+}
+
+impl Default for RawHazard {
+    fn default() -> Self {
+        let d = HazardSettings::default();
+        hazard_fields!(d => RawHazard)
+    }
+}
+
+impl RawHazard {
+    /// The checked settings ([`HazardSettings::validate`]: every range, the error naming the key).
+    ///
+    /// # Errors
+    /// [`crate::hazard::HazardSettingsError`].
+    pub fn check(&self) -> Result<HazardSettings, crate::hazard::HazardSettingsError> {
+        let s = hazard_fields!(self => HazardSettings);
+        s.validate()?;
+        Ok(s)
+    }
+}
+
 /// The configuration file as read, before checking.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -262,7 +351,7 @@ pub struct RawConfig {
     pub run: RawRun,
     /// Hazard stage (`[hazard]`, `[hazard.shapes]`, `[hazard.ssm]`; see
     /// [`crate::hazard::HazardSettings`]).
-    pub hazard: HazardSettings,
+    pub hazard: RawHazard,
 }
 
 impl Default for RawConfig {
@@ -279,7 +368,7 @@ impl Default for RawConfig {
             log: RawLog::default(),
             predictor: RawPredictor::default(),
             run: RawRun::default(),
-            hazard: HazardSettings::default(),
+            hazard: RawHazard::default(),
         }
     }
 }
@@ -537,8 +626,7 @@ impl RawConfig {
             predictor_method: self.predictor.check(),
             hazard: self
                 .hazard
-                .validate()
-                .map(|()| self.hazard.clone())
+                .check()
                 .map_err(|e| invalid("hazard", e.to_string(), "see the [hazard] keys in docs/sidecar.md"))?,
             wake: self.run.check()?,
         })
@@ -706,6 +794,16 @@ mod tests {
             }
             other => panic!("expected Invalid(hazard), got {other:?}"),
         }
+    }
+
+    #[test]
+    fn the_hazard_section_parses_with_defaults_and_rejects_unknown_keys() {
+        let raw: RawHazard = toml::from_str("clearance_m = 0.01\n[ssm]\nreaction_time_s = 0.2\n").unwrap();
+        let s = raw.check().expect("valid");
+        assert_eq!((s.clearance_m, s.ssm.reaction_time_s, s.slow_margin_m), (0.01, 0.2, 0.2));
+        assert!(toml::from_str::<RawHazard>("bogus = 1").unwrap_err().to_string().contains("bogus"));
+        assert!(toml::from_str::<RawHazard>("[shapes]\nzz = 1").unwrap_err().to_string().contains("zz"));
+        assert_eq!(RawHazard::default().check().expect("defaults"), HazardSettings::default());
     }
 
     #[test]

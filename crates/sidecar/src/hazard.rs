@@ -107,8 +107,6 @@
 // link loops index several parallel arrays at once.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
 
-use serde::Deserialize;
-
 use crate::collision::{self, SlotHit};
 use crate::forecast::Forecast;
 use crate::geom::{self, Aabb, Capsule, Vec3};
@@ -120,9 +118,9 @@ use crate::ssm::{HumanSpeedRule, SsmSettings};
 use crate::surprise::{SurpriseMonitor, SurpriseSettings};
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, MAX_PLAN_STEPS, RobotState, reason, robot_status};
 
-/// Settings of the hazard stage (embedded in the sidecar's config as `[hazard]`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// Settings of the hazard stage, checked ([`HazardSettings::validate`]; the sidecar's config
+/// reads `[hazard]` into `config::RawHazard`, whose keys are these fields).
+#[derive(Debug, Clone, PartialEq)]
 pub struct HazardSettings {
     /// Sphere radii (`[hazard.shapes]`).
     pub shapes: ShapeSettings,
@@ -2243,11 +2241,7 @@ mod tests {
     }
 
     #[test]
-    fn settings_parse_with_defaults_and_reject_unknown_keys_and_bad_values() {
-        let s: HazardSettings = toml::from_str("clearance_m = 0.01\n[ssm]\nreaction_time_s = 0.2\n").unwrap();
-        assert_eq!((s.clearance_m, s.ssm.reaction_time_s, s.slow_margin_m), (0.01, 0.2, 0.2));
-        assert!(toml::from_str::<HazardSettings>("bogus = 1").unwrap_err().to_string().contains("bogus"));
-        assert!(toml::from_str::<HazardSettings>("[shapes]\nzz = 1").unwrap_err().to_string().contains("zz"));
+    fn bad_settings_are_refused_naming_the_key() {
         let bad = HazardSettings { slow_scale_min: 1.5, ..HazardSettings::default() };
         let err = HazardEngine::new(ur5e(), bad).unwrap_err().to_string();
         assert!(err.contains("slow_scale_min") && err.contains("1.5"), "{err}");
