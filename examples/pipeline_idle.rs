@@ -34,7 +34,7 @@ fn main() -> anyhow::Result<()> {
         anyhow::bail!("unknown mode {bad:?} (modes: hot, sleep, spin, before, twin, rehearse)");
     }
     let settings = RawConfig::default().validate()?;
-    let model = forewarn::run::load_model(&settings.model_path)?;
+    let model = forewarn::model_file::load_model(&settings.model_path)?;
     // each pipeline sees its own continuous 60 Hz stream (a pipeline left idle through other
     // modes would see a gap and warm up again)
     let mut plain = (PipelineBuilder::new(&model).settings(&settings).build()?, 0u64);

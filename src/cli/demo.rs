@@ -483,11 +483,12 @@ fn demo_model() -> String {
     let candidates = [forewarn::assets::DEFAULT_MODEL_FILE, forewarn::assets::BUILTIN_MODEL];
     for spec in candidates {
         let path = Path::new(spec);
-        if (spec.starts_with(forewarn::assets::BUILTIN_PREFIX) || path.exists()) && forewarn::run::load_model(path).is_ok() {
+        if (spec.starts_with(forewarn::assets::BUILTIN_PREFIX) || path.exists()) && forewarn::model_file::load_model(path).is_ok()
+        {
             return spec.to_string();
         }
     }
-    forewarn::run::BUILTIN_SYNTHETIC_MODEL.to_string()
+    forewarn::model_file::BUILTIN_SYNTHETIC_MODEL.to_string()
 }
 
 /// The last `key=` number a log holds (ANSI colour sequences and quotes dropped).

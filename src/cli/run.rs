@@ -13,9 +13,9 @@ use forewarn::assets::{
 };
 use forewarn::config::{Overrides, RawConfig};
 use forewarn::ipc::Ipc;
+use forewarn::model_file::BUILTIN_SYNTHETIC_MODEL;
 use forewarn::pipeline::{PipelineBuilder, SidecarPipeline};
 use forewarn::robot::RobotModel;
-use forewarn::run::BUILTIN_SYNTHETIC_MODEL;
 use forewarn::run::events::{EventNames, EventQueue, EventWriter, LevelChanges, RotatingFile};
 use forewarn::run::metrics::{Metrics, serve as serve_metrics};
 use forewarn::run::{ConfiguredWake, Options, RunObservers, RunReport};
@@ -66,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     raw.apply(&args.overrides);
     let settings = raw.validate()?;
-    let model = forewarn::run::load_model(&settings.model_path)?;
+    let model = forewarn::model_file::load_model(&settings.model_path)?;
     let robot =
         RobotModel::load(&settings.robot_path).with_context(|| format!("robot model {}", settings.robot_path.display()))?;
     let mut pipeline = PipelineBuilder::new(&model)

@@ -12,7 +12,7 @@ const PERIOD_NS: u64 = 16_666_667;
 const T0: u64 = 10_000_000_000;
 
 fn pipelines() -> (SidecarPipeline, SidecarPipeline) {
-    let model = forewarn::run::load_model(std::path::Path::new(forewarn::run::BUILTIN_SYNTHETIC_MODEL)).unwrap();
+    let model = forewarn::model_file::load_model(std::path::Path::new(forewarn::model_file::BUILTIN_SYNTHETIC_MODEL)).unwrap();
     let plain = PipelineBuilder::new(&model).build().unwrap();
     let rehearsed = PipelineBuilder::new(&model).rehearsal(true).build().unwrap();
     (plain, rehearsed)

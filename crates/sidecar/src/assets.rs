@@ -3,7 +3,7 @@
 //!
 //! Input → output: a path or spec given by the user (`--robot-model`, `--model`, `--config`,
 //! the `model` / `robot` keys of the config) → the file on disk or an embedded copy.
-//! Called once at start-up by [`crate::robot::RobotModel::load`], [`crate::run::load_model`]
+//! Called once at start-up by [`crate::robot::RobotModel::load`], [`crate::model_file::load_model`]
 //! and `forewarn run --config`. Cost: none at run time (the bytes are in the binary's
 //! read-only data; the model, ≈ 6 MB, is decoded like a file).
 //!

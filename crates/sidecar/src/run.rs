@@ -762,57 +762,6 @@ fn log_counters(c: &RunCounters, pc: &PipelineCounters, people: usize) {
     }
 }
 
-/// Short model spec for the bundled synthetic-task model: the same embedded, pre-fitted file as
-/// [`crate::assets::BUILTIN_MODEL`] (`models/synthetic-default.fwm`, fitted by `forewarn fit`
-/// with the command in models/README.md). Until 2026-12-20 this spec built a ridge model at
-/// start-up; the sidecar needs no fitting code at run time now.
-pub const BUILTIN_SYNTHETIC_MODEL: &str = "builtin:synthetic";
-
-/// Getting the model failed.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum ModelLoadError {
-    /// The model file could not be read or is invalid.
-    #[error("model file {path}: {cause}")]
-    File {
-        /// The file.
-        path: String,
-        /// What went wrong.
-        cause: String,
-    },
-}
-
-/// The model named by `spec`: a model file written by `forewarn fit`, the embedded default
-/// model ([`crate::assets::BUILTIN_MODEL`], also the fallback for an absent
-/// [`crate::assets::DEFAULT_MODEL_FILE`]; [`BUILTIN_SYNTHETIC_MODEL`] names it too).
-///
-/// # Errors
-/// [`ModelLoadError`] naming the file and the cause.
-pub fn load_model(spec: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
-    let spec =
-        if spec.as_os_str() == BUILTIN_SYNTHETIC_MODEL { std::path::Path::new(crate::assets::BUILTIN_MODEL) } else { spec };
-    match crate::assets::model(spec) {
-        Ok(crate::assets::Source::File) => model_file_load(spec),
-        Ok(crate::assets::Source::Builtin { spec, data }) => {
-            crate::model_file::from_bytes(data).map_err(|e| ModelLoadError::File { path: spec.to_string(), cause: e.to_string() })
-        }
-        Err(e) => Err(ModelLoadError::File {
-            path: e.spec,
-            cause: format!("no such built-in model (known: {BUILTIN_SYNTHETIC_MODEL}, {})", e.known),
-        }),
-    }
-}
-
-fn model_file_load(path: &std::path::Path) -> Result<crate::model::Model, ModelLoadError> {
-    if !path.exists() {
-        return Err(ModelLoadError::File {
-            path: path.display().to_string(),
-            cause: format!("no such file (fit one with `forewarn fit`, or use `--model {BUILTIN_SYNTHETIC_MODEL}`)"),
-        });
-    }
-    crate::model_file::load(path).map_err(|e| ModelLoadError::File { path: path.display().to_string(), cause: e.to_string() })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -846,26 +795,6 @@ mod tests {
             s + r
         }
         fn reset(&mut self) {}
-    }
-
-    #[test]
-    fn model_spec_loads_a_model_file_or_the_embedded_one() {
-        let builtin = load_model(std::path::Path::new(BUILTIN_SYNTHETIC_MODEL)).expect("builtin");
-        assert!(builtin.provenance.synthetic);
-        assert_eq!((builtin.window, builtin.horizon), (240, 60));
-        // the embedded fitted file, with the recorded cycles the default forecaster replays
-        let embedded = load_model(std::path::Path::new(crate::assets::BUILTIN_MODEL)).expect("embedded");
-        assert_eq!(builtin, embedded);
-        assert_eq!(builtin.cycles.len(), 9);
-        crate::predict::Predictor::new(&builtin, &crate::predict::PredictorSettings::default()).expect("ensemble predictor");
-        let dir = std::env::temp_dir().join(format!("forewarn-run-model-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join("m.fwm");
-        crate::model_file::save(&path, &builtin).expect("save");
-        let again = load_model(&path).expect("load file");
-        assert_eq!(again.models.len(), builtin.models.len());
-        let missing = load_model(&dir.join("absent.fwm")).expect_err("missing file");
-        assert!(missing.to_string().contains("absent.fwm"), "{missing}");
     }
 
     #[test]

@@ -442,7 +442,7 @@ impl PipelineCompute {
     /// # Errors
     /// [`LatencyError::Compute`] naming the file and the cause.
     pub fn from_files(model: &Path, robot: &Path) -> Result<PipelineCompute, LatencyError> {
-        let m = crate::run::load_model(model).map_err(|e| LatencyError::Compute(e.to_string()))?;
+        let m = crate::model_file::load_model(model).map_err(|e| LatencyError::Compute(e.to_string()))?;
         let r = RobotModel::load(robot).map_err(|e| LatencyError::Compute(format!("robot model {}: {e}", robot.display())))?;
         Self::new(&m, r)
     }
