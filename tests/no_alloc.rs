@@ -5,7 +5,9 @@
 //! * the whole `Pipeline::step` (predict + hazard + flags) with heartbeats and the
 //!   `Prediction` payload, on the same bad-input stream with the robot state missing at times;
 //! * `tracker::map` (a body tracker's keypoints → the ten joints) for every layout, with
-//!   dropped keypoints, a wrong count and NaN mixed in.
+//!   dropped keypoints, a wrong count and NaN mixed in;
+//! * the run loop's observers with `--events` and `--metrics` on (level changes queued for
+//!   the writer thread, the metrics' atomics) on the pipeline's flags and heartbeats.
 //!
 //! Zero allocations (and deallocations) are asserted after a warm-up.
 //!
@@ -439,4 +441,83 @@ fn pipeline_steps(rehearsal: bool) {
     let c = pipeline.counters();
     assert_eq!(c.rehearsal_mismatches, 0);
     assert_eq!(c.rehearsed_answers > 0, rehearsal, "{c:?}");
+}
+
+/// The run loop's observers with `--events` and `--metrics` on: per published `HazardFlags`
+/// the level-change check, the queue's enqueue and the metrics' atomics, per tick the counters;
+/// the events writer runs on its own thread meanwhile (its allocations are its own).
+#[test]
+fn events_and_metrics_observers_allocate_nothing_per_frame() {
+    use forewarn::run::events::{EventNames, EventQueue, EventWriter, LevelChanges, RotatingFile};
+    use forewarn::run::metrics::Metrics;
+    use forewarn::run::{Observer, RunCounters, RunObservers};
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    let robot = ur5e();
+    let plan = pick_and_place(&robot, &PickPlaceSettings::default()).unwrap();
+    let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
+    let mo = testkit::motion(RATE, 3.0, 40, 0.1, 0.05, 0.002, 31);
+    let poses: Vec<Pose> = mo
+        .poses
+        .iter()
+        .map(|p| {
+            let mut q = *p;
+            for j in q.iter_mut() {
+                j[1] += HANDOVER_STAND_Y + 0.30;
+            }
+            q
+        })
+        .collect();
+    let (frames, _) = stream(&poses);
+    let settings = PipelineSettings { max_people: 2, ..PipelineSettings::default() };
+    let names = EventNames {
+        links: robot.links.iter().map(|l| l.name.clone()).collect(),
+        speed_law: forewarn::speed_law::SpeedLaw::Continuous,
+    };
+    let mut pipeline = PipelineBuilder::new(&model).pipeline_settings(settings).robot(robot).build().unwrap();
+    let dir = std::env::temp_dir().join(format!("forewarn-noalloc-events-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = RotatingFile::open(&dir.join("events.jsonl"), 1 << 20, 2).unwrap();
+    let mut queue = Box::new(EventQueue::new());
+    let (tx, rx) = queue.split();
+    let metrics = Metrics::new();
+    let done = AtomicBool::new(false);
+    let mut st = RobotState::default();
+    let (lines, changes, dropped, counted, steps) = std::thread::scope(|s| {
+        let mut writer = EventWriter::new(rx, file, names);
+        let done_ref = &done;
+        let w = s.spawn(move || {
+            writer.run(done_ref, std::time::Duration::from_millis(5));
+            writer.written()
+        });
+        let mut obs = RunObservers { events: Some(LevelChanges::new(tx)), metrics: Some(&metrics) };
+        let mut counters = RunCounters::default();
+        let mut drive = |obs: &mut RunObservers, range: std::ops::Range<usize>| {
+            for (i, (f, now)) in frames[range].iter().enumerate() {
+                plan.fill_state(i as f64 / RATE, *now, i as u64 + 1, 128, &mut st);
+                let robot = if i % 97 == 13 { None } else { Some(&st) };
+                let mut flags = *pipeline.step(f, robot, *now);
+                flags.publish_ns = *now + 300_000;
+                obs.flags(&flags, true, flags.publish_ns);
+                pipeline.heartbeats(robot, *now + 60_000_000, |hb| obs.flags(hb, true, *now + 60_000_000));
+                counters.pose_frames += 1;
+                obs.tick(&counters, Some((pipeline.counters(), pipeline.people())));
+            }
+        };
+        let warm = 400;
+        drive(&mut obs, 0..warm);
+        let before = alloc_count::thread();
+        drive(&mut obs, warm..frames.len());
+        let counted = alloc_count::thread().since(&before);
+        let events = obs.events.as_ref().unwrap();
+        let (changes, dropped) = (events.queued(), events.dropped());
+        done.store(true, Ordering::Release);
+        (w.join().unwrap(), changes, dropped, counted, frames.len() - warm)
+    });
+    assert!(steps >= 3_000, "{steps} steps");
+    assert_eq!((counted.allocations, counted.deallocations), (0, 0), "{counted:?} in {steps} observed frames");
+    assert!(changes > 10, "level changes queued: {changes}");
+    assert_eq!(lines, changes, "every queued change written ({dropped} did not fit)");
+    assert!(metrics.render().contains("forewarn_flags_total{level=\"STOP\"}"));
+    let _ = std::fs::remove_dir_all(&dir);
 }

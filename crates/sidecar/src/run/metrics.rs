@@ -348,7 +348,7 @@ mod tests {
         f.protective_distance_m = f32::INFINITY;
         m.record(&f);
         let hb = HazardFlags {
-            person: 3,
+            person: 4,
             level: Level::Stop as u32,
             reasons: reason::HEARTBEAT,
             publish_ns: 2_000_000,
