@@ -113,6 +113,14 @@ pub struct Args {
     /// With `--restart`: `run.spin_us` of `forewarn run`.
     #[arg(long, value_name = "US")]
     pub sidecar_spin_us: Option<u64>,
+    /// With `--restart`: `forewarn run --events FILE` (the level-change file on; each restart
+    /// appends to it).
+    #[arg(long, value_name = "FILE")]
+    pub sidecar_events: Option<std::path::PathBuf>,
+    /// With `--restart`: `forewarn run --metrics ADDR` (the metrics listener on; give port 0,
+    /// e.g. `127.0.0.1:0`, so that a restart never finds the port taken).
+    #[arg(long, value_name = "ADDR")]
+    pub sidecar_metrics: Option<String>,
     /// With `--restart`: skip the transport-floor run that follows the product run.
     #[arg(long)]
     pub no_floor: bool,
@@ -455,6 +463,8 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
             .args(args.sidecar_wake_lead_us.iter().flat_map(|v| ["--wake-lead-us".to_string(), v.to_string()]))
             .args(args.sidecar_spin_us.iter().flat_map(|v| ["--spin-us".to_string(), v.to_string()]))
             .args(args.sidecar_rehearse.iter().flat_map(|v| ["--rehearse".to_string(), v.to_string()]))
+            .args(args.sidecar_events.iter().flat_map(|v| [std::ffi::OsString::from("--events"), v.clone().into_os_string()]))
+            .args(args.sidecar_metrics.iter().flat_map(|v| ["--metrics".to_string(), v.clone()]))
             .env("FOREWARN_LOG", "info")
             .env("NO_COLOR", "1")
             .stdin(Stdio::null())

@@ -327,7 +327,7 @@ mod tests {
         assert!(!text.contains("nobody"), "the nobody row ends when somebody is tracked:\n{text}");
         let row = lines.iter().find(|l| l.starts_with("1 ")).expect("person row");
         assert!(row.contains("STOP") && row.contains("separation_below_protective"), "{row}");
-        assert!(row.contains("[###############|..............]"), "separation 0.3 of S_p 0.6 on a 0..1.2 bar: {row}");
+        assert!(row.contains("[########.......|..............]"), "separation 0.3 of S_p 0.6 on a 0..1.2 bar: {row}");
         assert!(row.contains(" 31.0 "), "31 answers within the last second: {row}");
         assert!(row.contains("0.40"), "latency 0.4 ms: {row}");
         assert!(text.contains("last STOP 0.0 s ago: separation_below_protective"), "{text}");
