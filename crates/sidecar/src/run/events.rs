@@ -66,15 +66,16 @@ struct Seen {
 pub struct LevelChanges<'q> {
     tx: Producer<'q, LevelChange>,
     people: heapless::Vec<Seen, { MAX_PEOPLE + 1 }>,
+    /// Records that did not fit since the last one that did.
+    gap: u64,
     dropped: u64,
-    dropped_total: u64,
     queued: u64,
 }
 
 impl<'q> LevelChanges<'q> {
     /// The producer side of `queue` (split with [`Queue::split`]).
     pub fn new(tx: Producer<'q, LevelChange>) -> Self {
-        LevelChanges { tx, people: heapless::Vec::new(), dropped: 0, dropped_total: 0, queued: 0 }
+        LevelChanges { tx, people: heapless::Vec::new(), gap: 0, dropped: 0, queued: 0 }
     }
 
     /// Looks at one published `HazardFlags`; queues a record when the person's level changed.
@@ -85,16 +86,16 @@ impl<'q> LevelChanges<'q> {
         if from == Some(to) {
             return false;
         }
-        let record = LevelChange { utc: SystemTime::now(), from, flags: *flags, dropped_before: self.dropped };
+        let record = LevelChange { utc: SystemTime::now(), from, flags: *flags, dropped_before: self.gap };
         match self.tx.enqueue(record) {
             Ok(()) => {
-                self.dropped = 0;
+                self.gap = 0;
                 self.queued += 1;
                 true
             }
             Err(_) => {
+                self.gap += 1;
                 self.dropped += 1;
-                self.dropped_total += 1;
                 false
             }
         }
@@ -118,9 +119,10 @@ impl<'q> LevelChanges<'q> {
         None
     }
 
-    /// Records that did not fit the queue, in all.
+    /// Records that did not fit the queue, in all (`dropped_before` of the lines counts those
+    /// since the line before).
     pub fn dropped(&self) -> u64 {
-        self.dropped_total
+        self.dropped
     }
 
     /// Records queued, in all.

@@ -231,7 +231,8 @@ impl Metrics {
     }
 
     fn render_people(&self, out: &mut String) {
-        let gauges: [(&str, &str, fn(&PersonGauges) -> f64); 4] = [
+        type Gauge = (&'static str, &'static str, fn(&PersonGauges) -> f64);
+        let gauges: [Gauge; 4] = [
             ("forewarn_person_level", "The person's level (0 CLEAR, 1 SLOW, 2 STOP).", |p| f64::from(p.level.load(Relaxed))),
             ("forewarn_person_separation_meters", "Current minimum separation.", |p| {
                 f64::from(f32::from_bits(p.separation_bits.load(Relaxed)))
