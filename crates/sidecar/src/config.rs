@@ -322,6 +322,75 @@ impl RawHazard {
     }
 }
 
+/// `[tracker]` as read: the camera → cell transform written by `forewarn calibrate
+/// --write-config` (docs/calibration.md).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawTracker {
+    /// Camera → cell, 4×4 row-major (`p_cell = R · p_cam + t`, metres); absent: the tracker
+    /// publishes in the cell frame already.
+    pub extrinsics: Option<[f64; 16]>,
+    /// The calibration's RMS residual, m: raises `[hazard.ssm] human_uncertainty_m` (Z_d) to
+    /// at least this, never lowers it.
+    pub residual_rms_m: Option<f64>,
+}
+
+/// Checked `[tracker] extrinsics`: a proper rotation and a translation, applied to every
+/// incoming joint (`p_cell = R · p_cam + t`) before anything else reads the frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extrinsics {
+    /// Rotation, row-major.
+    pub r: [[f64; 3]; 3],
+    /// Translation, m.
+    pub t: [f64; 3],
+}
+
+impl Extrinsics {
+    /// `R · p + t`, in f64, back to f32 (a non-finite coordinate stays non-finite: the
+    /// validation after it flags it). No allocation.
+    pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
+        let q = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
+        let row = |i: usize| (self.r[i][0] * q[0] + self.r[i][1] * q[1] + self.r[i][2] * q[2] + self.t[i]) as f32;
+        [row(0), row(1), row(2)]
+    }
+}
+
+impl RawTracker {
+    /// Checks the transform: 16 finite numbers, the last row `0 0 0 1`, the upper-left 3×3 a
+    /// rotation (orthonormal within 1e-4, determinant +1: no mirror, no scale).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming `tracker.extrinsics` or `tracker.residual_rms_m`.
+    pub fn check(&self) -> Result<Option<Extrinsics>, ConfigError> {
+        if let Some(r) = self.residual_rms_m {
+            float_in("tracker.residual_rms_m", r, 0.0, 1.0)?;
+        }
+        let Some(m) = self.extrinsics else { return Ok(None) };
+        let bad = |why: &str| invalid("tracker.extrinsics", format!("{m:?}"), why);
+        if m.iter().any(|x| !x.is_finite()) {
+            return Err(bad("expected 16 finite numbers"));
+        }
+        if m[12..] != [0.0, 0.0, 0.0, 1.0] {
+            return Err(bad("expected the last row 0, 0, 0, 1 (a rigid camera -> cell transform, row-major)"));
+        }
+        let r = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]];
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+                if (dot - if i == j { 1.0 } else { 0.0 }).abs() > 1e-4 {
+                    return Err(bad("the upper-left 3x3 is not a rotation (rows not orthonormal: scale or shear)"));
+                }
+            }
+        }
+        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+            + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+        if det < 0.0 {
+            return Err(bad("the upper-left 3x3 is a reflection (determinant -1), not a rotation"));
+        }
+        Ok(Some(Extrinsics { r, t: [m[3], m[7], m[11]] }))
+    }
+}
+
 /// The configuration file as read, before checking.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -352,6 +421,8 @@ pub struct RawConfig {
     /// Hazard stage (`[hazard]`, `[hazard.shapes]`, `[hazard.ssm]`; see
     /// [`crate::hazard::HazardSettings`]).
     pub hazard: RawHazard,
+    /// The tracker's camera → cell transform (`[tracker]`).
+    pub tracker: RawTracker,
 }
 
 impl Default for RawConfig {
@@ -369,6 +440,7 @@ impl Default for RawConfig {
             predictor: RawPredictor::default(),
             run: RawRun::default(),
             hazard: RawHazard::default(),
+            tracker: RawTracker::default(),
         }
     }
 }
@@ -529,6 +601,9 @@ pub struct Settings {
     pub hazard: HazardSettings,
     /// `[run]`: how the loop waits for pose frames.
     pub wake: WakeSettings,
+    /// `[tracker] extrinsics`: applied to every incoming frame (`None`: frames are in the cell
+    /// frame already).
+    pub extrinsics: Option<Extrinsics>,
 }
 
 fn invalid(key: &'static str, value: impl ToString, expected: impl ToString) -> ConfigError {
@@ -624,12 +699,30 @@ impl RawConfig {
             watchdog: self.watchdog.check()?,
             log: self.log.check()?,
             predictor_method: self.predictor.check(),
-            hazard: self
-                .hazard
-                .check()
-                .map_err(|e| invalid("hazard", e.to_string(), "see the [hazard] keys in docs/sidecar.md"))?,
+            hazard: self.hazard_with_residual()?,
             wake: self.run.check()?,
+            extrinsics: self.tracker.check()?,
         })
+    }
+
+    /// `[hazard]` checked, its Z_d (`ssm.human_uncertainty_m`) raised to the calibration's
+    /// residual when that is larger (with a warning), never lowered.
+    fn hazard_with_residual(&self) -> Result<HazardSettings, ConfigError> {
+        let mut hazard =
+            self.hazard.check().map_err(|e| invalid("hazard", e.to_string(), "see the [hazard] keys in docs/sidecar.md"))?;
+        if let Some(rms) = self.tracker.residual_rms_m
+            && rms.is_finite()
+            && rms > hazard.ssm.human_uncertainty_m
+        {
+            tracing::warn!(
+                residual_rms_m = rms,
+                configured_z_d_m = hazard.ssm.human_uncertainty_m,
+                "the tracker calibration's residual exceeds the configured Z_d (hazard.ssm.human_uncertainty_m): \
+                 Z_d raised to the residual"
+            );
+            hazard.ssm.human_uncertainty_m = rms;
+        }
+        Ok(hazard)
     }
 }
 
@@ -804,6 +897,40 @@ mod tests {
         assert!(toml::from_str::<RawHazard>("bogus = 1").unwrap_err().to_string().contains("bogus"));
         assert!(toml::from_str::<RawHazard>("[shapes]\nzz = 1").unwrap_err().to_string().contains("zz"));
         assert_eq!(RawHazard::default().check().expect("defaults"), HazardSettings::default());
+    }
+
+    #[test]
+    fn tracker_extrinsics_are_checked_and_the_residual_only_raises_z_d() {
+        let c = 0.6f64.cos();
+        let sn = 0.6f64.sin();
+        let text = format!(
+            "[tracker]\nextrinsics = [{c}, {}, 0.0, 0.5,  {sn}, {c}, 0.0, -1.0,  0.0, 0.0, 1.0, 0.25,  0.0, 0.0, 0.0, 1.0]\nresidual_rms_m = 0.05\n",
+            -sn
+        );
+        let s = RawConfig::from_toml_str(&text, "<t>").unwrap().validate().expect("valid");
+        let x = s.extrinsics.expect("extrinsics");
+        let p = x.apply([1.0, 0.0, 0.0]);
+        assert!((p[0] - (c as f32 + 0.5)).abs() < 1e-6 && (p[1] - (sn as f32 - 1.0)).abs() < 1e-6 && (p[2] - 0.25).abs() < 1e-6);
+        assert_eq!(s.hazard.ssm.human_uncertainty_m, 0.05, "the residual above Z_d raises it");
+        let low = RawConfig::from_toml_str("[tracker]\nresidual_rms_m = 0.001\n", "<t>").unwrap().validate().unwrap();
+        assert_eq!(low.hazard.ssm.human_uncertainty_m, HazardSettings::default().ssm.human_uncertainty_m, "never lowered");
+        assert_eq!(RawConfig::default().validate().unwrap().extrinsics, None);
+        for (bad, why) in [
+            ("[2.0, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 0, 1]", "scale"),
+            ("[-1.0, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 0, 1]", "reflection"),
+            ("[1.0, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 1, 1]", "last row"),
+            ("[1.0, 0, 0, nan,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 0, 1]", "finite"),
+        ] {
+            let raw = RawConfig::from_toml_str(&format!("[tracker]\nextrinsics = {bad}\n"), "<t>").unwrap();
+            match raw.validate() {
+                Err(ConfigError::Invalid { key, expected, .. }) => {
+                    assert_eq!(key, "tracker.extrinsics");
+                    assert!(expected.contains(why), "{why}: {expected}");
+                }
+                other => panic!("{bad}: expected Invalid(tracker.extrinsics), got {other:?}"),
+            }
+        }
+        assert!(RawConfig::from_toml_str("[tracker]\nextrinsics = [1.0, 0.0]\n", "<t>").is_err(), "16 numbers");
     }
 
     #[test]

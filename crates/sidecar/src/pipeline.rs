@@ -243,6 +243,9 @@ pub struct PipelineSettings {
     pub frame_budget: Duration,
     /// A second, rehearsed copy of each slot's stages (see the module doc).
     pub rehearsal: bool,
+    /// The tracker's camera → cell transform, applied to every frame as it comes in (`None`:
+    /// frames are in the cell frame).
+    pub extrinsics: Option<crate::config::Extrinsics>,
 }
 
 impl From<&Settings> for PipelineSettings {
@@ -254,6 +257,7 @@ impl From<&Settings> for PipelineSettings {
             person_forget: s.watchdog.person_forget,
             frame_budget: s.frame_budget,
             rehearsal: false,
+            extrinsics: s.extrinsics,
         }
     }
 }
@@ -267,6 +271,7 @@ impl Default for PipelineSettings {
             person_forget: Duration::from_secs(10),
             frame_budget: Duration::from_millis(1),
             rehearsal: false,
+            extrinsics: None,
         }
     }
 }
@@ -543,6 +548,14 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     /// None.
     pub fn step(&mut self, frame: &PoseFrame, robot: Option<&RobotState>, now_ns: u64) -> &HazardFlags {
         let t0 = monotonic_ns();
+        let in_cell;
+        let frame = match &self.settings.extrinsics {
+            Some(x) => {
+                in_cell = to_cell(x, frame);
+                &in_cell
+            }
+            None => frame,
+        };
         self.counters.frames += 1;
         let budget_ns = dur_ns(self.settings.frame_budget);
         let Some(i) = self.slot_for(frame.person) else {
@@ -742,6 +755,16 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
 /// Which answer this is: person, pose frame and robot state answered. The pipeline is the only
 /// writer of these fields (the hazard stage writes the decision only), and writes them once
 /// per answer, here.
+/// The frame with every joint moved from the tracker's camera frame into the cell frame (the
+/// ingest: before validation, prediction and the rehearsal's record). A copy on the stack.
+fn to_cell(x: &crate::config::Extrinsics, frame: &PoseFrame) -> PoseFrame {
+    let mut f = *frame;
+    for j in f.joints.iter_mut() {
+        *j = x.apply(*j);
+    }
+    f
+}
+
 fn identify(out: &mut HazardFlags, person: u32, pose_seq: u64, pose_stamp_ns: u64, robot: Option<&RobotState>) {
     out.person = person;
     out.pose_seq = pose_seq;
@@ -866,6 +889,21 @@ mod tests {
         assert_eq!(a2.speed_scale, 0.0);
         assert_eq!(p.last_forecast().map(|f| f.person), Some(7));
         assert_eq!(p.counters().per_level, [1, 1, 1]);
+    }
+
+    #[test]
+    fn frames_come_in_through_the_tracker_extrinsics() {
+        // camera → cell: 90° about z, then 3 m along x: a hand at camera (0.2, 0, 0) is at
+        // cell (3, 0.2, 0), beyond the stand-in's STOP and SLOW distances
+        let x = crate::config::Extrinsics { r: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], t: [3.0, 0.0, 0.0] };
+        let s = PipelineSettings { max_people: 1, extrinsics: Some(x), ..PipelineSettings::default() };
+        let mut p = Pipeline::from_stages(s, || (HoldStage { f: Forecast::with_capacity(4), resets: 0 }, DistStage));
+        let a = *p.step(&frame(1, 1, 0.2), Some(&RobotState::default()), 10 * MS);
+        assert_eq!(a.level, Level::Clear as u32);
+        let hand = p.last_forecast().expect("forecast").current[9];
+        assert!((hand[0] - 3.0).abs() < 1e-6 && (hand[1] - 0.2).abs() < 1e-6 && hand[2].abs() < 1e-6, "{hand:?}");
+        // without them the same frame is a STOP
+        assert_eq!(pipeline(1).step(&frame(1, 1, 0.2), Some(&RobotState::default()), 10 * MS).level, Level::Stop as u32);
     }
 
     #[test]

@@ -387,6 +387,8 @@ pub fn config_snippet(cal: &Calibration, source: &Path, date: &str) -> String {
         let _ = writeln!(s, "    {},", cells.join(", "));
     }
     let _ = writeln!(s, "]");
+    let _ = writeln!(s, "# the sidecar raises hazard.ssm.human_uncertainty_m (Z_d) to at least this");
+    let _ = writeln!(s, "residual_rms_m = {:?}", cal.rms_m);
     s
 }
 
@@ -665,6 +667,11 @@ mod tests {
         let x: Vec<f64> = v["tracker"]["extrinsics"].as_array().unwrap().iter().map(|x| x.as_float().unwrap()).collect();
         assert_eq!(x, cal.transform_row_major().to_vec());
         assert!(s.contains("RMS residual") && s.contains("2026-12-24"), "{s}");
+        // what it writes is what the sidecar reads: the transform checked, Z_d at least the RMS
+        let settings = crate::config::RawConfig::from_toml_str(&s, "snippet").unwrap().validate().expect("the sidecar takes it");
+        let e = settings.extrinsics.expect("extrinsics");
+        assert_eq!((e.t, e.r[0]), ([x[3], x[7], x[11]], [x[0], x[1], x[2]]));
+        assert!(settings.hazard.ssm.human_uncertainty_m >= cal.rms_m);
         let text = cal.to_json();
         assert!(
             text.starts_with("{\"transform\":[") && text.contains("],\"residuals_m\":[") && text.contains("],\"rms_m\":"),
