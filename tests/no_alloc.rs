@@ -443,7 +443,8 @@ fn pipeline_steps(rehearsal: bool) {
     assert_eq!(c.rehearsed_answers > 0, rehearsal, "{c:?}");
 }
 
-/// The run loop's observers with `--events` and `--metrics` on: per published `HazardFlags`
+/// The run loop's observers with `--events` and `--metrics` on (and the pipeline's tracker
+/// extrinsics): per published `HazardFlags`
 /// the level-change check, the queue's enqueue and the metrics' atomics, per tick the counters;
 /// the events writer runs on its own thread meanwhile (its allocations are its own).
 #[test]
@@ -469,7 +470,9 @@ fn events_and_metrics_observers_allocate_nothing_per_frame() {
         })
         .collect();
     let (frames, _) = stream(&poses);
-    let settings = PipelineSettings { max_people: 2, ..PipelineSettings::default() };
+    // the tracker extrinsics' ingest on too (the identity: the scene stays where it is)
+    let identity = forewarn::config::Extrinsics { r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], t: [0.0; 3] };
+    let settings = PipelineSettings { max_people: 2, extrinsics: Some(identity), ..PipelineSettings::default() };
     let names = EventNames {
         links: robot.links.iter().map(|l| l.name.clone()).collect(),
         speed_law: forewarn::speed_law::SpeedLaw::Continuous,
