@@ -446,7 +446,8 @@ fn pipeline_steps(rehearsal: bool) {
 /// The run loop's observers with `--events` and `--metrics` on (and the pipeline's tracker
 /// extrinsics): per published `HazardFlags`
 /// the level-change check, the queue's enqueue and the metrics' atomics, per tick the counters;
-/// the events writer runs on its own thread meanwhile (its allocations are its own).
+/// the events writer runs on its own thread meanwhile and, once its line buffer has grown,
+/// allocates nothing per line either.
 #[test]
 fn events_and_metrics_observers_allocate_nothing_per_frame() {
     use forewarn::run::events::{EventNames, EventQueue, EventWriter, LevelChanges, RotatingFile};
@@ -490,8 +491,15 @@ fn events_and_metrics_observers_allocate_nothing_per_frame() {
         let mut writer = EventWriter::new(rx, file, names);
         let done_ref = &done;
         let w = s.spawn(move || {
+            // the first lines grow the writer's reused buffer; after them a line allocates nothing
+            while writer.written() < 3 && !done_ref.load(Ordering::Acquire) {
+                writer.write_pending().unwrap();
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            let warm = writer.written();
+            let before = alloc_count::thread();
             writer.run(done_ref, std::time::Duration::from_millis(5));
-            writer.written()
+            (writer.written(), warm, alloc_count::thread().since(&before))
         });
         let mut obs = RunObservers { events: Some(LevelChanges::new(tx)), metrics: Some(&metrics) };
         let mut counters = RunCounters::default();
@@ -515,7 +523,10 @@ fn events_and_metrics_observers_allocate_nothing_per_frame() {
         let events = obs.events.as_ref().unwrap();
         let (changes, dropped) = (events.queued(), events.dropped());
         done.store(true, Ordering::Release);
-        (w.join().unwrap(), changes, dropped, counted, frames.len() - warm)
+        let (lines, warm_lines, writer_allocs) = w.join().unwrap();
+        assert!(lines > warm_lines, "lines written after the warm-up: {lines} vs {warm_lines}");
+        assert_eq!(writer_allocs.allocations, 0, "{writer_allocs:?} writing {} lines", lines - warm_lines);
+        (lines, changes, dropped, counted, frames.len() - warm)
     });
     assert!(steps >= 3_000, "{steps} steps");
     assert_eq!((counted.allocations, counted.deallocations), (0, 0), "{counted:?} in {steps} observed frames");

@@ -13,12 +13,14 @@
 //! ([`LevelChanges::dropped`]) and the count is written with the next record that fits
 //! (`dropped_before`), so a gap is never silent. The writer side ([`EventWriter`]) runs on its
 //! own thread: it names the bits (reasons, joints, limbs, robot links), formats the line with
-//! `serde_json` and appends it to a [`RotatingFile`].
+//! `serde_json` into a reused buffer (no allocation per line once it has grown) and appends
+//! it to a [`RotatingFile`].
 //!
 //! # Cost and allocation
 //! Per published `HazardFlags`: a scan of at most [`MAX_PEOPLE`] + 1 table entries and, on a
 //! level change, one copy of a ≈ 200-byte record and a `SystemTime::now()` (vDSO). The writer
-//! allocates (strings, the JSON line); it is off the per-frame path.
+//! formats into a reused buffer (bit names written straight from the masks), so it allocates
+//! nothing per line either once warm; it is off the per-frame path in any case.
 
 use std::fs::{File, OpenOptions};
 use std::io::{self, Write};
@@ -146,7 +148,7 @@ pub struct EventLine<'a> {
     /// The sidecar's clock (CLOCK_MONOTONIC) when the flags were published, ns.
     pub t_ns: u64,
     /// Wall clock, RFC 3339 UTC, µs.
-    pub utc: String,
+    pub utc: Utc,
     /// Person (`4294967295`: nobody tracked).
     pub person: u32,
     /// Level before, `null` for a person's first flags.
@@ -154,13 +156,13 @@ pub struct EventLine<'a> {
     /// Level now.
     pub to: &'static str,
     /// Reason names, bit order.
-    pub reasons: Vec<&'static str>,
+    pub reasons: Bits<'static, &'static str>,
     /// Joints involved.
-    pub joints: Vec<&'static str>,
+    pub joints: Bits<'static, &'static str>,
     /// Limbs (bones) involved.
-    pub limbs: Vec<&'static str>,
+    pub limbs: Bits<'static, &'static str>,
     /// Robot links involved.
-    pub links: Vec<&'a str>,
+    pub links: Bits<'a, String>,
     /// Current minimum separation, m.
     pub separation_m: f32,
     /// Protective separation distance S_p, m (`null`: not evaluated, e.g. no robot state).
@@ -185,8 +187,31 @@ fn finite(v: f32) -> Option<f32> {
     v.is_finite().then_some(v)
 }
 
-fn bits<T: Copy>(mask: u32, names: &[T]) -> Vec<T> {
-    names.iter().enumerate().filter(|(i, _)| *i < 32 && mask & (1 << i) != 0).map(|(_, n)| *n).collect()
+/// The names of the bits set in `mask` (bit i names `names[i]`), written as a JSON array
+/// straight from the mask (no list is built).
+#[derive(Debug, Clone, Copy)]
+pub struct Bits<'a, T> {
+    /// The bits.
+    pub mask: u32,
+    /// Their names.
+    pub names: &'a [T],
+}
+
+impl<T: AsRef<str>> Serialize for Bits<'_, T> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let set = self.names.iter().enumerate().filter(|(i, _)| *i < 32 && self.mask & (1 << i) != 0);
+        s.collect_seq(set.map(|(_, n)| n.as_ref()))
+    }
+}
+
+/// A wall-clock time written as RFC 3339 UTC with µs (no string is built).
+#[derive(Debug, Clone, Copy)]
+pub struct Utc(pub SystemTime);
+
+impl Serialize for Utc {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(&humantime::format_rfc3339_micros(self.0))
+    }
 }
 
 /// The rule behind a level, from its reason bits and the configured laws (docs/events.md):
@@ -223,19 +248,16 @@ impl LevelChange {
     /// The record as its line's fields.
     pub fn line<'a>(&self, names: &'a EventNames) -> EventLine<'a> {
         let f = &self.flags;
-        let reasons = bits(f.reasons, &reason::NAMES);
-        let links: Vec<&str> =
-            names.links.iter().enumerate().filter(|(i, _)| *i < 32 && f.links & (1 << i) != 0).map(|(_, n)| n.as_str()).collect();
         EventLine {
             t_ns: f.publish_ns,
-            utc: humantime::format_rfc3339_micros(self.utc).to_string(),
+            utc: Utc(self.utc),
             person: f.person,
             from: self.from.map(Level::name),
             to: f.level().name(),
-            reasons,
-            joints: bits(f.joints, &JOINT_NAMES),
-            limbs: bits(f.limbs, &BONE_NAMES),
-            links,
+            reasons: Bits { mask: f.reasons, names: &reason::NAMES },
+            joints: Bits { mask: f.joints, names: &JOINT_NAMES },
+            limbs: Bits { mask: f.limbs, names: &BONE_NAMES },
+            links: Bits { mask: f.links, names: &names.links },
             separation_m: f.min_separation_m,
             protective_distance_m: finite(f.protective_distance_m),
             time_to_contact_s: finite(f.time_to_contact_s),
@@ -326,12 +348,14 @@ pub struct EventWriter<'q> {
     out: RotatingFile,
     names: EventNames,
     written: u64,
+    /// The line being written, reused (its capacity grows to the longest line once).
+    line: Vec<u8>,
 }
 
 impl<'q> EventWriter<'q> {
     /// The consumer side of the queue, the file and the names.
     pub fn new(rx: Consumer<'q, LevelChange>, out: RotatingFile, names: EventNames) -> Self {
-        EventWriter { rx, out, names, written: 0 }
+        EventWriter { rx, out, names, written: 0, line: Vec::with_capacity(1024) }
     }
 
     /// Writes every queued record; returns how many.
@@ -341,9 +365,10 @@ impl<'q> EventWriter<'q> {
     pub fn write_pending(&mut self) -> io::Result<usize> {
         let mut n = 0;
         while let Some(rec) = self.rx.dequeue() {
-            let mut line = serde_json::to_vec(&rec.line(&self.names)).map_err(io::Error::other)?;
-            line.push(b'\n');
-            self.out.write_line(&line)?;
+            self.line.clear();
+            serde_json::to_writer(&mut self.line, &rec.line(&self.names)).map_err(io::Error::other)?;
+            self.line.push(b'\n');
+            self.out.write_line(&self.line)?;
             n += 1;
         }
         if n > 0 {
