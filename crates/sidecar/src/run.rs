@@ -110,6 +110,10 @@ pub mod wake;
 
 pub use wake::{ConfiguredWake, EventWake, FrameClock, NAP_NS, NAP_WINDOW_NS, SpinWake, Wake, Woke};
 
+/// Model loading lives in [`crate::model_file`]; these names stay here for the README's example
+/// and other callers that still use `run::load_model`.
+pub use crate::model_file::{BUILTIN_SYNTHETIC_MODEL, ModelLoadError, load_model};
+
 /// Consecutive IPC failures after which the loop gives up.
 pub const MAX_CONSECUTIVE_IPC_ERRORS: u32 = 1000;
 
