@@ -55,6 +55,11 @@ use serde::Deserialize;
 use crate::hazard::HazardSettings;
 use crate::ipc::{Capacities, ServiceNames};
 
+/// Most people one pipeline tracks at once: the upper bound of `max_people`, the pipeline's slot
+/// count at most and the bound of the run loop's per-tick heartbeat table (`MAX_PEOPLE + 1` with
+/// the nobody heartbeat). Defined here, where it is checked; the pipeline re-exports it.
+pub const MAX_PEOPLE: usize = 64;
+
 /// Reading or checking a configuration failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -179,7 +184,8 @@ pub struct RawPredictor {
     pub method: crate::predict::PredictorMethod,
 }
 
-/// `[run]`: how the sidecar loop waits for the next pose frame ([`crate::run`], "How it waits").
+/// `[run]`: how the sidecar loop waits for the next pose frame (the run loop's module doc,
+/// "How it waits").
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawRun {
@@ -192,7 +198,7 @@ pub struct RawRun {
     pub spin_us: u64,
     /// With `spin-before-frame`: keep a second copy of each person's stage state, bring it up
     /// to date at the wake-up before the frame and answer the frame with it
-    /// ([`crate::pipeline`], "Rehearsal").
+    /// (the pipeline's module doc, "Rehearsal").
     pub rehearse: bool,
 }
 
@@ -227,6 +233,164 @@ pub struct WakeSettings {
     pub rehearse: bool,
 }
 
+/// `[hazard]` as read (`[hazard.shapes]` and `[hazard.ssm]` within), before checking: the keys
+/// are the fields of [`HazardSettings`], which [`RawHazard::check`] builds and checks.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawHazard {
+    /// [`HazardSettings::shapes`].
+    pub shapes: crate::shapes::ShapeSettings,
+    /// [`HazardSettings::ssm`].
+    pub ssm: crate::ssm::SsmSettings,
+    /// [`HazardSettings::speed_law`].
+    pub speed_law: crate::speed_law::SpeedLaw,
+    /// [`HazardSettings::anticipate`].
+    pub anticipate: bool,
+    /// [`HazardSettings::predicted_contact`].
+    pub predicted_contact: bool,
+    /// [`HazardSettings::clearance_m`].
+    pub clearance_m: f64,
+    /// [`HazardSettings::taper_tol_m`].
+    pub taper_tol_m: f64,
+    /// [`HazardSettings::slow_margin_m`].
+    pub slow_margin_m: f64,
+    /// [`HazardSettings::slow_scale_min`].
+    pub slow_scale_min: f64,
+    /// [`HazardSettings::slow_scale_max`].
+    pub slow_scale_max: f64,
+    /// [`HazardSettings::slow_ramp_s`].
+    pub slow_ramp_s: f64,
+    /// [`HazardSettings::degraded_speed_scale`].
+    pub degraded_speed_scale: f64,
+    /// [`HazardSettings::stop_release_s`].
+    pub stop_release_s: f64,
+    /// [`HazardSettings::slow_release_s`].
+    pub slow_release_s: f64,
+    /// [`HazardSettings::robot_stale_s`].
+    pub robot_stale_s: f64,
+    /// [`HazardSettings::limit_tol_rad`].
+    pub limit_tol_rad: f64,
+    /// [`HazardSettings::use_stopping_volume`].
+    pub use_stopping_volume: bool,
+    /// [`HazardSettings::max_steps`].
+    pub max_steps: usize,
+}
+
+/// `$to { field: $from.field.clone(), … }` for the hazard section's fields (one list for both
+/// directions).
+macro_rules! hazard_fields {
+    ($from:expr => $to:ident) => {
+        $to {
+            shapes: $from.shapes.clone(),
+            ssm: $from.ssm.clone(),
+            speed_law: $from.speed_law,
+            anticipate: $from.anticipate,
+            predicted_contact: $from.predicted_contact,
+            clearance_m: $from.clearance_m,
+            taper_tol_m: $from.taper_tol_m,
+            slow_margin_m: $from.slow_margin_m,
+            slow_scale_min: $from.slow_scale_min,
+            slow_scale_max: $from.slow_scale_max,
+            slow_ramp_s: $from.slow_ramp_s,
+            degraded_speed_scale: $from.degraded_speed_scale,
+            stop_release_s: $from.stop_release_s,
+            slow_release_s: $from.slow_release_s,
+            robot_stale_s: $from.robot_stale_s,
+            limit_tol_rad: $from.limit_tol_rad,
+            use_stopping_volume: $from.use_stopping_volume,
+            max_steps: $from.max_steps,
+        }
+    };
+}
+
+impl Default for RawHazard {
+    fn default() -> Self {
+        let d = HazardSettings::default();
+        hazard_fields!(d => RawHazard)
+    }
+}
+
+impl RawHazard {
+    /// The checked settings ([`HazardSettings::validate`]: every range, the error naming the key).
+    ///
+    /// # Errors
+    /// [`crate::hazard::HazardSettingsError`].
+    pub fn check(&self) -> Result<HazardSettings, crate::hazard::HazardSettingsError> {
+        let s = hazard_fields!(self => HazardSettings);
+        s.validate()?;
+        Ok(s)
+    }
+}
+
+/// `[tracker]` as read: the camera → cell transform written by `forewarn calibrate
+/// --write-config` (docs/calibration.md).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawTracker {
+    /// Camera → cell, 4×4 row-major (`p_cell = R · p_cam + t`, metres); absent: the tracker
+    /// publishes in the cell frame already.
+    pub extrinsics: Option<[f64; 16]>,
+    /// The calibration's RMS residual, m: raises `[hazard.ssm] human_uncertainty_m` (Z_d) to
+    /// at least this, never lowers it.
+    pub residual_rms_m: Option<f64>,
+}
+
+/// Checked `[tracker] extrinsics`: a proper rotation and a translation, applied to every
+/// incoming joint (`p_cell = R · p_cam + t`) before anything else reads the frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extrinsics {
+    /// Rotation, row-major.
+    pub r: [[f64; 3]; 3],
+    /// Translation, m.
+    pub t: [f64; 3],
+}
+
+impl Extrinsics {
+    /// `R · p + t`, in f64, back to f32 (a non-finite coordinate stays non-finite: the
+    /// validation after it flags it). No allocation.
+    pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
+        let q = [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])];
+        let row = |i: usize| (self.r[i][0] * q[0] + self.r[i][1] * q[1] + self.r[i][2] * q[2] + self.t[i]) as f32;
+        [row(0), row(1), row(2)]
+    }
+}
+
+impl RawTracker {
+    /// Checks the transform: 16 finite numbers, the last row `0 0 0 1`, the upper-left 3×3 a
+    /// rotation (orthonormal within 1e-4, determinant +1: no mirror, no scale).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming `tracker.extrinsics` or `tracker.residual_rms_m`.
+    pub fn check(&self) -> Result<Option<Extrinsics>, ConfigError> {
+        if let Some(r) = self.residual_rms_m {
+            float_in("tracker.residual_rms_m", r, 0.0, 1.0)?;
+        }
+        let Some(m) = self.extrinsics else { return Ok(None) };
+        let bad = |why: &str| invalid("tracker.extrinsics", format!("{m:?}"), why);
+        if m.iter().any(|x| !x.is_finite()) {
+            return Err(bad("expected 16 finite numbers"));
+        }
+        if m[12..] != [0.0, 0.0, 0.0, 1.0] {
+            return Err(bad("expected the last row 0, 0, 0, 1 (a rigid camera -> cell transform, row-major)"));
+        }
+        let r = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]];
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+                if (dot - if i == j { 1.0 } else { 0.0 }).abs() > 1e-4 {
+                    return Err(bad("the upper-left 3x3 is not a rotation (rows not orthonormal: scale or shear)"));
+                }
+            }
+        }
+        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+            + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
+        if det < 0.0 {
+            return Err(bad("the upper-left 3x3 is a reflection (determinant -1), not a rotation"));
+        }
+        Ok(Some(Extrinsics { r, t: [m[3], m[7], m[11]] }))
+    }
+}
+
 /// The configuration file as read, before checking.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -256,7 +420,9 @@ pub struct RawConfig {
     pub run: RawRun,
     /// Hazard stage (`[hazard]`, `[hazard.shapes]`, `[hazard.ssm]`; see
     /// [`crate::hazard::HazardSettings`]).
-    pub hazard: HazardSettings,
+    pub hazard: RawHazard,
+    /// The tracker's camera → cell transform (`[tracker]`).
+    pub tracker: RawTracker,
 }
 
 impl Default for RawConfig {
@@ -273,7 +439,8 @@ impl Default for RawConfig {
             log: RawLog::default(),
             predictor: RawPredictor::default(),
             run: RawRun::default(),
-            hazard: HazardSettings::default(),
+            hazard: RawHazard::default(),
+            tracker: RawTracker::default(),
         }
     }
 }
@@ -378,41 +545,65 @@ pub struct Overrides {
     pub rehearse: Option<bool>,
 }
 
-/// Checked settings of the sidecar.
+/// Checked `[services]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Services {
+    /// Service names (valid, distinct).
+    pub names: ServiceNames,
+    /// Publish a `Prediction` per frame.
+    pub publish_prediction: bool,
+}
+
+/// Checked `[watchdog]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Watchdog {
+    /// No pose frame of a person for longer than this → STOP with `POSE_STALE`.
+    pub pose: Duration,
+    /// No robot state for longer than this → STOP with `ROBOT_STATE_STALE`.
+    pub robot: Duration,
+    /// Longest gap between two `HazardFlags` of one person.
+    pub heartbeat_period: Duration,
+    /// A silent person's slot is freed after this.
+    pub person_forget: Duration,
+}
+
+/// Checked `[log]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LogSettings {
+    /// Counter log interval.
+    pub stats_interval: Duration,
+}
+
+/// Checked settings of the sidecar: the top-level keys and one checked type per section.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     /// Model file.
     pub model_path: PathBuf,
     /// Robot model file.
     pub robot_path: PathBuf,
-    /// Most people tracked at once (≥ 1).
+    /// Most people tracked at once (1 ..= [`MAX_PEOPLE`]).
     pub max_people: usize,
     /// Per-frame compute budget.
     pub frame_budget: Duration,
     /// PM QoS CPU wake-up latency to hold while running, µs (`None`: no request).
     pub cpu_latency_us: Option<u32>,
-    /// Service names (valid, distinct).
-    pub services: ServiceNames,
-    /// Publish a `Prediction` per frame.
-    pub publish_prediction: bool,
-    /// Queue capacities.
+    /// `[services]`.
+    pub services: Services,
+    /// `[ipc]`: queue capacities.
     pub capacities: Capacities,
-    /// Pose watchdog.
-    pub pose_watchdog: Duration,
-    /// Robot-state watchdog.
-    pub robot_watchdog: Duration,
-    /// Longest gap between two `HazardFlags` of one person.
-    pub heartbeat_period: Duration,
-    /// A silent person's slot is freed after this.
-    pub person_forget: Duration,
-    /// Counter log interval.
-    pub stats_interval: Duration,
-    /// The forecaster.
+    /// `[watchdog]`.
+    pub watchdog: Watchdog,
+    /// `[log]`.
+    pub log: LogSettings,
+    /// `[predictor]`: the forecaster.
     pub predictor_method: crate::predict::PredictorMethod,
-    /// Hazard-stage settings (checked).
+    /// `[hazard]`: hazard-stage settings (checked).
     pub hazard: HazardSettings,
-    /// How the loop waits for pose frames.
+    /// `[run]`: how the loop waits for pose frames.
     pub wake: WakeSettings,
+    /// `[tracker] extrinsics`: applied to every incoming frame (`None`: frames are in the cell
+    /// frame already).
+    pub extrinsics: Option<Extrinsics>,
 }
 
 fn invalid(key: &'static str, value: impl ToString, expected: impl ToString) -> ConfigError {
@@ -453,94 +644,31 @@ impl RawConfig {
 
     /// Applies command-line overrides (flags win over the file).
     pub fn apply(&mut self, o: &Overrides) {
-        if let Some(v) = &o.model {
-            self.model = v.clone();
-        }
-        if let Some(v) = &o.robot {
-            self.robot = v.clone();
-        }
-        if let Some(v) = o.max_people {
-            self.max_people = v;
-        }
-        if let Some(v) = o.frame_budget_us {
-            self.frame_budget_us = v;
-        }
+        set(&mut self.model, &o.model);
+        set(&mut self.robot, &o.robot);
+        set(&mut self.max_people, &o.max_people);
+        set(&mut self.frame_budget_us, &o.frame_budget_us);
         if let Some(v) = o.cpu_latency_us {
             self.cpu_latency_us = Some(v);
         }
-        if let Some(p) = &o.service_prefix {
-            let n = ServiceNames::with_prefix(p);
-            self.services.pose = n.pose;
-            self.services.robot = n.robot;
-            self.services.hazard = n.hazard;
-            self.services.prediction = n.prediction;
-        }
-        if let Some(v) = &o.pose_service {
-            self.services.pose = v.clone();
-        }
-        if let Some(v) = &o.robot_service {
-            self.services.robot = v.clone();
-        }
-        if let Some(v) = &o.hazard_service {
-            self.services.hazard = v.clone();
-        }
-        if let Some(v) = &o.prediction_service {
-            self.services.prediction = v.clone();
-        }
-        if let Some(v) = o.publish_prediction {
-            self.services.publish_prediction = v;
-        }
-        if let Some(v) = o.pose_buffer {
-            self.ipc.pose_buffer = v;
-        }
-        if let Some(v) = o.hazard_buffer {
-            self.ipc.hazard_buffer = v;
-        }
-        if let Some(v) = o.pose_backpressure_ms {
-            self.ipc.pose_backpressure_ms = v;
-        }
-        if let Some(v) = o.max_trackers {
-            self.ipc.max_trackers = v;
-        }
-        if let Some(v) = o.pose_watchdog_ms {
-            self.watchdog.pose_ms = v;
-        }
-        if let Some(v) = o.robot_watchdog_ms {
-            self.watchdog.robot_ms = v;
-        }
-        if let Some(v) = o.heartbeat_hz {
-            self.watchdog.heartbeat_hz = v;
-        }
-        if let Some(v) = o.person_forget_s {
-            self.watchdog.person_forget_s = v;
-        }
-        if let Some(v) = o.stats_interval_s {
-            self.log.stats_interval_s = v;
-        }
-        if let Some(v) = o.predictor_method {
-            self.predictor.method = v;
-        }
-        if let Some(v) = o.speed_law {
-            self.hazard.speed_law = v;
-        }
-        if let Some(v) = o.anticipate {
-            self.hazard.anticipate = v;
-        }
-        if let Some(v) = o.human_speed {
-            self.hazard.ssm.human_speed = v;
-        }
-        if let Some(v) = o.wake {
-            self.run.wake = v;
-        }
-        if let Some(v) = o.wake_lead_us {
-            self.run.wake_lead_us = v;
-        }
-        if let Some(v) = o.spin_us {
-            self.run.spin_us = v;
-        }
-        if let Some(v) = o.rehearse {
-            self.run.rehearse = v;
-        }
+        self.services.apply(o);
+        set(&mut self.ipc.pose_buffer, &o.pose_buffer);
+        set(&mut self.ipc.hazard_buffer, &o.hazard_buffer);
+        set(&mut self.ipc.pose_backpressure_ms, &o.pose_backpressure_ms);
+        set(&mut self.ipc.max_trackers, &o.max_trackers);
+        set(&mut self.watchdog.pose_ms, &o.pose_watchdog_ms);
+        set(&mut self.watchdog.robot_ms, &o.robot_watchdog_ms);
+        set(&mut self.watchdog.heartbeat_hz, &o.heartbeat_hz);
+        set(&mut self.watchdog.person_forget_s, &o.person_forget_s);
+        set(&mut self.log.stats_interval_s, &o.stats_interval_s);
+        set(&mut self.predictor.method, &o.predictor_method);
+        set(&mut self.hazard.speed_law, &o.speed_law);
+        set(&mut self.hazard.anticipate, &o.anticipate);
+        set(&mut self.hazard.ssm.human_speed, &o.human_speed);
+        set(&mut self.run.wake, &o.wake);
+        set(&mut self.run.wake_lead_us, &o.wake_lead_us);
+        set(&mut self.run.spin_us, &o.spin_us);
+        set(&mut self.run.rehearse, &o.rehearse);
     }
 
     /// Checks every value and builds [`Settings`].
@@ -554,25 +682,81 @@ impl RawConfig {
         if self.robot.as_os_str().is_empty() {
             return Err(invalid("robot", "\"\"", "expected a robot model file path"));
         }
-        let max_people = int_in("max_people", self.max_people, 1, crate::pipeline::MAX_PEOPLE as u64)? as usize;
+        let max_people = int_in("max_people", self.max_people, 1, MAX_PEOPLE as u64)? as usize;
         let frame_budget_us = int_in("frame_budget_us", self.frame_budget_us, 10, 1_000_000)?;
         let cpu_latency_us = match self.cpu_latency_us {
             None => None,
             Some(v) => Some(int_in("cpu_latency_us", v, 0, u64::from(crate::pmqos::MAX_CPU_LATENCY_US))? as u32),
         };
+        Ok(Settings {
+            model_path: self.model.clone(),
+            robot_path: self.robot.clone(),
+            max_people,
+            frame_budget: Duration::from_micros(frame_budget_us),
+            cpu_latency_us,
+            services: self.services.check()?,
+            capacities: self.ipc.check()?,
+            watchdog: self.watchdog.check()?,
+            log: self.log.check()?,
+            predictor_method: self.predictor.check(),
+            hazard: self.hazard_with_residual()?,
+            wake: self.run.check()?,
+            extrinsics: self.tracker.check()?,
+        })
+    }
 
-        let s = &self.services;
-        let names = ServiceNames {
-            pose: s.pose.clone(),
-            robot: s.robot.clone(),
-            hazard: s.hazard.clone(),
-            prediction: s.prediction.clone(),
-        };
+    /// `[hazard]` checked, its Z_d (`ssm.human_uncertainty_m`) raised to the calibration's
+    /// residual when that is larger (with a warning), never lowered.
+    fn hazard_with_residual(&self) -> Result<HazardSettings, ConfigError> {
+        let mut hazard =
+            self.hazard.check().map_err(|e| invalid("hazard", e.to_string(), "see the [hazard] keys in docs/sidecar.md"))?;
+        if let Some(rms) = self.tracker.residual_rms_m
+            && rms.is_finite()
+            && rms > hazard.ssm.human_uncertainty_m
+        {
+            tracing::warn!(
+                residual_rms_m = rms,
+                configured_z_d_m = hazard.ssm.human_uncertainty_m,
+                "the tracker calibration's residual exceeds the configured Z_d (hazard.ssm.human_uncertainty_m): \
+                 Z_d raised to the residual"
+            );
+            hazard.ssm.human_uncertainty_m = rms;
+        }
+        Ok(hazard)
+    }
+}
+
+/// `*key = flag` when the flag was given.
+fn set<T: Clone>(key: &mut T, flag: &Option<T>) {
+    if let Some(v) = flag {
+        *key = v.clone();
+    }
+}
+
+impl RawServices {
+    /// The prefix first (all four names), then the single-name flags.
+    fn apply(&mut self, o: &Overrides) {
+        if let Some(p) = &o.service_prefix {
+            let n = ServiceNames::with_prefix(p);
+            (self.pose, self.robot, self.hazard, self.prediction) = (n.pose, n.robot, n.hazard, n.prediction);
+        }
+        set(&mut self.pose, &o.pose_service);
+        set(&mut self.robot, &o.robot_service);
+        set(&mut self.hazard, &o.hazard_service);
+        set(&mut self.prediction, &o.prediction_service);
+        set(&mut self.publish_prediction, &o.publish_prediction);
+    }
+
+    /// Checks the names (1..=200 characters, valid iceoryx2 names, all four distinct).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<Services, ConfigError> {
         let keyed: [(&'static str, &str); 4] = [
-            ("services.pose", &s.pose),
-            ("services.robot", &s.robot),
-            ("services.hazard", &s.hazard),
-            ("services.prediction", &s.prediction),
+            ("services.pose", &self.pose),
+            ("services.robot", &self.robot),
+            ("services.hazard", &self.hazard),
+            ("services.prediction", &self.prediction),
         ];
         for (i, (key, name)) in keyed.iter().enumerate() {
             if name.is_empty() || name.len() > 200 {
@@ -585,55 +769,83 @@ impl RawConfig {
                 return Err(invalid(key, format!("{name:?}"), format!("must differ from `{other}`")));
             }
         }
+        let names = ServiceNames {
+            pose: self.pose.clone(),
+            robot: self.robot.clone(),
+            hazard: self.hazard.clone(),
+            prediction: self.prediction.clone(),
+        };
+        Ok(Services { names, publish_prediction: self.publish_prediction })
+    }
+}
 
-        let pose_buffer = int_in("ipc.pose_buffer", self.ipc.pose_buffer, 1, 4096)? as usize;
-        let hazard_buffer = int_in("ipc.hazard_buffer", self.ipc.hazard_buffer, 1, 4096)? as usize;
-        let backpressure = int_in("ipc.pose_backpressure_ms", self.ipc.pose_backpressure_ms, 0, 10_000)?;
-        let max_trackers = int_in("ipc.max_trackers", self.ipc.max_trackers, 1, 16)? as usize;
-        let capacities = Capacities {
-            pose_buffer,
-            hazard_buffer,
-            max_trackers,
+impl RawIpc {
+    /// Checks the queue sizes and bounds.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<Capacities, ConfigError> {
+        let backpressure = int_in("ipc.pose_backpressure_ms", self.pose_backpressure_ms, 0, 10_000)?;
+        Ok(Capacities {
+            pose_buffer: int_in("ipc.pose_buffer", self.pose_buffer, 1, 4096)? as usize,
+            hazard_buffer: int_in("ipc.hazard_buffer", self.hazard_buffer, 1, 4096)? as usize,
+            max_trackers: int_in("ipc.max_trackers", self.max_trackers, 1, 16)? as usize,
             pose_backpressure: Duration::from_millis(backpressure),
             ..Capacities::default()
-        };
+        })
+    }
+}
 
-        let w = &self.watchdog;
-        let pose_ms = int_in("watchdog.pose_ms", w.pose_ms, 10, 10_000)?;
-        let robot_ms = int_in("watchdog.robot_ms", w.robot_ms, 10, 10_000)?;
-        let hz = float_in("watchdog.heartbeat_hz", w.heartbeat_hz, 1.0, 1000.0)?;
-        let forget_min = pose_ms as f64 / 1000.0;
-        let forget = float_in("watchdog.person_forget_s", w.person_forget_s, forget_min, 86_400.0)?;
-        let stats = float_in("log.stats_interval_s", self.log.stats_interval_s, 0.1, 86_400.0)?;
-        let lead = int_in("run.wake_lead_us", self.run.wake_lead_us, 0, 10_000)?;
-        let spin = int_in("run.spin_us", self.run.spin_us, 0, 10_000)?;
-        let wake = WakeSettings {
-            mode: self.run.wake,
-            lead: Duration::from_micros(lead),
-            spin: Duration::from_micros(spin),
-            rehearse: self.run.rehearse && self.run.wake == WakeMode::SpinBeforeFrame,
-        };
-        if let Err(e) = self.hazard.validate() {
-            return Err(invalid("hazard", e.to_string(), "see the [hazard] keys in the README"));
-        }
-
-        Ok(Settings {
-            model_path: self.model.clone(),
-            robot_path: self.robot.clone(),
-            max_people,
-            frame_budget: Duration::from_micros(frame_budget_us),
-            cpu_latency_us,
-            services: names,
-            publish_prediction: s.publish_prediction,
-            capacities,
-            pose_watchdog: Duration::from_millis(pose_ms),
-            robot_watchdog: Duration::from_millis(robot_ms),
+impl RawWatchdog {
+    /// Checks the timers (the forget time at least the pose watchdog).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<Watchdog, ConfigError> {
+        let pose_ms = int_in("watchdog.pose_ms", self.pose_ms, 10, 10_000)?;
+        let robot_ms = int_in("watchdog.robot_ms", self.robot_ms, 10, 10_000)?;
+        let hz = float_in("watchdog.heartbeat_hz", self.heartbeat_hz, 1.0, 1000.0)?;
+        let forget = float_in("watchdog.person_forget_s", self.person_forget_s, pose_ms as f64 / 1000.0, 86_400.0)?;
+        Ok(Watchdog {
+            pose: Duration::from_millis(pose_ms),
+            robot: Duration::from_millis(robot_ms),
             heartbeat_period: Duration::from_secs_f64(1.0 / hz),
             person_forget: Duration::from_secs_f64(forget),
-            stats_interval: Duration::from_secs_f64(stats),
-            predictor_method: self.predictor.method,
-            hazard: self.hazard.clone(),
-            wake,
+        })
+    }
+}
+
+impl RawLog {
+    /// Checks the interval.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<LogSettings, ConfigError> {
+        let stats = float_in("log.stats_interval_s", self.stats_interval_s, 0.1, 86_400.0)?;
+        Ok(LogSettings { stats_interval: Duration::from_secs_f64(stats) })
+    }
+}
+
+impl RawPredictor {
+    /// The method (every value the parser accepts is valid).
+    pub fn check(&self) -> crate::predict::PredictorMethod {
+        self.method
+    }
+}
+
+impl RawRun {
+    /// Checks the wait's times; rehearsal only with `spin-before-frame`.
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`] naming the key.
+    pub fn check(&self) -> Result<WakeSettings, ConfigError> {
+        let lead = int_in("run.wake_lead_us", self.wake_lead_us, 0, 10_000)?;
+        let spin = int_in("run.spin_us", self.spin_us, 0, 10_000)?;
+        Ok(WakeSettings {
+            mode: self.wake,
+            lead: Duration::from_micros(lead),
+            spin: Duration::from_micros(spin),
+            rehearse: self.rehearse && self.wake == WakeMode::SpinBeforeFrame,
         })
     }
 }
@@ -648,9 +860,9 @@ mod tests {
         assert_eq!(raw, RawConfig::default());
         let s = raw.validate().expect("defaults valid");
         assert_eq!(s.max_people, 4);
-        assert_eq!(s.pose_watchdog, Duration::from_millis(200));
-        assert_eq!(s.heartbeat_period, Duration::from_millis(50));
-        assert_eq!(s.services.hazard, "forewarn/hazard");
+        assert_eq!(s.watchdog.pose, Duration::from_millis(200));
+        assert_eq!(s.watchdog.heartbeat_period, Duration::from_millis(50));
+        assert_eq!(s.services.names.hazard, "forewarn/hazard");
     }
 
     #[test]
@@ -675,6 +887,50 @@ mod tests {
             }
             other => panic!("expected Invalid(hazard), got {other:?}"),
         }
+    }
+
+    #[test]
+    fn the_hazard_section_parses_with_defaults_and_rejects_unknown_keys() {
+        let raw: RawHazard = toml::from_str("clearance_m = 0.01\n[ssm]\nreaction_time_s = 0.2\n").unwrap();
+        let s = raw.check().expect("valid");
+        assert_eq!((s.clearance_m, s.ssm.reaction_time_s, s.slow_margin_m), (0.01, 0.2, 0.2));
+        assert!(toml::from_str::<RawHazard>("bogus = 1").unwrap_err().to_string().contains("bogus"));
+        assert!(toml::from_str::<RawHazard>("[shapes]\nzz = 1").unwrap_err().to_string().contains("zz"));
+        assert_eq!(RawHazard::default().check().expect("defaults"), HazardSettings::default());
+    }
+
+    #[test]
+    fn tracker_extrinsics_are_checked_and_the_residual_only_raises_z_d() {
+        let c = 0.6f64.cos();
+        let sn = 0.6f64.sin();
+        let text = format!(
+            "[tracker]\nextrinsics = [{c}, {}, 0.0, 0.5,  {sn}, {c}, 0.0, -1.0,  0.0, 0.0, 1.0, 0.25,  0.0, 0.0, 0.0, 1.0]\nresidual_rms_m = 0.05\n",
+            -sn
+        );
+        let s = RawConfig::from_toml_str(&text, "<t>").unwrap().validate().expect("valid");
+        let x = s.extrinsics.expect("extrinsics");
+        let p = x.apply([1.0, 0.0, 0.0]);
+        assert!((p[0] - (c as f32 + 0.5)).abs() < 1e-6 && (p[1] - (sn as f32 - 1.0)).abs() < 1e-6 && (p[2] - 0.25).abs() < 1e-6);
+        assert_eq!(s.hazard.ssm.human_uncertainty_m, 0.05, "the residual above Z_d raises it");
+        let low = RawConfig::from_toml_str("[tracker]\nresidual_rms_m = 0.001\n", "<t>").unwrap().validate().unwrap();
+        assert_eq!(low.hazard.ssm.human_uncertainty_m, HazardSettings::default().ssm.human_uncertainty_m, "never lowered");
+        assert_eq!(RawConfig::default().validate().unwrap().extrinsics, None);
+        for (bad, why) in [
+            ("[2.0, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 0, 1]", "scale"),
+            ("[-1.0, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 0, 1]", "reflection"),
+            ("[1.0, 0, 0, 0,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 1, 1]", "last row"),
+            ("[1.0, 0, 0, nan,  0, 1, 0, 0,  0, 0, 1, 0,  0, 0, 0, 1]", "finite"),
+        ] {
+            let raw = RawConfig::from_toml_str(&format!("[tracker]\nextrinsics = {bad}\n"), "<t>").unwrap();
+            match raw.validate() {
+                Err(ConfigError::Invalid { key, expected, .. }) => {
+                    assert_eq!(key, "tracker.extrinsics");
+                    assert!(expected.contains(why), "{why}: {expected}");
+                }
+                other => panic!("{bad}: expected Invalid(tracker.extrinsics), got {other:?}"),
+            }
+        }
+        assert!(RawConfig::from_toml_str("[tracker]\nextrinsics = [1.0, 0.0]\n", "<t>").is_err(), "16 numbers");
     }
 
     #[test]
@@ -731,11 +987,11 @@ mod tests {
         raw.apply(&o);
         let s = raw.validate().expect("valid");
         assert_eq!(s.max_people, 8);
-        assert_eq!(s.pose_watchdog, Duration::from_millis(300));
-        assert_eq!(s.services.pose, "cell7/pose");
-        assert_eq!(s.services.hazard, "cell7/flags");
-        assert_eq!(s.heartbeat_period, Duration::from_millis(20));
-        assert!(!s.publish_prediction);
+        assert_eq!(s.watchdog.pose, Duration::from_millis(300));
+        assert_eq!(s.services.names.pose, "cell7/pose");
+        assert_eq!(s.services.names.hazard, "cell7/flags");
+        assert_eq!(s.watchdog.heartbeat_period, Duration::from_millis(20));
+        assert!(!s.services.publish_prediction);
         // No PM QoS request unless asked for, in the file or by flag.
         assert_eq!(s.cpu_latency_us, None);
         assert_eq!(
