@@ -883,23 +883,18 @@ impl HazardEngine {
     fn separation_stage(&mut self, f: &Forecast, steps: usize, dt: f64, trust: &Trust, reasons: u32, now_ns: u64) -> Separation {
         let nl = self.model.n_links();
         let taper = self.settings.taper_tol_m;
-        let mut out =
-            Separation { level: Level::Clear, scale: 1.0, reasons: 0, links: 0, limbs: 0, min_sep: 0.0, s_p: f64::INFINITY };
+        let mut out = Separation::clear();
         let Some(cur) = self.shapes.slots().first().copied() else {
             // No slot at all cannot happen (build always makes slot 0); fail safe.
-            out.reasons |= reason::GEOMETRY_FAILURE;
-            out.level = Level::Stop;
-            out.scale = 0.0;
-            return out;
+            return Separation { level: Level::Stop, scale: 0.0, reasons: reason::GEOMETRY_FAILURE, ..Separation::clear() };
         };
         let ssm = &self.settings.ssm;
         let t_rs = ssm.reaction_time_s + self.robot.t_s;
         let v_fc = forecast_speed(f, steps, dt, t_rs);
         let monitored = ssm.human_speed == HumanSpeedRule::Predicted;
         let v_meas = measured_speed(v_fc, trust, monitored);
-        let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
-        let ssm = &self.settings.ssm;
         let (near, launch) = hand_launch_zone(ssm, trust, monitored);
+        let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
         let prune = Prune { active: trust.active, near, launch, union_t, f_up, v_meas, degraded, horizon };
@@ -908,26 +903,7 @@ impl HazardEngine {
         self.law.t_next = trust.t_det;
         let ld = self.link_distances(&cur, &prune);
         if self.settings.speed_law == SpeedLaw::Continuous {
-            let zone = launch.map(|_| self.launch_zone());
-            let window = self.law.longest_window_s(&self.model);
-            let launch = launch.is_some();
-            let reach = self.reach_model(trust, degraded);
-            let ctx = LawCtx {
-                v_fc,
-                v_meas,
-                monitored,
-                f_rest,
-                f_up,
-                launch,
-                zone,
-                window,
-                reach,
-                degraded,
-                horizon,
-                steps,
-                dt,
-                now_ns,
-            };
+            let ctx = self.law_ctx(trust, &prune, (v_fc, monitored, f_rest), (steps, dt, now_ns));
             self.continuous_links(f, &cur, trust, &ctx, &ld, &mut out);
             return out;
         }
@@ -1001,6 +977,28 @@ impl HazardEngine {
         };
         let (t_s, theta) = self.grid.at_one();
         speed_law::protective_at(&self.law, &link, 1.0, t_s, theta).s_p
+    }
+
+    /// What the continuous law's link loop takes over from the separation stage: the pruning's
+    /// terms, the forecast's speed and floor, the zone, the law's window and the reachable rule.
+    fn law_ctx(&self, trust: &Trust, p: &Prune, fc: (f64, bool, f64), at: (usize, f64, u64)) -> LawCtx {
+        let ((v_fc, monitored, f_rest), (steps, dt, now_ns)) = (fc, at);
+        LawCtx {
+            v_fc,
+            v_meas: p.v_meas,
+            monitored,
+            f_rest,
+            f_up: p.f_up,
+            launch: p.launch.is_some(),
+            zone: p.launch.map(|_| self.launch_zone()),
+            window: self.law.longest_window_s(&self.model),
+            reach: self.reach_model(trust, p.degraded),
+            degraded: p.degraded,
+            horizon: p.horizon,
+            steps,
+            dt,
+            now_ns,
+        }
     }
 
     /// The reachable rule's human model ([`speed_law::Reach`]) for this evaluation: with
@@ -1688,6 +1686,13 @@ struct Separation {
     limbs: u32,
     min_sep: f64,
     s_p: f64,
+}
+
+impl Separation {
+    /// Nothing found yet: CLEAR at full speed, no link, S_p unbounded.
+    fn clear() -> Self {
+        Separation { level: Level::Clear, scale: 1.0, reasons: 0, links: 0, limbs: 0, min_sep: 0.0, s_p: f64::INFINITY }
+    }
 }
 
 /// Copies a validated robot state's current joints and its plan (waypoints after now, at most
