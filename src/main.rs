@@ -57,6 +57,12 @@ enum Command {
     Convert(cli::convert::Args),
     /// Fit the tracker's camera → cell transform from measured point pairs (CSV).
     Calibrate(cli::calibrate::Args),
+    /// Bridge the sidecar's services to zenoh: pose in from remote trackers, flags out to remote monitors.
+    #[cfg(feature = "bridge")]
+    Bridge(cli::bridge::Args),
+    /// Watch a remote cell's flags, bridge status and liveliness through its zenoh bridge.
+    #[cfg(feature = "bridge")]
+    BridgeMonitor(cli::bridge::MonitorArgs),
 }
 
 fn main() -> ExitCode {
@@ -92,6 +98,10 @@ fn main() -> ExitCode {
         Command::InspectRecording(a) => cli::inspect_recording::run(a),
         Command::Convert(a) => cli::convert::run(a),
         Command::Calibrate(a) => cli::calibrate::run(a),
+        #[cfg(feature = "bridge")]
+        Command::Bridge(a) => cli::bridge::run(a),
+        #[cfg(feature = "bridge")]
+        Command::BridgeMonitor(a) => cli::bridge::monitor(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -34,6 +34,30 @@ pub enum Pacing {
     FlatOut,
 }
 
+/// `--transport`: the tool's transports, and the zenoh bridge with the feature `bridge`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TransportArg {
+    /// iceoryx2 publish-subscribe over shared memory.
+    Iceoryx2,
+    /// Unix-domain datagram sockets.
+    UnixSocket,
+    /// Through the zenoh bridge over loopback, against iceoryx2 in the same run.
+    #[cfg(feature = "bridge")]
+    Zenoh,
+}
+
+impl TransportArg {
+    /// The three-process tool's transport (`None` for the bridge).
+    fn plain(self) -> Option<Transport> {
+        match self {
+            TransportArg::Iceoryx2 => Some(Transport::Iceoryx2),
+            TransportArg::UnixSocket => Some(Transport::UnixSocket),
+            #[cfg(feature = "bridge")]
+            TransportArg::Zenoh => None,
+        }
+    }
+}
+
 /// Role of a spawned helper process (internal).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Role {
@@ -57,9 +81,10 @@ polling; paced at --rate and flat out.\n\nExamples:\n  forewarn latency\n  forew
 --wake event --pacing paced --duration 600 --json soak.json\n  forewarn latency --load 1 --json out/latency.json --picture out/latency.png"
 )]
 pub struct Args {
-    /// Transports to measure (repeatable).
+    /// Transports to measure (repeatable). `zenoh` (feature `bridge`): pose → flags through
+    /// `forewarn bridge` over loopback against the iceoryx2 path, same run (docs/latency.md).
     #[arg(long, value_enum, num_args = 1.., default_values = ["iceoryx2", "unix-socket"])]
-    pub transport: Vec<Transport>,
+    pub transport: Vec<TransportArg>,
     /// Wake-ups to measure (repeatable).
     #[arg(long, value_enum, num_args = 1.., default_values = ["event", "busy"])]
     pub wake: Vec<Wake>,
@@ -149,6 +174,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.frames <= args.warmup || args.flat_frames <= args.warmup {
         bail!("--frames ({}) and --flat-frames ({}) must exceed --warmup ({})", args.frames, args.flat_frames, args.warmup);
     }
+    #[cfg(feature = "bridge")]
+    if args.transport.contains(&TransportArg::Zenoh) {
+        return super::bridge::latency(args.rate, args.frames, args.warmup, args.json.as_deref());
+    }
     // Held for the whole run (system-wide: the helpers and `forewarn run` see it too).
     let _cpu_latency = args.cpu_latency_us.map(forewarn::pmqos::CpuLatencyRequest::hold).transpose()?;
     if let Some(n) = args.restart {
@@ -174,7 +203,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     let result = (|| -> anyhow::Result<()> {
         for &pacing in &args.pacing {
-            for &transport in &args.transport {
+            for transport in args.transport.iter().filter_map(|t| t.plain()) {
                 for &wake in &args.wake {
                     if transport == Transport::UnixSocket && wake == Wake::Hybrid {
                         eprintln!("skipping uds/hybrid (hybrid wake-up is implemented for iceoryx2 only)");

@@ -1,6 +1,8 @@
 //! One file per subcommand. The tool subcommands (demo, eval, fit, cell, latency,
 //! inspect-recording) need the cargo feature `tools` (default on); without it each is a stub
-//! that says so ([`no_tools`]).
+//! that says so ([`no_tools`]). `bridge` and `bridge-monitor` need the feature `bridge`.
+#[cfg(feature = "bridge")]
+pub mod bridge;
 pub mod calibrate;
 #[cfg(feature = "tools")]
 pub mod cell;
