@@ -15,8 +15,8 @@
 //!
 //! # Fail-safe
 //! The bridge never makes up a frame: a lost link, a stalled source, a refused frame or a
-//! clock jump are **silence** on the local pose service, which the sidecar answers with `STOP`
-//! + `pose_stale` within its pose watchdog. A bridge that dies is silence too, and its
+//! clock jump are **silence** on the local pose service, which the sidecar answers with
+//! `STOP` and `pose_stale` within its pose watchdog. A bridge that dies is silence too, and its
 //! liveliness token disappears for remote monitors.
 
 use std::sync::Arc;

@@ -163,7 +163,7 @@ pub fn measure(spec: &LatencySpec) -> Result<LatencyReport, BridgeError> {
             Ipc::open("forewarn-latency-tracker", &ServiceNames::with_prefix(&prefix), &Capacities { max_trackers: 2, ..caps })?;
         let direct = ipc.pose_sender()?;
         let flags = ipc.hazard_receiver()?;
-        let session = zenoh::open(client(&[endpoint.clone()], &[])?).wait().map_err(zerr)?;
+        let session = zenoh::open(client(std::slice::from_ref(&endpoint), &[])?).wait().map_err(zerr)?;
         let publisher = session.declare_publisher(format!("{prefix}/pose")).express(true).wait().map_err(zerr)?;
         let answers = session.declare_subscriber(format!("{prefix}/hazard")).wait().map_err(zerr)?;
         let status = session.declare_subscriber(format!("{prefix}/bridge/status")).wait().map_err(zerr)?;

@@ -409,12 +409,12 @@ fn mutual_tls_admits_the_cells_certificates_only_and_monitors_send_no_pose() {
 
     let tracker = connect(&endpoint, &tls_client(&dir, "tracker"));
     let monitor = connect(&endpoint, &tls_client(&dir, "monitor"));
-    let outsider = zenoh::open(client(&[endpoint.clone()], &tls_client(&dir, "outsider")).expect("config")).wait();
+    let outsider = zenoh::open(client(std::slice::from_ref(&endpoint), &tls_client(&dir, "outsider")).expect("config")).wait();
     assert!(outsider.is_err(), "a certificate the cell's CA did not sign is refused");
     let no_cert = {
         let mut o = tls_client(&dir, "tracker");
         o.retain(|s| !s.contains("connect_certificate") && !s.contains("connect_private_key"));
-        zenoh::open(client(&[endpoint.clone()], &o).expect("config")).wait()
+        zenoh::open(client(std::slice::from_ref(&endpoint), &o).expect("config")).wait()
     };
     assert!(no_cert.is_err(), "a peer without a certificate is refused");
 
