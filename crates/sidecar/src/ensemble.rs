@@ -145,6 +145,31 @@ struct Member {
 }
 
 impl Member {
+    /// A member on its cycle's `frames` (`PAD` floats a frame), its phase map and position
+    /// table, with the fast matcher's band geometry narrowed to fit the cycle.
+    fn new(frames: Vec<f32>, map: Vec<u32>, table: Vec<f32>, table_rows: usize, phase: &PhaseSettings, tempo_lag: usize) -> Self {
+        let n = frames.len() / PAD;
+        let half = phase.band_half_width.min(n.saturating_sub(1) / 2).max(1);
+        let behind = phase.band_behind.min(2 * half);
+        let w = (2 * half + 1).min(n);
+        Member {
+            frames,
+            n,
+            map,
+            table,
+            table_rows,
+            band_start: 0,
+            band: BandRows::new(w),
+            half,
+            behind,
+            seeded: false,
+            phases: vec![0; tempo_lag + 1],
+            head: 0,
+            count: 0,
+            last: PhaseMatch::NONE,
+        }
+    }
+
     /// Position at fractional cycle frame `x ≥ 0`, continuing past the end into the next lap
     /// (flattened, `3j + v`): within the cycle linear between frames; past its end the next
     /// repetition, shifted by the lap `P(n − 1) − P(0)` so that the path stays continuous (at
@@ -408,21 +433,7 @@ impl Ensemble {
         let rate = model.rate_hz;
         let k = model.horizon;
         let tempo_lag = ((s.tempo_s * rate).round() as usize).max(1);
-        // every cycle's angles as padded f32 frames
-        let mut flat = [0.0f64; NUM_CHANNELS];
-        let mut pad = [0.0f32; PAD];
-        let frames: Vec<Vec<f32>> = cycles
-            .iter()
-            .map(|c| {
-                let mut v = Vec::with_capacity(c.len() * PAD);
-                for p in c.iter() {
-                    skeleton::flatten_angles(&skeleton::angles(p), &mut flat);
-                    to_padded(&flat, &mut pad);
-                    v.extend_from_slice(&pad);
-                }
-                v
-            })
-            .collect();
+        let frames = padded_angles(&cycles);
         // alignment resolution: at most 256 samples per cycle (bounded construction cost)
         let longest = cycles.iter().map(|c| c.len()).max().unwrap_or(1);
         let step = longest.div_ceil(256).max(1);
@@ -432,17 +443,8 @@ impl Ensemble {
             .zip(&idx)
             .map(|(f, ix)| ix.iter().flat_map(|&i| f[i * PAD..(i + 1) * PAD].iter().copied()).collect())
             .collect();
-        // the shared reference: the medoid cycle (least summed alignment cost to the others)
         let c = cycles.len();
-        let mut total = vec![0.0f64; c];
-        for a in 0..c {
-            for b in a + 1..c {
-                let d = align(&sampled[a], &sampled[b], None);
-                total[a] += d;
-                total[b] += d;
-            }
-        }
-        let medoid = (0..c).fold(0, |m, i| if total[i] < total[m] { i } else { m });
+        let medoid = medoid_of(&sampled);
         let n_ref = cycles[medoid].len();
         let ref_angles: Vec<Angles> = cycles[medoid].iter().map(skeleton::angles).collect();
         let mut ps = phase.clone();
@@ -461,70 +463,10 @@ impl Ensemble {
                 (0..n_ref as u32).collect()
             } else {
                 align(&sampled[medoid], &sampled[ci], Some(&mut path));
-                let si = &idx[medoid];
-                let mut sum = vec![0.0f64; si.len()];
-                let mut cnt = vec![0usize; si.len()];
-                for &(i, j) in &path {
-                    sum[i] += idx[ci][j] as f64;
-                    cnt[i] += 1;
-                }
-                let at: Vec<f64> = sum.iter().zip(&cnt).map(|(s, c)| s / (*c).max(1) as f64).collect();
-                (0..n_ref)
-                    .map(|p| {
-                        // sample interval holding p, linear inside it
-                        let i = si.partition_point(|&f| f <= p).saturating_sub(1);
-                        let i1 = (i + 1).min(si.len() - 1);
-                        let span = si[i1].saturating_sub(si[i]).max(1) as f64;
-                        let t = if i1 == i { 0.0 } else { (p - si[i]) as f64 / span };
-                        let m = at[i] + t * (at[i1] - at[i]);
-                        (m.round() as usize).min(n - 1) as u32
-                    })
-                    .collect()
+                phase_map(&path, &idx[medoid], &idx[ci], n_ref, n)
             };
-            let mut lap = [0.0; NUM_CHANNELS];
-            if let (Some(first), Some(last)) = (cyc.first(), cyc.last()) {
-                for (l, (b, a)) in lap.iter_mut().zip(last.as_flattened().iter().zip(first.as_flattened())) {
-                    *l = b - a;
-                }
-            }
-            // the position table: the cycle, then the next laps (period n − 1 frames: its
-            // last frame is the next lap's first), at most eight laps, then held
-            let period = n.saturating_sub(1);
-            let mut table = Vec::with_capacity(rows(n) * PAD);
-            for i in 0..rows(n) {
-                let (laps, f) = if period == 0 {
-                    (0, 0)
-                } else if i <= period {
-                    (0, i)
-                } else {
-                    let laps = (i - 1) / period;
-                    if laps > 8 { (8, period) } else { (laps, i - laps * period) }
-                };
-                let p = cyc[f.min(n - 1)].as_flattened();
-                for ch in 0..PAD {
-                    table.push(if ch < NUM_CHANNELS { (p[ch] + laps as f64 * lap[ch]) as f32 } else { 0.0 });
-                }
-            }
-            // the fast matcher's band geometry, narrowed to fit this cycle
-            let half = phase.band_half_width.min(n.saturating_sub(1) / 2).max(1);
-            let behind = phase.band_behind.min(2 * half);
-            let w = (2 * half + 1).min(n);
-            members.push(Member {
-                frames: frames[ci].clone(),
-                n,
-                map,
-                table,
-                table_rows: rows(n),
-                band_start: 0,
-                band: BandRows::new(w),
-                half,
-                behind,
-                seeded: false,
-                phases: vec![0; tempo_lag + 1],
-                head: 0,
-                count: 0,
-                last: PhaseMatch::NONE,
-            });
+            let table = position_table(cyc, rows(n));
+            members.push(Member::new(frames[ci].clone(), map, table, rows(n), phase, tempo_lag));
         }
         let tau = s.tau_s * rate;
         let gain = (1..=k).map(|h| tau * (1.0 - (-(h as f64) / tau).exp())).collect();
@@ -755,6 +697,92 @@ impl Ensemble {
             }
         }
     }
+}
+
+/// Every cycle's joint angles as padded f32 frames (`PAD` floats a frame).
+fn padded_angles(cycles: &[&Vec<Pose>]) -> Vec<Vec<f32>> {
+    let mut flat = [0.0f64; NUM_CHANNELS];
+    let mut pad = [0.0f32; PAD];
+    cycles
+        .iter()
+        .map(|c| {
+            let mut v = Vec::with_capacity(c.len() * PAD);
+            for p in c.iter() {
+                skeleton::flatten_angles(&skeleton::angles(p), &mut flat);
+                to_padded(&flat, &mut pad);
+                v.extend_from_slice(&pad);
+            }
+            v
+        })
+        .collect()
+}
+
+/// The shared reference: the medoid cycle (least summed alignment cost to the others).
+fn medoid_of(sampled: &[Vec<f32>]) -> usize {
+    let c = sampled.len();
+    let mut total = vec![0.0f64; c];
+    for a in 0..c {
+        for b in a + 1..c {
+            let d = align(&sampled[a], &sampled[b], None);
+            total[a] += d;
+            total[b] += d;
+        }
+    }
+    (0..c).fold(0, |m, i| if total[i] < total[m] { i } else { m })
+}
+
+/// The shared phase → a member's frame, from the alignment `path` of the medoid's samples
+/// (`si`, frame indices) to the member's (`mi`): the mean member frame per medoid sample,
+/// linear between samples, for each of the `n_ref` reference frames (at most `n − 1`).
+fn phase_map(path: &[(usize, usize)], si: &[usize], mi: &[usize], n_ref: usize, n: usize) -> Vec<u32> {
+    let mut sum = vec![0.0f64; si.len()];
+    let mut cnt = vec![0usize; si.len()];
+    for &(i, j) in path {
+        sum[i] += mi[j] as f64;
+        cnt[i] += 1;
+    }
+    let at: Vec<f64> = sum.iter().zip(&cnt).map(|(s, c)| s / (*c).max(1) as f64).collect();
+    (0..n_ref)
+        .map(|p| {
+            // sample interval holding p, linear inside it
+            let i = si.partition_point(|&f| f <= p).saturating_sub(1);
+            let i1 = (i + 1).min(si.len() - 1);
+            let span = si[i1].saturating_sub(si[i]).max(1) as f64;
+            let t = if i1 == i { 0.0 } else { (p - si[i]) as f64 / span };
+            let m = at[i] + t * (at[i1] - at[i]);
+            (m.round() as usize).min(n - 1) as u32
+        })
+        .collect()
+}
+
+/// A member's position table, `rows` padded f32 frames: the cycle, then the next laps (period
+/// n − 1 frames: its last frame is the next lap's first, each lap shifted by the cycle's
+/// last − first displacement), at most eight laps, then held.
+fn position_table(cyc: &[Pose], rows: usize) -> Vec<f32> {
+    let n = cyc.len();
+    let mut lap = [0.0; NUM_CHANNELS];
+    if let (Some(first), Some(last)) = (cyc.first(), cyc.last()) {
+        for (l, (b, a)) in lap.iter_mut().zip(last.as_flattened().iter().zip(first.as_flattened())) {
+            *l = b - a;
+        }
+    }
+    let period = n.saturating_sub(1);
+    let mut table = Vec::with_capacity(rows * PAD);
+    for i in 0..rows {
+        let (laps, f) = if period == 0 {
+            (0, 0)
+        } else if i <= period {
+            (0, i)
+        } else {
+            let laps = (i - 1) / period;
+            if laps > 8 { (8, period) } else { (laps, i - laps * period) }
+        };
+        let p = cyc[f.min(n - 1)].as_flattened();
+        for ch in 0..PAD {
+            table.push(if ch < NUM_CHANNELS { (p[ch] + laps as f64 * lap[ch]) as f32 } else { 0.0 });
+        }
+    }
+    table
 }
 
 #[cfg(test)]

@@ -433,6 +433,30 @@ fn dtw_block<const K: usize, A: Acc>(rows: [&[f32]; K], acc: &mut [A]) {
     }
 }
 
+/// The settings [`PhaseMatcher::for_reference`] refuses, for a reference of `n` frames.
+fn check_settings(s: &PhaseSettings, n: usize) -> Result<(), PhaseError> {
+    if s.coarse_step == 0 {
+        return Err(PhaseError::Setting { name: "coarse_step", value: 0.0, why: "≥ 1" });
+    }
+    if s.memory < 2 {
+        return Err(PhaseError::Setting { name: "memory", value: s.memory as f64, why: "≥ 2" });
+    }
+    if 2 * s.band_half_width + 1 > n {
+        return Err(PhaseError::Setting {
+            name: "band_half_width",
+            value: s.band_half_width as f64,
+            why: "2B + 1 must not exceed the reference length",
+        });
+    }
+    if !(s.poor_cost.is_finite() && s.poor_cost > 0.0) {
+        return Err(PhaseError::Setting { name: "poor_cost", value: s.poor_cost, why: "finite and > 0" });
+    }
+    if !(s.relocalize_ratio.is_finite() && s.relocalize_ratio > 0.0 && s.relocalize_ratio <= 1.0) {
+        return Err(PhaseError::Setting { name: "relocalize_ratio", value: s.relocalize_ratio, why: "in (0, 1]" });
+    }
+    Ok(())
+}
+
 /// The plain one-row-at-a-time recurrence (reference for the blocked version).
 #[cfg(test)]
 fn subsequence_dtw_rowwise<'a>(rows: impl Iterator<Item = &'a [f32]>, row_d: &mut [f32], row_p: &mut [f32]) -> usize {
@@ -778,25 +802,7 @@ impl PhaseMatcher {
             return Err(PhaseError::EmptyModel { reference: n, window });
         }
         let s = settings;
-        if s.coarse_step == 0 {
-            return Err(PhaseError::Setting { name: "coarse_step", value: 0.0, why: "≥ 1" });
-        }
-        if s.memory < 2 {
-            return Err(PhaseError::Setting { name: "memory", value: s.memory as f64, why: "≥ 2" });
-        }
-        if 2 * s.band_half_width + 1 > n {
-            return Err(PhaseError::Setting {
-                name: "band_half_width",
-                value: s.band_half_width as f64,
-                why: "2B + 1 must not exceed the reference length",
-            });
-        }
-        if !(s.poor_cost.is_finite() && s.poor_cost > 0.0) {
-            return Err(PhaseError::Setting { name: "poor_cost", value: s.poor_cost, why: "finite and > 0" });
-        }
-        if !(s.relocalize_ratio.is_finite() && s.relocalize_ratio > 0.0 && s.relocalize_ratio <= 1.0) {
-            return Err(PhaseError::Setting { name: "relocalize_ratio", value: s.relocalize_ratio, why: "in (0, 1]" });
-        }
+        check_settings(s, n)?;
         let ext_len = window + n;
         let mut ext = Vec::with_capacity(ext_len * PAD);
         let mut flat = [0.0f64; NUM_CHANNELS];

@@ -416,6 +416,53 @@ struct Parts {
     steps: Vec<f64>,
 }
 
+/// The stopping table's checks (rows rising in speed, time and every angle; the onset below the
+/// lowest row's time; full speed covered) for a robot of `n` joints, file `p`.
+fn check_stopping(s: &StoppingData, n: usize, p: &str) -> Result<(), RobotFileError> {
+    if s.category > 2 {
+        return Err(invalid(p, "stopping.category", s.category, "must be 0, 1 or 2"));
+    }
+    if s.rows.is_empty() {
+        return Err(invalid(p, "stopping.rows", 0, "need at least one row"));
+    }
+    let mut last = 0.0;
+    for (i, r) in s.rows.iter().enumerate() {
+        if !(r.speed_fraction.is_finite() && r.speed_fraction > last) {
+            return Err(invalid(p, format!("stopping.rows[{i}].speed_fraction"), r.speed_fraction, "must increase and be > 0"));
+        }
+        last = r.speed_fraction;
+        if !(r.time_s.is_finite() && r.time_s >= 0.0) {
+            return Err(invalid(p, format!("stopping.rows[{i}].time_s"), r.time_s, "must be >= 0"));
+        }
+        if i > 0 && r.time_s < s.rows[i - 1].time_s {
+            return Err(invalid(p, format!("stopping.rows[{i}].time_s"), r.time_s, "must not fall as the speed rises"));
+        }
+        if r.angle_rad.len() != n || r.angle_rad.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
+            return Err(invalid(
+                p,
+                format!("stopping.rows[{i}].angle_rad"),
+                format!("{:?}", r.angle_rad),
+                "need one finite angle >= 0 per joint",
+            ));
+        }
+        if i > 0 && r.angle_rad.iter().zip(&s.rows[i - 1].angle_rad).any(|(a, b)| a < b) {
+            return Err(invalid(
+                p,
+                format!("stopping.rows[{i}].angle_rad"),
+                format!("{:?}", r.angle_rad),
+                "no angle may fall as the speed rises",
+            ));
+        }
+    }
+    if !(s.onset_s.is_finite() && s.onset_s >= 0.0 && s.onset_s < s.rows[0].time_s.max(f64::MIN_POSITIVE)) {
+        return Err(invalid(p, "stopping.onset_s", s.onset_s, "must be >= 0 and below the lowest row's time"));
+    }
+    if last < 1.0 {
+        return Err(invalid(p, "stopping.rows[-1].speed_fraction", last, "the last row must cover full speed (>= 1.0)"));
+    }
+    Ok(())
+}
+
 fn invalid(path: &str, key: impl Into<String>, value: impl std::fmt::Display, reason: &str) -> RobotFileError {
     RobotFileError::Invalid { path: path.to_string(), key: key.into(), value: value.to_string(), reason: reason.to_string() }
 }
@@ -592,53 +639,7 @@ impl RobotModel {
                 return Err(invalid(p, format!("links[{i}].radius"), l.radius, "must be > 0"));
             }
         }
-        let s = &f.stopping;
-        if s.category > 2 {
-            return Err(invalid(p, "stopping.category", s.category, "must be 0, 1 or 2"));
-        }
-        if s.rows.is_empty() {
-            return Err(invalid(p, "stopping.rows", 0, "need at least one row"));
-        }
-        let mut last = 0.0;
-        for (i, r) in s.rows.iter().enumerate() {
-            if !(r.speed_fraction.is_finite() && r.speed_fraction > last) {
-                return Err(invalid(
-                    p,
-                    format!("stopping.rows[{i}].speed_fraction"),
-                    r.speed_fraction,
-                    "must increase and be > 0",
-                ));
-            }
-            last = r.speed_fraction;
-            if !(r.time_s.is_finite() && r.time_s >= 0.0) {
-                return Err(invalid(p, format!("stopping.rows[{i}].time_s"), r.time_s, "must be >= 0"));
-            }
-            if i > 0 && r.time_s < s.rows[i - 1].time_s {
-                return Err(invalid(p, format!("stopping.rows[{i}].time_s"), r.time_s, "must not fall as the speed rises"));
-            }
-            if r.angle_rad.len() != n || r.angle_rad.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
-                return Err(invalid(
-                    p,
-                    format!("stopping.rows[{i}].angle_rad"),
-                    format!("{:?}", r.angle_rad),
-                    "need one finite angle >= 0 per joint",
-                ));
-            }
-            if i > 0 && r.angle_rad.iter().zip(&s.rows[i - 1].angle_rad).any(|(a, b)| a < b) {
-                return Err(invalid(
-                    p,
-                    format!("stopping.rows[{i}].angle_rad"),
-                    format!("{:?}", r.angle_rad),
-                    "no angle may fall as the speed rises",
-                ));
-            }
-        }
-        if !(s.onset_s.is_finite() && s.onset_s >= 0.0 && s.onset_s < s.rows[0].time_s.max(f64::MIN_POSITIVE)) {
-            return Err(invalid(p, "stopping.onset_s", s.onset_s, "must be >= 0 and below the lowest row's time"));
-        }
-        if last < 1.0 {
-            return Err(invalid(p, "stopping.rows[-1].speed_fraction", last, "the last row must cover full speed (>= 1.0)"));
-        }
+        check_stopping(&f.stopping, n, p)?;
         let mut rho = [[0.0; MAX_JOINTS]; MAX_LINKS];
         for (li, l) in f.links.iter().enumerate() {
             let local = norm3(&l.p0).max(norm3(&l.p1));
