@@ -120,7 +120,7 @@ pub fn measure(spec: &LatencySpec) -> Result<LatencyReport, BridgeError> {
             let setup = || -> Result<_, String> {
                 let model = forewarn_sidecar::run::load_model(&settings.model_path).map_err(|e| e.to_string())?;
                 let pipeline = PipelineBuilder::new(&model).settings(&settings).build().map_err(|e| e.to_string())?;
-                let ipc = Ipc::open_sidecar("forewarn-latency-sidecar", &settings.services, &settings.capacities)
+                let ipc = Ipc::open_sidecar("forewarn-latency-sidecar", &settings.services.names, &settings.capacities)
                     .map_err(|e| e.to_string())?;
                 Ok((pipeline, ipc))
             };

@@ -59,7 +59,8 @@ fn sidecar(prefix: &str) -> Sidecar {
         std::thread::spawn(move || {
             let model = forewarn_sidecar::run::load_model(&settings.model_path).expect("model");
             let mut pipeline = PipelineBuilder::new(&model).settings(&settings).build().expect("pipeline");
-            let ipc = Ipc::open_sidecar("forewarn-bridge-test-sidecar", &settings.services, &settings.capacities).expect("ipc");
+            let ipc =
+                Ipc::open_sidecar("forewarn-bridge-test-sidecar", &settings.services.names, &settings.capacities).expect("ipc");
             ready_tx.send(()).expect("ready");
             forewarn_sidecar::run::serve(&ipc, &mut pipeline, &settings, Some(&stop)).expect("serve");
         })
