@@ -903,7 +903,8 @@ impl HazardEngine {
         self.law.t_next = trust.t_det;
         let ld = self.link_distances(&cur, &prune);
         if self.settings.speed_law == SpeedLaw::Continuous {
-            let ctx = self.law_ctx(trust, &prune, (v_fc, monitored, f_rest), (steps, dt, now_ns));
+            let all_seen = f.valid_joints == crate::wire::ALL_JOINTS_VALID;
+            let ctx = self.law_ctx(trust, &prune, (v_fc, monitored, f_rest, all_seen), (steps, dt, now_ns));
             self.continuous_links(f, &cur, trust, &ctx, &ld, &mut out);
             return out;
         }
@@ -981,8 +982,8 @@ impl HazardEngine {
 
     /// What the continuous law's link loop takes over from the separation stage: the pruning's
     /// terms, the forecast's speed and floor, the zone, the law's window and the reachable rule.
-    fn law_ctx(&self, trust: &Trust, p: &Prune, fc: (f64, bool, f64), at: (usize, f64, u64)) -> LawCtx {
-        let ((v_fc, monitored, f_rest), (steps, dt, now_ns)) = (fc, at);
+    fn law_ctx(&self, trust: &Trust, p: &Prune, fc: (f64, bool, f64, bool), at: (usize, f64, u64)) -> LawCtx {
+        let ((v_fc, monitored, f_rest, all_seen), (steps, dt, now_ns)) = (fc, at);
         LawCtx {
             v_fc,
             v_meas: p.v_meas,
@@ -992,7 +993,8 @@ impl HazardEngine {
             launch: p.launch.is_some(),
             zone: p.launch.map(|_| self.launch_zone()),
             window: self.law.longest_window_s(&self.model),
-            reach: self.reach_model(trust, p.degraded),
+            // a joint not observed has no measured speed: the reach only with every joint seen
+            reach: self.reach_model(trust, p.degraded || !all_seen),
             degraded: p.degraded,
             horizon: p.horizon,
             steps,
@@ -1003,7 +1005,7 @@ impl HazardEngine {
 
     /// The reachable rule's human model ([`speed_law::Reach`]) for this evaluation: with
     /// `ssm.reachable` on, the surprise monitor warm (its measured speeds come from real frame
-    /// intervals) and no input degraded; `None` (the speed rule) otherwise.
+    /// intervals), every joint observed and no input degraded; `None` (the speed rule) otherwise.
     fn reach_model(&self, trust: &Trust, degraded: bool) -> Option<Reach> {
         let ssm = &self.settings.ssm;
         (ssm.reachable && trust.check.warm && !degraded).then(|| Reach {
@@ -2642,6 +2644,25 @@ mod continuous_tests {
             }
         }
         assert!(more > 0, "the reach buys speed somewhere the speed rule slows");
+        // a joint not observed has no measured speed: the speed rule's answers exactly
+        let mut moving = 0;
+        for y0 in [-0.9, -0.7, -0.5] {
+            let mut ss = settings(HumanSpeedRule::Iso, false);
+            ss.ssm.human_speed_mps = 2.0;
+            let mut speed = HazardEngine::new(ur5e(), ss.clone()).unwrap();
+            ss.ssm.reachable = true;
+            let mut reach = HazardEngine::new(ur5e(), ss).unwrap();
+            for i in 0..20 {
+                let mut f = frame(i, y0, 0.0, 0.0, 0.01);
+                f.valid_joints &= !(1 << 9);
+                let (mut a, mut b) = (HazardFlags::default(), HazardFlags::default());
+                speed.evaluate(&f, Some(&robot_state(i, 0.9)), f.pose_stamp_ns, &mut a);
+                reach.evaluate(&f, Some(&robot_state(i, 0.9)), f.pose_stamp_ns, &mut b);
+                assert_eq!(answer(&a), answer(&b), "y0 {y0} frame {i}: a joint unseen");
+                moving += (answer(&a) > 0.0) as usize;
+            }
+        }
+        assert!(moving > 0, "the robot moves in some of those frames (the check is not all STOP)");
         // a person already coming at 2.5 m/s: the reach is the measured speed's, never less
         let r = speed_law::reach_distance(2.0, 2.5 + 0.1, 240.0, 0.5);
         assert!((r - 2.6 * 0.5).abs() < 1e-12);
