@@ -43,7 +43,9 @@
 //! robot, not a stop. With the predicted rule trusted, `S_h = min(v_h · (…), S_h,pred)`: the
 //! forecast's human term (over the law's longest window `T_r + Δ + T_s(F)`, so it bounds every
 //! `s`) can only lower the ISO rule's. Within the hand-launch zone `max(near, v_hand · (T_r + Δ
-//! + T_s(f_at)))` the human speed is at least `v_hand` and the forecast is not used.
+//! + T_s(f_at)))` the human speed is at least `v_hand` and the forecast is not used. With the
+//! reachable rule ([`Reach`]), `v_h · T` is the reach from the measured speed instead
+//! ([`reach_distance`]: never more, equal for a person already at `v_h`).
 //!
 //! The steady-state form (`r_hi = 0`: nothing to slow from) is what the anticipation uses
 //! ([`SteadyCurve`]): the largest speed the law allows at a separation the forecast says the
