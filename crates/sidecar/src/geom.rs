@@ -56,7 +56,7 @@
 //! `tests/it/geometry.rs`.
 //!
 //! # Not here, on purpose
-//! The contact truth of the evaluation ([`crate::eval::hazard_score`]) keeps its own capsule
+//! The contact truth of the evaluation (`forewarn_tools::eval::hazard_score`) keeps its own capsule
 //! and segment distance: it is the independent oracle the closed-loop figures rest on, so a
 //! bug here must not be able to hide there.
 

@@ -25,7 +25,7 @@
 //! Version 2 (2026-12-20) adds the recorded cycles and the ensemble's spread scale
 //! (`cycle_lengths`, `ensemble_sigma_scale` in the header). A version-1 file still loads, with no
 //! cycles: the seed's method runs on it, and the ensemble (the sidecar's default method) refuses
-//! it with a message that says how to refit ([`crate::predict::PredictorError::NoCycles`]).
+//! it with a message that says how to refit ([`crate::ensemble::EnsembleError::NoCycles`]).
 //!
 //! # Precision
 //! [`Precision::F32`] (the default) stores the per-model arrays as f32: a relative rounding of at

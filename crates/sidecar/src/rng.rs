@@ -2,11 +2,11 @@
 //! through [`rand`] (53 random bits per `f64`), normals by Box–Muller.
 //!
 //! Every seeded draw of the project goes through it — the synthetic generator
-//! ([`crate::synth`]), the sudden reach's onset ([`crate::synth::surprise`]), `forewarn cell`'s
+//! (`forewarn_tools::synth`), the sudden reach's onset (`forewarn_tools::synth::surprise`), `forewarn cell`'s
 //! per-scenario seeds, the test fixtures and the geometry tests — so that a seed means the same
 //! thing everywhere and the same seed gives the same numbers on every machine (ChaCha8 and
 //! `rand`'s `f64` conversion are platform-independent; the normals use only `ln`, `sqrt` and
-//! `sin_cos` of those draws). The fitter's factor starts ([`crate::fit`]) use ChaCha8 directly.
+//! `sin_cos` of those draws). The fitter's factor starts (`forewarn_tools::fit`) use ChaCha8 directly.
 //!
 //! Not on the per-frame path: nothing in the sidecar draws random numbers.
 

@@ -5,7 +5,7 @@
 //! TOML beside it ([`urdf`], `models/robots/*.urdf`) → [`RobotModel`]; joint
 //! positions → world frames ([`RobotModel::frames_into`]) and link capsules
 //! ([`RobotModel::capsules_into`]). Called by [`crate::hazard`] (per robot state), by
-//! [`plan`] (pick-and-place plans for tests and `robot-sim`), by [`follower`] (the reference
+//! `forewarn_tools::plan` (pick-and-place plans for tests and `robot-sim`), by `forewarn_tools::follower` (the reference
 //! control loop that obeys the hazard flags) and by the demo. Loading
 //! allocates; every per-frame function writes into caller storage and allocates nothing. One
 //! forward-kinematics pass is O(joints) 3×3 products (≈ 0.2 µs for six joints).
