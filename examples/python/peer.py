@@ -6,7 +6,7 @@ Run a sidecar first (`forewarn run`), then:
 
     python3 examples/python/peer.py --frames 300 --rate 60
 
-The ctypes structures below match forewarn's `#[repr(C)]` wire types byte for byte (see
+The ctypes structures (forewarn_wire.py beside this file) match forewarn's `#[repr(C)]` wire types byte for byte (see
 include/forewarn_wire.h and the layout tables of docs/wire.md); each states the Rust `#[type_name]`
 through a static `type_name()`, which the iceoryx2 package uses as the service's payload type
 name. The sidecar creates the services (the hazard and prediction services with one publisher
@@ -46,62 +46,11 @@ try:
 except ImportError:  # zenoh mode needs only eclipse-zenoh
     iox2 = None
 
-NUM_JOINTS = 10
-HEARTBEAT = 1 << 16
+# The wire structs and constants, one copy for every Python peer (checked against the Rust
+# definitions by tests/it/c_header.rs).
+from forewarn_wire import HEARTBEAT, NUM_JOINTS, HazardFlags, PoseFrame  # noqa: E402
+
 LEVELS = {0: "CLEAR", 1: "SLOW", 2: "STOP"}
-
-
-class PoseFrame(ctypes.Structure):
-    """forewarn::PoseFrame.v1 (144 bytes)."""
-
-    _fields_ = [
-        ("seq", ctypes.c_uint64),
-        ("stamp_ns", ctypes.c_uint64),
-        ("person", ctypes.c_uint32),
-        ("valid", ctypes.c_uint32),
-        ("joints", (ctypes.c_float * 3) * NUM_JOINTS),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "forewarn::PoseFrame.v1"
-
-
-class HazardFlags(ctypes.Structure):
-    """forewarn::HazardFlags.v1 (112 bytes)."""
-
-    _fields_ = [
-        ("seq", ctypes.c_uint64),
-        ("pose_seq", ctypes.c_uint64),
-        ("pose_stamp_ns", ctypes.c_uint64),
-        ("publish_ns", ctypes.c_uint64),
-        ("compute_ns", ctypes.c_uint64),
-        ("robot_seq", ctypes.c_uint64),
-        ("person", ctypes.c_uint32),
-        ("level", ctypes.c_uint32),
-        ("reasons", ctypes.c_uint32),
-        ("joints", ctypes.c_uint32),
-        ("limbs", ctypes.c_uint32),
-        ("links", ctypes.c_uint32),
-        ("phase_index", ctypes.c_uint32),
-        ("model_index", ctypes.c_uint32),
-        ("min_separation_m", ctypes.c_float),
-        ("protective_distance_m", ctypes.c_float),
-        ("time_to_contact_s", ctypes.c_float),
-        ("speed_scale", ctypes.c_float),
-        ("match_cost", ctypes.c_float),
-        ("phase", ctypes.c_float),
-        ("_reserved", ctypes.c_uint32 * 2),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "forewarn::HazardFlags.v1"
-
-
-assert ctypes.sizeof(PoseFrame) == 144 and ctypes.alignment(PoseFrame) == 8
-assert ctypes.sizeof(HazardFlags) == 112 and ctypes.alignment(HazardFlags) == 8
-assert HazardFlags.speed_scale.offset == 92 and HazardFlags._reserved.offset == 104
 
 # A standing person at the near edge of the bench (cell frame, z up, metres), facing +y.
 STANDING = [
