@@ -541,10 +541,9 @@ mod tests {
         assert!(largest_scale(&m, &g, &rb, &LinkTerms { d, ..link }).is_some_and(|s| s < 1.0));
     }
 
-    #[test]
-    fn the_steady_curve_matches_the_law_without_a_slow_down() {
-        let (m, g, rb) = setup(0.0);
-        let link = LinkTerms {
+    /// A link at 2 m/s of human speed and 1 m/s of its own, no forecast, zone, cap or reach.
+    fn plain_link() -> LinkTerms {
+        LinkTerms {
             d: 0.0,
             v_h: 2.0,
             v_nom: 1.0,
@@ -553,7 +552,13 @@ mod tests {
             launch: None,
             v_cap: f64::INFINITY,
             reach: None,
-        };
+        }
+    }
+
+    #[test]
+    fn the_steady_curve_matches_the_law_without_a_slow_down() {
+        let (m, g, rb) = setup(0.0);
+        let link = plain_link();
         let c = SteadyCurve::new(&m, &g, &rb, &link);
         for i in 0..150 {
             let d = i as f64 * 0.01;
@@ -602,16 +607,7 @@ mod tests {
     fn reach_checked_interval_by_interval_binds_at_the_end() {
         let (m, g, rb) = setup(0.0);
         let reach = Some(Reach { u0: 0.2, accel: 30.0, v_min: 2.0 });
-        let link = LinkTerms {
-            d: 0.0,
-            v_h: 2.0,
-            v_nom: 1.0,
-            s_h_pred: None,
-            w: [0.3; MAX_JOINTS],
-            launch: None,
-            v_cap: f64::INFINITY,
-            reach,
-        };
+        let link = LinkTerms { reach, ..plain_link() };
         let aligned_ok = |s: f64, d: f64| {
             let mut th = [0.0; MAX_JOINTS];
             let t_s = m.stopping_at(rb.f_at(s), &mut th);
