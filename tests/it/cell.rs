@@ -78,6 +78,16 @@ fn assert_safe(set: &str, rep: &CellReport) {
         }
         assert!(s.throughput_ratio >= 0.0 && s.throughput_ratio <= 1.0 + 1e-9, "{set}: {n} throughput {}", s.throughput_ratio);
         assert!(s.frames > 0 && s.scenarios > 0);
+        assert!((0.0..=1.0).contains(&s.trusted_fraction) && s.surprise_fraction >= 0.0, "{set}: {n}");
+        // only the predicted rule trusts a forecast
+        if !matches!(n.as_str(), "predicted" | "predicted_anticipate" | "predicted_ssm" | "oracle") {
+            assert_eq!((s.trusted_fraction, s.surprise_fraction), (0.0, 0.0), "{set}: {n}");
+        }
+    }
+    if let Some(o) = rep.pipelines.get("oracle") {
+        // the true future is where the person is: never a surprise, trusted once warm
+        assert_eq!(o.surprise_fraction, 0.0, "{set}");
+        assert!(o.trusted_fraction > 0.0, "{set}");
     }
     eprintln!("{set}:\n{}", rep.table());
 }

@@ -97,6 +97,7 @@
 //! | `PHASE_MATCH_POOR`, `CONSERVATIVE_FORECAST`, `WARMING_UP`, `SEQUENCE_ANOMALY`, `TIMING_ANOMALY`, `IMPLAUSIBLE_MOTION`, `INTERNAL_OVERRUN` | SLOW at `degraded_speed_scale` when the person could reach the robot within the horizon (`min d_l < S_p,l + v_h · horizon`), else no change (the forecast is then still checked as usual) |
 //! | `HEARTBEAT` | none (passed through) |
 //! | output bits in the input (`PREDICTED_CONTACT`, `SEPARATION_BELOW_PROTECTIVE`, `MARGIN_SMALL`, `HYSTERESIS_HOLD`, `PREDICTED_SEPARATION`) | ignored (recomputed here) |
+//! | `RESUMED_COLD` | never an input: the pipeline sets it after this stage (STOP while a resumed person's forecast warms up; `pipeline.rs`, "A stream that resumes") |
 //!
 //! Robot state validation: `n_joints` ≠ the model's, `n_plan` > capacity, `plan_dt_ns` = 0 with
 //! a plan, non-finite `q`/`qd`/plan, a position outside the joint limits (+ `limit_tol_rad`), a

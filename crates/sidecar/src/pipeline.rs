@@ -97,6 +97,9 @@ impl HazardStage for crate::hazard::HazardEngine {
     fn reset(&mut self) {
         crate::hazard::HazardEngine::reset(self)
     }
+    fn counters(&self) -> crate::hazard::HazardCounters {
+        crate::hazard::HazardEngine::counters(self)
+    }
 }
 
 /// The sidecar's pipeline: the model's predictor and the robot's hazard engine per person.
@@ -226,6 +229,10 @@ pub trait HazardStage {
     fn sphere_radius(&self, joint: usize, sigma_m: f64, reach_m: f64) -> f64;
     /// Forgets hysteresis state (a new person takes the slot).
     fn reset(&mut self);
+    /// The stage's counters so far (a stage without them: zeros).
+    fn counters(&self) -> crate::hazard::HazardCounters {
+        crate::hazard::HazardCounters::default()
+    }
 }
 
 /// The pipeline's share of [`Settings`].
@@ -511,6 +518,24 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
     /// Counters so far.
     pub fn counters(&self) -> &PipelineCounters {
         &self.counters
+    }
+
+    /// The hazard stages' counters summed over the person slots (the answering copies: a
+    /// rehearsal copy repeats the same evaluations and is not counted).
+    pub fn hazard_counters(&self) -> crate::hazard::HazardCounters {
+        let mut t = crate::hazard::HazardCounters::default();
+        for c in self.slots.iter().map(|s| s.stages.hazard.counters()) {
+            t.evaluations += c.evaluations;
+            t.stops += c.stops;
+            t.slows += c.slows;
+            t.robot_invalid += c.robot_invalid;
+            t.robot_stale += c.robot_stale;
+            t.geometry_failures += c.geometry_failures;
+            t.exact_queries += c.exact_queries;
+            t.predicted += c.predicted;
+            t.surprises += c.surprises;
+        }
+        t
     }
 
     /// Number of people tracked now.

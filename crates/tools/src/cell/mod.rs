@@ -37,7 +37,7 @@
 //! * `anticipate`: `iso_continuous` whose request the forecast's central path may lower;
 //! * `predicted`: the predicted human term on the continuous law; `predicted_anticipate` with
 //!   the anticipation too;
-//! * `oracle`: as `predicted`, fed the recording's true future with zero spread (the headroom);
+//! * `oracle`: as `predicted`, fed the recording's true future with the tracking noise as its only spread (the headroom);
 //! * `default`: the hazard settings `forewarn run` builds without a config file;
 //! * `iso_contact`, `predicted_ssm` (on request): the ramp rules of earlier figures.
 //!
@@ -115,7 +115,7 @@ pub enum PipelineKind {
     Predicted,
     /// `predicted` with the anticipation.
     PredictedAnticipate,
-    /// As `predicted`, fed the recording's true future with zero spread: the headroom.
+    /// As `predicted`, fed the recording's true future with the tracking noise as its only spread: the headroom.
     Oracle,
     /// The predicted rule on the ramp, no predicted-contact search (before the continuous law).
     PredictedSsm,
@@ -766,7 +766,10 @@ impl Cell {
         let r = match kind {
             PipelineKind::Oracle => {
                 let engine = HazardEngine::new(self.robot.clone(), hazard).map_err(PipelineError::from)?;
-                let mut p = Pipeline::from_pairs(ps, vec![(Oracle::new(sf.frames.clone(), s.rate_hz, s.k()), engine)]);
+                let mut p = Pipeline::from_pairs(
+                    ps,
+                    vec![(Oracle::new(sf.frames.clone(), s.rate_hz, s.k(), s.predictor.tracking_sigma_m), engine)],
+                );
                 sim::simulate(&mut p, &scene, &ls, trace)?
             }
             _ if set.models.len() == 1 => {

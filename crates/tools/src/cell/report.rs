@@ -44,6 +44,11 @@ pub struct PipelineSummary {
     pub frames: u64,
     /// Frames in which some robot link moved.
     pub moving_frames: u64,
+    /// Share of the hazard evaluations in which the predicted rule was in force (its forecast
+    /// trusted: 0 for the rules without one).
+    pub trusted_fraction: f64,
+    /// New frames outside the forecasts made for them (the surprise monitor), per frame scored.
+    pub surprise_fraction: f64,
     /// For `default`: the pipeline whose hazard settings (and so figures) it has.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rule: Option<String>,
@@ -151,6 +156,9 @@ pub fn summarize(cell: &Cell, runs: &[ScenarioRun]) -> CellReport {
             a.stop_s += o.stop_s;
             a.slow_s += o.slow_s;
             a.stops += o.stops;
+            a.evaluations += o.evaluations;
+            a.trusted += o.trusted;
+            a.surprises += o.surprises;
             if o.contacts_moving > 0 {
                 t.2 += 1;
             }
@@ -177,6 +185,8 @@ pub fn summarize(cell: &Cell, runs: &[ScenarioRun]) -> CellReport {
                 scenarios: runs.len() as u64,
                 frames: a.frames,
                 moving_frames: a.moving_frames,
+                trusted_fraction: ratio(a.trusted as f64, a.evaluations as f64),
+                surprise_fraction: ratio(a.surprises as f64, a.frames as f64),
                 rule: (*k == PipelineKind::Default)
                     .then(|| PipelineKind::default_rule(&s.hazard).map_or("none".to_string(), |r| r.name().to_string())),
             },
@@ -232,13 +242,24 @@ impl CellReport {
     pub fn table(&self) -> String {
         let mut t = String::new();
         t.push_str(&format!(
-            "{:<12} {:>9} {:>7} {:>10} {:>7} {:>6} {:>6} {:>7} {:>8} {:>9} {:>8}\n",
-            "pipeline", "contacts", "events", "throughput", "vs iso", "STOP", "SLOW", "stops", "min sep", "scenarios", "frames"
+            "{:<12} {:>9} {:>7} {:>10} {:>7} {:>6} {:>6} {:>7} {:>8} {:>8} {:>9} {:>8}\n",
+            "pipeline",
+            "contacts",
+            "events",
+            "throughput",
+            "vs iso",
+            "STOP",
+            "SLOW",
+            "stops",
+            "min sep",
+            "trusted",
+            "scenarios",
+            "frames"
         ));
         for name in &self.pipeline_order {
             let Some(p) = self.pipelines.get(name) else { continue };
             t.push_str(&format!(
-                "{:<12} {:>9} {:>7} {:>10.3} {:>7} {:>5.1}% {:>5.1}% {:>7} {:>8} {:>9} {:>8}\n",
+                "{:<12} {:>9} {:>7} {:>10.3} {:>7} {:>5.1}% {:>5.1}% {:>7} {:>8} {:>7.1}% {:>9} {:>8}\n",
                 name,
                 p.contacts_moving,
                 p.contact_events_moving,
@@ -248,6 +269,7 @@ impl CellReport {
                 100.0 * p.slow_fraction,
                 p.stops,
                 if p.moving_frames > 0 { format!("{:.3}m", p.min_separation_moving_m) } else { "-".to_string() },
+                100.0 * p.trusted_fraction,
                 p.scenarios,
                 p.frames
             ));

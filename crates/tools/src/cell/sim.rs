@@ -111,6 +111,12 @@ pub struct Outcome {
     pub slow_s: f64,
     /// Commands that became STOP.
     pub stops: u64,
+    /// Hazard evaluations (frames and heartbeats).
+    pub evaluations: u64,
+    /// Evaluations in which the predicted rule was in force (the forecast trusted).
+    pub trusted: u64,
+    /// New frames the surprise monitor found outside the forecasts made for them.
+    pub surprises: u64,
 }
 
 /// One pose frame of a run, for `--trace` and the figures.
@@ -358,6 +364,8 @@ pub fn simulate<F: ForecastStage, H: HazardStage>(
         out.plan_time_s = s_at[n - 1] - s_at[clip];
         out.elapsed_s = (t_end - t_clip) as f64 * 1e-9;
     }
+    let hc = pipeline.hazard_counters();
+    (out.evaluations, out.trusted, out.surprises) = (hc.evaluations, hc.predicted, hc.surprises);
     Ok((out, rows))
 }
 

@@ -11,23 +11,28 @@ use crate::predict::Predictor;
 use crate::skeleton::{NUM_JOINTS, Pose};
 use crate::wire::{ALL_JOINTS_VALID, PoseFrame};
 
-/// The true future as the forecast, with zero spread: the headroom of prediction.
+/// The true future as the forecast, known as well as the sensor knows the present: the
+/// headroom of prediction.
 ///
 /// Frame `seq` s is taken as frame s − 1 of `truth` (the cell numbers its frames from 1); the
-/// forecast's step i is `truth[s + i]` (the last frame repeated past the end), `sigma` and
-/// `reach` are 0, no reason bits.
+/// forecast's step i is `truth[s + i]` (the last frame repeated past the end), `reach` 0, no
+/// reason bits. Every slot's spread, the current pose's included, is the tracking noise
+/// `sigma_m` the sidecar's predictor gives an observed joint (`predictor.tracking_sigma_m`):
+/// with zero spread the oracle's spheres were z · σ smaller than every other pipeline's even
+/// now, and part of its headroom was that sensor it does not have (docs/cell.md).
 #[derive(Debug, Clone)]
 pub struct Oracle {
     truth: Vec<Pose>,
     k: usize,
     dt_s: f64,
+    sigma_m: f64,
     f: Forecast,
 }
 
 impl Oracle {
-    /// An oracle of `k` steps over `truth` sampled at `rate_hz`.
-    pub fn new(truth: Vec<Pose>, rate_hz: f64, k: usize) -> Self {
-        Self { truth, k, dt_s: 1.0 / rate_hz, f: Forecast::with_capacity(k) }
+    /// An oracle of `k` steps over `truth` sampled at `rate_hz`, spread `sigma_m` on every slot.
+    pub fn new(truth: Vec<Pose>, rate_hz: f64, k: usize, sigma_m: f64) -> Self {
+        Self { truth, k, dt_s: 1.0 / rate_hz, sigma_m, f: Forecast::with_capacity(k) }
     }
 }
 
@@ -41,7 +46,7 @@ impl ForecastStage for Oracle {
         f.dt_s = self.dt_s;
         f.reasons = 0;
         f.valid_joints = ALL_JOINTS_VALID;
-        f.current_sigma = [0.0; NUM_JOINTS];
+        f.current_sigma = [self.sigma_m; NUM_JOINTS];
         f.current_reach = [0.0; NUM_JOINTS];
         if n == 0 {
             f.steps = 0;
@@ -52,7 +57,7 @@ impl ForecastStage for Oracle {
         f.steps = self.k;
         for s in 0..self.k {
             f.positions[s] = self.truth[(i + 1 + s).min(n - 1)];
-            f.sigma[s] = [0.0; NUM_JOINTS];
+            f.sigma[s] = [self.sigma_m; NUM_JOINTS];
             f.reach[s] = [0.0; NUM_JOINTS];
         }
         &self.f
@@ -126,14 +131,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_oracle_hands_on_the_true_future_with_zero_spread() {
+    fn the_oracle_hands_on_the_true_future_with_the_sensors_spread() {
         let truth: Vec<Pose> = (0..10).map(|i| [[i as f64, 0.0, 1.0]; NUM_JOINTS]).collect();
-        let mut o = Oracle::new(truth, 30.0, 4);
+        let mut o = Oracle::new(truth, 30.0, 4, 0.01);
         let f = o.step(&PoseFrame { seq: 3, stamp_ns: 99, ..Default::default() }, 99);
         assert_eq!((f.steps, f.pose_seq, f.pose_stamp_ns), (4, 3, 99));
         assert_eq!(f.current[0][0], 2.0);
         assert_eq!(f.positions.iter().map(|p| p[0][0]).collect::<Vec<_>>(), vec![3.0, 4.0, 5.0, 6.0]);
-        assert!(f.sigma.iter().chain(f.reach.iter()).all(|s| s.iter().all(|x| *x == 0.0)));
+        assert!(f.reach.iter().all(|s| s.iter().all(|x| *x == 0.0)));
+        assert!(f.sigma.iter().chain(std::iter::once(&f.current_sigma)).all(|s| s.iter().all(|x| *x == 0.01)));
         let f = o.step(&PoseFrame { seq: 9, ..Default::default() }, 0);
         assert_eq!(f.positions.iter().map(|p| p[0][0]).collect::<Vec<_>>(), vec![9.0, 9.0, 9.0, 9.0]);
     }
