@@ -100,6 +100,7 @@ typedef struct forewarn_RobotState {
 #define FOREWARN_REASON_HYSTERESIS_HOLD (1u << 17)
 #define FOREWARN_REASON_PREDICTED_SEPARATION (1u << 18)
 #define FOREWARN_REASON_ANTICIPATED (1u << 19)
+#define FOREWARN_REASON_RESUMED_COLD (1u << 20)
 
 /* HazardFlags.person of a heartbeat sent while nobody is tracked. */
 #define FOREWARN_NO_PERSON 0xFFFFFFFFu

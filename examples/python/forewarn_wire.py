@@ -49,6 +49,7 @@ REASON_NAMES = (
     "hysteresis_hold",
     "predicted_separation",
     "anticipated",
+    "resumed_cold",
 )
 HEARTBEAT = 1 << REASON_NAMES.index("heartbeat")
 

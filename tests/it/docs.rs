@@ -240,6 +240,7 @@ fn wire_md_reason_table_is_the_code() {
         reason::HYSTERESIS_HOLD,
         reason::PREDICTED_SEPARATION,
         reason::ANTICIPATED,
+        reason::RESUMED_COLD,
     ];
     assert_eq!(bits.len(), reason::NAMES.len(), "a constant per name");
     for (i, b) in bits.iter().enumerate() {

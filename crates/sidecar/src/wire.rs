@@ -192,9 +192,13 @@ pub mod reason {
     /// The speed request was lowered below what the safety term allows, to the speed the
     /// forecast's central path will let it allow later (`[hazard] anticipate`): slowing early.
     pub const ANTICIPATED: u32 = 1 << 19;
+    /// The person's stream resumed after a pose-stale gap (a source change, a tracker restart,
+    /// an identity swap: the person's recent motion is unknown); `STOP` until the predictor is
+    /// warm again.
+    pub const RESUMED_COLD: u32 = 1 << 20;
 
     /// Names of the bits, in bit order (for logs and tables).
-    pub const NAMES: [&str; 20] = [
+    pub const NAMES: [&str; 21] = [
         "predicted_contact",
         "separation_below_protective",
         "pose_stale",
@@ -215,6 +219,7 @@ pub mod reason {
         "hysteresis_hold",
         "predicted_separation",
         "anticipated",
+        "resumed_cold",
     ];
 }
 
@@ -450,7 +455,7 @@ mod tests {
         assert_eq!(Level::from_u32(7), Level::Stop);
         assert!(Level::Stop > Level::Slow && Level::Slow > Level::Clear);
         assert_eq!(HazardFlags::default().level(), Level::Stop);
-        assert_eq!(reason::NAMES.len(), 20);
-        assert_eq!(1u32 << (reason::NAMES.len() - 1), reason::ANTICIPATED);
+        assert_eq!(reason::NAMES.len(), 21);
+        assert_eq!(1u32 << (reason::NAMES.len() - 1), reason::RESUMED_COLD);
     }
 }
