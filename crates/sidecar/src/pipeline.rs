@@ -21,6 +21,25 @@
 //! `POSE_STALE` for [`NO_PERSON`]: no pose input at all is a hazard, never silence.
 //! No robot state (`robot = None`) always gives `STOP` + [`reason::ROBOT_STATE_STALE`].
 //!
+//! # A stream that resumes
+//! A frame for a tracked person whose previous frame is older than the pose watchdog (the
+//! heartbeats have been answering `STOP` + `POSE_STALE`) **resumes** the person's stream: a
+//! change of tracker (the zenoh bridge's source change, docs/bridge.md), a tracker restart, an
+//! identity swap all look like this, and in each the person's recent motion is unknown. From
+//! that frame on, every answer for the person — frames and heartbeats — is `STOP`, speed scale
+//! 0, with [`reason::RESUMED_COLD`], until a frame after the resumption gives a forecast that
+//! is no longer warming up ([`reason::WARMING_UP`] clear): that answer and the later ones follow
+//! the usual rules. A gap the predictor bridges by interpolation (up to `max_fill_s`) does not
+//! restart its warm-up, so such a resumption clears on its first frame; a frame the predictor
+//! drops (a repeated `seq`, a stamp that does not advance) hands out the forecast from before
+//! the gap, which does not count as warm. A person's **first appearance** (a free slot taken, also after
+//! `person_forget`) keeps the warm-up's usual answer, `SLOW` at `degraded_speed_scale` within
+//! reach: a person enters a cell from outside its reach and is seen on the way in, while a
+//! stream can resume anywhere, next to the robot; and every closed-loop scenario of
+//! docs/cell.md starts with a first appearance, whose figures this rule leaves as they are.
+//! The state is part of each copy of the stages (see "Rehearsal"): the rehearsed copy replays
+//! the resumption with the frame and holds the same.
+//!
 //! # Rehearsal ([`Pipeline::rehearse`], `run.rehearse`)
 //! A frame that comes after 16.7 ms of idling costs the stages about twice what the same frame
 //! costs back to back (docs/latency.md): their code, the model's tables and above all the
@@ -295,6 +314,9 @@ pub struct PipelineCounters {
     pub stale_heartbeats: u64,
     /// People forgotten after `person_forget`.
     pub people_forgotten: u64,
+    /// Frames that resumed a person's stream after a pose-stale gap (see "A stream that
+    /// resumes"; the answers then carry [`reason::RESUMED_COLD`] until the forecast is warm).
+    pub resumptions: u64,
     /// Events replayed on the second copies ([`Pipeline::rehearse`]).
     pub rehearsed: u64,
     /// Frames answered by a just-rehearsed copy.
@@ -327,32 +349,69 @@ struct Slot<F, H> {
 struct Stages<F, H> {
     predictor: F,
     hazard: H,
+    /// The person's stream resumed after a pose-stale gap and no warm forecast has come from
+    /// a frame since: `Some(the pose stamp of the forecast held when it resumed)` (see
+    /// "A stream that resumes"). Part of the stages' state, so that the rehearsed copy, which
+    /// replays the same events, holds the same.
+    cold: Option<u64>,
 }
 
 impl<F: ForecastStage, H: HazardStage> Stages<F, H> {
+    fn new(predictor: F, hazard: H) -> Self {
+        Self { predictor, hazard, cold: None }
+    }
+
+    /// Forgets everything (a new person takes the slot).
+    fn reset(&mut self) {
+        self.predictor.reset();
+        self.hazard.reset();
+        self.cold = None;
+    }
+
     /// One answer of these stages into `out`: the frame's step (`None`: a heartbeat's
     /// evaluation of the last forecast, marked [`reason::HEARTBEAT`]), the hazard evaluation
-    /// and [`finish`] with the answer's identity (person, pose seq, pose stamp). The live
-    /// answers and the rehearsal's replays both come from here, so that a replay recomputes
-    /// exactly what was answered.
+    /// and [`finish`] with the answer's identity (person, pose seq, pose stamp). `resumed`:
+    /// the frame resumes the person's stream after a pose-stale gap. The live answers and the
+    /// rehearsal's replays both come from here, so that a replay recomputes exactly what was
+    /// answered.
     fn answer(
         &mut self,
         frame: Option<&PoseFrame>,
+        resumed: bool,
         robot: Option<&RobotState>,
         now_ns: u64,
         (person, pose_seq, pose_stamp_ns): (u32, u64, u64),
         out: &mut HazardFlags,
     ) {
+        if resumed {
+            self.cold = Some(self.predictor.forecast().pose_stamp_ns);
+        }
         let forecast = match frame {
             Some(f) => self.predictor.step(f, now_ns),
             None => self.predictor.forecast(),
         };
         *out = HazardFlags::default();
         self.hazard.evaluate(forecast, robot, now_ns, out);
+        out.reasons |= resumed_cold(&mut self.cold, forecast);
         finish(out, person, pose_seq, pose_stamp_ns, forecast, robot);
         if frame.is_none() {
             out.reasons |= reason::HEARTBEAT;
         }
+    }
+}
+
+/// The rule for a stream that resumed (module doc, "A stream that resumes"): while `cold`,
+/// [`reason::RESUMED_COLD`] (a STOP, [`finish`]) until a forecast from a frame after the
+/// resumption — not the one held when it resumed, which a dropped frame hands out again — is
+/// no longer warming up; that forecast clears `cold` and gets no bit.
+fn resumed_cold(cold: &mut Option<u64>, forecast: &Forecast) -> u32 {
+    match *cold {
+        Some(held) if forecast.reasons & reason::WARMING_UP == 0 && forecast.pose_stamp_ns != held => {
+            *cold = None;
+            0
+        }
+        Some(_) => reason::RESUMED_COLD,
+        None => 0,
     }
 }
 
@@ -369,6 +428,8 @@ struct Rehearsed<F, H> {
 /// with the decision they answered.
 struct Event {
     frame: Option<PoseFrame>,
+    /// The frame resumed the person's stream after a pose-stale gap.
+    resumed: bool,
     robot: Option<RobotState>,
     now_ns: u64,
     answer: HazardFlags,
@@ -399,7 +460,7 @@ impl<F: ForecastStage, H: HazardStage> Rehearsed<F, H> {
         }
         let Some(ev) = self.behind.pop_front() else { return false };
         let id = (ev.answer.person, ev.answer.pose_seq, ev.answer.pose_stamp_ns);
-        self.stages.answer(ev.frame.as_ref(), ev.robot.as_ref(), ev.now_ns, id, &mut self.scratch);
+        self.stages.answer(ev.frame.as_ref(), ev.resumed, ev.robot.as_ref(), ev.now_ns, id, &mut self.scratch);
         counters.rehearsed += 1;
         if !same_decision(&self.scratch, &ev.answer) {
             counters.rehearsal_mismatches += 1;
@@ -471,7 +532,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             let copy = if settings.rehearsal {
                 pairs.next().map(|(predictor, hazard)| {
                     Box::new(Rehearsed {
-                        stages: Box::new(Stages { predictor, hazard }),
+                        stages: Box::new(Stages::new(predictor, hazard)),
                         behind: heapless::Deque::new(),
                         usable: true,
                         scratch: HazardFlags::default(),
@@ -487,7 +548,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 last_out_ns: 0,
                 last_pose_seq: 0,
                 last_pose_stamp_ns: 0,
-                stages: Box::new(Stages { predictor, hazard }),
+                stages: Box::new(Stages::new(predictor, hazard)),
                 copy,
                 flags: HazardFlags::default(),
             });
@@ -518,24 +579,23 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         self.slots.iter().filter(|s| s.active).count()
     }
 
-    fn slot_for(&mut self, person: u32) -> Option<usize> {
+    /// The slot of `person` and whether it was taken just now (a first appearance).
+    fn slot_for(&mut self, person: u32) -> Option<(usize, bool)> {
         if let Some(i) = self.slots.iter().position(|s| s.active && s.person == person) {
-            return Some(i);
+            return Some((i, false));
         }
         let i = self.slots.iter().position(|s| !s.active)?;
         let s = self.slots.get_mut(i)?;
-        s.stages.predictor.reset();
-        s.stages.hazard.reset();
+        s.stages.reset();
         if let Some(c) = s.copy.as_deref_mut() {
-            c.stages.predictor.reset();
-            c.stages.hazard.reset();
+            c.stages.reset();
             c.behind.clear();
             c.usable = true;
         }
         s.active = true;
         s.person = person;
         s.flags = HazardFlags::default();
-        Some(i)
+        Some((i, true))
     }
 
     /// Runs one frame through its person's predictor and hazard engine and returns the
@@ -558,7 +618,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         };
         self.counters.frames += 1;
         let budget_ns = dur_ns(self.settings.frame_budget);
-        let Some(i) = self.slot_for(frame.person) else {
+        let Some((i, first)) = self.slot_for(frame.person) else {
             self.counters.capacity_refusals += 1;
             self.counters.per_level[Level::Stop as usize] += 1;
             let r = &mut self.refusal;
@@ -577,6 +637,9 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             // Unreachable: `slot_for` returned a valid index.
             return &self.refusal;
         };
+        // a frame after a pose-stale gap (the heartbeats' STOP + POSE_STALE) resumes the stream
+        let resumed = !first && now_ns.saturating_sub(slot.last_frame_ns) > dur_ns(self.settings.pose_watchdog);
+        counters.resumptions += u64::from(resumed);
         slot.last_frame_ns = now_ns;
         slot.last_out_ns = now_ns;
         slot.last_pose_seq = frame.seq;
@@ -590,7 +653,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
             counters.rehearsed_answers += 1;
         }
         let out = &mut slot.flags;
-        slot.stages.answer(Some(frame), robot, now_ns, (frame.person, frame.seq, frame.stamp_ns), out);
+        slot.stages.answer(Some(frame), resumed, robot, now_ns, (frame.person, frame.seq, frame.stamp_ns), out);
         if robot.is_none() {
             counters.robot_missing += 1;
         }
@@ -607,7 +670,7 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
         }
         // the other copy is now this frame behind
         if let Some(c) = slot.copy.as_deref_mut() {
-            c.record(counters, Event { frame: Some(*frame), robot: robot.copied(), now_ns, answer: slot.flags });
+            c.record(counters, Event { frame: Some(*frame), resumed, robot: robot.copied(), now_ns, answer: slot.flags });
         }
         &slot.flags
     }
@@ -689,10 +752,10 @@ impl<F: ForecastStage, H: HazardStage> Pipeline<F, H> {
                 counters.stale_heartbeats += 1;
             } else {
                 let t0 = monotonic_ns();
-                slot.stages.answer(None, robot, now_ns, (slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns), out);
+                slot.stages.answer(None, false, robot, now_ns, (slot.person, slot.last_pose_seq, slot.last_pose_stamp_ns), out);
                 out.compute_ns = monotonic_ns().saturating_sub(t0);
                 if let Some(c) = slot.copy.as_deref_mut() {
-                    c.record(counters, Event { frame: None, robot: robot.copied(), now_ns, answer: *out });
+                    c.record(counters, Event { frame: None, resumed: false, robot: robot.copied(), now_ns, answer: *out });
                 }
             }
             slot.last_out_ns = now_ns;
@@ -792,7 +855,7 @@ fn finish(
     if robot.is_none() {
         out.reasons |= reason::ROBOT_STATE_STALE;
     }
-    let must_stop = reason::ROBOT_STATE_STALE | reason::POSE_STALE;
+    let must_stop = reason::ROBOT_STATE_STALE | reason::POSE_STALE | reason::RESUMED_COLD;
     if out.reasons & must_stop != 0 || out.level > Level::Stop as u32 {
         out.level = Level::Stop as u32;
     }
@@ -1036,5 +1099,181 @@ mod tests {
         assert_eq!(p.people(), 0);
         p.step(&frame(2, 1, 2.0), Some(&robot), later);
         assert_eq!(p.counters().rehearsed_answers, 3);
+    }
+
+    /// A stand-in predictor that warms up like the real one: `WARMING_UP` for its first
+    /// [`WARM_FRAMES`] frames after a reset or after a stamp gap longer than it fills (250 ms);
+    /// a `seq` not above the last one is dropped (the previous forecast handed out again with
+    /// `SEQUENCE_ANOMALY`).
+    struct WarmStage {
+        hold: HoldStage,
+        since_warm_up: u32,
+        last: Option<(u64, u64)>,
+    }
+    const WARM_FRAMES: u32 = 3;
+    impl ForecastStage for WarmStage {
+        fn step(&mut self, frame: &PoseFrame, now: u64) -> &Forecast {
+            match self.last {
+                Some((seq, _)) if frame.seq <= seq => {
+                    self.hold.f.reasons |= reason::SEQUENCE_ANOMALY;
+                    return &self.hold.f;
+                }
+                Some((_, stamp)) if frame.stamp_ns.saturating_sub(stamp) > 250 * MS => self.since_warm_up = 0,
+                _ => {}
+            }
+            self.last = Some((frame.seq, frame.stamp_ns));
+            self.since_warm_up += 1;
+            self.hold.step(frame, now);
+            self.hold.f.reasons = if self.since_warm_up <= WARM_FRAMES { reason::WARMING_UP } else { 0 };
+            &self.hold.f
+        }
+        fn forecast(&self) -> &Forecast {
+            &self.hold.f
+        }
+        fn reset(&mut self) {
+            self.hold.reset();
+            self.hold.f.reasons = reason::WARMING_UP;
+            self.since_warm_up = 0;
+            self.last = None;
+        }
+    }
+
+    /// How a test drives the rehearsal: off; a rehearsal before every frame (every frame
+    /// answered by the copy just rehearsed); on but never rehearsed (the copy replays when it
+    /// falls [`REHEARSAL_QUEUE`] behind, and at the end).
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    enum Rehearsal {
+        Off,
+        EveryFrame,
+        Forced,
+    }
+
+    fn warm_pipeline(mode: Rehearsal) -> Pipeline<WarmStage, DistStage> {
+        let s = PipelineSettings { max_people: 2, rehearsal: mode != Rehearsal::Off, ..PipelineSettings::default() };
+        let stage = || WarmStage { hold: HoldStage { f: Forecast::with_capacity(4), resets: 0 }, since_warm_up: 0, last: None };
+        Pipeline::from_stages(s, || (stage(), DistStage))
+    }
+
+    /// Frames of person 1 at 2 m (CLEAR for the stand-in hazard stage) at 60 Hz from `t0`,
+    /// one per `seq`, each answer kept. Returns the last frame's time.
+    fn run(
+        p: &mut Pipeline<WarmStage, DistStage>,
+        mode: Rehearsal,
+        seqs: std::ops::Range<u64>,
+        t0: u64,
+        got: &mut Vec<HazardFlags>,
+    ) -> u64 {
+        let robot = RobotState::default();
+        let mut t = t0;
+        for (k, seq) in seqs.enumerate() {
+            t = t0 + k as u64 * 16_666_667;
+            if mode == Rehearsal::EveryFrame {
+                p.rehearse(u64::MAX);
+            }
+            let mut f = frame(1, seq, 2.0);
+            f.stamp_ns = t;
+            got.push(*p.step(&f, Some(&robot), t));
+        }
+        t
+    }
+
+    const COLD: u32 = reason::RESUMED_COLD;
+
+    #[test]
+    fn a_stream_resuming_after_a_pose_stale_gap_stops_until_the_forecast_is_warm() {
+        let robot = RobotState::default();
+        let mut decisions = Vec::new();
+        for mode in [Rehearsal::Off, Rehearsal::EveryFrame, Rehearsal::Forced] {
+            let mut p = warm_pipeline(mode);
+            // a first appearance: warming up, no STOP, no bit
+            let mut first = Vec::new();
+            let t = run(&mut p, mode, 1..11, 1_000 * MS, &mut first);
+            assert!(first.iter().all(|f| f.reasons & COLD == 0 && f.level() == Level::Clear), "{mode:?}: {first:?}");
+            assert_eq!(first.iter().filter(|f| f.reasons & reason::WARMING_UP != 0).count(), WARM_FRAMES as usize, "{mode:?}");
+            // the gap: the heartbeats' pose-stale STOP
+            let mut gap = Vec::new();
+            p.heartbeats(Some(&robot), t + 300 * MS, |h| gap.push(*h));
+            assert_eq!((gap.len(), gap[0].level(), gap[0].reasons & reason::POSE_STALE), (1, Level::Stop, reason::POSE_STALE));
+            // the stream resumes 600 ms later (a new tracker, a restart): STOP + RESUMED_COLD on
+            // every answer, frames and heartbeats, while the forecast warms up; then as usual
+            let mut resumed = Vec::new();
+            let t = run(&mut p, mode, 11..12, t + 600 * MS, &mut resumed);
+            p.heartbeats(Some(&robot), t + 60 * MS, |h| resumed.push(*h));
+            assert_eq!(resumed.len(), 2, "{mode:?}: a heartbeat 60 ms after the frame");
+            run(&mut p, mode, 12..21, t + 66_666_667, &mut resumed);
+            let cold: Vec<&HazardFlags> = resumed.iter().filter(|f| f.reasons & COLD != 0).collect();
+            let frames_cold = cold.iter().filter(|f| f.reasons & reason::HEARTBEAT == 0).count();
+            assert_eq!(frames_cold, WARM_FRAMES as usize, "{mode:?}: {resumed:?}");
+            assert!(cold.iter().any(|f| f.reasons & reason::HEARTBEAT != 0), "{mode:?}: a heartbeat while cold carries the bit");
+            for f in &resumed {
+                let warming = f.reasons & reason::WARMING_UP != 0;
+                assert_eq!(f.reasons & COLD != 0, warming, "{mode:?}: the bit exactly while warming up: {f:?}");
+                if warming {
+                    assert_eq!((f.level(), f.speed_scale), (Level::Stop, 0.0), "{mode:?}: {f:?}");
+                } else {
+                    assert_eq!(f.level(), Level::Clear, "{mode:?}: {f:?}");
+                }
+            }
+            assert!(resumed.iter().rev().take(5).all(|f| f.reasons & COLD == 0 && f.level() == Level::Clear));
+            p.catch_up();
+            p.rehearse(u64::MAX);
+            let c = *p.counters();
+            assert_eq!((c.resumptions, c.rehearsal_mismatches), (1, 0), "{mode:?}: {c:?}");
+            match mode {
+                Rehearsal::Off => assert_eq!(c.rehearsed, 0),
+                Rehearsal::EveryFrame => assert_eq!(c.rehearsed_answers, 20, "{c:?}"),
+                Rehearsal::Forced => assert!(c.rehearsal_forced > 0 && c.rehearsed_answers < 20, "{c:?}"),
+            }
+            let d: Vec<_> =
+                first.iter().chain(&resumed).map(|f| (f.pose_seq, f.level, f.reasons & !reason::INTERNAL_OVERRUN)).collect();
+            decisions.push(d);
+        }
+        // whichever copy answered, the same answers
+        assert_eq!(decisions[0], decisions[1]);
+        assert_eq!(decisions[0], decisions[2]);
+    }
+
+    #[test]
+    fn a_dropped_frame_after_the_gap_does_not_count_as_warm_and_a_filled_gap_resumes_warm() {
+        for mode in [Rehearsal::Off, Rehearsal::EveryFrame] {
+            let mut p = warm_pipeline(mode);
+            let mut got = Vec::new();
+            let t = run(&mut p, mode, 1..11, 1_000 * MS, &mut got);
+            // the first frame after the gap repeats the last seq: the stand-in hands out the warm
+            // forecast from before the gap, which must not clear the rule
+            got.clear();
+            let t = run(&mut p, mode, 10..16, t + 600 * MS, &mut got);
+            let frames: Vec<&HazardFlags> = got.iter().filter(|f| f.reasons & reason::HEARTBEAT == 0).collect();
+            assert_eq!(
+                frames[0].reasons & (COLD | reason::SEQUENCE_ANOMALY | reason::WARMING_UP),
+                COLD | reason::SEQUENCE_ANOMALY
+            );
+            assert_eq!(frames[0].level(), Level::Stop);
+            let cold = frames.iter().filter(|f| f.reasons & COLD != 0).count();
+            assert_eq!(cold, 1 + WARM_FRAMES as usize, "{mode:?}: {frames:?}");
+            assert_eq!(frames.last().map(|f| f.reasons & COLD), Some(0));
+            // a gap over the watchdog (200 ms) that the predictor fills (≤ 250 ms): the stream
+            // resumes, but the forecast is warm at once, so no STOP
+            got.clear();
+            run(&mut p, mode, 16..18, t + 230 * MS, &mut got);
+            assert!(got.iter().all(|f| f.reasons & COLD == 0 && f.level() == Level::Clear), "{mode:?}: {got:?}");
+            assert_eq!(p.counters().resumptions, 2);
+            p.rehearse(u64::MAX);
+            assert_eq!(p.counters().rehearsal_mismatches, 0);
+        }
+    }
+
+    #[test]
+    fn a_person_back_after_being_forgotten_is_a_first_appearance() {
+        let mut p = warm_pipeline(Rehearsal::Off);
+        let mut got = Vec::new();
+        let t = run(&mut p, Rehearsal::Off, 1..11, 1_000 * MS, &mut got);
+        p.heartbeats(Some(&RobotState::default()), t + 11_000 * MS, |_| {});
+        assert_eq!(p.people(), 0);
+        got.clear();
+        run(&mut p, Rehearsal::Off, 1..11, t + 11_100 * MS, &mut got);
+        assert!(got.iter().all(|f| f.reasons & COLD == 0), "{got:?}");
+        assert_eq!(got.iter().filter(|f| f.reasons & reason::WARMING_UP != 0).count(), WARM_FRAMES as usize);
+        assert_eq!(p.counters().resumptions, 0);
     }
 }

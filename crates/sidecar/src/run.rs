@@ -744,6 +744,7 @@ fn log_counters(c: &RunCounters, pc: &PipelineCounters, people: usize) {
         stop = pc.per_level[2],
         people,
         capacity_refusals = pc.capacity_refusals,
+        resumptions = pc.resumptions,
         robot_stale_frames = c.robot_stale_frames,
         spin_hits = c.spin_hits,
         spin_misses = c.spin_misses,

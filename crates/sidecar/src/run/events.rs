@@ -215,7 +215,8 @@ impl Serialize for Utc {
 }
 
 /// The rule behind a level, from its reason bits and the configured laws (docs/events.md):
-/// `fail_safe` (a stale or invalid input, capacity, a geometry failure, an unknown bit),
+/// `fail_safe` (a stale or invalid input, capacity, a geometry failure, a stream resumed cold,
+/// an unknown bit),
 /// `predicted_contact`, `ssm_continuous` / `ssm_ramp` (the separation against S_p, by the
 /// configured law; `+predicted` when S_h came from the forecast), `anticipate`,
 /// `hysteresis_hold`, `degraded_forecast`, or `clear`.
@@ -225,7 +226,7 @@ pub fn rule(flags: &HazardFlags, names: &EventNames) -> &'static str {
     let ssm = reason::SEPARATION_BELOW_PROTECTIVE | reason::MARGIN_SMALL;
     let predicted = r & reason::PREDICTED_SEPARATION != 0;
     match () {
-        _ if unknown || r & STOP_REASONS != 0 => "fail_safe",
+        _ if unknown || r & (STOP_REASONS | reason::RESUMED_COLD) != 0 => "fail_safe",
         _ if r & reason::PREDICTED_CONTACT != 0 => "predicted_contact",
         _ if r & ssm != 0 => match (names.speed_law, predicted) {
             (SpeedLaw::Continuous, false) => "ssm_continuous",
@@ -453,6 +454,15 @@ mod tests {
         assert!(line["utc"].as_str().unwrap().ends_with('Z'));
         let stale = serde_json::to_value(recs[1].line(&n)).expect("json");
         assert_eq!((stale["rule"].as_str(), stale["from"].is_null()), (Some("fail_safe"), true));
+    }
+
+    #[test]
+    fn a_stream_resumed_cold_is_a_fail_safe_stop_not_a_degraded_forecast() {
+        let n = names();
+        let cold = flags(3, Level::Stop, reason::RESUMED_COLD | reason::WARMING_UP | reason::MARGIN_SMALL);
+        assert_eq!(rule(&cold, &n), "fail_safe");
+        let warming = flags(3, Level::Slow, reason::WARMING_UP);
+        assert_eq!(rule(&warming, &n), "degraded_forecast");
     }
 
     #[test]
