@@ -6,7 +6,13 @@
 #   1. N frames in, N answers back over zenoh, in order; forged samples (size, type name, no
 #      source) refused and counted in the bridge's status; a remote put on PREFIX/hazard reaches
 #      no other remote subscriber; a clock offset of 3.7 s learned within 1 ms;
-#   2. the bridge SIGKILLed while the tracker keeps sending → the sidecar's STOP + pose_stale on
+#   2. a second source takes a person over after the first fell silent: refused while the first
+#      is live and through the quarantine, then forwarded → the sidecar's answers to its first
+#      frames are STOP + resumed_cold (the stream resumed after a pose-stale gap), until the
+#      predictor is warm, and later ones are not;
+#      `forewarn bridge-monitor` watches meanwhile: it must see the bridge alive, its status and
+#      the sidecar's flags for that person by name (STOP, resumed_cold);
+#   3. the bridge SIGKILLed while the tracker keeps sending → the sidecar's STOP + pose_stale on
 #      the local iceoryx2 service, answering the last frame the bridge forwarded.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +31,7 @@ PORT="$("$PYTHON" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0));
 LOGDIR="$(mktemp -d)"
 
 cleanup() {
-    for pid in ${BRIDGE_PID:-} ${SIDECAR_PID:-}; do
+    for pid in ${MONITOR_PID:-} ${BRIDGE_PID:-} ${SIDECAR_PID:-}; do
         kill -TERM "$pid" 2>/dev/null || true
     done
     wait 2>/dev/null || true
@@ -66,6 +72,25 @@ run_case() { # NAME ARGS...
 
 run_case "N in, N answers in order; forgeries refused; remote put reaches nobody; clock offset" \
     --frames 300 --rate 60 --person 1 --forge --check-remote-put --clock-offset-ns 3700000000
+# 1 s from the first source, then 7 s from the second: 0.5 s refused (second_source), 1 s of
+# quarantine (untrusted), the bundled model's 4 s warm-up (STOP + resumed_cold), then warm
+# the remote monitor watches through it
+"$BIN" bridge-monitor --zenoh "tcp/127.0.0.1:$PORT" --service-prefix "$PREFIX" --duration 9 \
+    >"$LOGDIR/monitor.out" 2>"$LOGDIR/monitor.log" &
+MONITOR_PID=$!
+run_case "a second source takes the person over → STOP + resumed_cold until warm, then not" \
+    --frames 60 --rate 60 --person 3 --take-over 420 --status-wait 0.6
+if wait "$MONITOR_PID" && grep -q '^bridge alive' "$LOGDIR/monitor.out" && grep -q '^status {' "$LOGDIR/monitor.out" \
+    && grep -Eq '^flags person=3 .*level=STOP reasons=([a-z_]+,)*resumed_cold' "$LOGDIR/monitor.out" \
+    && ! grep -q '^refused' "$LOGDIR/monitor.out"; then
+    echo "bridge loopback: bridge-monitor names the cell's flags ($(grep -c '^flags' "$LOGDIR/monitor.out") flags lines, \
+$(grep -c '^status' "$LOGDIR/monitor.out") status): ok"
+    passed=$((passed + 1))
+else
+    echo "bridge loopback: bridge-monitor: FAILED"; failed=$((failed + 1))
+    head -5 "$LOGDIR/monitor.out"; grep '^flags person=3' "$LOGDIR/monitor.out" | head -3; tail -5 "$LOGDIR/monitor.log"
+fi
+MONITOR_PID=
 run_case "bridge killed while the tracker keeps sending → local STOP + pose_stale" \
     --frames 120 --rate 60 --person 2 --kill-bridge "$BRIDGE_PID" --watchdog-ms 200
 wait "$BRIDGE_PID" 2>/dev/null || true

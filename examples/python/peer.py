@@ -30,9 +30,11 @@ bridge pins it per person) — and the answers come back on PREFIX/hazard. A tra
 host needs nothing else (docs/bridge.md). The checks of the bridge's loopback test are options
 of this mode: --forge (forged samples are refused and counted), --check-remote-put (a remote put
 on PREFIX/hazard reaches no other remote subscriber), --clock-offset-ns (stamps in a clock that
-is off by a known amount; the bridge's estimate must come within 1 ms) and --kill-bridge PID (the
-bridge is killed half way while the frames go on; the local sidecar must answer STOP +
-pose_stale, read from its iceoryx2 service on this host).
+is off by a known amount; the bridge's estimate must come within 1 ms), --take-over N (after the
+frames, a second source — a session of its own — sends N more frames for the same person; the
+sidecar's answers to its first forwarded frames must be STOP + resumed_cold, its later ones not)
+and --kill-bridge PID (the bridge is killed half way while the frames go on; the local sidecar
+must answer STOP + pose_stale, read from its iceoryx2 service on this host).
 """
 
 import argparse
@@ -48,22 +50,24 @@ except ImportError:  # zenoh mode needs only eclipse-zenoh
 
 # The wire structs and constants, one copy for every Python peer (checked against the Rust
 # definitions by tests/it/c_header.rs).
-from forewarn_wire import HEARTBEAT, NUM_JOINTS, HazardFlags, PoseFrame  # noqa: E402
+from forewarn_wire import HEARTBEAT, NUM_JOINTS, REASON_NAMES, HazardFlags, PoseFrame  # noqa: E402
 
 LEVELS = {0: "CLEAR", 1: "SLOW", 2: "STOP"}
 
-# A standing person at the near edge of the bench (cell frame, z up, metres), facing +y.
+# A standing person at the near edge of the bench (cell frame, z up, metres), facing +y, with
+# bones within the predictor's tolerance of the bundled model's (else every frame is
+# implausible_motion and the predictor never warms up).
 STANDING = [
     (0.00, -0.30, 1.00),  # hip
-    (0.00, -0.30, 1.25),  # spine
-    (0.00, -0.30, 1.50),  # neck
-    (0.00, -0.28, 1.70),  # head
-    (-0.20, -0.30, 1.45),  # l_shoulder
-    (-0.25, -0.20, 1.20),  # l_elbow
-    (-0.25, -0.05, 1.05),  # l_hand
-    (0.20, -0.30, 1.45),  # r_shoulder
-    (0.25, -0.20, 1.20),  # r_elbow
-    (0.25, -0.05, 1.05),  # r_hand
+    (0.00, -0.30, 1.16),  # spine
+    (0.00, -0.30, 1.45),  # neck
+    (0.00, -0.28, 1.61),  # head
+    (-0.20, -0.30, 1.40),  # l_shoulder
+    (-0.25, -0.20, 1.15),  # l_elbow
+    (-0.25, -0.05, 1.00),  # l_hand
+    (0.20, -0.30, 1.40),  # r_shoulder
+    (0.25, -0.20, 1.15),  # r_elbow
+    (0.25, -0.05, 1.00),  # r_hand
 ]
 
 
@@ -219,6 +223,7 @@ def main() -> int:
 # ---------------------------------------------------------------- zenoh mode (forewarn bridge)
 
 POSE_STALE = 1 << 2
+RESUMED_COLD = 1 << REASON_NAMES.index("resumed_cold")
 STOP = 2
 
 
@@ -258,6 +263,47 @@ def latest_status(sub, json, status, deadline):
     return status
 
 
+def take_over(zenoh, args, n, cfg, drain, flags_of):
+    """A second source (a session of its own) takes the person over after the first fell silent.
+    The bridge refuses it while the first is live (`second_source`) and through the quarantine
+    (`untrusted`), then forwards it; the sidecar sees the person's stream resume after a pose-stale
+    gap: its answers to the first forwarded frames must be STOP + resumed_cold until the predictor
+    is warm, and the later ones must not. Returns the failures."""
+    session = zenoh_session(zenoh, args.zenoh, cfg)
+    pub = session.declare_publisher(f"{args.prefix}/pose", congestion_control=zenoh.CongestionControl.BLOCK)
+    period, seq0, start = 1.0 / args.rate, args.frames, time.monotonic()
+    for k in range(1, n + 1):
+        frame = pose_frame(seq0 + k, args.person, time.monotonic_ns(), period)
+        pub.put(bytes(frame), attachment=PoseFrame.type_name(), source_info=zenoh.SourceInfo(pub.id, k))
+        drain()
+        delay = start + k * period - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    deadline = time.monotonic() + args.timeout
+    while time.monotonic() < deadline and seq0 + n not in flags_of:
+        drain()
+        time.sleep(0.005)
+    session.close()
+    first = [s for s in flags_of if s <= seq0 and flags_of[s][1] & RESUMED_COLD]
+    new = sorted(s for s in flags_of if s > seq0)
+    cold = [s for s in new if flags_of[s][1] & RESUMED_COLD]
+    failures = [f"resumed_cold on the first source's answers {first[:5]}"] if first else []
+    if not new:
+        return failures + ["no answer to the second source's frames"]
+    print(
+        f"python peer (zenoh): a second source sent frames {seq0 + 1}..{seq0 + n}; the sidecar answered {len(new)} from "
+        f"{new[0]} on: STOP + resumed_cold on {len(cold)} ({len(cold) * period:.2f} s at {args.rate:g} Hz), then "
+        f"{LEVELS.get(flags_of[new[-1]][0], 'STOP')} without it"
+    )
+    if not cold or cold != new[: len(cold)]:
+        failures.append(f"the answers to the new source's first frames are not STOP + resumed_cold: {[(s, flags_of[s]) for s in new[:3]]}")
+    if any(flags_of[s][0] != STOP for s in cold):
+        failures.append("a resumed_cold answer that is not a STOP")
+    if len(cold) == len(new):
+        failures.append(f"every answer to the new source carries resumed_cold ({len(new)} frames): send more")
+    return failures
+
+
 def zenoh_main(args, rest) -> int:
     import json
     import queue
@@ -269,6 +315,7 @@ def zenoh_main(args, rest) -> int:
     zp.add_argument("--clock-offset-ns", type=int, default=0, help="add this to every stamp (a tracker clock that is off)")
     zp.add_argument("--forge", action="store_true", help="also send forged samples; expect them refused and counted")
     zp.add_argument("--check-remote-put", action="store_true", help="put forged flags on PREFIX/hazard; expect no other client to see them")
+    zp.add_argument("--take-over", type=int, default=0, metavar="N", help="then N frames from a second source; expect STOP + resumed_cold first")
     zp.add_argument("--kill-bridge", type=int, metavar="PID", help="SIGKILL the bridge half way; expect a local STOP + pose_stale")
     zp.add_argument("--watchdog-ms", type=float, default=200.0, help="the sidecar's watchdog.pose_ms (for the report)")
     zp.add_argument("--status-wait", type=float, default=2.5, help="seconds to wait for the bridge's status")
@@ -317,7 +364,7 @@ def zenoh_main(args, rest) -> int:
         time.sleep(0.3)
         forger.put(f"{prefix}/hazard", bytes(forged), attachment=HazardFlags.type_name())
 
-    answers, order, levels, rtt_us, sent_ns = {}, [], {}, [], {}
+    answers, order, levels, rtt_us, sent_ns, flags_of = {}, [], {}, [], {}, {}
     kill_ns, stale_after_kill, stale_seq = None, None, 0
 
     def drain_other():
@@ -349,6 +396,7 @@ def zenoh_main(args, rest) -> int:
             if flags.person != person or flags.reasons & HEARTBEAT:
                 continue
             answers[flags.pose_seq] = answers.get(flags.pose_seq, 0) + 1
+            flags_of[flags.pose_seq] = (flags.level, flags.reasons)
             order.append(flags.pose_seq)
             levels[LEVELS.get(flags.level, "STOP")] = levels.get(LEVELS.get(flags.level, "STOP"), 0) + 1
             if flags.pose_seq in sent_ns:
@@ -399,6 +447,8 @@ def zenoh_main(args, rest) -> int:
         watch_local()
         time.sleep(0.005)
     drain()
+    if zargs.take_over:
+        failures += take_over(zenoh, args, zargs.take_over, zargs.zenoh_cfg, drain, flags_of)
     # with the kill: every frame up to the last one the sidecar got (the STOP's pose_seq) answered
     expected = args.frames if kill_ns is None else stale_seq
     if kill_ns is not None and stale_seq < args.frames // 2 - 5:

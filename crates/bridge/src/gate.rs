@@ -17,7 +17,9 @@
 //!    a **source change**: the person is untrusted for [`GateSettings::quarantine`], its frames
 //!    refused ([`Refusal::Untrusted`]), so the local pose service is silent and the sidecar
 //!    answers `STOP` + `pose_stale`, and the stream that follows starts after a gap longer than
-//!    the predictor fills, so the predictor warms up again from the new source's frames alone.
+//!    the predictor fills, so the predictor warms up again from the new source's frames alone
+//!    and the sidecar, seeing the person's stream resume after a pose-stale gap, answers `STOP` +
+//!    `resumed_cold` until it is warm (docs/sidecar.md, "A stream that resumes").
 //!    A new person when [`GateSettings::max_people`] are pinned: [`Refusal::Capacity`].
 //! 5. **Clock**: the source's stamp goes through the source's [`OffsetEstimator`]; a clock jump
 //!    ([`Refusal::ClockJump`]) makes the person untrusted like a source change; a frame whose
