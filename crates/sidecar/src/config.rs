@@ -239,9 +239,9 @@ pub struct WakeSettings {
 #[serde(deny_unknown_fields, default)]
 pub struct RawHazard {
     /// [`HazardSettings::shapes`].
-    pub shapes: crate::shapes::ShapeSettings,
+    pub shapes: RawShapes,
     /// [`HazardSettings::ssm`].
-    pub ssm: crate::ssm::SsmSettings,
+    pub ssm: RawSsm,
     /// [`HazardSettings::speed_law`].
     pub speed_law: crate::speed_law::SpeedLaw,
     /// [`HazardSettings::anticipate`].
@@ -281,8 +281,8 @@ pub struct RawHazard {
 macro_rules! hazard_fields {
     ($from:expr => $to:ident) => {
         $to {
-            shapes: $from.shapes.clone(),
-            ssm: $from.ssm.clone(),
+            shapes: (&$from.shapes).into(),
+            ssm: (&$from.ssm).into(),
             speed_law: $from.speed_law,
             anticipate: $from.anticipate,
             predicted_contact: $from.predicted_contact,
@@ -319,6 +319,121 @@ impl RawHazard {
         let s = hazard_fields!(self => HazardSettings);
         s.validate()?;
         Ok(s)
+    }
+}
+
+/// `$to { field: $from.field, … }` for the plain fields of a raw section and its checked type.
+macro_rules! copy_fields {
+    ($from:expr => $to:ident; $($f:ident),+ $(,)?) => {
+        $to { $($f: $from.$f),+ }
+    };
+}
+
+/// `[hazard.ssm]`'s fields (one list for both directions).
+macro_rules! ssm_fields {
+    ($from:expr => $to:ident) => {
+        copy_fields!($from => $to; human_speed, reaction_time_s, stopping_time_s, stopping_distance_m, human_speed_mps, human_speed_near_mps, near_distance_m, hand_launch_zone, intrusion_distance_m, human_uncertainty_m, robot_uncertainty_m, max_human_accel_mps2, reachable, reach_accel_mps2, speed_error_mps, surprise_history, surprise_tolerance_m, surprise_detection_frames, iso_latch_min_s)
+    };
+}
+
+/// `[hazard.shapes]`'s fields (one list for both directions).
+macro_rules! shape_fields {
+    ($from:expr => $to:ident) => {
+        copy_fields!($from => $to; z, body_margin_m, temporal_inflation)
+    };
+}
+
+/// `[hazard.ssm]` as read, before checking: the keys are the fields of [`crate::ssm::SsmSettings`], which
+/// [`RawHazard::check`] builds and checks with the rest of `[hazard]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawSsm {
+    /// [`crate::ssm::SsmSettings::human_speed`].
+    pub human_speed: crate::ssm::HumanSpeedRule,
+    /// [`crate::ssm::SsmSettings::reaction_time_s`].
+    pub reaction_time_s: f64,
+    /// [`crate::ssm::SsmSettings::stopping_time_s`].
+    pub stopping_time_s: Option<f64>,
+    /// [`crate::ssm::SsmSettings::stopping_distance_m`].
+    pub stopping_distance_m: Option<f64>,
+    /// [`crate::ssm::SsmSettings::human_speed_mps`].
+    pub human_speed_mps: f64,
+    /// [`crate::ssm::SsmSettings::human_speed_near_mps`].
+    pub human_speed_near_mps: f64,
+    /// [`crate::ssm::SsmSettings::near_distance_m`].
+    pub near_distance_m: f64,
+    /// [`crate::ssm::SsmSettings::hand_launch_zone`].
+    pub hand_launch_zone: bool,
+    /// [`crate::ssm::SsmSettings::intrusion_distance_m`].
+    pub intrusion_distance_m: f64,
+    /// [`crate::ssm::SsmSettings::human_uncertainty_m`].
+    pub human_uncertainty_m: f64,
+    /// [`crate::ssm::SsmSettings::robot_uncertainty_m`].
+    pub robot_uncertainty_m: f64,
+    /// [`crate::ssm::SsmSettings::max_human_accel_mps2`].
+    pub max_human_accel_mps2: f64,
+    /// [`crate::ssm::SsmSettings::reachable`].
+    pub reachable: bool,
+    /// [`crate::ssm::SsmSettings::reach_accel_mps2`].
+    pub reach_accel_mps2: f64,
+    /// [`crate::ssm::SsmSettings::speed_error_mps`].
+    pub speed_error_mps: f64,
+    /// [`crate::ssm::SsmSettings::surprise_history`].
+    pub surprise_history: usize,
+    /// [`crate::ssm::SsmSettings::surprise_tolerance_m`].
+    pub surprise_tolerance_m: f64,
+    /// [`crate::ssm::SsmSettings::surprise_detection_frames`].
+    pub surprise_detection_frames: f64,
+    /// [`crate::ssm::SsmSettings::iso_latch_min_s`].
+    pub iso_latch_min_s: f64,
+}
+
+impl From<&crate::ssm::SsmSettings> for RawSsm {
+    fn from(s: &crate::ssm::SsmSettings) -> Self {
+        ssm_fields!(s => Self)
+    }
+}
+
+impl From<&RawSsm> for crate::ssm::SsmSettings {
+    fn from(s: &RawSsm) -> Self {
+        ssm_fields!(s => Self)
+    }
+}
+
+impl Default for RawSsm {
+    fn default() -> Self {
+        (&crate::ssm::SsmSettings::default()).into()
+    }
+}
+
+/// `[hazard.shapes]` as read, before checking: the keys are the fields of [`crate::shapes::ShapeSettings`], which
+/// [`RawHazard::check`] builds and checks with the rest of `[hazard]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawShapes {
+    /// [`crate::shapes::ShapeSettings::z`].
+    pub z: f64,
+    /// [`crate::shapes::ShapeSettings::body_margin_m`].
+    pub body_margin_m: [f64; crate::skeleton::NUM_JOINTS],
+    /// [`crate::shapes::ShapeSettings::temporal_inflation`].
+    pub temporal_inflation: bool,
+}
+
+impl From<&crate::shapes::ShapeSettings> for RawShapes {
+    fn from(s: &crate::shapes::ShapeSettings) -> Self {
+        shape_fields!(s => Self)
+    }
+}
+
+impl From<&RawShapes> for crate::shapes::ShapeSettings {
+    fn from(s: &RawShapes) -> Self {
+        shape_fields!(s => Self)
+    }
+}
+
+impl Default for RawShapes {
+    fn default() -> Self {
+        (&crate::shapes::ShapeSettings::default()).into()
     }
 }
 

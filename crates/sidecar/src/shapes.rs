@@ -38,7 +38,6 @@ use parry3d::query::details::{local_point_projection_on_support_map, local_ray_i
 use parry3d::query::gjk::VoronoiSimplex;
 use parry3d::query::{PointProjection, PointQuery, Ray, RayCast, RayIntersection};
 use parry3d::shape::{Ball, ConvexPolyhedron, FeatureId, Shape, ShapeType, SupportMap, TypedShape};
-use serde::Deserialize;
 
 use crate::forecast::Forecast;
 use crate::geom::{self, Aabb, Vec3, dist3, f32_down, f32_up, from_parry_vector, to_parry_vector};
@@ -276,9 +275,10 @@ pub struct HumanShapes {
     pub aabb: Aabb,
 }
 
-/// How forecast spreads become radii. Part of [`crate::hazard::HazardSettings`].
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// How forecast spreads become radii, checked by [`crate::hazard::HazardSettings::validate`]. Part
+/// of [`crate::hazard::HazardSettings`]; read from `[hazard.shapes]` as
+/// [`crate::config::RawShapes`].
+#[derive(Debug, Clone, PartialEq)]
 pub struct ShapeSettings {
     /// z-score applied to each joint's 1-σ spread (2.0 ≈ 95 % per axis for a normal spread).
     pub z: f64,

@@ -41,9 +41,9 @@ pub enum HumanSpeedRule {
 /// sudden reach's launch is 60 m/s² at the closed loop's 30 Hz, 240 at 120 Hz.
 pub const REACH_ACCEL_MPS2: f64 = 400.0;
 
-/// Parameters of the S_p formula. Part of [`crate::hazard::HazardSettings`].
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// Parameters of the S_p formula, checked by [`crate::hazard::HazardSettings::validate`]. Part of
+/// [`crate::hazard::HazardSettings`]; read from `[hazard.ssm]` as [`crate::config::RawSsm`].
+#[derive(Debug, Clone, PartialEq)]
 pub struct SsmSettings {
     /// Which rule gives S_h: `iso` (default) or `predicted`.
     pub human_speed: HumanSpeedRule,
