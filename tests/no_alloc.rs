@@ -383,17 +383,11 @@ fn rehearsed_pipeline_steps_allocate_nothing_with_bad_input_and_a_missing_robot(
     pipeline_steps(true);
 }
 
-/// Steps, heartbeats and prediction payloads of the whole pipeline; with `rehearsal`, the
-/// second copies rehearsed before every other frame and caught up after each.
-fn pipeline_steps(rehearsal: bool) {
-    let robot = ur5e();
-    let plan = pick_and_place(&robot, &PickPlaceSettings::default()).unwrap();
-    let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
+/// The task's person (hip at y = -0.30) moved to the hand-over stand point, so the hazard
+/// stage has work.
+fn handover_poses() -> Vec<Pose> {
     let mo = testkit::motion(RATE, 3.0, 40, 0.1, 0.05, 0.002, 31);
-    // the task's person (hip at y = -0.30) moved to the hand-over stand point, so the hazard
-    // stage has work
-    let poses: Vec<Pose> = mo
-        .poses
+    mo.poses
         .iter()
         .map(|p| {
             let mut q = *p;
@@ -402,7 +396,16 @@ fn pipeline_steps(rehearsal: bool) {
             }
             q
         })
-        .collect();
+        .collect()
+}
+
+/// Steps, heartbeats and prediction payloads of the whole pipeline; with `rehearsal`, the
+/// second copies rehearsed before every other frame and caught up after each.
+fn pipeline_steps(rehearsal: bool) {
+    let robot = ur5e();
+    let plan = pick_and_place(&robot, &PickPlaceSettings::default()).unwrap();
+    let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
+    let poses = handover_poses();
     let (frames, _) = stream(&poses);
     let settings = PipelineSettings { max_people: 2, rehearsal, ..PipelineSettings::default() };
     let mut pipeline = PipelineBuilder::new(&model).pipeline_settings(settings).robot(robot).build().unwrap();
@@ -458,18 +461,7 @@ fn events_and_metrics_observers_allocate_nothing_per_frame() {
     let robot = ur5e();
     let plan = pick_and_place(&robot, &PickPlaceSettings::default()).unwrap();
     let model = testkit::task_model(RATE, 3.0, 2.0, 0.5);
-    let mo = testkit::motion(RATE, 3.0, 40, 0.1, 0.05, 0.002, 31);
-    let poses: Vec<Pose> = mo
-        .poses
-        .iter()
-        .map(|p| {
-            let mut q = *p;
-            for j in q.iter_mut() {
-                j[1] += HANDOVER_STAND_Y + 0.30;
-            }
-            q
-        })
-        .collect();
+    let poses = handover_poses();
     let (frames, _) = stream(&poses);
     // the tracker extrinsics' ingest on too (the identity: the scene stays where it is)
     let identity = forewarn::config::Extrinsics { r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], t: [0.0; 3] };

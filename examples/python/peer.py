@@ -71,6 +71,20 @@ STANDING = [
 ]
 
 
+def pose_frame(seq, person, stamp_ns, period):
+    frame = PoseFrame()
+    frame.seq = seq
+    frame.stamp_ns = stamp_ns
+    frame.person = person
+    frame.valid = (1 << NUM_JOINTS) - 1
+    sway = 0.03 * math.sin(2.0 * math.pi * 0.5 * seq * period)
+    for j, (x, y, z) in enumerate(STANDING):
+        frame.joints[j][0] = x + sway
+        frame.joints[j][1] = y
+        frame.joints[j][2] = z
+    return frame
+
+
 def opened(what, open_call, deadline):
     """Retries `open_call` until the service exists (the sidecar creates it) or `deadline`."""
     while True:
@@ -154,16 +168,7 @@ def main() -> int:
     period = 1.0 / args.rate
     start = time.monotonic()
     for seq in range(1, args.frames + 1):
-        frame = PoseFrame()
-        frame.seq = seq
-        frame.stamp_ns = time.monotonic_ns()  # CLOCK_MONOTONIC, like forewarn's stamps
-        frame.person = args.person
-        frame.valid = (1 << NUM_JOINTS) - 1
-        sway = 0.03 * math.sin(2.0 * math.pi * 0.5 * seq * period)
-        for j, (x, y, z) in enumerate(STANDING):
-            frame.joints[j][0] = x + sway
-            frame.joints[j][1] = y
-            frame.joints[j][2] = z
+        frame = pose_frame(seq, args.person, time.monotonic_ns(), period)  # CLOCK_MONOTONIC, like forewarn's stamps
         sample = publisher.loan_uninit()
         sample = sample.write_payload(frame)
         sample.send()
@@ -225,20 +230,6 @@ def main() -> int:
 POSE_STALE = 1 << 2
 RESUMED_COLD = 1 << REASON_NAMES.index("resumed_cold")
 STOP = 2
-
-
-def pose_frame(seq, person, stamp_ns, period):
-    frame = PoseFrame()
-    frame.seq = seq
-    frame.stamp_ns = stamp_ns
-    frame.person = person
-    frame.valid = (1 << NUM_JOINTS) - 1
-    sway = 0.03 * math.sin(2.0 * math.pi * 0.5 * seq * period)
-    for j, (x, y, z) in enumerate(STANDING):
-        frame.joints[j][0] = x + sway
-        frame.joints[j][1] = y
-        frame.joints[j][2] = z
-    return frame
 
 
 def zenoh_session(zenoh, endpoint, overrides):

@@ -28,3 +28,17 @@ pub mod watch;
 pub mod no_tools;
 #[cfg(not(feature = "tools"))]
 pub use no_tools::{cell, demo, eval, fit, inspect_recording, latency};
+
+/// The sidecar's configuration as `forewarn run` reads it: `path` (a file, or a built-in
+/// config's name, [`forewarn::assets::config`]), or the defaults without one. Shared by `run`
+/// and `watch`, so that both read the same file the same way.
+pub fn raw_config(path: Option<&std::path::Path>) -> anyhow::Result<forewarn::config::RawConfig> {
+    use forewarn::config::RawConfig;
+    Ok(match path {
+        Some(path) => match forewarn::assets::config(path)? {
+            forewarn::assets::Source::Builtin { spec, data } => RawConfig::from_toml_str(data, spec)?,
+            forewarn::assets::Source::File => RawConfig::from_file(path)?,
+        },
+        None => RawConfig::default(),
+    })
+}

@@ -11,7 +11,7 @@ use anyhow::Context;
 use forewarn::assets::{
     BUILTIN_CONFIG, BUILTIN_MODEL, BUILTIN_ROBOT, DEFAULT_CONFIG_FILE, DEFAULT_MODEL_FILE, DEFAULT_ROBOT_FILE,
 };
-use forewarn::config::{Overrides, RawConfig};
+use forewarn::config::Overrides;
 use forewarn::ipc::Ipc;
 use forewarn::model_file::BUILTIN_SYNTHETIC_MODEL;
 use forewarn::pipeline::{PipelineBuilder, SidecarPipeline};
@@ -57,13 +57,7 @@ pub struct Args {
 
 /// Entry point.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut raw = match &args.config {
-        Some(path) => match forewarn::assets::config(path)? {
-            forewarn::assets::Source::Builtin { spec, data } => RawConfig::from_toml_str(data, spec)?,
-            forewarn::assets::Source::File => RawConfig::from_file(path)?,
-        },
-        None => RawConfig::default(),
-    };
+    let mut raw = super::raw_config(args.config.as_deref())?;
     raw.apply(&args.overrides);
     let settings = raw.validate()?;
     let model = forewarn::model_file::load_model(&settings.model_path)?;

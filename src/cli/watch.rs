@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use forewarn::clock::monotonic_ns;
-use forewarn::config::{Overrides, RawConfig};
+use forewarn::config::Overrides;
 use forewarn::ipc::Ipc;
 use forewarn::pipeline::NO_PERSON;
 use forewarn::wire::{HazardFlags, Level, reason};
@@ -251,13 +251,7 @@ impl Drop for Screen {
 
 /// Entry point.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut raw = match &args.config {
-        Some(path) => match forewarn::assets::config(path)? {
-            forewarn::assets::Source::Builtin { spec, data } => RawConfig::from_toml_str(data, spec)?,
-            forewarn::assets::Source::File => RawConfig::from_file(path)?,
-        },
-        None => RawConfig::default(),
-    };
+    let mut raw = super::raw_config(args.config.as_deref())?;
     raw.apply(&Overrides {
         service_prefix: args.service_prefix.clone(),
         hazard_service: args.hazard_service.clone(),

@@ -79,7 +79,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
-use super::{Frame, JointSpec, LinkSpec, MAX_JOINTS, MAX_LINKS, RobotFileError, RobotModel, StoppingData};
+use super::{BaseSpec, Frame, JointSpec, LinkSpec, MAX_JOINTS, MAX_LINKS, RobotFileError, RobotModel, StoppingData};
 use crate::geom::{Capsule, Vec3, dist_point_segment, is_finite3};
 
 /// The suffix of the file beside a URDF: `robot.urdf` → `robot.forewarn.toml`.
@@ -99,14 +99,6 @@ struct Beside {
     #[serde(default)]
     plan: Option<PlanSpec>,
     stopping: StoppingData,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct BaseSpec {
-    xyz: Vec3,
-    #[serde(default)]
-    rpy: Vec3,
 }
 
 #[derive(Debug, Clone, Deserialize)]
