@@ -209,7 +209,8 @@ impl Default for RawRun {
 }
 
 /// How the sidecar waits for pose frames (`run.wake`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "kebab-case")]
 pub enum WakeMode {
     /// Block on the pose wake-up event only (the CPU may halt between frames).
@@ -561,102 +562,103 @@ impl Default for RawConfig {
 }
 
 /// Command-line overrides, one flag per configuration key (flattened into `forewarn run`).
-#[derive(Debug, Clone, Default, clap::Args)]
+#[derive(Debug, Clone, Default)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct Overrides {
     /// `model`: model file, or `builtin:synthetic-default` (built into the binary; also used
     /// when the default models/synthetic-default.fwm is not in the working directory).
-    #[arg(long, value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     pub model: Option<PathBuf>,
     /// `robot`: robot model file (a DH TOML, or a URDF with its `.forewarn.toml` beside it), or a
     /// robot built into the binary: `builtin:ur5e`, `builtin:panda`, `builtin:ur10e`, or
     /// `builtin:ur5e-dh` (also used when the default models/robots/ur5e.toml is not in the
     /// working directory). docs/robots.md.
-    #[arg(long = "robot-model", value_name = "FILE")]
+    #[cfg_attr(feature = "cli", arg(long = "robot-model", value_name = "FILE"))]
     pub robot: Option<PathBuf>,
     /// `max_people`: most people tracked at once.
-    #[arg(long, value_name = "N")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "N"))]
     pub max_people: Option<u64>,
     /// `frame_budget_us`: per-frame compute budget, µs.
-    #[arg(long, value_name = "US")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "US"))]
     pub frame_budget_us: Option<u64>,
     /// `cpu_latency_us`: hold a PM QoS CPU wake-up latency request of this many µs while
     /// running (0 = idle CPUs poll instead of halting: lowest wake-up latency, most power;
     /// system-wide; needs write access to /dev/cpu_dma_latency).
-    #[arg(long, value_name = "US")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "US"))]
     pub cpu_latency_us: Option<u64>,
     /// Sets all four service names to `PREFIX/pose`, `PREFIX/robot`, … (before the
     /// single-service flags below).
-    #[arg(long, value_name = "PREFIX")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "PREFIX"))]
     pub service_prefix: Option<String>,
     /// `services.pose`.
-    #[arg(long, value_name = "NAME")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "NAME"))]
     pub pose_service: Option<String>,
     /// `services.robot`.
-    #[arg(long, value_name = "NAME")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "NAME"))]
     pub robot_service: Option<String>,
     /// `services.hazard`.
-    #[arg(long, value_name = "NAME")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "NAME"))]
     pub hazard_service: Option<String>,
     /// `services.prediction`.
-    #[arg(long, value_name = "NAME")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "NAME"))]
     pub prediction_service: Option<String>,
     /// `services.publish_prediction`.
-    #[arg(long, value_name = "BOOL")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "BOOL"))]
     pub publish_prediction: Option<bool>,
     /// `ipc.pose_buffer`.
-    #[arg(long, value_name = "N")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "N"))]
     pub pose_buffer: Option<u64>,
     /// `ipc.hazard_buffer`.
-    #[arg(long, value_name = "N")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "N"))]
     pub hazard_buffer: Option<u64>,
     /// `ipc.pose_backpressure_ms`.
-    #[arg(long, value_name = "MS")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "MS"))]
     pub pose_backpressure_ms: Option<u64>,
     /// `ipc.max_trackers`: pose publishers the pose service takes at once.
-    #[arg(long, value_name = "N")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "N"))]
     pub max_trackers: Option<u64>,
     /// `watchdog.pose_ms`.
-    #[arg(long, value_name = "MS")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "MS"))]
     pub pose_watchdog_ms: Option<u64>,
     /// `watchdog.robot_ms`.
-    #[arg(long, value_name = "MS")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "MS"))]
     pub robot_watchdog_ms: Option<u64>,
     /// `watchdog.heartbeat_hz`.
-    #[arg(long, value_name = "HZ")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "HZ"))]
     pub heartbeat_hz: Option<f64>,
     /// `watchdog.person_forget_s`.
-    #[arg(long, value_name = "S")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "S"))]
     pub person_forget_s: Option<f64>,
     /// `log.stats_interval_s`.
-    #[arg(long, value_name = "S")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "S"))]
     pub stats_interval_s: Option<f64>,
     /// `hazard.ssm.human_speed`: `iso` (ISO 13855 approach speeds, the default) or
     /// `predicted` (the monitored person's predicted reach, with an ISO fallback).
-    #[arg(long, value_name = "RULE")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "RULE"))]
     pub human_speed: Option<crate::ssm::HumanSpeedRule>,
     /// `hazard.speed_law`: `continuous` (the largest speed whose S_p stays within the
     /// separation) or `ramp` (STOP inside S_p, SLOW on a margin ramp, hold times).
-    #[arg(long, value_enum, value_name = "LAW")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, value_name = "LAW"))]
     pub speed_law: Option<crate::speed_law::SpeedLaw>,
     /// `hazard.anticipate`: `true` or `false` (the forecast may lower the continuous law's
     /// request, never raise it).
-    #[arg(long, value_name = "BOOL")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "BOOL"))]
     pub anticipate: Option<bool>,
     /// `predictor.method`: `ensemble` (the per-cycle replay ensemble, the default) or `seed`
     /// (the seed paper's regression collection).
-    #[arg(long, value_name = "METHOD")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "METHOD"))]
     pub predictor_method: Option<crate::predict::PredictorMethod>,
     /// `run.wake`: how the loop waits for pose frames.
-    #[arg(long, value_enum, value_name = "MODE")]
+    #[cfg_attr(feature = "cli", arg(long, value_enum, value_name = "MODE"))]
     pub wake: Option<WakeMode>,
     /// `run.wake_lead_us`.
-    #[arg(long, value_name = "US")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "US"))]
     pub wake_lead_us: Option<u64>,
     /// `run.spin_us`.
-    #[arg(long, value_name = "US")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "US"))]
     pub spin_us: Option<u64>,
     /// `run.rehearse`: `true` or `false`.
-    #[arg(long, value_name = "BOOL")]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "BOOL"))]
     pub rehearse: Option<bool>,
 }
 

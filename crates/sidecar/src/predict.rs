@@ -124,7 +124,8 @@ pub enum Anchor {
 }
 
 /// Which forecaster makes the model forecast (step 6 of the module doc).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PredictorMethod {
     /// The per-cycle replay ensemble ([`crate::ensemble`]): the best held-out SEE measured

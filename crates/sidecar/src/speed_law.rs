@@ -54,7 +54,8 @@
 use crate::robot::{MAX_JOINTS, RobotModel};
 
 /// Which speed law turns the separation into the request (`[hazard] speed_law`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum SpeedLaw {
     /// STOP inside S_p at the current speed, SLOW on a margin ramp, with hold times: the ISO

@@ -23,7 +23,8 @@
 use serde::Deserialize;
 
 /// Which rule gives the human term `S_h` of S_p (`[hazard.ssm] human_speed`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum HumanSpeedRule {
     /// ISO/TS 15066 with the ISO 13855 approach speeds ([`SsmSettings::human_speed`]): the
