@@ -38,6 +38,7 @@ mod it {
     mod predict;
     #[cfg(feature = "tools")]
     mod recordings;
+    #[cfg(feature = "tools")]
     mod rehearsal;
     mod sidecar;
     mod tracker;

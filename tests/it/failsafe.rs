@@ -27,6 +27,8 @@
 //! The last test is the closed-loop soak, shortened to 15 s.
 //!
 //! Every test has its own service prefix (test name + pid), so the tests run in parallel.
+// the soak's scene helpers serve the closed-loop soak only, which needs the tools (its truth)
+#![cfg_attr(not(feature = "tools"), allow(dead_code))]
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -992,6 +994,7 @@ fn vm_rss_kib(pid: u32) -> Option<u64> {
 /// loop it moves in most of its cycles while the person works far from it. The person is the
 /// pose replayed at the robot's time (the newest frame stamped before it: at most one 16.7 ms
 /// frame old).
+#[cfg(feature = "tools")]
 #[test]
 fn closed_loop_soak_answers_every_frame_once_and_the_robot_never_touches_the_person_while_moving() {
     use forewarn::eval::hazard_score::{TruthCapsule, body_capsules, truth_capsule_distance};
