@@ -238,13 +238,14 @@ fn frames_in_answers_out_forgeries_refused_and_remote_flags_reach_nobody() {
     }
     assert!(seen as u64 >= n, "the second client sees the sidecar's flags ({seen})");
 
-    let st = latest_status(&status, |s| s.forwarded >= n);
+    // a status published once every frame was forwarded may predate the last answers' mirror:
+    // wait for one that counts both (it never comes if fewer than n flags went out)
+    let st = latest_status(&status, |s| s.forwarded >= n && s.flags_out >= n);
     assert_eq!(st.forwarded, n);
     assert_eq!(st.refused["size"], 2);
     assert_eq!(st.refused["type_name"], 2);
     assert_eq!(st.refused["no_source"], 1);
     assert_eq!(st.received, n + 5);
-    assert!(st.flags_out >= n);
     let end = running.stop();
     assert_eq!(end.forwarded, n);
 }
