@@ -323,24 +323,27 @@ impl RawHazard {
     }
 }
 
-/// `$to { field: $from.field, … }` for the plain fields of a raw section and its checked type.
-macro_rules! copy_fields {
-    ($from:expr => $to:ident; $($f:ident),+ $(,)?) => {
-        $to { $($f: $from.$f),+ }
-    };
-}
+/// `From` both ways between a raw section and its checked type, field by field (one list for
+/// both directions), and the raw section's `Default` from the checked type's.
+macro_rules! raw_and_checked {
+    ($raw:ident <=> $checked:ty; $($f:ident),+ $(,)?) => {
+        impl From<&$checked> for $raw {
+            fn from(s: &$checked) -> Self {
+                Self { $($f: s.$f),+ }
+            }
+        }
 
-/// `[hazard.ssm]`'s fields (one list for both directions).
-macro_rules! ssm_fields {
-    ($from:expr => $to:ident) => {
-        copy_fields!($from => $to; human_speed, reaction_time_s, stopping_time_s, stopping_distance_m, human_speed_mps, human_speed_near_mps, near_distance_m, hand_launch_zone, intrusion_distance_m, human_uncertainty_m, robot_uncertainty_m, max_human_accel_mps2, reachable, reach_accel_mps2, speed_error_mps, surprise_history, surprise_tolerance_m, surprise_detection_frames, iso_latch_min_s)
-    };
-}
+        impl From<&$raw> for $checked {
+            fn from(s: &$raw) -> Self {
+                Self { $($f: s.$f),+ }
+            }
+        }
 
-/// `[hazard.shapes]`'s fields (one list for both directions).
-macro_rules! shape_fields {
-    ($from:expr => $to:ident) => {
-        copy_fields!($from => $to; z, body_margin_m, temporal_inflation)
+        impl Default for $raw {
+            fn default() -> Self {
+                (&<$checked>::default()).into()
+            }
+        }
     };
 }
 
@@ -389,23 +392,10 @@ pub struct RawSsm {
     pub iso_latch_min_s: f64,
 }
 
-impl From<&crate::ssm::SsmSettings> for RawSsm {
-    fn from(s: &crate::ssm::SsmSettings) -> Self {
-        ssm_fields!(s => Self)
-    }
-}
-
-impl From<&RawSsm> for crate::ssm::SsmSettings {
-    fn from(s: &RawSsm) -> Self {
-        ssm_fields!(s => Self)
-    }
-}
-
-impl Default for RawSsm {
-    fn default() -> Self {
-        (&crate::ssm::SsmSettings::default()).into()
-    }
-}
+raw_and_checked!(RawSsm <=> crate::ssm::SsmSettings; human_speed, reaction_time_s, stopping_time_s, stopping_distance_m,
+    human_speed_mps, human_speed_near_mps, near_distance_m, hand_launch_zone, intrusion_distance_m, human_uncertainty_m,
+    robot_uncertainty_m, max_human_accel_mps2, reachable, reach_accel_mps2, speed_error_mps, surprise_history,
+    surprise_tolerance_m, surprise_detection_frames, iso_latch_min_s);
 
 /// `[hazard.shapes]` as read, before checking: the keys are the fields of [`crate::shapes::ShapeSettings`], which
 /// [`RawHazard::check`] builds and checks with the rest of `[hazard]`.
@@ -420,23 +410,7 @@ pub struct RawShapes {
     pub temporal_inflation: bool,
 }
 
-impl From<&crate::shapes::ShapeSettings> for RawShapes {
-    fn from(s: &crate::shapes::ShapeSettings) -> Self {
-        shape_fields!(s => Self)
-    }
-}
-
-impl From<&RawShapes> for crate::shapes::ShapeSettings {
-    fn from(s: &RawShapes) -> Self {
-        shape_fields!(s => Self)
-    }
-}
-
-impl Default for RawShapes {
-    fn default() -> Self {
-        (&crate::shapes::ShapeSettings::default()).into()
-    }
-}
+raw_and_checked!(RawShapes <=> crate::shapes::ShapeSettings; z, body_margin_m, temporal_inflation);
 
 /// `[tracker]` as read: the camera → cell transform written by `forewarn calibrate
 /// --write-config` (docs/calibration.md).
