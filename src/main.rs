@@ -29,6 +29,9 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once at start-up: the size of the largest variant (`run`'s settings; without the
+// tools' subcommands the others are small) costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run sidecar, replay and robot-sim on the bundled synthetic task and summarise.
