@@ -765,11 +765,11 @@ impl Cell {
         let set = &self.sets[set];
         let r = match kind {
             PipelineKind::Oracle => {
+                // it warms up as the set's own forecast stage does (`stages::Oracle`)
                 let engine = HazardEngine::new(self.robot.clone(), hazard).map_err(PipelineError::from)?;
-                let mut p = Pipeline::from_pairs(
-                    ps,
-                    vec![(Oracle::new(sf.frames.clone(), s.rate_hz, s.k(), s.predictor.tracking_sigma_m), engine)],
-                );
+                let warm = self.forecast_stage(set)?;
+                let oracle = Oracle::new(sf.frames.clone(), s.rate_hz, s.k(), s.predictor.tracking_sigma_m, warm);
+                let mut p = Pipeline::from_pairs(ps, vec![(oracle, engine)]);
                 sim::simulate(&mut p, &scene, &ls, trace)?
             }
             _ if set.models.len() == 1 => {
@@ -782,19 +782,25 @@ impl Cell {
                 sim::simulate(&mut p, &scene, &ls, trace)?
             }
             _ => {
-                let preds = set
-                    .models
-                    .iter()
-                    .map(|(_, m)| Predictor::new(m, &s.predictor))
-                    .collect::<Result<Vec<_>, _>>()
-                    .map_err(PipelineError::from)?;
                 let engine = HazardEngine::new(self.robot.clone(), hazard).map_err(PipelineError::from)?;
-                let stage = BestMatch::new(preds).ok_or_else(|| CellError::Settings("a model set without models".into()))?;
+                let stage = self.forecast_stage(set)?;
                 let mut p = Pipeline::from_pairs(ps, vec![(stage, engine)]);
                 sim::simulate(&mut p, &scene, &ls, trace)?
             }
         };
         Ok(r)
+    }
+
+    /// The forecast stage of a model set with several models: one predictor per model, the
+    /// best phase match at run time ([`BestMatch`]; with one model it is that model's predictor).
+    fn forecast_stage(&self, set: &ModelSet) -> Result<BestMatch, CellError> {
+        let preds = set
+            .models
+            .iter()
+            .map(|(_, m)| Predictor::new(m, &self.settings.predictor))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(PipelineError::from)?;
+        BestMatch::new(preds).ok_or_else(|| CellError::Settings("a model set without models".into()))
     }
 
     /// Runs every scenario through every pipeline (in parallel); with `trace_dir`, one CSV per

@@ -9,35 +9,76 @@ use crate::forecast::Forecast;
 use crate::pipeline::ForecastStage;
 use crate::predict::Predictor;
 use crate::skeleton::{NUM_JOINTS, Pose};
-use crate::wire::{ALL_JOINTS_VALID, PoseFrame};
+use crate::wire::{ALL_JOINTS_VALID, PoseFrame, reason};
 
 /// The true future as the forecast, known as well as the sensor knows the present: the
 /// headroom of prediction.
 ///
-/// Frame `seq` s is taken as frame s − 1 of `truth` (the cell numbers its frames from 1); the
-/// forecast's step i is `truth[s + i]` (the last frame repeated past the end), `reach` 0, no
-/// reason bits. Every slot's spread, the current pose's included, is the tracking noise
-/// `sigma_m` the sidecar's predictor gives an observed joint (`predictor.tracking_sigma_m`):
-/// with zero spread the oracle's spheres were z · σ smaller than every other pipeline's even
-/// now, and part of its headroom was that sensor it does not have (docs/cell.md).
+/// **Warm-up as the others.** Until the warm-up stage `W` (the sidecar's predictor on the same
+/// models) has stopped warming up, the oracle hands on that stage's own forecast, its
+/// [`reason::WARMING_UP`] included; from the first frame it has not, the truth. Every pipeline
+/// therefore answers the warm-up pad alike and starts the clip with the robot in the same state:
+/// an oracle that knew the future during the pad let the robot run on while the others were
+/// SLOW, and started the clip 0.26 s further along its path (docs/cell.md, 2026-12-24 night).
+///
+/// After the warm-up, frame `seq` s is taken as frame s − 1 of `truth` (the cell numbers its
+/// frames from 1); the forecast's step i is `truth[s + i]` (the last frame repeated past the
+/// end), `reach` 0, no reason bits. Every slot's spread, the current pose's included, is the
+/// tracking noise `sigma_m` the sidecar's predictor gives an observed joint
+/// (`predictor.tracking_sigma_m`): with zero spread the oracle's spheres were z · σ smaller than
+/// every other pipeline's even now, and part of its headroom was that sensor it does not have
+/// (docs/cell.md).
 #[derive(Debug, Clone)]
-pub struct Oracle {
+pub struct Oracle<W> {
     truth: Vec<Pose>,
     k: usize,
     dt_s: f64,
     sigma_m: f64,
     f: Forecast,
+    warm: W,
+    warmed: bool,
 }
 
-impl Oracle {
-    /// An oracle of `k` steps over `truth` sampled at `rate_hz`, spread `sigma_m` on every slot.
-    pub fn new(truth: Vec<Pose>, rate_hz: f64, k: usize, sigma_m: f64) -> Self {
-        Self { truth, k, dt_s: 1.0 / rate_hz, sigma_m, f: Forecast::with_capacity(k) }
+impl<W: ForecastStage> Oracle<W> {
+    /// An oracle of `k` steps over `truth` sampled at `rate_hz`, spread `sigma_m` on every slot,
+    /// warming up as `warm` does.
+    pub fn new(truth: Vec<Pose>, rate_hz: f64, k: usize, sigma_m: f64, warm: W) -> Self {
+        Self { truth, k, dt_s: 1.0 / rate_hz, sigma_m, f: Forecast::with_capacity(k), warm, warmed: false }
     }
 }
 
-impl ForecastStage for Oracle {
-    fn step(&mut self, frame: &PoseFrame, _now_ns: u64) -> &Forecast {
+/// Copies `src` into `dst` without allocating (the slots both have; `dst` keeps its capacity).
+fn copy_forecast(src: &Forecast, dst: &mut Forecast) {
+    let n = src.steps.min(dst.capacity()).min(src.capacity());
+    dst.person = src.person;
+    dst.pose_seq = src.pose_seq;
+    dst.pose_stamp_ns = src.pose_stamp_ns;
+    dst.dt_s = src.dt_s;
+    dst.steps = n;
+    dst.current = src.current;
+    dst.current_sigma = src.current_sigma;
+    dst.current_reach = src.current_reach;
+    dst.positions[..n].copy_from_slice(&src.positions[..n]);
+    dst.sigma[..n].copy_from_slice(&src.sigma[..n]);
+    dst.reach[..n].copy_from_slice(&src.reach[..n]);
+    dst.reasons = src.reasons;
+    dst.valid_joints = src.valid_joints;
+    dst.phase_index = src.phase_index;
+    dst.phase = src.phase;
+    dst.match_cost = src.match_cost;
+    dst.model_index = src.model_index;
+}
+
+impl<W: ForecastStage> ForecastStage for Oracle<W> {
+    fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
+        if !self.warmed {
+            let w = self.warm.step(frame, now_ns);
+            if w.reasons & reason::WARMING_UP != 0 {
+                copy_forecast(w, &mut self.f);
+                return &self.f;
+            }
+            self.warmed = true;
+        }
         let n = self.truth.len();
         let f = &mut self.f;
         f.person = frame.person;
@@ -67,6 +108,8 @@ impl ForecastStage for Oracle {
     }
     fn reset(&mut self) {
         self.f.steps = 0;
+        self.warm.reset();
+        self.warmed = false;
     }
 }
 
@@ -130,10 +173,54 @@ impl ForecastStage for BestMatch {
 mod tests {
     use super::*;
 
+    /// Warms up for its first `n` frames, with a forecast of its own (every position 7).
+    struct WarmFor {
+        n: u64,
+        f: Forecast,
+    }
+
+    impl ForecastStage for WarmFor {
+        fn step(&mut self, frame: &PoseFrame, _now_ns: u64) -> &Forecast {
+            self.f.reasons = if frame.seq <= self.n { reason::WARMING_UP | reason::CONSERVATIVE_FORECAST } else { 0 };
+            self.f.pose_seq = frame.seq;
+            self.f.steps = 2;
+            self.f.current = [[7.0; 3]; NUM_JOINTS];
+            self.f.positions[1] = [[7.0; 3]; NUM_JOINTS];
+            self.f.reach[1] = [0.5; NUM_JOINTS];
+            &self.f
+        }
+        fn forecast(&self) -> &Forecast {
+            &self.f
+        }
+        fn reset(&mut self) {}
+    }
+
+    fn warm_for(n: u64) -> WarmFor {
+        WarmFor { n, f: Forecast::with_capacity(4) }
+    }
+
+    #[test]
+    fn the_oracle_warms_up_as_its_warm_up_stage_then_hands_on_the_truth() {
+        let truth: Vec<Pose> = (0..10).map(|i| [[i as f64, 0.0, 1.0]; NUM_JOINTS]).collect();
+        let mut o = Oracle::new(truth, 30.0, 4, 0.01, warm_for(2));
+        for seq in 1..=2 {
+            let f = o.step(&PoseFrame { seq, ..Default::default() }, 0);
+            assert_eq!(f.reasons, reason::WARMING_UP | reason::CONSERVATIVE_FORECAST);
+            assert_eq!((f.pose_seq, f.steps, f.current[0][0], f.positions[1][0][0], f.reach[1][0]), (seq, 2, 7.0, 7.0, 0.5));
+        }
+        let f = o.step(&PoseFrame { seq: 3, ..Default::default() }, 0);
+        assert_eq!((f.reasons, f.steps, f.current[0][0], f.positions[0][0][0]), (0, 4, 2.0, 3.0));
+        // once warm it stays warm; a reset warms it up again
+        let f = o.step(&PoseFrame { seq: 1, ..Default::default() }, 0);
+        assert_eq!(f.reasons, 0);
+        o.reset();
+        assert_ne!(o.step(&PoseFrame { seq: 1, ..Default::default() }, 0).reasons, 0);
+    }
+
     #[test]
     fn the_oracle_hands_on_the_true_future_with_the_sensors_spread() {
         let truth: Vec<Pose> = (0..10).map(|i| [[i as f64, 0.0, 1.0]; NUM_JOINTS]).collect();
-        let mut o = Oracle::new(truth, 30.0, 4, 0.01);
+        let mut o = Oracle::new(truth, 30.0, 4, 0.01, warm_for(0));
         let f = o.step(&PoseFrame { seq: 3, stamp_ns: 99, ..Default::default() }, 99);
         assert_eq!((f.steps, f.pose_seq, f.pose_stamp_ns), (4, 3, 99));
         assert_eq!(f.current[0][0], 2.0);
