@@ -58,6 +58,9 @@
 //! F_l   = max_j v_j→l · T + ½ a_max T²      (v_j→l: joint j's measured speed toward link l)
 //! S_h,l = min(S_h,ISO, max(A_l, F_l))      (S_h,ISO: the ISO rule's, measured speed included)
 //! ```
+//! With the continuous law, `A_l` and `F_l` are taken over the request's own window `T(s)`
+//! (the one its ISO term uses) instead of T ([`speed_law::PredictedSh`]); T is then the longest
+//! of them and the one the forecast must reach to be trusted.
 //! With this rule selected, the ISO rule it caps at and falls back to takes as its measured speed
 //! the larger of the forecast's and the surprise monitor's (the fastest joint over the last frame
 //! and the last three), so a launch counts from the first frame that shows it.
@@ -114,7 +117,7 @@ use crate::geom::{self, Aabb, Capsule, Vec3};
 use crate::robot::{Frame, MAX_JOINTS, MAX_LINKS, RobotModel};
 use crate::shapes::{HumanShapes, ShapeBuffer, ShapeSettings};
 use crate::skeleton::{BONES, NUM_JOINTS};
-use crate::speed_law::{self, Grid, Launch, LinkTerms, Reach, RobotNow, SpeedLaw, SteadyCurve};
+use crate::speed_law::{self, Grid, Launch, LinkTerms, PredictedSh, Reach, RobotNow, SpeedLaw, SteadyCurve};
 use crate::ssm::{HumanSpeedRule, SsmSettings};
 use crate::surprise::{SurpriseMonitor, SurpriseSettings};
 use crate::wire::{HazardFlags, Level, MAX_HORIZON, MAX_PLAN_STEPS, RobotState, reason, robot_status};
@@ -895,7 +898,7 @@ impl HazardEngine {
         let monitored = ssm.human_speed == HumanSpeedRule::Predicted;
         let v_meas = measured_speed(v_fc, trust, monitored);
         let (near, launch) = hand_launch_zone(ssm, trust, monitored);
-        let (union_t, f_rest, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
+        let (union_t, f_up) = self.predicted_bounds(f, trust, &mut out.reasons);
         let degraded = reasons & DEGRADED_REASONS != 0;
         let horizon = steps as f64 * dt;
         let prune = Prune { active: trust.active, near, launch, union_t, f_up, v_meas, degraded, horizon };
@@ -905,7 +908,7 @@ impl HazardEngine {
         let ld = self.link_distances(&cur, &prune);
         if self.settings.speed_law == SpeedLaw::Continuous {
             let all_seen = f.valid_joints == crate::wire::ALL_JOINTS_VALID;
-            let ctx = self.law_ctx(trust, &prune, (v_fc, monitored, f_rest, all_seen), (steps, dt, now_ns));
+            let ctx = self.law_ctx(trust, &prune, (v_fc, monitored, all_seen), (steps, dt, now_ns));
             self.continuous_links(f, &cur, trust, &ctx, &ld, &mut out);
             return out;
         }
@@ -928,7 +931,8 @@ impl HazardEngine {
             // touches on any set: docs/predictive-separation.md.)
             let pred = if trust.active && d[l] > near {
                 let s_h = if exact[l] {
-                    self.predicted_approach(l, d[l], trust, v_toward * trust.horizon_s + f_rest, iso.s_h)
+                    let ahead = rel_s(f.pose_stamp_ns, now_ns);
+                    self.predicted_approach(l, d[l], trust, v_toward, ahead, dt, iso.s_h).at(trust.horizon_s)
                 } else {
                     // a pruned link: the bound its pruning used
                     (d[l] - (g_t[l] - taper)).max(f_up)
@@ -983,13 +987,12 @@ impl HazardEngine {
 
     /// What the continuous law's link loop takes over from the separation stage: the pruning's
     /// terms, the forecast's speed and floor, the zone, the law's window and the reachable rule.
-    fn law_ctx(&self, trust: &Trust, p: &Prune, fc: (f64, bool, f64, bool), at: (usize, f64, u64)) -> LawCtx {
-        let ((v_fc, monitored, f_rest, all_seen), (steps, dt, now_ns)) = (fc, at);
+    fn law_ctx(&self, trust: &Trust, p: &Prune, fc: (f64, bool, bool), at: (usize, f64, u64)) -> LawCtx {
+        let ((v_fc, monitored, all_seen), (steps, dt, now_ns)) = (fc, at);
         LawCtx {
             v_fc,
             v_meas: p.v_meas,
             monitored,
-            f_rest,
             f_up: p.f_up,
             launch: p.launch.is_some(),
             zone: p.launch.map(|_| self.launch_zone()),
@@ -1097,8 +1100,11 @@ impl HazardEngine {
         self.law_v_nom[l] = v_nom;
         let s_h_pred = match (predicted, exact) {
             (false, _) => None,
-            (true, true) => Some(self.predicted_approach(l, d, trust, v_toward * trust.horizon_s + ctx.f_rest, cap)),
-            (true, false) => Some((d - (ld.g_t[l] - self.settings.taper_tol_m)).max(ctx.f_up)),
+            (true, true) => {
+                let ahead = rel_s(f.pose_stamp_ns, ctx.now_ns);
+                Some(self.predicted_approach(l, d, trust, v_toward, ahead, ctx.dt, cap))
+            }
+            (true, false) => Some(PredictedSh::flat((d - (ld.g_t[l] - self.settings.taper_tol_m)).max(ctx.f_up))),
         };
         let link =
             LinkTerms { d, v_h, v_nom, s_h_pred, w: self.robot.w_law[l], launch, v_cap: self.law_v_cap[l], reach: ctx.reach };
@@ -1279,12 +1285,12 @@ impl HazardEngine {
         }
     }
 
-    /// While the predicted rule is in force: the union box of the slots within T, the floor's
-    /// rest term ½ a_max T² and the floor at the largest measured joint speed; zeros otherwise.
-    fn predicted_bounds(&mut self, f: &Forecast, trust: &Trust, reasons: &mut u32) -> (Aabb, f64, f64) {
+    /// While the predicted rule is in force: the union box of the slots within T and the floor
+    /// at the largest measured joint speed over T (`v·T + ½ a_max T²`); zeros otherwise.
+    fn predicted_bounds(&mut self, f: &Forecast, trust: &Trust, reasons: &mut u32) -> (Aabb, f64) {
         let mut union_t = Aabb::EMPTY;
         if !trust.active {
-            return (union_t, 0.0, 0.0);
+            return (union_t, 0.0);
         }
         *reasons |= self.shapes.extend(f, &self.settings.shapes, trust.slots + 1);
         for s in self.shapes.slots().iter().take(trust.slots + 1) {
@@ -1292,7 +1298,7 @@ impl HazardEngine {
         }
         let t = trust.horizon_s;
         let rest = 0.5 * self.settings.ssm.max_human_accel_mps2 * t * t;
-        (union_t, rest, trust.check.max_speed() * t + rest)
+        (union_t, trust.check.max_speed() * t + rest)
     }
 
     /// Per link: the current separation, exact where it can change the decision or the reported
@@ -1378,39 +1384,51 @@ impl HazardEngine {
         LinkDistances { d, limb_of, exact, g_t }
     }
 
-    /// S_h of the predicted rule for link `l` at current separation `d`: the largest approach
-    /// of the forecast's shapes toward the link's current capsule within T (plus the taper
-    /// tolerance of the lower-bound distances), never less than the kinematic floor (each
-    /// joint's measured speed toward the link × T + ½ a_max T²: `floor`). Only values below
-    /// `s_h_iso` (the ISO rule's S_h) are used: once the answer is known to be at least that,
-    /// the search stops and returns a value ≥ `s_h_iso`.
-    fn predicted_approach(&mut self, l: usize, d: f64, trust: &Trust, floor: f64, s_h_iso: f64) -> f64 {
+    /// S_h of the predicted rule for link `l` at current separation `d`, as a function of the
+    /// window until the robot stands still ([`PredictedSh`]): the largest approach of the
+    /// forecast's shapes toward the link's current capsule among the slots the window reaches
+    /// (plus the taper tolerance of the lower-bound distances), never less than the kinematic
+    /// floor (each joint's measured speed toward the link, `v_toward`, over the window + ½ a_max
+    /// t²). `ahead_s`: the first predicted slot's start, s from now (the pose's age, ≤ 0), the
+    /// slots `dt` apart. A slot is measured exactly only when its box could bring it closer than
+    /// both the floor at its start and the closest slot so far; once the approach reaches
+    /// `s_h_iso` (the ISO rule's S_h over the longest window, the most it can ask) the later
+    /// slots cannot matter and the search stops.
+    fn predicted_approach(
+        &mut self,
+        l: usize,
+        d: f64,
+        trust: &Trust,
+        v_toward: f64,
+        ahead_s: f64,
+        dt: f64,
+        s_h_iso: f64,
+    ) -> PredictedSh {
+        let a = self.settings.ssm.max_human_accel_mps2;
+        let mut sh = PredictedSh::floor(v_toward, a);
         let cap = self.robot.caps_now[l];
         let taper = self.settings.taper_tol_m;
-        if !(floor < s_h_iso) {
-            return floor;
-        }
-        // Only distances below d − floor + taper can make the approach exceed the floor, and
-        // one below d − cap + taper already makes it exceed the cap.
-        let mut best = d - floor + taper;
-        let enough = d - s_h_iso + taper;
         let lb = Aabb::of_capsule(&cap);
-        for s in self.shapes.slots().iter().take(trust.slots + 1).skip(1) {
-            if !(s.aabb.gap(&lb) < best) {
+        let mut closest = f64::INFINITY;
+        for (k, s) in self.shapes.slots().iter().enumerate().take(trust.slots + 1).skip(1) {
+            let start = ahead_s + (k - 1) as f64 * dt;
+            let t = start.max(0.0);
+            let floor = v_toward * t + 0.5 * a * t * t;
+            let gap = s.aabb.gap(&lb);
+            if !(gap < closest && gap < d - floor + taper) {
                 continue;
             }
             let (dk, _) = collision::min_distance_link(s, &cap, taper);
             self.counters.exact_queries += 1;
-            if !(dk >= best) {
-                best = dk;
+            if !(dk >= closest) {
+                closest = dk;
+                sh.push(start, d - dk + taper);
             }
-            if !(best >= enough) {
+            if !(d - closest + taper < s_h_iso) {
                 break;
             }
         }
-        let approach = d - best + taper;
-        // NaN → +inf (fail safe)
-        if approach.is_nan() { f64::INFINITY } else { approach.max(floor) }
+        sh
     }
 
     /// Contact stage: the earliest slot whose shapes come within `clearance_m` of the robot's
@@ -1939,7 +1957,6 @@ struct LawCtx {
     v_fc: f64,
     v_meas: f64,
     monitored: bool,
-    f_rest: f64,
     f_up: f64,
     /// The hand-launch zone applies to the rule.
     launch: bool,

@@ -40,9 +40,10 @@
 //! every term rises with `s`; below `r_hi − aΔ/F` S_p is flat (the robot cannot slow more within
 //! Δ), so the law asks at every frame either for a speed the robot can keep or for the hardest
 //! slow-down it can make — a person approaching no faster than `v_h` is followed by a slowing
-//! robot, not a stop. With the predicted rule trusted, `S_h = min(v_h · (…), S_h,pred)`: the
-//! forecast's human term (over the law's longest window `T_r + Δ + T_s(F)`, so it bounds every
-//! `s`) can only lower the ISO rule's. Within the hand-launch zone `max(near, v_hand · (T_r + Δ
+//! robot, not a stop. With the predicted rule trusted, `S_h = min(v_h · (…), S_h,pred(T(s)))`:
+//! the forecast's human term over the same window `T(s) = T_r + Δ + T_s(f_at(s))` as the ISO
+//! term's ([`PredictedSh`]: the forecast's approach over the slots that window reaches, never
+//! below the kinematic floor over it) can only lower the ISO rule's. Within the hand-launch zone `max(near, v_hand · (T_r + Δ
 //! + T_s(f_at)))` the human speed is at least `v_hand` and the forecast is not used. With the
 //! reachable rule ([`Reach`]), `v_h · T` is the reach from the measured speed instead
 //! ([`reach_distance`]: never more, equal for a person already at `v_h`).
@@ -107,8 +108,8 @@ pub struct LinkTerms {
     pub v_h: f64,
     /// The link's speed toward the person at request 1, m/s.
     pub v_nom: f64,
-    /// The predicted rule's S_h over the law's longest window, when trusted, m.
-    pub s_h_pred: Option<f64>,
+    /// The predicted rule's S_h as a function of the window, when trusted.
+    pub s_h_pred: Option<PredictedSh>,
     /// S_s weights per joint: the joint's share of the speed × the link's distance bound, m/rad.
     pub w: [f64; MAX_JOINTS],
     /// The hand-launch zone, if it applies to the rule.
@@ -118,6 +119,81 @@ pub struct LinkTerms {
     pub v_cap: f64,
     /// The reachable rule, if it applies: S_h from the measured speed (see [`reach_distance`]).
     pub reach: Option<Reach>,
+}
+
+/// Most windows a [`PredictedSh`] tells apart (slots beyond it are merged into the last, which is
+/// conservative: their approach then counts from that earlier start).
+pub const SH_STEPS: usize = 32;
+
+/// The predicted rule's S_h for one link as a function of the window `t` (s from now) until the
+/// robot stands still:
+///
+/// ```text
+/// S_h,pred(t) = max( base,  v·t + ½·a·t²,  max { approach_k : start_k < t } )
+/// ```
+///
+/// the kinematic floor (each joint's measured speed toward the link `v`, accelerating at most
+/// at `a`) over the window, and the forecast's largest approach toward the link among the slots
+/// the window reaches (slot k covers the person from `start_k`, the time of the slot before it).
+/// Nondecreasing in `t`, so S_p stays nondecreasing in the request. At request `s` the law
+/// asks it at `T(s) = T_r + Δ + T_s(f_at(s))`, the window its ISO term uses: a next-frame STOP
+/// has the robot standing still by then, so the person's approach after it does not count —
+/// the same argument as the ISO rule's `v_h · T(s)`. (Before, the forecast's S_h was taken over
+/// the longest window for every request, and at a slow request its floor alone, `½·a·T²` with
+/// the fast stop's T, exceeded the ISO rule's `v_h · T(s)`.) Non-finite inputs give +∞.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PredictedSh {
+    base: f64,
+    v: f64,
+    a: f64,
+    start: [f64; SH_STEPS],
+    approach: [f64; SH_STEPS],
+    n: usize,
+}
+
+impl PredictedSh {
+    /// The same S_h for every window (a pruned link's bound, or a value over the longest).
+    pub fn flat(s_h: f64) -> Self {
+        Self { base: s_h, v: 0.0, a: 0.0, start: [0.0; SH_STEPS], approach: [0.0; SH_STEPS], n: 0 }
+    }
+
+    /// The kinematic floor alone: `v·t + ½·a·t²` (m/s, m/s²).
+    pub fn floor(v: f64, a: f64) -> Self {
+        Self { base: 0.0, v, a, ..Self::flat(0.0) }
+    }
+
+    /// Adds a slot whose shapes come `approach` m closer to the link, from `start` s on. Slots
+    /// come in time order; past [`SH_STEPS`] they are merged into the last one.
+    pub fn push(&mut self, start: f64, approach: f64) {
+        let approach = if approach.is_nan() { f64::INFINITY } else { approach };
+        let start = if start.is_nan() { f64::NEG_INFINITY } else { start };
+        let prev = if self.n > 0 { self.approach[self.n - 1] } else { f64::NEG_INFINITY };
+        if self.n == SH_STEPS {
+            self.approach[SH_STEPS - 1] = prev.max(approach);
+            return;
+        }
+        self.start[self.n] = start;
+        self.approach[self.n] = prev.max(approach);
+        self.n += 1;
+    }
+
+    /// S_h over the window `t`, m.
+    #[inline]
+    pub fn at(&self, t: f64) -> f64 {
+        let floor = self.v * t + 0.5 * self.a * t * t;
+        // `max` drops a NaN: a non-finite floor or base is as large as can be (fail safe)
+        if floor.is_nan() || self.base.is_nan() {
+            return f64::INFINITY;
+        }
+        let mut s = self.base.max(floor);
+        for i in 0..self.n {
+            if !(self.start[i] < t) {
+                break;
+            }
+            s = s.max(self.approach[i]);
+        }
+        s
+    }
 }
 
 /// The reachable rule's human model for one evaluation: from its measured speed a joint
@@ -215,10 +291,11 @@ pub fn protective_at(rb: &RobotNow, link: &LinkTerms, s: f64, t_s: f64, theta: &
         Some(r) => reach_distance(v_h.max(r.v_min), r.u0, r.accel, t_stop),
         None => v_h * t_stop,
     };
-    let (s_h, predicted) = match link.s_h_pred {
-        Some(p) if !zone && p < s_h_iso => (p.max(0.0), true),
-        _ => (s_h_iso, false),
+    let s_h_pred = match &link.s_h_pred {
+        Some(p) if !zone => p.at(t_stop),
+        _ => f64::INFINITY,
     };
+    let (s_h, predicted) = if s_h_pred < s_h_iso { (s_h_pred.max(0.0), true) } else { (s_h_iso, false) };
     // a NaN speed is as fast as can be (fail safe; `max` would drop it)
     let v_nom = if link.v_nom.is_nan() { f64::INFINITY } else { link.v_nom.max(0.0) };
     let v_r = v_nom * s.max(rb.r_hi);
@@ -387,6 +464,66 @@ mod tests {
         (m, g, rb)
     }
 
+    /// A predicted S_h that grows with the window: a floor and three slots.
+    fn curve() -> PredictedSh {
+        let mut c = PredictedSh::floor(0.3, 5.0);
+        for (start, a) in [(0.0, 0.05), (0.1, 0.12), (0.3, 0.7)] {
+            c.push(start, a);
+        }
+        c
+    }
+
+    #[test]
+    fn the_predicted_s_h_grows_with_the_window_and_is_used_over_the_requests_own() {
+        let c = curve();
+        // nondecreasing, floor and slots as documented
+        let mut last = 0.0;
+        for i in 0..=60 {
+            let t = i as f64 * 0.01;
+            let v = c.at(t);
+            assert!(v >= last, "{t}: {v} < {last}");
+            let floor = 0.3 * t + 2.5 * t * t;
+            let slots = [(0.0, 0.05), (0.1, 0.12), (0.3, 0.7)];
+            let want = slots.iter().filter(|(s, _)| *s < t).map(|(_, a)| *a).fold(floor, f64::max);
+            assert!((v - want).abs() < 1e-12, "{t}: {v} vs {want}");
+            last = v;
+        }
+        // merged past capacity: a later, larger approach counts from the last kept start
+        let mut m = PredictedSh::floor(0.0, 0.0);
+        for k in 0..SH_STEPS + 5 {
+            m.push(k as f64 * 0.01, if k == SH_STEPS + 4 { 1.0 } else { 0.0 });
+        }
+        assert_eq!(m.at((SH_STEPS - 1) as f64 * 0.01 + 1e-9), 1.0);
+        // fail safe
+        let mut bad = PredictedSh::floor(0.0, 0.0);
+        bad.push(0.0, f64::NAN);
+        assert_eq!(bad.at(0.1), f64::INFINITY);
+        assert_eq!(PredictedSh::floor(f64::NAN, 0.0).at(0.1), f64::INFINITY);
+        assert_eq!(PredictedSh::flat(f64::NAN).at(0.1), f64::INFINITY);
+        // the law asks it over the request's own window T(s): at a slow request the window is
+        // short and the forecast's S_h small, while over the longest window it is the ISO
+        // rule's or more
+        let (m, _, rb) = setup(0.0);
+        let link = LinkTerms {
+            d: 0.6,
+            v_h: 1.6,
+            v_nom: 0.5,
+            s_h_pred: Some(c),
+            w: [0.2; MAX_JOINTS],
+            launch: None,
+            v_cap: f64::INFINITY,
+            reach: None,
+        };
+        let window = |s: f64| rb.t_r + rb.t_next + m.stopping_at(rb.f_at(s), &mut [0.0; MAX_JOINTS]);
+        let (t_lo, t_hi) = (window(0.05), window(1.0));
+        assert!(c.at(t_lo) < 1.6 * t_lo && c.at(t_hi) >= 1.6 * t_hi, "{} {} {} {}", c.at(t_lo), t_lo, c.at(t_hi), t_hi);
+        let iso = LinkTerms { s_h_pred: None, ..link };
+        let lo = protective(&m, &rb, &link, 0.05);
+        assert!(lo.predicted);
+        assert!((protective(&m, &rb, &iso, 0.05).s_p - lo.s_p - (1.6 * t_lo - c.at(t_lo))).abs() < 1e-12);
+        assert_eq!(protective(&m, &rb, &link, 1.0), protective(&m, &rb, &iso, 1.0));
+    }
+
     /// The largest admissible s of a fine scan (None: none ≥ MIN_SCALE).
     fn brute(m: &RobotModel, rb: &RobotNow, link: &LinkTerms) -> Option<f64> {
         (0..=100_000)
@@ -403,9 +540,12 @@ mod tests {
             let (m, g, rb) = setup(r_hi);
             for v_h in [1.6, 2.0] {
                 for v_nom in [0.0, 0.4, 1.5] {
-                    for (pred, launch) in
-                        [(None, None), (Some(0.1), None), (Some(0.1), Some(Launch { v_hand: 2.0, near_m: 0.5 }))]
-                    {
+                    for (pred, launch) in [
+                        (None, None),
+                        (Some(PredictedSh::flat(0.1)), None),
+                        (Some(PredictedSh::flat(0.1)), Some(Launch { v_hand: 2.0, near_m: 0.5 })),
+                        (Some(curve()), None),
+                    ] {
                         for i in 0..120 {
                             let d = i as f64 * 0.01;
                             let link = LinkTerms {
@@ -467,9 +607,9 @@ mod tests {
         let want = 1.6 * (dl + t_s) + 0.8 * 0.5 * dl + s_s + 0.05;
         assert!((protective(&m, &rb, &link, 0.1).s_p - want).abs() < 1e-12);
         // the forecast only lowers S_h, and a NaN separation is STOP
-        let pr = LinkTerms { s_h_pred: Some(0.05), ..link };
+        let pr = LinkTerms { s_h_pred: Some(PredictedSh::flat(0.05)), ..link };
         assert!(protective(&m, &rb, &pr, 0.5).s_p < protective(&m, &rb, &link, 0.5).s_p);
-        let big = LinkTerms { s_h_pred: Some(9.0), ..link };
+        let big = LinkTerms { s_h_pred: Some(PredictedSh::flat(9.0)), ..link };
         assert_eq!(protective(&m, &rb, &big, 0.5), protective(&m, &rb, &link, 0.5));
         let (_, g, _) = setup(0.5);
         assert_eq!(largest_scale(&m, &g, &rb, &LinkTerms { d: f64::NAN, ..link }), None);
