@@ -932,7 +932,7 @@ impl HazardEngine {
             let pred = if trust.active && d[l] > near {
                 let s_h = if exact[l] {
                     let ahead = rel_s(f.pose_stamp_ns, now_ns);
-                    self.predicted_approach(l, d[l], trust, v_toward, ahead, dt, iso.s_h).at(trust.horizon_s)
+                    self.predicted_approach(l, d[l], trust, v_toward, (ahead, dt), iso.s_h).at(trust.horizon_s)
                 } else {
                     // a pruned link: the bound its pruning used
                     (d[l] - (g_t[l] - taper)).max(f_up)
@@ -1102,7 +1102,7 @@ impl HazardEngine {
             (false, _) => None,
             (true, true) => {
                 let ahead = rel_s(f.pose_stamp_ns, ctx.now_ns);
-                Some(self.predicted_approach(l, d, trust, v_toward, ahead, ctx.dt, cap))
+                Some(self.predicted_approach(l, d, trust, v_toward, (ahead, ctx.dt), cap))
             }
             (true, false) => Some(PredictedSh::flat((d - (ld.g_t[l] - self.settings.taper_tol_m)).max(ctx.f_up))),
         };
@@ -1389,19 +1389,18 @@ impl HazardEngine {
     /// forecast's shapes toward the link's current capsule among the slots the window reaches
     /// (plus the taper tolerance of the lower-bound distances), never less than the kinematic
     /// floor (each joint's measured speed toward the link, `v_toward`, over the window + ½ a_max
-    /// t²). `ahead_s`: the first predicted slot's start, s from now (the pose's age, ≤ 0), the
-    /// slots `dt` apart. A slot is measured exactly only when its box could bring it closer than
-    /// both the floor at its start and the closest slot so far; once the approach reaches
-    /// `s_h_iso` (the ISO rule's S_h over the longest window, the most it can ask) the later
-    /// slots cannot matter and the search stops.
+    /// t²). `(ahead_s, dt)`: the first predicted slot's start, s from now (the pose's age, ≤ 0),
+    /// and the slots' spacing. A slot is measured exactly only when its box could bring it
+    /// closer than both the floor at its start and the closest slot so far; once the approach
+    /// reaches `s_h_iso` (the ISO rule's S_h over the longest window, the most it can ask) the
+    /// later slots cannot matter and the search stops.
     fn predicted_approach(
         &mut self,
         l: usize,
         d: f64,
         trust: &Trust,
         v_toward: f64,
-        ahead_s: f64,
-        dt: f64,
+        (ahead_s, dt): (f64, f64),
         s_h_iso: f64,
     ) -> PredictedSh {
         let a = self.settings.ssm.max_human_accel_mps2;

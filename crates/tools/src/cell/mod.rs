@@ -37,7 +37,8 @@
 //! * `anticipate`: `iso_continuous` whose request the forecast's central path may lower;
 //! * `predicted`: the predicted human term on the continuous law; `predicted_anticipate` with
 //!   the anticipation too;
-//! * `oracle`: as `predicted`, fed the recording's true future with the tracking noise as its only spread (the headroom);
+//! * `oracle`: as `predicted`, fed the recording's true future with the tracking noise as its
+//!   only spread once the set's own forecast stage has warmed up (the headroom; [`stages::Oracle`]);
 //! * `default`: the hazard settings `forewarn run` builds without a config file;
 //! * `iso_contact`, `predicted_ssm` (on request): the ramp rules of earlier figures.
 //!
