@@ -2688,6 +2688,43 @@ mod continuous_tests {
         assert!(bad.validate().unwrap_err().to_string().contains("reachable"));
     }
 
+    /// A trusted forecast of a still person, a robot that obeys (its speed the last answer's, its
+    /// published plan at full speed): for the same robot state the predicted rule never asks for
+    /// less than the continuous ISO rule, and it asks for more somewhere the ISO rule has slowed
+    /// the robot below 0.3. (That its S_h is taken over each request's own window is the law's
+    /// test `the_predicted_s_h_grows_with_the_window_and_is_used_over_the_requests_own`.)
+    #[test]
+    fn a_trusted_still_person_lets_a_slowed_robot_go_faster_than_the_iso_rule() {
+        let (mut more_when_slow, mut compared) = (0, 0);
+        let qd = 0.9f32;
+        for y0 in [-0.75, -0.7, -0.65, -0.6, -0.55, -0.5, -0.45] {
+            let mut iso = HazardEngine::new(ur5e(), settings(HumanSpeedRule::Iso, false)).unwrap();
+            let mut pred = HazardEngine::new(ur5e(), settings(HumanSpeedRule::Predicted, false)).unwrap();
+            // per engine: the robot's last answer and its base angle
+            let (mut ra, mut rb) = ((1.0f32, 0.0f32), (1.0f32, 0.0f32));
+            for i in 0..40 {
+                let f = frame(i, y0, 0.0, 0.0, 0.002);
+                let (mut a, mut b) = (HazardFlags::default(), HazardFlags::default());
+                let st = |r: (f32, f32)| super::tests::base_turning(i as u64 + 1, stamp(i), r.1, qd * r.0, qd * 0.01);
+                iso.evaluate(&f, Some(&st(ra)), f.pose_stamp_ns, &mut a);
+                pred.evaluate(&f, Some(&st(rb)), f.pose_stamp_ns, &mut b);
+                let (ia, pb) = (answer(&a), answer(&b));
+                compared += 1;
+                if ia < 0.3 && pb > ia + 0.01 {
+                    more_when_slow += 1;
+                    assert!(b.reasons & reason::PREDICTED_SEPARATION != 0, "{b:?}");
+                }
+                // the same robot state, the same answer or more
+                if ra == rb {
+                    assert!(pb >= ia - 1e-9, "y0 {y0} frame {i}: {pb} < {ia}");
+                }
+                ra = (ia as f32, ra.1 + qd * ia as f32 * DT as f32);
+                rb = (pb as f32, rb.1 + qd * pb as f32 * DT as f32);
+            }
+        }
+        assert!(more_when_slow > 0, "of {compared} evaluations none where the ISO rule crawls and the forecast buys speed");
+    }
+
     #[test]
     fn the_forecast_only_lowers_the_request_never_raises_it() {
         // the person 1.1 m from the robot (y0 = -0.8), standing or coming at 0.8 or 2 m/s
