@@ -924,15 +924,13 @@ impl HazardEngine {
             let v_h = launch_speed(launch, d[l], v_h);
             let iso = self.settings.ssm.protective_distance(d[l], v_r, self.robot.t_s, self.robot.s_s[l], v_h);
             // S_h = min(ISO, max(approach, floor)): the forecast may shrink the margin below the
-            // ISO rule's only by its approach and the kinematic floor; its spread never asks for
-            // more than the ISO rule, which is what the loop falls back to anyway. (Without the
-            // hand-launch zone above, this cap let a sudden 2 m/s reach from rest touch a slowly
-            // moving link in `forewarn cell --sudden-reach` on HDM05; with it, no pipeline
-            // touches on any set: docs/predictive-separation.md.)
+            // ISO rule's only by its approach and the floor; its spread never asks for more than
+            // the ISO rule, the fallback. (Without the hand-launch zone this cap let a 2 m/s reach
+            // from rest touch a slow link on HDM05: docs/predictive-separation.md.)
             let pred = if trust.active && d[l] > near {
                 let s_h = if exact[l] {
-                    let ahead = rel_s(f.pose_stamp_ns, now_ns);
-                    self.predicted_approach(l, d[l], trust, v_toward, (ahead, dt), iso.s_h).at(trust.horizon_s)
+                    let slots = (rel_s(f.pose_stamp_ns, now_ns), dt);
+                    self.predicted_approach(l, d[l], trust, v_toward, slots, iso.s_h).at(trust.horizon_s)
                 } else {
                     // a pruned link: the bound its pruning used
                     (d[l] - (g_t[l] - taper)).max(f_up)
