@@ -1401,6 +1401,10 @@ impl HazardEngine {
         (ahead_s, dt): (f64, f64),
         s_h_iso: f64,
     ) -> PredictedSh {
+        if d.is_nan() {
+            // fail safe: no separation, no relaxation
+            return PredictedSh::flat(f64::INFINITY);
+        }
         let a = self.settings.ssm.max_human_accel_mps2;
         let mut sh = PredictedSh::floor(v_toward, a);
         let cap = self.robot.caps_now[l];

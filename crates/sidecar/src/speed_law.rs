@@ -43,8 +43,9 @@
 //! robot, not a stop. With the predicted rule trusted, `S_h = min(v_h · (…), S_h,pred(T(s)))`:
 //! the forecast's human term over the same window `T(s) = T_r + Δ + T_s(f_at(s))` as the ISO
 //! term's ([`PredictedSh`]: the forecast's approach over the slots that window reaches, never
-//! below the kinematic floor over it) can only lower the ISO rule's. Within the hand-launch zone `max(near, v_hand · (T_r + Δ
-//! + T_s(f_at)))` the human speed is at least `v_hand` and the forecast is not used. With the
+//! below the kinematic floor over it) can only lower the ISO rule's. Within the hand-launch
+//! zone `max(near, v_hand · (T_r + Δ + T_s(f_at)))` the human speed is at least `v_hand` and
+//! the forecast is not used. With the
 //! reachable rule ([`Reach`]), `v_h · T` is the reach from the measured speed instead
 //! ([`reach_distance`]: never more, equal for a person already at `v_h`).
 //!
