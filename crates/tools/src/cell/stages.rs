@@ -47,35 +47,11 @@ impl<W: ForecastStage> Oracle<W> {
     }
 }
 
-/// Copies `src` into `dst` without allocating (the slots both have; `dst` keeps its capacity).
-fn copy_forecast(src: &Forecast, dst: &mut Forecast) {
-    let n = src.steps.min(dst.capacity()).min(src.capacity());
-    dst.person = src.person;
-    dst.pose_seq = src.pose_seq;
-    dst.pose_stamp_ns = src.pose_stamp_ns;
-    dst.dt_s = src.dt_s;
-    dst.steps = n;
-    dst.current = src.current;
-    dst.current_sigma = src.current_sigma;
-    dst.current_reach = src.current_reach;
-    dst.positions[..n].copy_from_slice(&src.positions[..n]);
-    dst.sigma[..n].copy_from_slice(&src.sigma[..n]);
-    dst.reach[..n].copy_from_slice(&src.reach[..n]);
-    dst.reasons = src.reasons;
-    dst.valid_joints = src.valid_joints;
-    dst.phase_index = src.phase_index;
-    dst.phase = src.phase;
-    dst.match_cost = src.match_cost;
-    dst.model_index = src.model_index;
-}
-
 impl<W: ForecastStage> ForecastStage for Oracle<W> {
     fn step(&mut self, frame: &PoseFrame, now_ns: u64) -> &Forecast {
         if !self.warmed {
-            let w = self.warm.step(frame, now_ns);
-            if w.reasons & reason::WARMING_UP != 0 {
-                copy_forecast(w, &mut self.f);
-                return &self.f;
+            if self.warm.step(frame, now_ns).reasons & reason::WARMING_UP != 0 {
+                return self.warm.forecast();
             }
             self.warmed = true;
         }
@@ -104,7 +80,7 @@ impl<W: ForecastStage> ForecastStage for Oracle<W> {
         &self.f
     }
     fn forecast(&self) -> &Forecast {
-        &self.f
+        if self.warmed { &self.f } else { self.warm.forecast() }
     }
     fn reset(&mut self) {
         self.f.steps = 0;
