@@ -28,8 +28,8 @@ step() { echo "-- $1 (${SECONDS} s after the tests' build)"; }
 step "the benches (test profile: the tests' dependencies are reused)"
 cargo test --quiet --benches --no-run 2>&1
 # docs/architecture.md, "The cargo feature `tools`"
-step "the lean sidecar and its tests: cargo check --no-default-features --tests"
-cargo check --quiet --no-default-features --tests 2>&1
+step "the lean binary and the tools without their offline part, with their tests (the sidecar crate and its tests are the same as in cargo test)"
+cargo check --quiet --no-default-features --tests -p forewarn -p forewarn-tools 2>&1
 step "the sidecar crate without features, its own dependency features (no clap, no workspace-hack)"
 cargo check --quiet -p forewarn-sidecar --lib 2>&1
 step "crates/bridge's tests, built for the bridge step"
