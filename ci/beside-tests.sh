@@ -18,9 +18,9 @@ cd "$(dirname "$0")/.."
 
 if [ "${FOREWARN_BESIDE_IDLE:-}" != 1 ]; then
     if chrt --idle 0 true 2>/dev/null; then
-        FOREWARN_BESIDE_IDLE=1 exec chrt --idle 0 "$0" "$@"
+        FOREWARN_BESIDE_IDLE=1 exec chrt --idle 0 bash "$0" "$@"
     fi
-    FOREWARN_BESIDE_IDLE=1 exec nice -n 19 "$0" "$@"
+    FOREWARN_BESIDE_IDLE=1 exec nice -n 19 bash "$0" "$@"
 fi
 
 step() { echo "-- $1 (${SECONDS} s after the tests' build)"; }
