@@ -18,7 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PYTHON="${PYTHON:-python3}"
-"$PYTHON" -m pip install --quiet --disable-pip-version-check "eclipse-zenoh==1.10.*" "iceoryx2==0.10.*"
+"$PYTHON" -m pip install --quiet --disable-pip-version-check -r examples/python/requirements.txt
 
 BIN="${FOREWARN_BIN:-}"
 if [ -z "$BIN" ]; then

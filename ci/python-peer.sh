@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The Python peers against a real sidecar: pip-installs the official iceoryx2 package and ur_rtde
-# (for its interface signatures only: no robot here), builds forewarn, starts `forewarn run` (the
-# bundled default model) and `forewarn robot-sim` on a private service prefix, and checks:
+# (examples/python/requirements.txt; ur_rtde for its interface signatures only: no robot here),
+# builds forewarn, starts `forewarn run` (the bundled default model) and `forewarn robot-sim` on a
+# private service prefix, and checks:
 # 1. examples/python/peer.py: every frame it sent answered by exactly one HazardFlags, all from
 #    one publisher, and a second hazard publisher (a stray process) refused by iceoryx2 while the
 #    sidecar keeps serving;
@@ -17,7 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PYTHON="${PYTHON:-python3}"
-"$PYTHON" -m pip install --quiet --disable-pip-version-check "iceoryx2==0.10.*" "ur_rtde==1.6.*"
+"$PYTHON" -m pip install --quiet --disable-pip-version-check -r examples/python/requirements.txt
 
 # FOREWARN_BIN: a forewarn binary already built (.ci/run passes the one `cargo test` built,
 # whose library has the test fixtures on: building the plain one would compile it again)
