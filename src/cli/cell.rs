@@ -13,12 +13,11 @@ use std::time::Instant;
 use anyhow::Context;
 use forewarn::cell::report::CellReport;
 use forewarn::cell::{Cell, CellSettings, Layout, ModelChoice, PipelineKind, Training, plot};
+use forewarn::eval::data::load_cycles;
 use forewarn::follower::FollowerSettings;
 use forewarn::plan::PickPlaceSettings;
 use forewarn::robot::RobotModel;
 use forewarn::synth::surprise::SuddenReach;
-
-use super::eval::load_cycles;
 
 /// Arguments of `forewarn cell`.
 #[derive(clap::Args, Debug)]

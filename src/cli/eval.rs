@@ -12,7 +12,6 @@ use anyhow::Context;
 use forewarn::eval::data::{self, Cycle, Split};
 use forewarn::eval::report::{self, EvalReport, RunOptions};
 use forewarn::eval::{EvalSettings, Method, metrics, plot};
-use forewarn::recording::{self, LoadOptions};
 
 /// Arguments of `forewarn eval`.
 #[derive(clap::Args, Debug)]
@@ -106,45 +105,6 @@ fn method_by_name(n: &str) -> anyhow::Result<Method> {
     })
 }
 
-fn collect_files(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
-    if p.is_dir() {
-        let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
-            .with_context(|| format!("reading folder {}", p.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
-        entries.sort();
-        for e in entries {
-            if e.is_dir() {
-                collect_files(&e, out)?;
-            } else if matches!(e.extension().and_then(|x| x.to_str()), Some("amc" | "bvh" | "csv")) {
-                out.push(e);
-            }
-        }
-        Ok(())
-    } else if p.exists() {
-        out.push(p.to_path_buf());
-        Ok(())
-    } else {
-        anyhow::bail!("recording {} does not exist", p.display())
-    }
-}
-
-/// Loads recordings into cycles at `rate_hz` (see [`data::cycles_from_recording`]).
-pub fn load_cycles(paths: &[PathBuf], asf: Option<&Path>, rate_hz: f64) -> anyhow::Result<Vec<Cycle>> {
-    let mut files = Vec::new();
-    for p in paths {
-        collect_files(p, &mut files)?;
-    }
-    anyhow::ensure!(!files.is_empty(), "no recordings (.amc, .bvh, .csv) found in {:?}", paths);
-    let opts = LoadOptions { asf: asf.map(Path::to_path_buf), ..LoadOptions::default() };
-    let mut cycles = Vec::new();
-    for f in &files {
-        let rec = recording::load(f, &opts).with_context(|| format!("loading {}", f.display()))?;
-        cycles.extend(data::cycles_from_recording(&rec, rate_hz).map_err(anyhow::Error::msg)?);
-    }
-    Ok(cycles)
-}
-
 /// Entry point.
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.rate > 0.0 && args.rate.is_finite(), "--rate must be > 0, got {}", args.rate);
@@ -157,7 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.rank >= 1, "--rank must be ≥ 1");
     anyhow::ensure!(args.lambda >= 0.0 && args.lambda.is_finite(), "--lambda must be ≥ 0, got {}", args.lambda);
     let primary = method_by_name(&args.primary)?;
-    let cycles = load_cycles(&args.recordings, args.asf.as_deref(), args.rate)?;
+    let cycles = data::load_cycles(&args.recordings, args.asf.as_deref(), args.rate)?;
     tracing::info!(cycles = cycles.len(), "loaded");
     let mut s = EvalSettings {
         rate_hz: args.rate,

@@ -43,7 +43,7 @@ pub struct Args {
     pub cycles: String,
     /// `--cycles detect`: the detection flags.
     #[command(flatten)]
-    pub segment: super::inspect_recording::SegmentArgs,
+    pub segment: super::recording_args::SegmentArgs,
     /// Explicit cycle start frames (comma-separated), applied to every recording.
     #[arg(long, value_delimiter = ',')]
     pub cycle_starts: Vec<usize>,

@@ -184,7 +184,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     #[cfg(feature = "bridge")]
     if args.transport.contains(&TransportArg::Zenoh) {
-        return super::bridge::latency(args.rate, args.frames, args.warmup, args.json.as_deref());
+        return zenoh_latency(args.rate, args.frames, args.warmup, args.json.as_deref());
     }
     // Held for the whole run (system-wide: the helpers and `forewarn run` see it too).
     let _cpu_latency = args.cpu_latency_us.map(forewarn::pmqos::CpuLatencyRequest::hold).transpose()?;
@@ -625,6 +625,37 @@ fn run_product(args: &Args, restarts: usize) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     if r.lost > 0 || r.duplicates > 0 {
         bail!("{} frames lost and {} answered twice", r.lost, r.duplicates);
+    }
+    Ok(())
+}
+
+/// `forewarn latency --transport zenoh`: pose → flags through the bridge over loopback against
+/// the iceoryx2 path, same run ([`forewarn_bridge::latency`]).
+#[cfg(feature = "bridge")]
+fn zenoh_latency(rate_hz: f64, frames: u64, warmup: u64, json: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .context("finding a free loopback port")?;
+    let spec = forewarn_bridge::latency::LatencySpec { frames: frames.saturating_sub(warmup).max(1), warmup, rate_hz, port };
+    eprintln!(
+        "measuring iceoryx2 direct and through the zenoh bridge (tcp/127.0.0.1:{port}), {frames} frames each at {rate_hz} Hz …"
+    );
+    let r = forewarn_bridge::latency::measure(&spec).context("forewarn latency --transport zenoh")?;
+    println!("path                          frames  lost   p50 µs   p99 µs  p99.9 µs   max µs");
+    for (name, p) in [("iceoryx2 direct", r.iceoryx2), ("zenoh bridge (loopback TCP)", r.zenoh)] {
+        println!("{name:<28} {:>7} {:>5} {:>8.1} {:>8.1} {:>9.1} {:>8.1}", p.n, p.lost, p.p50_us, p.p99_us, p.p999_us, p.max_us);
+    }
+    println!(
+        "bridge (zenoh) − direct: p50 {:+.1} µs, p99 {:+.1} µs; the bridge's own delay figure (above the fastest frame): p50 {:.1} µs, p99 {:.1} µs",
+        r.zenoh.p50_us - r.iceoryx2.p50_us,
+        r.zenoh.p99_us - r.iceoryx2.p99_us,
+        r.bridge_delay.p50_us,
+        r.bridge_delay.p99_us
+    );
+    if let Some(path) = json {
+        std::fs::write(path, serde_json::to_string_pretty(&r)?).with_context(|| format!("writing {}", path.display()))?;
+        println!("json: {}", path.display());
     }
     Ok(())
 }

@@ -18,6 +18,8 @@ pub mod inspect;
 pub mod inspect_recording;
 #[cfg(feature = "tools")]
 pub mod latency;
+#[cfg(feature = "tools")]
+pub mod recording_args;
 pub mod replay;
 pub mod robot_sim;
 pub mod run;

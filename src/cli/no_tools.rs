@@ -21,10 +21,10 @@ macro_rules! stub {
     ($($module:ident => $name:literal),* $(,)?) => {$(
         #[doc = concat!("`forewarn ", $name, "`: not in this build.")]
         pub mod $module {
-            pub use super::Args;
+            pub use crate::cli::no_tools::Args;
             /// Fails: this build has no tools.
             pub fn run(_: Args) -> anyhow::Result<()> {
-                super::refuse($name)
+                crate::cli::no_tools::refuse($name)
             }
         }
     )*};

@@ -1,7 +1,8 @@
 //! The documentation against the code: docs/wire.md's level table, reason-bit table and struct
 //! layouts against `forewarn::wire` (names, values, bit numbers, type names, sizes, offsets,
 //! field types), and every relative link and image in README.md, docs/ and models/ resolving
-//! to a file (and, with `#anchor`, to a heading of it).
+//! to a file (and, with `#anchor`, to a heading of it); and docs/architecture.md's rule that no
+//! subcommand in `src/cli/` imports another.
 //!
 //! The Markdown is read with pulldown-cmark, so a table or a link inside a code block is text,
 //! as it is on GitHub.
@@ -370,4 +371,63 @@ fn wire_md_layouts_are_the_code() {
         fields!(Prediction: seq, pose_seq, pose_stamp_ns, step_dt_ns, person, n_steps, level, _pad, current,
             current_radius, positions, radii),
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// docs/architecture.md: no subcommand imports another
+
+/// The places where one subcommand file of `src/cli/` names another subcommand's module
+/// (`super::X` or `cli::X`), given the subcommand names and each file's (name, text).
+fn cross_imports(subcommands: &[String], files: &[(String, String)]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (name, text) in files {
+        for (i, line) in text.lines().enumerate() {
+            for other in subcommands.iter().filter(|o| *o != name) {
+                let hit = ["super::", "cli::"].iter().any(|p| {
+                    line.match_indices(&format!("{p}{other}")).any(|(at, m)| {
+                        let next = line[at + m.len()..].chars().next();
+                        !next.is_some_and(|c| c.is_alphanumeric() || c == '_')
+                    })
+                });
+                if hit {
+                    out.push(format!("src/cli/{name}.rs:{}: names subcommand `{other}`: {}", i + 1, line.trim()));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The subcommand modules `src/cli/mod.rs` declares: every `pub mod X;` but the shared ones.
+fn subcommand_modules(mod_rs: &str) -> Vec<String> {
+    const SHARED: [&str; 2] = ["recording_args", "no_tools"];
+    mod_rs
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("pub mod ")?.strip_suffix(';').map(str::to_string))
+        .filter(|m| !SHARED.contains(&m.as_str()))
+        .collect()
+}
+
+#[test]
+fn no_subcommand_imports_another() {
+    let cli = repo().join("src/cli");
+    let subcommands = subcommand_modules(&read(&cli.join("mod.rs")));
+    assert!(subcommands.len() >= 15 && subcommands.iter().any(|s| s == "cell"), "{subcommands:?}");
+    let files: Vec<(String, String)> = subcommands.iter().map(|m| (m.clone(), read(&cli.join(format!("{m}.rs"))))).collect();
+    let bad = cross_imports(&subcommands, &files);
+    assert!(bad.is_empty(), "share it through the libraries or a module of flags instead:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn the_cross_import_check_finds_one() {
+    let subs: Vec<String> = ["cell", "eval", "eval_extra"].iter().map(|s| s.to_string()).collect();
+    let files = vec![
+        ("cell".to_string(), "use super::eval::load_cycles;\nuse super::eval_extra;\nuse super::evaluate;\n".to_string()),
+        ("eval".to_string(), "use crate::cli::cell::Args;\nuse super::raw_config;\n".to_string()),
+    ];
+    let bad = cross_imports(&subs, &files);
+    assert_eq!(bad.len(), 3, "{bad:#?}");
+    assert!(bad[0].starts_with("src/cli/cell.rs:1: names subcommand `eval`"), "{bad:#?}");
+    assert!(bad[1].starts_with("src/cli/cell.rs:2: names subcommand `eval_extra`"), "{bad:#?}");
+    assert!(bad[2].starts_with("src/cli/eval.rs:1: names subcommand `cell`"), "{bad:#?}");
 }

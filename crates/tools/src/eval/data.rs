@@ -5,6 +5,9 @@
 //! [`Group`]s (one person, one task) → [`Fold`]s (which cycles build the reference, which are
 //! predicted). Called by [`crate::eval::run_folds`] and the `eval` command. Costs O(frames); allocates.
 //!
+//! * **Files** ([`load_cycles`], [`recording_files`]): recordings named as files or folders (searched
+//!   recursively, sorted, for `.amc`, `.bvh` and `.csv`), as `forewarn eval` and `forewarn cell`
+//!   read them.
 //! * **Names**: HDM05 file names carry subject and task, `HDM_<subject>_<task>_<nnn>_<rate>.amc`
 //!   ([`parse_hdm05_name`]); otherwise the recording's `subject`/`task` (a CSV header carries
 //!   them), else the track name and the file stem.
@@ -19,6 +22,9 @@
 //!   recorded facing different ways must be brought to one heading before they can be averaged;
 //!   a real cell fixes that heading by its bench.
 
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
 use serde::Serialize;
 
 use crate::skeleton::{Joint, NUM_JOINTS, Pose};
@@ -231,6 +237,58 @@ pub fn place_in_cell(frames: &mut [Pose]) {
     if let Some(first) = frames.first().copied() {
         apply_placement(frames, placement(&first));
     }
+}
+
+/// The recordings `paths` name: a file as given, a folder searched recursively (entries sorted)
+/// for `.amc`, `.bvh` and `.csv` files.
+///
+/// # Errors
+/// A path that does not exist; a folder, or an entry of one, that cannot be read (never skipped).
+pub fn recording_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    fn walk(p: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
+        if p.is_dir() {
+            let mut entries = Vec::new();
+            for e in std::fs::read_dir(p).with_context(|| format!("reading folder {}", p.display()))? {
+                entries.push(e.with_context(|| format!("reading an entry of folder {}", p.display()))?.path());
+            }
+            entries.sort();
+            for e in entries {
+                if e.is_dir() {
+                    walk(&e, out)?;
+                } else if matches!(e.extension().and_then(|x| x.to_str()), Some("amc" | "bvh" | "csv")) {
+                    out.push(e);
+                }
+            }
+            Ok(())
+        } else if p.exists() {
+            out.push(p.to_path_buf());
+            Ok(())
+        } else {
+            anyhow::bail!("recording {} does not exist", p.display())
+        }
+    }
+    let mut files = Vec::new();
+    for p in paths {
+        walk(p, &mut files)?;
+    }
+    Ok(files)
+}
+
+/// Loads the recordings `paths` name ([`recording_files`]) into cycles at `rate_hz`
+/// ([`cycles_from_recording`]); `asf` is the skeleton for AMC clips (else found beside them).
+///
+/// # Errors
+/// No recording found, a file that does not load (named), or bad cycle starts.
+pub fn load_cycles(paths: &[PathBuf], asf: Option<&Path>, rate_hz: f64) -> anyhow::Result<Vec<Cycle>> {
+    let files = recording_files(paths)?;
+    anyhow::ensure!(!files.is_empty(), "no recordings (.amc, .bvh, .csv) found in {:?}", paths);
+    let opts = crate::recording::LoadOptions { asf: asf.map(Path::to_path_buf), ..Default::default() };
+    let mut cycles = Vec::new();
+    for f in &files {
+        let rec = crate::recording::load(f, &opts).with_context(|| format!("loading {}", f.display()))?;
+        cycles.extend(cycles_from_recording(&rec, rate_hz).map_err(anyhow::Error::msg)?);
+    }
+    Ok(cycles)
 }
 
 /// Turns loaded recordings into cycles: one cycle per track (the HDM05 case: one clip = one
