@@ -1,6 +1,6 @@
-//! The recording flags the commands that read recordings share: how to read one ([`LoadArgs`])
-//! and how to find its cycles ([`SegmentArgs`]). A module of flags, not a subcommand: `fit`
-//! and `inspect-recording` both flatten them, and neither imports the other.
+//! Flags for reading recordings: how to read one ([`LoadArgs`], `inspect-recording`) and how
+//! to find its cycles ([`SegmentArgs`], `inspect-recording` and `fit --cycles detect`). A
+//! module of flags, not a subcommand: the two commands share it and neither imports the other.
 
 use std::path::PathBuf;
 
@@ -8,8 +8,7 @@ use anyhow::Context;
 use forewarn::recording::LoadOptions;
 use forewarn::recording::segment::{SegmentSettings, parse_channel};
 
-/// How to read a recording: the flags every command that reads recordings shares
-/// (flatten it with `#[command(flatten)]`).
+/// How to read a recording (flatten it with `#[command(flatten)]`).
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct LoadArgs {
     /// ASF skeleton for an AMC clip (default: `HDM_bd.asf` for `HDM_bd_*.amc`, looked for in
